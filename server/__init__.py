@@ -1,0 +1,12 @@
+"""SVBRDF capture: photographs of a flat surface in, texture maps out.
+
+Subpackages (imports flow one way, web -> jobs -> science):
+
+- :mod:`server.material` -- the SVBRDF container, BRDF models, the renderer
+- :mod:`server.capture` -- photo decoding, EXIF, linearisation, alignment, checks
+- :mod:`server.synth` -- procedural materials and synthetic captures
+- :mod:`server.export` -- PNG, EXR, glTF, manifest, previews, zip
+- :mod:`server.eval` -- quality metrics against ground truth
+"""
+
+__version__ = "0.1.0"
