@@ -1,0 +1,35 @@
+"""SVBRDF maps, BRDF models and the one renderer (numpy only).
+
+Public API
+----------
+- :class:`SVBRDF`, :data:`MAP_NAMES` -- the maps container (``svbrdf.py``)
+- :class:`Camera`, :class:`PointLight`, :func:`flash_light`,
+  :data:`DEFAULT_FOCAL_35MM` -- capture geometry (``geometry.py``)
+- :func:`render`, :func:`render_jacobian`, :func:`render_vjp`,
+  :func:`render_flash`, :func:`brdf` -- the renderer (``render.py``)
+- :data:`BRDF_MODELS` -- the model registry, name -> module (one file per
+  model: ``ggx.py``, ``blinn_phong.py``, ``model_a.py``); shared maths in
+  ``microfacet.py``, which also states the frame convention (f_r excludes the
+  cosine; the renderer multiplies by max(0, n.wi))
+- :func:`to_ggx` -- convert a paper-model SVBRDF to GGX maps (``convert.py``)
+"""
+
+from . import blinn_phong, ggx, model_a
+from .convert import to_ggx
+from .geometry import DEFAULT_FOCAL_35MM, Camera, PointLight, flash_light
+from .render import brdf, render, render_flash, render_jacobian, render_vjp
+from .svbrdf import MAP_NAMES, SVBRDF
+
+BRDF_MODELS = {
+    "ggx": ggx,
+    "blinn_phong": blinn_phong,
+    "model_a": model_a,
+}
+"""Registered BRDF models by name (= file name). Each module provides ``NAME``,
+``ANISOTROPIC``, ``parameters(metadata)`` and ``lobe(h, wi, wo, alpha_t,
+alpha_b, *, params, grad=False)``."""
+
+__all__ = [
+    "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight",
+    "brdf", "flash_light", "render", "render_flash", "render_jacobian", "render_vjp", "to_ggx",
+]
