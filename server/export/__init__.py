@@ -1,0 +1,249 @@
+"""Export of SVBRDF results: PNG, EXR, glTF, manifest, previews and zip.
+
+The front door is :func:`export_result`, which writes the result folder of
+DESIGN.md section 3; :func:`read_maps` reads one back. One module per format:
+
+- :mod:`.png` -- 8/16-bit map PNGs (colour maps sRGB, the rest linear)
+- :mod:`.exr` -- float32 EXR maps, linear
+- :mod:`.gltf` -- ``material.gltf`` + ``material.bin``: a textured quad
+  (the specular and anisotropy mappings are documented there)
+- :mod:`.manifest` -- ``svbrdf.json`` and its validation
+- :mod:`.previews` -- ``preview_relight.png`` and ``preview_maps.png``
+- :mod:`.archive` -- ``result.zip``
+
+Texture channel layouts and the normal conventions are stated once, in
+:mod:`server.export._layout`.
+
+Result folder (``normal_convention="opengl"``, ``formats=("png16", "exr",
+"gltf")``, anisotropic maps)::
+
+    diffuse.png  specular.png  roughness.png  normal.png  anisotropy.png
+    diffuse.exr  specular.exr  roughness.exr  normal.exr  anisotropy.exr  anisotropy_rotation.exr
+    metallicRoughness.png  material.gltf  material.bin
+    preview_relight.png  preview_maps.png  svbrdf.json  result.zip
+
+With ``normal_convention="directx"`` (Unreal) ``normal.png`` and
+``normal.exr`` have Y flipped, and ``normal_opengl.png`` is added for the
+glTF, whose normal maps are OpenGL by specification.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+import numpy as np
+
+from server.material import SVBRDF, Camera, to_ggx
+
+from . import exr, gltf, manifest, png, previews
+from ._layout import NORMAL_CONVENTIONS, check_convention
+from .archive import ZIP_NAME, write_zip
+from .manifest import (GENERATED_KEYS, ManifestError, build_manifest, check_extra, read_manifest,
+                       write_manifest)
+
+FORMATS = ("png8", "png16", "exr", "gltf")
+"""Accepted ``formats``: exactly one PNG depth, optionally EXR and glTF."""
+
+MANIFEST_NAME = "svbrdf.json"
+
+_CORE_MAPS = ("diffuse", "specular", "roughness", "normal")
+
+__all__ = [
+    "FORMATS", "MANIFEST_NAME", "NORMAL_CONVENTIONS", "ManifestError", "export_result", "read_manifest",
+    "read_maps", "archive", "exr", "gltf", "manifest", "png", "previews",
+]
+
+
+def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=None,
+                  formats=("png16", "exr", "gltf"), zip=True, normal_convention="opengl"):
+    """Write the result folder of an SVBRDF.
+
+    Parameters
+    ----------
+    svbrdf : SVBRDF
+        The maps. Non-GGX maps (``blinn_phong``, ``model_a``) are converted
+        with :func:`server.material.to_ggx` first; the fit error goes to the
+        manifest's ``conversion`` section. ``metadata`` is merged into the
+        manifest; ``metadata["tileable"]`` (default False) makes the glTF
+        sampler wrap with REPEAT instead of CLAMP_TO_EDGE.
+    folder : str or Path
+        Output folder, created if missing; files of the same names are replaced.
+    photo : (H, W, 3) ndarray, optional
+        The input flash photo for ``preview_relight.png``: float linear RGB or
+        uint8 / uint16 sRGB codes.
+    camera : Camera, optional
+        Capture geometry: recorded in the manifest and used for the previews
+        (see :func:`server.export.previews.preview_camera`).
+    manifest_extra : dict, optional
+        More manifest content (capture, method, timings, quality, ...), merged
+        over ``svbrdf.metadata``; generated keys (``maps``, ``files``, ...)
+        may not be set.
+    formats : sequence of str
+        From :data:`FORMATS`: exactly one of ``"png16"`` (default; 16 bits
+        per channel, where precision matters) and ``"png8"``, plus optionally
+        ``"exr"`` and ``"gltf"``.
+    zip : bool
+        Also write ``result.zip`` holding every other file.
+    normal_convention : {"opengl", "directx"}
+        Y direction of ``normal.png`` / ``normal.exr`` (DirectX for Unreal).
+
+    Returns
+    -------
+    dict
+        File name (relative to ``folder``) -> Path of everything written, in
+        writing order; ``svbrdf.json`` and ``result.zip`` last. The manifest's
+        ``timings.export_s`` is the time spent up to writing it.
+
+    Raises
+    ------
+    ValueError
+        For a bad ``svbrdf``, ``formats``, ``normal_convention``, ``camera``,
+        ``photo`` or ``manifest_extra``.
+    """
+    start = time.perf_counter()
+    if not isinstance(svbrdf, SVBRDF):
+        raise ValueError(f"svbrdf must be an SVBRDF, got {type(svbrdf).__name__}")
+    if camera is not None and not isinstance(camera, Camera):
+        raise ValueError(f"camera must be a Camera or None, got {type(camera).__name__}")
+    bits, want_exr, want_gltf = _parse_formats(formats)
+    check_convention(normal_convention)
+    check_extra(svbrdf.metadata, "svbrdf.metadata")
+    extra = dict(check_extra(manifest_extra or {}))
+    if photo is not None:
+        photo = previews.linear_photo(photo)
+    conversion = None
+    if svbrdf.model != "ggx":
+        svbrdf, report = to_ggx(svbrdf)
+        conversion = {k: v for k, v in report.items() if k != "table"}
+    folder = pathlib.Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+
+    written = {}
+    add = lambda paths: written.update({p.name: p for p in paths})
+    pngs = png.write_map_pngs(svbrdf, folder, bits=bits, normal_convention=normal_convention)
+    add(pngs.values())
+    exrs = exr.write_map_exrs(svbrdf, folder, normal_convention=normal_convention) if want_exr else {}
+    add(exrs.values())
+    gltf_entry = None
+    if want_gltf:
+        gltf_normal = pngs["normal"]
+        if normal_convention != "opengl":
+            gltf_normal = png.write_normal_png(svbrdf, folder / "normal_opengl.png", bits=bits)
+            add([gltf_normal])
+        textures = {
+            "base_color": pngs["diffuse"].name,
+            "metallic_roughness": png.write_metallic_roughness_png(svbrdf, folder, bits=bits).name,
+            "normal": gltf_normal.name,
+            "specular_color": pngs["specular"].name,
+        }
+        if svbrdf.is_anisotropic:
+            textures["anisotropy"] = pngs["anisotropy"].name
+        add([folder / textures["metallic_roughness"]])
+        gltf_paths = gltf.write_gltf(folder, svbrdf.shape, textures,
+                                     tileable=bool(svbrdf.metadata.get("tileable", False)))
+        add(gltf_paths.values())
+        gltf_entry = {"path": gltf_paths["gltf"].name, "textures": textures,
+                      "specular_color_factor": gltf.SPECULAR_COLOR_FACTOR, "ior": gltf.GLTF_IOR}
+    add(previews.write_previews(svbrdf, folder, photo=photo, camera=camera).values())
+
+    if conversion is not None:
+        extra["conversion"] = conversion
+    extra["timings"] = dict(extra.get("timings", {}), export_s=round(time.perf_counter() - start, 4))
+    files = list(written) + [MANIFEST_NAME]
+    doc = build_manifest(svbrdf, maps=_map_entries(svbrdf, pngs, exrs, bits, normal_convention, written),
+                         files=files, normal_convention=normal_convention, gltf=gltf_entry,
+                         camera=camera, extra=extra)
+    written[MANIFEST_NAME] = write_manifest(doc, folder / MANIFEST_NAME)
+    if zip:
+        written[ZIP_NAME] = write_zip(folder, files)
+    return written
+
+
+def read_maps(folder, *, normal_convention=None):
+    """Read a result folder back into an :class:`~server.material.SVBRDF`.
+
+    Each map comes from its EXR when present (exact floats), else from its
+    PNG (within half a code step; sRGB decoded for colour maps).
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder written by :func:`export_result` (or holding at least the
+        diffuse, specular, roughness and normal PNG or EXR files).
+    normal_convention : {"opengl", "directx"}, optional
+        Convention of the normal files; default: the manifest's, else OpenGL.
+
+    Returns
+    -------
+    SVBRDF
+        With ``model`` from the manifest (``"ggx"`` without one) and
+        ``metadata`` holding the manifest's provenance sections (capture,
+        method, timings, quality, conversion, ...) and ``albedo_scale``.
+
+    Raises
+    ------
+    ValueError
+        When map files are missing or unreadable; :class:`ManifestError` for a
+        bad ``svbrdf.json``.
+    """
+    folder = pathlib.Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"folder {folder} is not a directory")
+    doc = read_manifest(folder / MANIFEST_NAME) if (folder / MANIFEST_NAME).is_file() else None
+    if normal_convention is None:
+        normal_convention = doc["conventions"]["normals"]["convention"] if doc else "opengl"
+    check_convention(normal_convention)
+    maps = exr.read_map_exrs(folder, normal_convention=normal_convention)
+    need_png = not set(_CORE_MAPS) <= set(maps) or (
+        (folder / "anisotropy.png").is_file() and "anisotropy" not in maps)
+    if need_png:
+        maps = {**png.read_map_pngs(folder, normal_convention=normal_convention), **maps}
+    metadata = {}
+    if doc is not None:
+        metadata = {k: v for k, v in doc.items() if k not in GENERATED_KEYS}
+        metadata["albedo_scale"] = doc["conventions"]["albedo_scale"]
+    return SVBRDF(**maps, model=doc["model"] if doc else "ggx", metadata=metadata)
+
+
+def _parse_formats(formats):
+    """-> (png bits, exr?, gltf?), validating ``formats``."""
+    if isinstance(formats, str):
+        raise ValueError(f"formats must be a sequence of names from {FORMATS}, got the string {formats!r}")
+    formats = tuple(formats)
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise ValueError(f"formats must be names from {FORMATS}, got unknown {unknown}")
+    depths = [f for f in formats if f in ("png8", "png16")]
+    if len(depths) != 1:
+        raise ValueError(f"formats must contain exactly one of 'png8' and 'png16', got {list(formats)}")
+    return (8 if depths[0] == "png8" else 16), "exr" in formats, "gltf" in formats
+
+
+def _map_entries(svbrdf, pngs, exrs, bits, normal_convention, written):
+    """The manifest's ``maps`` section."""
+    png_encoding = {"diffuse": "srgb", "specular": "srgb", "roughness": "linear",
+                    "normal": f"normal_{normal_convention}", "anisotropy": "khr_anisotropy"}
+    exr_encoding = dict(png_encoding, diffuse="linear", specular="linear", anisotropy_rotation="radians")
+    channels = {"roughness": "Y", "anisotropy_rotation": "Y"}
+    entries = {}
+    for name, path in pngs.items():
+        files = [{"path": path.name, "format": "png", "encoding": png_encoding[name],
+                  "channels": channels.get(name, "RGB"), "bits": bits}]
+        if name == "normal" and "normal_opengl.png" in written:
+            files.append({"path": "normal_opengl.png", "format": "png", "encoding": "normal_opengl",
+                          "channels": "RGB", "bits": bits})
+        entries[name] = {"files": files, "clipped_fraction": _clipped(svbrdf, name)}
+    for name, path in exrs.items():
+        owner = "anisotropy" if name == "anisotropy_rotation" else name
+        entries[owner]["files"].append({"path": path.name, "format": "exr", "encoding": exr_encoding[name],
+                                        "channels": channels.get(name, "RGB"), "bits": 32})
+    return entries
+
+
+def _clipped(svbrdf, name):
+    """Share of a map's values outside [0, 1] (clipped in the integer files; normals never are)."""
+    if name == "normal":
+        return 0.0
+    values = getattr(svbrdf, name)
+    return float(np.mean((values < 0) | (values > 1)))
