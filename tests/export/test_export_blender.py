@@ -12,6 +12,9 @@ BLENDER = shutil.which("blender")
 
 _SCRIPT = """
 import bpy, json
+import numpy
+if not hasattr(numpy, "bool"):  # Debian's Blender 3.4 importer still uses the removed numpy.bool alias
+    numpy.bool = numpy.bool_
 bpy.ops.wm.read_factory_settings(use_empty=True)
 bpy.ops.import_scene.gltf(filepath={path!r})
 mat = bpy.data.materials["material"]
