@@ -1,0 +1,78 @@
+"""Capture input: decode photos, read EXIF, linearise, align pairs, check quality.
+
+The front door of every reconstruction method::
+
+    from server.capture import load_photo, align_pair, validate_capture
+
+    flash = load_photo("flash.jpg")              # Photo: linear float32 (H, W, 3) in [0, 1]
+    noflash = load_photo("noflash.jpg")
+    alignment = align_pair(flash, noflash)       # AlignmentError if they do not match
+    warnings = validate_capture(flash, noflash, alignment=alignment)   # raises on errors
+
+Conventions (DESIGN.md section 3): images are float32 linear RGB, shape
+(H, W, 3), upright (EXIF orientation applied). The sRGB curve lives here
+(:func:`srgb_to_linear`, :func:`linear_to_srgb`) and nowhere else. Focal
+length in pixels is ``f35 / 36 * long side`` (:func:`focal_px`). Problems with
+the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
+``code`` and a message the user can act on.
+"""
+
+from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
+from ._checks import DEFAULT_LIMITS, CheckLimits, Issue, check_flash_photo, check_pair, validate_capture
+from ._colour import linear_to_srgb, luminance, srgb_to_linear
+from ._decode import DEFAULT_MAX_PIXELS, heif_supported, load_photo
+from ._errors import (
+    AlignmentError,
+    Blurred,
+    CaptureError,
+    CorruptImage,
+    ImageTooLarge,
+    ImageTooSmall,
+    OverExposed,
+    SizeMismatch,
+    TooDark,
+    UnsupportedFormat,
+)
+from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
+from ._photo import COLORSPACES, Photo
+
+__all__ = [
+    # decoding
+    "Photo",
+    "load_photo",
+    "heif_supported",
+    "COLORSPACES",
+    "DEFAULT_MAX_PIXELS",
+    # colour
+    "srgb_to_linear",
+    "linear_to_srgb",
+    "luminance",
+    # metadata
+    "EXIF_KEYS",
+    "FocalLength",
+    "focal_px",
+    "exposure_scale",
+    # alignment
+    "Alignment",
+    "align_pair",
+    "DETECTORS",
+    "STRATEGIES",
+    # checks
+    "Issue",
+    "CheckLimits",
+    "DEFAULT_LIMITS",
+    "check_flash_photo",
+    "check_pair",
+    "validate_capture",
+    # errors
+    "CaptureError",
+    "UnsupportedFormat",
+    "CorruptImage",
+    "ImageTooLarge",
+    "ImageTooSmall",
+    "TooDark",
+    "OverExposed",
+    "Blurred",
+    "SizeMismatch",
+    "AlignmentError",
+]
