@@ -1,0 +1,49 @@
+"""Quality metrics of SVBRDF estimates against ground truth.
+
+Two families, used by every benchmark (tools/bench.py):
+
+- **Pixel-aligned** results (two-shot, Fourier rig): :func:`map_errors` (per-map
+  RMSE / MAE / normal angle, raw and after the best global albedo scale),
+  :func:`relighting_errors` (renderings under held-out (eye, light) pairs,
+  e.g. :func:`server.synth.heldout_geometry`) and :func:`error_maps` (per-pixel error images,
+  colour-coded by :func:`error_image`).
+- **Tile** results (one-shot), not aligned with the truth:
+  :func:`statistics_errors` compares per-map means and spreads and the
+  :func:`texture_statistics` of relit images; :func:`image_statistics_errors`
+  compares a rendering with a photo it is not aligned with.
+
+Conventions: maps and images are float32 linear values as in
+:mod:`server.material.svbrdf`; an optional ``mask`` is a boolean (H, W) array,
+True where pixels count; albedo errors are in albedo units ([0, 1]), angles in
+degrees, radiance errors in the renderer's radiance units and, as
+``relative_*``, divided by the mean true radiance. Every scale-fitted figure
+(``*_scaled``) sits beside its raw figure, never instead of it.
+
+Examples
+--------
+>>> from server.material import SVBRDF
+>>> m = SVBRDF.constant((8, 8), diffuse=0.4)
+>>> map_errors(m, m)["diffuse_rmse"]
+0.0
+"""
+
+from server.eval._maps import error_image, error_maps, fit_albedo_scale, map_errors
+from server.eval._relight import radiance_errors, relighting_errors
+from server.eval._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
+                                statistics_errors, texture_statistics, tile_to_shape)
+
+__all__ = [
+    "DEFAULT_QUANTILES",
+    "compare_statistics",
+    "error_image",
+    "error_maps",
+    "fit_albedo_scale",
+    "image_statistics_errors",
+    "map_errors",
+    "radiance_errors",
+    "relighting_errors",
+    "scale_statistics",
+    "statistics_errors",
+    "texture_statistics",
+    "tile_to_shape",
+]

@@ -1,0 +1,84 @@
+"""Smoke tests of the benchmark runner tools/bench.py (tiny sizes; the real benchmark is not a test)."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def bench():
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))      # the child processes inherit it
+    from tools import bench
+    return bench
+
+
+def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
+    report = bench.run_bench(tmp_path, methods=["photo-as-albedo", "flash-crop-tile"], materials=["plastic_red"],
+                             size=(96, 128), real_dir=None, progress=False)
+    saved = json.loads((tmp_path / "bench.json").read_text())
+    assert saved == report
+    assert {"format", "version", "created", "settings", "machine", "methods", "runs"} <= set(saved)
+    assert saved["settings"]["materials"] == ["plastic_red"] and saved["settings"]["size"] == [96, 128]
+    runs = {run["method"]: run for run in saved["runs"]}
+    assert set(runs) == {"photo-as-albedo", "flash-crop-tile"}
+    for run in runs.values():
+        assert run["status"] == "ok", run.get("traceback")
+        assert run["input"] == "plastic_red" and run["source"] == "synthetic"
+        assert run["wall_time_s"] > 0 and run["peak_rss_mib"] > 0 and run["peak_rss_increase_mib"] >= 0
+        assert {"statistics", "input_rerender"} <= set(run["metrics"])
+    pixel = runs["photo-as-albedo"]
+    assert {"diffuse_rmse", "specular_rmse", "roughness_mae", "normal_angle_mean_deg", "normal_angle_p95_deg",
+            "albedo_scale", "diffuse_rmse_scaled"} <= set(pixel["metrics"]["maps"])
+    assert len(pixel["metrics"]["relighting"]["per_light"]) == 4
+    assert pixel["result_size"] == [96, 128] and "alignment" in pixel["info"]
+    for entry in pixel["error_maps"].values():
+        assert (tmp_path / entry["file"]).is_file()
+    assert {"diffuse", "normal_angle_deg", "relighting", "input_rerender"} <= set(pixel["error_maps"])
+    assert runs["flash-crop-tile"]["result_size"] == [48, 48]
+    assert (tmp_path / "captures" / "plastic_red_96x128" / "capture.json").is_file()
+    text = (tmp_path / "bench.md").read_text()
+    assert "## photo-as-albedo" in text and "## flash-crop-tile" in text
+    assert "| plastic_red |" in text and "diffuse RMSE" in text and "relit spectrum log-RMSE" in text
+
+
+def test_bench_reuses_cached_captures(bench, tmp_path):
+    first = bench.synthetic_inputs(tmp_path, (48, 64), ["leather_brown"])
+    stamp = (tmp_path / "captures" / "leather_brown_48x64" / "capture.json").stat().st_mtime_ns
+    second = bench.synthetic_inputs(tmp_path, (48, 64), ["leather_brown"])
+    assert (tmp_path / "captures" / "leather_brown_48x64" / "capture.json").stat().st_mtime_ns == stamp
+    np.testing.assert_array_equal(first[0][0].flash.linear, second[0][0].flash.linear)
+    np.testing.assert_array_equal(first[0][1].material.diffuse, second[0][1].material.diffuse)
+
+
+def test_bench_rejects_unknown_names(bench, tmp_path):
+    with pytest.raises(ValueError, match="unknown methods"):
+        bench.run_bench(tmp_path, methods=["nope"], materials=[], real_dir=None, progress=False)
+    with pytest.raises(ValueError, match="unknown materials"):
+        bench.synthetic_inputs(tmp_path, (48, 64), ["nope"])
+
+
+def test_bench_cli_help_and_list(bench, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--help"])
+    assert exit_info.value.code == 0
+    assert "--quick" in capsys.readouterr().out
+    assert bench.main(["--list"]) == 0
+    listing = capsys.readouterr().out
+    assert "photo-as-albedo" in listing and "plastic_red" in listing
+
+
+def test_bench_real_inputs_load(bench):
+    if not (bench.DEFAULT_REAL / "flash_pair_towel").is_dir():
+        pytest.skip("../shared/data/real is not beside the checkout")
+    found = {inputs.name: inputs for inputs in bench.real_inputs(bench.DEFAULT_REAL, limit=1, max_side=64)}
+    towel = found["real/flash_pair_towel"]
+    assert towel.available == {"flash", "noflash"} and max(towel.flash.linear.shape[:2]) == 64
+    single = [inputs for name, inputs in found.items() if name.startswith("real/flash_single/")]
+    assert len(single) == 1 and single[0].available == {"flash"}
+    assert single[0].camera.width == single[0].flash.width
