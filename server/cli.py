@@ -7,6 +7,7 @@ one-line message on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import time
@@ -17,6 +18,10 @@ import numpy as np
 from server import __version__
 
 EXIT_BAD_INPUT = 2
+
+COMMAND_MODULES = ()
+"""Modules contributing subcommands: each defines ``register(subparsers)``, which adds
+its parsers with ``set_defaults(run=function_of_args)``. One line per module."""
 
 
 class CommandError(Exception):
@@ -130,7 +135,7 @@ def _photo_info(path, linear):
     photo = load_photo(path, colorspace="linear" if linear else "srgb")
     issues = check_flash_photo(photo)
     return {"kind": "photo", "size": list(photo.size), "exif": photo.exif,
-            "checks": [issue.__dict__ if hasattr(issue, "__dict__") else issue._asdict() for issue in issues]}
+            "checks": [issue.as_dict() for issue in issues]}
 
 
 def _cmd_demo(args):
@@ -226,6 +231,9 @@ def build_parser():
     p.add_argument("--size", type=_parse_size, default=(1024, 768), help="image size WIDTHxHEIGHT (default 1024x768)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(run=_cmd_demo)
+
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(sub)
     return parser
 
 

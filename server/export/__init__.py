@@ -56,7 +56,8 @@ __all__ = [
 
 
 def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=None,
-                  formats=("png16", "exr", "gltf"), zip=True, normal_convention="opengl"):
+                  formats=("png16", "exr", "gltf"), zip=True, normal_convention="opengl",
+                  extra_images=None, extra_results=None):
     """Write the result folder of an SVBRDF.
 
     Parameters
@@ -87,6 +88,15 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         Also write ``result.zip`` holding every other file.
     normal_convention : {"opengl", "directx"}
         Y direction of ``normal.png`` / ``normal.exr`` (DirectX for Unreal).
+    extra_images : dict, optional
+        Auxiliary per-pixel images by name (e.g. ``{"confidence": (H, W)}``), (H, W) or (H, W, 3)
+        linear floats: each is written as ``<name>.png`` (16-bit, clipped to
+        [0, 1]) and, with ``"exr"``, ``<name>.exr``, and listed in the
+        manifest under ``extras``.
+    extra_results : dict, optional
+        Auxiliary SVBRDFs by name (e.g. ``{"tile": master_tile}``): each is
+        exported into the subfolder ``<name>/`` with the same formats (no zip
+        of its own); its files join the zip and the manifest's ``extras``.
 
     Returns
     -------
@@ -146,6 +156,10 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         gltf_entry = {"path": gltf_paths["gltf"].name, "textures": textures,
                       "specular_color_factor": gltf.SPECULAR_COLOR_FACTOR, "ior": gltf.GLTF_IOR}
     add(previews.write_previews(svbrdf, folder, photo=photo, camera=camera).values())
+    extras = _write_extras(folder, extra_images or {}, extra_results or {}, written, formats=formats,
+                           normal_convention=normal_convention, want_exr=want_exr)
+    if extras:
+        extra["extras"] = extras
 
     if conversion is not None:
         extra["conversion"] = conversion
@@ -158,6 +172,32 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
     if zip:
         written[ZIP_NAME] = write_zip(folder, files)
     return written
+
+
+def _write_extras(folder, images, results, written, *, formats, normal_convention, want_exr):
+    """Write auxiliary images and sub-results; returns their manifest entries."""
+    entries = {}
+    for name, image in images.items():
+        _check_extra_name(name)
+        image = np.asarray(image, np.float32)
+        if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)) or not np.all(np.isfinite(image)):
+            raise ValueError(f"extra image {name!r} must be a finite (H, W) or (H, W, 3) array")
+        paths = [png.write_png(folder / f"{name}.png", np.clip(image, 0.0, 1.0), bits=16)]
+        if want_exr:
+            paths.append(exr.write_exr(folder / f"{name}.exr", image))
+        written.update({p.name: p for p in paths})
+        entries[name] = {"files": [p.name for p in paths], "min": float(image.min()), "max": float(image.max())}
+    for name, result in results.items():
+        _check_extra_name(name)
+        sub = export_result(result, folder / name, formats=formats, zip=False, normal_convention=normal_convention)
+        written.update({f"{name}/{file}": path for file, path in sub.items()})
+        entries[name] = {"folder": name, "files": [f"{name}/{file}" for file in sub]}
+    return entries
+
+
+def _check_extra_name(name):
+    if not (isinstance(name, str) and name.isidentifier() and name not in _CORE_MAPS):
+        raise ValueError(f"extra names must be plain identifiers other than the map names, got {name!r}")
 
 
 def read_maps(folder, *, normal_convention=None):
