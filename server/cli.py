@@ -19,7 +19,10 @@ from server import __version__
 
 EXIT_BAD_INPUT = 2
 
-COMMAND_MODULES = ()
+COMMAND_MODULES = (
+    "server.descriptor.command",
+    "server.texsynth.command",
+)
 """Modules contributing subcommands: each defines ``register(subparsers)``, which adds
 its parsers with ``set_defaults(run=function_of_args)``. One line per module."""
 
