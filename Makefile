@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/demo
 
-.PHONY: run test setup clean bench
+.PHONY: run test setup clean bench demo
 
 $(BIN)/svbrdf: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,8 +17,12 @@ $(BIN)/svbrdf: pyproject.toml
 setup: $(BIN)/svbrdf
 	$(BIN)/svbrdf export-models
 
-## run: the product on its embedded defaults (a synthetic capture, rendered and exported end to end)
+## run: the service on its embedded defaults (HTTPS on the LAN, in-process job queue); prints the URL for a phone
 run: setup
+	$(BIN)/svbrdf serve --host 0.0.0.0 --https --data-dir out/service
+
+## demo: a synthetic capture rendered and exported end to end, no server
+demo: setup
 	$(BIN)/svbrdf demo -o $(OUT)
 
 ## test: the whole test suite

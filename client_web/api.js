@@ -1,0 +1,125 @@
+// The REST API of the server (same origin, /api/v1/): the same calls an app would make.
+// Errors are {error: {code, message}}; ApiError carries them to the page.
+
+const BASE = "/api/v1";
+const TOKEN_KEY = "svbrdf.token";
+
+export class ApiError extends Error {
+  constructor(status, code, message, field) {
+    super(message);
+    this.status = status;
+    this.code = code;
+    this.field = field || null;
+  }
+}
+
+export function token() {
+  try { return localStorage.getItem(TOKEN_KEY) || ""; } catch { return ""; }
+}
+
+export function setToken(value) {
+  try { localStorage.setItem(TOKEN_KEY, value); } catch { /* private mode: keep for this page only */ }
+  memoryToken = value;
+}
+
+let memoryToken = "";
+
+function currentToken() { return token() || memoryToken; }
+
+function headers() {
+  const t = currentToken();
+  return t ? { Authorization: `Bearer ${t}` } : {};
+}
+
+// Add the token to a URL for what cannot send headers (<img>, EventSource, download links).
+export function withToken(url) {
+  const t = currentToken();
+  if (!t) return url;
+  return url + (url.includes("?") ? "&" : "?") + "access_token=" + encodeURIComponent(t);
+}
+
+async function asError(response) {
+  let body = null;
+  try { body = await response.json(); } catch { /* not JSON */ }
+  const e = body && body.error;
+  return new ApiError(response.status, e ? e.code : "http_" + response.status,
+    e ? e.message : `The server answered ${response.status} ${response.statusText}.`, e && e.field);
+}
+
+export async function getJSON(path) {
+  let response;
+  try {
+    response = await fetch(BASE + path, { headers: headers(), cache: "no-store" });
+  } catch {
+    throw new ApiError(0, "network", "Cannot reach the server. Check the connection and try again.");
+  }
+  if (!response.ok) throw await asError(response);
+  return response.json();
+}
+
+export async function deleteJob(id) {
+  const response = await fetch(`${BASE}/jobs/${encodeURIComponent(id)}`, { method: "DELETE", headers: headers() });
+  if (!response.ok && response.status !== 404) throw await asError(response);
+}
+
+// POST /jobs as multipart with upload progress (fetch has no upload progress, XMLHttpRequest does).
+export function submitJob(form, onProgress) {
+  return new Promise((resolve, reject) => {
+    const xhr = new XMLHttpRequest();
+    xhr.open("POST", `${BASE}/jobs`);
+    for (const [k, v] of Object.entries(headers())) xhr.setRequestHeader(k, v);
+    xhr.responseType = "json";
+    xhr.upload.onprogress = (e) => { if (e.lengthComputable) onProgress(e.loaded / e.total); };
+    xhr.onload = () => {
+      const body = xhr.response;
+      if (xhr.status === 202) { onProgress(1); resolve(body); return; }
+      const e = body && body.error;
+      reject(new ApiError(xhr.status, e ? e.code : "http_" + xhr.status,
+        e ? e.message : `The server answered ${xhr.status}.`, e && e.field));
+    };
+    xhr.onerror = () => reject(new ApiError(0, "network", "The upload was interrupted. Check the connection and try again."));
+    xhr.send(form);
+  });
+}
+
+// Follow a job through its server-sent events; falls back to polling if the stream breaks.
+// onJob(job) is called at every change; resolves with the final job.
+export function followJob(job, onJob) {
+  return new Promise((resolve, reject) => {
+    let done = false;
+    let source = null;
+    let pollTimer = null;
+    const finish = (j) => {
+      if (done) return;
+      done = true;
+      if (source) source.close();
+      clearTimeout(pollTimer);
+      resolve(j);
+    };
+    const handle = (j) => {
+      onJob(j);
+      if (j.state === "succeeded" || j.state === "failed") finish(j);
+    };
+    const poll = async () => {
+      if (done) return;
+      try {
+        handle(await getJSON(`/jobs/${encodeURIComponent(job.id)}`));
+      } catch (e) {
+        if (e.status === 404) { done = true; reject(new ApiError(404, "job_not_found", e.message)); return; }
+      }
+      if (!done) pollTimer = setTimeout(poll, 1000);
+    };
+    if (!("EventSource" in window)) { poll(); return; }
+    source = new EventSource(withToken(job.links.events));
+    source.addEventListener("job", (e) => handle(JSON.parse(e.data)));
+    source.addEventListener("gone", () => {
+      done = true;
+      source.close();
+      reject(new ApiError(404, "job_not_found", "The job was deleted."));
+    });
+    source.onerror = () => {
+      // The stream closes after a while or when the network blips: poll until the next event.
+      if (!done && source.readyState === EventSource.CLOSED) { source = null; poll(); }
+    };
+  });
+}

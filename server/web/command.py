@@ -1,0 +1,157 @@
+"""``svbrdf serve`` and ``svbrdf worker``: the service's subcommands.
+
+``svbrdf serve`` runs the app with waitress (plain HTTP) or, with
+``--https``, Werkzeug's threaded server with a self-signed certificate
+(waitress has no TLS). Embedded by default: the queue and the job records in
+SQLite under the data directory, worker threads inside the server. With
+``--redis-url`` the jobs go to Redis and ``svbrdf worker`` processes, on this
+or other machines sharing the data directory, run them.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+from pathlib import Path
+
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"expected a non-negative whole number, got {text!r}")
+    return value
+
+
+def register(subparsers):
+    """Add ``serve`` and ``worker`` to the ``svbrdf`` command."""
+    p = subparsers.add_parser(
+        "serve", help="run the web service: the phone page and the REST API",
+        description="Serve the phone web client at / and the REST API at /api/v1/ (OpenAPI document at "
+                    "/api/v1/openapi.json). Without --redis-url everything is embedded: the job queue and "
+                    "records in SQLite under the data directory, worker threads in this process. More "
+                    "settings through SVBRDF_* environment variables (see docs/service.md).")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1; 0.0.0.0 to reach it from a phone on the LAN)")
+    p.add_argument("--port", type=_positive_int, default=8000, help="TCP port (default 8000; 0 picks a free one)")
+    p.add_argument("--https", action="store_true",
+                   help="serve HTTPS with a generated self-signed certificate (phones allow the camera only "
+                        "over HTTPS)")
+    p.add_argument("--data-dir", type=Path, help="folder for photos, results and the SQLite queue "
+                                                  "(default: instance/data, or SVBRDF_DATA_DIR)")
+    p.add_argument("--redis-url", help="Redis URL: queue jobs in Redis for `svbrdf worker` processes")
+    p.add_argument("--workers", type=_positive_int,
+                   help="worker threads in this process (default 1; ignored with --redis-url)")
+    p.set_defaults(run=_serve)
+
+    p = subparsers.add_parser(
+        "worker", help="run queued reconstruction jobs from Redis (scale-out)",
+        description="Consume the Redis job queue of `svbrdf serve --redis-url URL`. Run as many as you like, "
+                    "on machines that share the data directory. Stop with Ctrl-C or SIGTERM; a job "
+                    "interrupted that way is taken over by another worker.")
+    p.add_argument("--data-dir", type=Path, help="the data directory the server uses (shared)")
+    p.add_argument("--redis-url", help="Redis URL (or SVBRDF_REDIS_URL)")
+    p.add_argument("--workers", type=_positive_int, help="jobs run at the same time by this process (default 1)")
+    p.set_defaults(run=_worker)
+
+
+def _overrides(args):
+    values = {"DATA_DIR": str(args.data_dir) if args.data_dir else None, "REDIS_URL": args.redis_url,
+              "WORKERS": args.workers}
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _interrupt_on_sigterm():
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _serve(args):
+    from server.web import create_app
+
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
+    app = create_app(_overrides(args))
+    jobs = app.extensions["svbrdf.jobs"]
+    try:
+        server, port, fingerprint = _make_server(app, args)
+        scheme = "https" if args.https else "http"
+        _banner(app, jobs, args.host, port, scheme, fingerprint)
+        _interrupt_on_sigterm()
+        try:
+            server.run() if hasattr(server, "run") else server.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.close() if hasattr(server, "close") else server.server_close()
+    finally:
+        jobs.close()
+
+
+def _make_server(app, args):
+    if args.https:
+        from werkzeug.serving import make_server
+
+        from .tls import ensure_certificate, fingerprint
+
+        cert, key = ensure_certificate(Path(app.config["DATA_DIR"]) / "tls", hosts=[args.host])
+        server = make_server(args.host, args.port, app, threaded=True, ssl_context=(str(cert), str(key)))
+        return server, server.server_port, fingerprint(cert)
+    import waitress
+
+    server = waitress.create_server(app, host=args.host, port=args.port, threads=app.config["SERVER_THREADS"],
+                                    max_request_body_size=_waitress_body_limit(app.config["MAX_CONTENT_LENGTH"]),
+                                    ident="svbrdf", clear_untrusted_proxy_headers=True)
+    return server, server.effective_port, None
+
+
+def _waitress_body_limit(max_content_length):
+    """Waitress's own limit, well above Flask's so that Flask answers oversize uploads with its JSON 413."""
+    return max(2 * max_content_length, max_content_length + 16 * 2**20)
+
+
+def _banner(app, jobs, host, port, scheme, fingerprint):
+    from .tls import lan_addresses
+
+    settings = jobs.settings
+    queue = (f"Redis queue at {settings.redis_url} (run `svbrdf worker`)" if settings.redis_url
+             else f"embedded SQLite queue, {settings.workers} worker thread(s)")
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+    lines = [f"svbrdf serve: listening on {scheme}://{shown}:{port}/ ({queue}; data in {settings.data_dir})"]
+    if host in ("0.0.0.0", "::", ""):
+        for address in lan_addresses():
+            lines.append(f"  open on a phone on the same network: {scheme}://{address}:{port}/")
+        if scheme == "http":
+            lines.append("  (phones allow the camera only over HTTPS: add --https, or use the photo-upload "
+                         "fallback)")
+    elif host.startswith("127.") or host == "localhost":
+        lines.append("  only this computer can reach it; use --host 0.0.0.0 --https to open it on a phone")
+    if fingerprint:
+        lines.append(f"  self-signed certificate, SHA-256 {fingerprint}: accept it once in the browser")
+    lines.append(f"  API: {scheme}://{shown}:{port}/api/v1/ (OpenAPI: /api/v1/openapi.json)"
+                 + ("; token required" if app.config["API_TOKEN"] else ""))
+    print("\n".join(lines), flush=True)
+
+
+def _worker(args):
+    from flask import Config, Flask
+
+    from server.jobs import Settings, run_worker
+
+    from .config import load_config
+
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
+    instance = Flask("server.web", instance_relative_config=True).instance_path
+    config = load_config(Config(instance), instance_path=instance, overrides=_overrides(args))
+    settings = Settings.from_mapping(config)
+    if settings.redis_url:
+        print(f"svbrdf worker: consuming {settings.redis_url} with {settings.workers} thread(s); data in "
+              f"{settings.data_dir}", flush=True)
+    run_worker(settings)

@@ -1,0 +1,100 @@
+"""Configuration of the service: defaults, then the instance file, then ``SVBRDF_*`` variables, then overrides.
+
+===================  ======================  ==================================================
+key                  default                 meaning
+===================  ======================  ==================================================
+DATA_DIR             ``<instance>/data``     photos, results, SQLite queue and job records
+REDIS_URL            None                    Redis for the queue and records (scale-out)
+QUEUE_NAME           ``"svbrdf"``            Huey queue name and Redis key prefix
+WORKERS              1                       worker threads in the server (embedded mode)
+BACKGROUND           True                    start the embedded workers and the janitor
+MAX_CONTENT_LENGTH   64 MiB                  largest request body (413 above)
+MAX_PIXELS           40 000 000              largest photo, width x height (decompression bombs)
+API_TOKEN            None                    if set, REST calls need ``Authorization: Bearer``
+CORS_ORIGINS         ``[]``                  origins allowed to call the API (``["*"]``: any)
+JOB_TTL_S            259 200 (3 days)        jobs older than this are deleted
+HEARTBEAT_S          5                       seconds between a running job's heartbeats
+STALE_S              30                      a job silent this long lost its worker
+MAX_ATTEMPTS         2                       runs of a job before a lost worker fails it
+JANITOR_S            10                      seconds between janitor passes
+CHECK_CONCURRENCY    2                       uploads checked at the same time
+SSE_POLL_S           0.25                    how often an event stream looks for changes
+SSE_PING_S           15                      keep-alive comment interval of event streams
+SSE_MAX_S            300                     an event stream closes after this (clients reconnect)
+SERVER_THREADS       32                      request threads of the waitress server
+TEXTURE_MAX_SIDE     1024                    long side of the viewer textures (``/textures/``)
+CLIENT_DIR           ``<repo>/client_web``   the web client's static files
+===================  ======================  ==================================================
+
+Environment variables are the keys prefixed with ``SVBRDF_`` (values parsed
+as JSON where they are JSON, e.g. ``SVBRDF_CORS_ORIGINS='["https://app.example"]'``).
+The instance file is ``<instance>/config.py`` (Flask's instance folder).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from server.capture import DEFAULT_MAX_PIXELS
+
+ENV_PREFIX = "SVBRDF"
+
+DEFAULTS = {
+    "DATA_DIR": None,
+    "REDIS_URL": None,
+    "QUEUE_NAME": "svbrdf",
+    "WORKERS": 1,
+    "BACKGROUND": True,
+    "MAX_CONTENT_LENGTH": 64 * 1024 * 1024,
+    "MAX_PIXELS": DEFAULT_MAX_PIXELS,
+    "API_TOKEN": None,
+    "CORS_ORIGINS": [],
+    "JOB_TTL_S": 3 * 24 * 3600,
+    "HEARTBEAT_S": 5.0,
+    "STALE_S": 30.0,
+    "MAX_ATTEMPTS": 2,
+    "JANITOR_S": 10.0,
+    "CHECK_CONCURRENCY": 2,
+    "SSE_POLL_S": 0.25,
+    "SSE_PING_S": 15.0,
+    "SSE_MAX_S": 300.0,
+    "SERVER_THREADS": 32,
+    "TEXTURE_MAX_SIDE": 1024,
+    "CLIENT_DIR": str(Path(__file__).resolve().parents[2] / "client_web"),
+}
+"""Default configuration (see the module docstring)."""
+
+
+def load_config(config, *, instance_path, overrides=None):
+    """Fill a Flask ``Config`` in the documented order and check it.
+
+    Parameters
+    ----------
+    config : flask.Config
+        Filled in place.
+    instance_path : str or Path
+        Flask's instance folder (``config.py`` there is read if present;
+        ``DATA_DIR`` defaults to ``data/`` inside it).
+    overrides : mapping, optional
+        Applied last (tests, command-line options).
+    """
+    config.from_mapping(DEFAULTS)
+    config.from_pyfile(str(Path(instance_path) / "config.py"), silent=True)
+    config.from_prefixed_env(ENV_PREFIX)
+    if overrides:
+        config.from_mapping(overrides)
+    if not config["DATA_DIR"]:
+        config["DATA_DIR"] = str(Path(instance_path) / "data")
+    origins = config["CORS_ORIGINS"]
+    if isinstance(origins, str):
+        origins = [o.strip() for o in origins.split(",") if o.strip()]
+    if not isinstance(origins, (list, tuple)) or not all(isinstance(o, str) for o in origins):
+        raise ValueError(f"CORS_ORIGINS must be a list of origins like 'https://app.example' or '*', got {origins!r}")
+    config["CORS_ORIGINS"] = list(origins)
+    token = config["API_TOKEN"]
+    if token is not None and (not isinstance(token, str) or len(token) < 16):
+        raise ValueError("API_TOKEN must be a string of at least 16 characters (or unset)")
+    for key in ("MAX_CONTENT_LENGTH", "SERVER_THREADS"):
+        if not isinstance(config[key], int) or config[key] < 1:
+            raise ValueError(f"{key} must be a positive int, got {config[key]!r}")
+    return config

@@ -1,0 +1,252 @@
+"""The jobs resource: ``/api/v1/jobs``.
+
+=======  ==========================  ===============================================
+method   path                        what
+=======  ==========================  ===============================================
+POST     /jobs                       multipart capture -> 202, ``Location``
+GET      /jobs/{id}                  state, stage, progress, warnings, links
+DELETE   /jobs/{id}                  204; stops a running job, removes its files
+GET      /jobs/{id}/events           server-sent events: the job at each change
+GET      /jobs/{id}/files            the result files (once succeeded)
+GET      /jobs/{id}/files/{name}     one result file (maps, glTF, previews)
+GET      /jobs/{id}/textures/{map}   a map as a small 8-bit PNG (viewer, thumbnails)
+GET      /jobs/{id}/result.zip       every result file as a download
+=======  ==========================  ===============================================
+
+Views stay thin: parse the request, call :class:`server.jobs.Jobs`, shape the
+answer (:func:`job_view`).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import mimetypes
+import time
+
+from flask import Blueprint, Response, current_app, request, send_file, stream_with_context, url_for
+
+from server.jobs import FINAL_STATES, TEXTURE_MAPS
+
+from .errors import api_error
+
+bp = Blueprint("jobs", __name__, url_prefix="/api/v1/jobs")
+
+PUBLIC_FIELDS = ("id", "state", "method", "options", "stage", "progress", "iteration", "detail", "warnings",
+                 "timings", "error", "attempt")
+"""Record fields a client sees as they are (times are rendered as ISO 8601)."""
+
+_TIME_FIELDS = ("created_at", "updated_at", "started_at", "finished_at")
+_FORM_FIELDS = {"flash", "noflash", "method", "options", "colorspace", "focal_35mm"}
+
+
+def _jobs():
+    return current_app.extensions["svbrdf.jobs"]
+
+
+def _iso(ts):
+    if ts is None:
+        return None
+    return datetime.datetime.fromtimestamp(ts, datetime.timezone.utc).isoformat(timespec="milliseconds") \
+        .replace("+00:00", "Z")
+
+
+def _token_query():
+    """``access_token`` to append to links when the client authenticated with it (EventSource, <img>)."""
+    token = request.args.get("access_token")
+    return {"access_token": token} if token else {}
+
+
+def job_view(record):
+    """The JSON form of a job record (``PUBLIC_FIELDS``, times, inputs without file names, links)."""
+    view = {k: record[k] for k in PUBLIC_FIELDS}
+    view.update({k: _iso(record[k]) for k in _TIME_FIELDS})
+    view["inputs"] = {role: {k: v for k, v in spec.items() if k != "file"} if isinstance(spec, dict) else spec
+                      for role, spec in record["inputs"].items()}
+    q = _token_query()
+    job_id = record["id"]
+    links = {"self": url_for("jobs.get_job", job_id=job_id),
+             "events": url_for("jobs.job_events", job_id=job_id, **q)}
+    if record["state"] == "succeeded":
+        files = set(record["files"])
+        links["files"] = url_for("jobs.list_files", job_id=job_id)
+        links["zip"] = url_for("jobs.result_zip", job_id=job_id, **q)
+        for key, name in (("gltf", "material.gltf"), ("manifest", "svbrdf.json"),
+                          ("preview_relight", "preview_relight.png"), ("preview_maps", "preview_maps.png")):
+            if name in files:
+                links[key] = url_for("jobs.get_file", job_id=job_id, name=name, **q)
+        links["textures"] = {stem: url_for("jobs.get_texture", job_id=job_id, name=stem, **q)
+                             for stem in TEXTURE_MAPS if f"{stem}.png" in files}
+        links["maps"] = {stem: url_for("jobs.get_file", job_id=job_id, name=f"{stem}.png", **q)
+                         for stem in ("diffuse", "specular", "roughness", "normal", "anisotropy",
+                                      "metallicRoughness") if f"{stem}.png" in files}
+    view["links"] = links
+    return view
+
+
+def _record(job_id):
+    record = _jobs().get(job_id)
+    if record is None:
+        api_error(404, "job_not_found", "There is no job with this id: it was deleted, cleaned up after its "
+                                        "time, or the link is wrong.")
+    return record
+
+
+def _form_photo(name):
+    upload = request.files.get(name)
+    if upload is None:
+        return None
+    return upload.read()
+
+
+@bp.post("")
+def create_job():
+    """Accept a capture: multipart ``flash`` (file), ``noflash`` (file), ``method``, ``options`` (JSON)."""
+    if request.mimetype != "multipart/form-data":
+        api_error(415, "not_multipart", "Send the photos as multipart/form-data with a 'flash' file "
+                                        "(and a 'noflash' file for two-shot).")
+    unknown = sorted((set(request.form) | set(request.files)) - _FORM_FIELDS)
+    if unknown:
+        api_error(400, "unknown_field", f"Unknown form field(s): {', '.join(unknown)}. Accepted: "
+                                        f"{', '.join(sorted(_FORM_FIELDS))}.", field=unknown[0])
+    options = request.form.get("options")
+    if options is not None:
+        try:
+            options = json.loads(options) if options.strip() else None
+        except ValueError:
+            api_error(400, "bad_options", "options must be a JSON object, e.g. {\"iterations\": 20}.",
+                      field="options")
+    focal = request.form.get("focal_35mm")
+    if focal is not None and focal != "":
+        try:
+            focal = float(focal)
+        except ValueError:
+            api_error(400, "bad_options", f"focal_35mm must be a number of millimetres, got {focal!r}.",
+                      field="focal_35mm")
+    else:
+        focal = None
+    record = _jobs().submit(flash=_form_photo("flash"), noflash=_form_photo("noflash"),
+                            method=request.form.get("method") or None, options=options,
+                            colorspace=request.form.get("colorspace") or "srgb", focal_35mm=focal)
+    view = job_view(record)
+    return view, 202, {"Location": view["links"]["self"]}
+
+
+@bp.get("/<job_id>")
+def get_job(job_id):
+    """The job's state, stage, progress, warnings, timings, error and links."""
+    return job_view(_record(job_id))
+
+
+@bp.delete("/<job_id>")
+def delete_job(job_id):
+    """Delete the job and its files; a running reconstruction stops."""
+    _record(job_id)
+    _jobs().delete(job_id)
+    return "", 204
+
+
+@bp.get("/<job_id>/events")
+def job_events(job_id):
+    """Server-sent events: ``event: job`` with the job's JSON at every change, until it ends.
+
+    The stream starts with the current state, ends after a final state
+    (``succeeded``/``failed``) or ``event: gone`` (deleted), sends ``: ping``
+    comments to keep proxies from closing it, and closes after ``SSE_MAX_S``
+    (an EventSource reconnects by itself).
+    """
+    _record(job_id)
+    jobs = _jobs()
+    cfg = current_app.config
+    poll, ping, max_s = float(cfg["SSE_POLL_S"]), float(cfg["SSE_PING_S"]), float(cfg["SSE_MAX_S"])
+    def stream():
+        yield "retry: 2000\n\n"
+        started = last_sent = time.monotonic()
+        version = None
+        while True:
+            record = jobs.get(job_id)
+            now = time.monotonic()
+            if record is None:
+                yield f"event: gone\ndata: {json.dumps({'id': job_id})}\n\n"
+                return
+            if record["version"] != version:
+                version = record["version"]
+                last_sent = now
+                yield f"id: {version}\nevent: job\ndata: {json.dumps(job_view(record))}\n\n"
+                if record["state"] in FINAL_STATES:
+                    return
+            elif now - last_sent >= ping:
+                last_sent = now
+                yield ": ping\n\n"
+            if now - started >= max_s:
+                return
+            time.sleep(poll)
+
+    return Response(stream_with_context(stream()), mimetype="text/event-stream",
+                    headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+
+
+def _succeeded(job_id):
+    record = _record(job_id)
+    if record["state"] != "succeeded":
+        message = {"failed": "This job failed, so it has no result files; see its 'error'.",
+                   "queued": "This job is waiting for a worker; its files come when it succeeds.",
+                   "running": "This job is still running; its files come when it succeeds."}[record["state"]]
+        api_error(409, "job_not_finished" if record["state"] != "failed" else "job_failed", message,
+                  state=record["state"])
+    return record
+
+
+@bp.get("/<job_id>/files")
+def list_files(job_id):
+    """The result files of a succeeded job: name, size, media type, URL."""
+    record = _succeeded(job_id)
+    jobs = _jobs()
+    q = _token_query()
+    files = []
+    for name in record["files"]:
+        path = jobs.result_file(record, name)
+        if path is not None:
+            files.append({"name": name, "bytes": path.stat().st_size, "type": _media_type(name),
+                          "url": url_for("jobs.get_file", job_id=job_id, name=name, **q)})
+    return {"id": job_id, "files": files}
+
+
+def _media_type(name):
+    if name.endswith(".gltf"):
+        return "model/gltf+json"
+    if name.endswith(".exr"):
+        return "image/x-exr"
+    return mimetypes.guess_type(name)[0] or "application/octet-stream"
+
+
+@bp.get("/<job_id>/files/<path:name>")
+def get_file(job_id, name):
+    """One result file, by the name the result lists."""
+    record = _succeeded(job_id)
+    path = _jobs().result_file(record, name)
+    if path is None:
+        api_error(404, "file_not_found", f"This job's result has no file {name!r}; see its 'files' list.")
+    return send_file(path, mimetype=_media_type(name), max_age=3600, conditional=True)
+
+
+@bp.get("/<job_id>/textures/<name>")
+def get_texture(job_id, name):
+    """A map as an 8-bit PNG of at most ``TEXTURE_MAX_SIDE`` pixels (for the viewer and thumbnails)."""
+    record = _succeeded(job_id)
+    path = _jobs().texture(record, name, max_side=current_app.config["TEXTURE_MAX_SIDE"])
+    if path is None:
+        api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
+                                         f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")
+    return send_file(path, mimetype="image/png", max_age=3600, conditional=True)
+
+
+@bp.get("/<job_id>/result.zip")
+def result_zip(job_id):
+    """Every result file in one zip, as a download."""
+    record = _succeeded(job_id)
+    path = _jobs().result_file(record, "result.zip")
+    if path is None:
+        api_error(404, "file_not_found", "This job's result has no zip archive.")
+    return send_file(path, mimetype="application/zip", as_attachment=True,
+                     download_name=f"svbrdf-{record['method']}-{job_id[:8]}.zip", conditional=True)

@@ -1,0 +1,243 @@
+"""The OpenAPI 3.0 description of the API, served at ``/api/v1/openapi.json``.
+
+Written by hand next to the views it describes; ``tests/web`` checks every
+route is in it and fuzzes the server against it (schemathesis).
+"""
+
+from __future__ import annotations
+
+from server import __version__
+from server.jobs import TEXTURE_MAPS
+
+_NULLABLE_STRING = {"type": "string", "nullable": True}
+_NULLABLE_NUMBER = {"type": "number", "nullable": True}
+_TIME = {"type": "string", "format": "date-time", "nullable": True}
+
+_SCHEMAS = {
+    "Error": {
+        "type": "object", "required": ["error"],
+        "properties": {"error": {
+            "type": "object", "required": ["code", "message", "status"],
+            "properties": {
+                "code": {"type": "string", "description": "Machine-readable reason, e.g. `too_dark`, "
+                                                          "`unsupported_format`, `job_not_found`."},
+                "message": {"type": "string", "description": "What is wrong and what to do, for the user."},
+                "status": {"type": "integer"},
+                "field": _NULLABLE_STRING,
+            }}},
+    },
+    "Issue": {
+        "type": "object", "required": ["code", "message"],
+        "description": "An input-check finding (server.capture.Issue) or a service warning.",
+        "properties": {"code": {"type": "string"}, "severity": {"type": "string"},
+                       "message": {"type": "string"}},
+    },
+    "JobError": {
+        "type": "object", "nullable": True, "required": ["code", "message"],
+        "properties": {"code": {"type": "string"}, "message": {"type": "string"}},
+    },
+    "Photo": {
+        "type": "object",
+        "properties": {"format": {"type": "string", "enum": ["JPEG", "PNG", "HEIF"]},
+                       "size": {"type": "array", "items": {"type": "integer"}, "minItems": 2, "maxItems": 2,
+                                "description": "width, height in pixels"},
+                       "bytes": {"type": "integer"}},
+    },
+    "Job": {
+        "type": "object",
+        "required": ["id", "state", "method", "stage", "progress", "warnings", "error", "links", "created_at"],
+        "properties": {
+            "id": {"type": "string", "pattern": "^[A-Za-z0-9_-]{24}$"},
+            "state": {"type": "string", "enum": ["queued", "running", "succeeded", "failed"]},
+            "method": {"type": "string"},
+            "options": {"type": "object", "additionalProperties": True},
+            "stage": {"type": "string", "description": "`queued`, `starting`, `checks`, the method's own "
+                                                       "stages, `export`, `done` or `failed`."},
+            "progress": {"type": "number", "minimum": 0, "maximum": 1},
+            "iteration": {"type": "integer", "nullable": True},
+            "detail": {"type": "object", "nullable": True, "additionalProperties": True},
+            "warnings": {"type": "array", "items": {"$ref": "#/components/schemas/Issue"}},
+            "timings": {"type": "object", "additionalProperties": {"type": "number"}},
+            "error": {"$ref": "#/components/schemas/JobError"},
+            "attempt": {"type": "integer", "minimum": 1},
+            "created_at": _TIME, "updated_at": _TIME, "started_at": _TIME, "finished_at": _TIME,
+            "inputs": {"type": "object", "properties": {
+                "flash": {"$ref": "#/components/schemas/Photo"},
+                "noflash": {"$ref": "#/components/schemas/Photo"},
+                "colorspace": {"type": "string", "enum": ["srgb", "linear"]},
+                "focal_35mm": _NULLABLE_NUMBER}},
+            "links": {"type": "object", "required": ["self", "events"], "properties": {
+                "self": {"type": "string"}, "events": {"type": "string"}, "files": {"type": "string"},
+                "zip": {"type": "string"}, "gltf": {"type": "string"}, "manifest": {"type": "string"},
+                "preview_relight": {"type": "string"}, "preview_maps": {"type": "string"},
+                "maps": {"type": "object", "additionalProperties": {"type": "string"}},
+                "textures": {"type": "object", "additionalProperties": {"type": "string"}}}},
+        },
+    },
+    "Method": {
+        "type": "object", "required": ["name", "description", "needs_noflash", "kind", "options"],
+        "properties": {"name": {"type": "string"}, "description": {"type": "string"},
+                       "needs_noflash": {"type": "boolean"}, "kind": {"type": "string", "enum": ["pixel", "tile"]},
+                       "options": {"type": "object", "additionalProperties": True,
+                                   "description": "Option name -> default value."},
+                       "unavailable": {"type": "string"}},
+    },
+    "FileList": {
+        "type": "object", "required": ["id", "files"],
+        "properties": {"id": {"type": "string"}, "files": {"type": "array", "items": {
+            "type": "object", "required": ["name", "bytes", "type", "url"],
+            "properties": {"name": {"type": "string"}, "bytes": {"type": "integer"}, "type": {"type": "string"},
+                           "url": {"type": "string"}}}}},
+    },
+}
+
+
+def _error(description):
+    return {"description": description,
+            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}}
+
+
+def _json(description, schema):
+    return {"description": description, "content": {"application/json": {"schema": schema}}}
+
+
+_JOB_ID = {"name": "job_id", "in": "path", "required": True, "description": "The job id from POST /jobs.",
+           "schema": {"type": "string"}}
+_TOKEN_QUERY = {"name": "access_token", "in": "query", "required": False,
+                "description": "The API token, for clients that cannot send headers (EventSource, <img>).",
+                "schema": {"type": "string"}}
+_JOB = {"$ref": "#/components/schemas/Job"}
+
+
+def _paths(max_bytes):
+    unknown_job = _error("No job with this id (deleted, expired, or a wrong link).")
+    unauthorized = _error("The API token is missing or wrong (only when the server has one).")
+    not_finished = _error("The job has not succeeded (still queued or running, or failed).")
+    return {
+        "/api/v1/": {"get": {
+            "operationId": "index", "summary": "Version and entry points", "tags": ["service"],
+            "responses": {"200": _json("The index.", {"type": "object", "required": ["version", "links"]}),
+                          "401": unauthorized}}},
+        "/api/v1/health": {"get": {
+            "operationId": "health", "summary": "Liveness (no token needed)", "tags": ["service"],
+            "security": [],
+            "responses": {"200": _json("The service is up.", {
+                "type": "object", "required": ["status", "backend"],
+                "properties": {"status": {"type": "string", "enum": ["ok"]}, "version": {"type": "string"},
+                               "backend": {"type": "string", "enum": ["sqlite", "redis"]},
+                               "token_required": {"type": "boolean"}}})}}},
+        "/api/v1/openapi.json": {"get": {
+            "operationId": "openapi", "summary": "This document", "tags": ["service"], "security": [],
+            "responses": {"200": _json("OpenAPI 3.0 document.", {"type": "object"})}}},
+        "/api/v1/methods": {"get": {
+            "operationId": "listMethods", "summary": "Reconstruction methods installed on this server",
+            "tags": ["methods"],
+            "responses": {"200": _json("The methods and the default.", {
+                "type": "object", "required": ["methods", "default"],
+                "properties": {"methods": {"type": "array", "items": {"$ref": "#/components/schemas/Method"}},
+                               "default": _NULLABLE_STRING}}), "401": unauthorized}}},
+        "/api/v1/jobs": {"post": {
+            "operationId": "createJob", "summary": "Upload a capture and start its reconstruction",
+            "tags": ["jobs"],
+            "description": "The photos are decoded and checked before the job is queued, so unusable "
+                           "photos are refused at once with the reason (`too_dark`, `clipped_highlight`, "
+                           "`blurred`, `size_mismatch`, `not_aligned`, ...). File types are found by decoding, "
+                           f"not by name. The whole request may be at most {max_bytes} bytes.",
+            "requestBody": {"required": True, "content": {"multipart/form-data": {
+                "schema": {"type": "object", "required": ["flash"], "properties": {
+                    "flash": {"type": "string", "format": "binary",
+                              "description": "The photo taken with the flash (JPEG, PNG or HEIC)."},
+                    "noflash": {"type": "string", "format": "binary",
+                                "description": "The same view without the flash (two-shot)."},
+                    "method": {"type": "string", "description": "A name from /methods; default: its `default`."},
+                    "options": {"type": "string", "description": "JSON object of method options."},
+                    "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"},
+                    "focal_35mm": {"type": "number", "description": "35 mm-equivalent focal length, "
+                                                                    "overriding EXIF."}}}}}},
+            "responses": {
+                "202": {"description": "Accepted; the job is queued.",
+                        "headers": {"Location": {"schema": {"type": "string"}, "description": "The job's URL."}},
+                        "content": {"application/json": {"schema": _JOB}}},
+                "400": _error("Bad request: unknown method, missing photo, bad options, unknown field."),
+                "401": unauthorized,
+                "413": _error("Upload too large, or a photo with too many pixels (decompression bomb)."),
+                "415": _error("Not multipart, or a photo that is not a JPEG, PNG or HEIC."),
+                "422": _error("A photo that cannot be used: damaged, too small, too dark, blown out, "
+                              "blurred, or a pair that does not match."),
+            }}},
+        "/api/v1/jobs/{job_id}": {
+            "parameters": [_JOB_ID, _TOKEN_QUERY],
+            "get": {"operationId": "getJob", "summary": "State, stage, progress, warnings, timings, links",
+                    "tags": ["jobs"],
+                    "responses": {"200": _json("The job.", _JOB), "401": unauthorized, "404": unknown_job}},
+            "delete": {"operationId": "deleteJob", "summary": "Delete the job and its files (stops it)",
+                       "tags": ["jobs"],
+                       "responses": {"204": {"description": "Deleted."}, "401": unauthorized, "404": unknown_job}}},
+        "/api/v1/jobs/{job_id}/events": {
+            "parameters": [_JOB_ID, _TOKEN_QUERY],
+            "get": {"operationId": "jobEvents", "summary": "Server-sent events of the job's progress",
+                    "tags": ["jobs"],
+                    "description": "`event: job` with the Job JSON at each change until a final state; "
+                                   "`event: gone` if the job is deleted; `: ping` comments to keep the stream "
+                                   "open.",
+                    "responses": {"200": {"description": "An event stream.",
+                                          "content": {"text/event-stream": {"schema": {"type": "string"}}}},
+                                  "401": unauthorized, "404": unknown_job}}},
+        "/api/v1/jobs/{job_id}/files": {
+            "parameters": [_JOB_ID, _TOKEN_QUERY],
+            "get": {"operationId": "listFiles", "summary": "The result files", "tags": ["results"],
+                    "responses": {"200": _json("The files.", {"$ref": "#/components/schemas/FileList"}),
+                                  "401": unauthorized, "404": unknown_job, "409": not_finished}}},
+        "/api/v1/jobs/{job_id}/files/{name}": {
+            "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
+                                     "description": "A name from the file list, e.g. `diffuse.png`, "
+                                                    "`material.gltf`, `svbrdf.json`.",
+                                     "schema": {"type": "string"}}, _TOKEN_QUERY],
+            "get": {"operationId": "getFile", "summary": "One result file (maps, glTF, previews, manifest)",
+                    "tags": ["results"],
+                    "responses": {"200": {"description": "The file.", "content": {"*/*": {"schema": {
+                        "type": "string", "format": "binary"}}}},
+                        "401": unauthorized, "404": _error("No such job or file."), "409": not_finished}}},
+        "/api/v1/jobs/{job_id}/textures/{name}": {
+            "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
+                                     "schema": {"type": "string", "enum": list(TEXTURE_MAPS)}}, _TOKEN_QUERY],
+            "get": {"operationId": "getTexture", "summary": "A map as a small 8-bit PNG (viewers, thumbnails)",
+                    "tags": ["results"],
+                    "responses": {"200": {"description": "The PNG.", "content": {"image/png": {"schema": {
+                        "type": "string", "format": "binary"}}}},
+                        "401": unauthorized, "404": _error("No such job or map."), "409": not_finished}}},
+        "/api/v1/jobs/{job_id}/result.zip": {
+            "parameters": [_JOB_ID, _TOKEN_QUERY],
+            "get": {"operationId": "getZip", "summary": "All result files as one zip", "tags": ["results"],
+                    "responses": {"200": {"description": "The zip.", "content": {"application/zip": {"schema": {
+                        "type": "string", "format": "binary"}}}},
+                        "401": unauthorized, "404": unknown_job, "409": not_finished}}},
+    }
+
+
+def openapi_document(*, token=False, max_bytes):
+    """The OpenAPI 3.0.3 document.
+
+    Parameters
+    ----------
+    token : bool
+        The server requires an API token (adds the bearer security requirement).
+    max_bytes : int
+        The request size limit, stated in the upload's description.
+    """
+    doc = {
+        "openapi": "3.0.3",
+        "info": {"title": "svbrdf capture service", "version": __version__,
+                 "description": "Photos of a flat material in (a flash photo, and for two-shot a no-flash "
+                                "photo of the same view), SVBRDF texture maps out: diffuse, specular, "
+                                "roughness, anisotropy, normals, as PNG/EXR, glTF and a zip. Errors are "
+                                "`{\"error\": {\"code\", \"message\"}}` with a message for the user."},
+        "servers": [{"url": "/"}],
+        "paths": _paths(max_bytes),
+        "components": {"schemas": _SCHEMAS,
+                       "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}}},
+        "tags": [{"name": "service"}, {"name": "methods"}, {"name": "jobs"}, {"name": "results"}],
+    }
+    if token:
+        doc["security"] = [{"bearer": []}]
+    return doc
