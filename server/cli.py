@@ -22,6 +22,7 @@ EXIT_BAD_INPUT = 2
 COMMAND_MODULES = (
     "server.descriptor.command",
     "server.texsynth.command",
+    "server.twoshot.command",
     "server.web.command",
 )
 """Modules contributing subcommands: each defines ``register(subparsers)``, which adds

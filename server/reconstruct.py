@@ -79,7 +79,10 @@ class Method:
     description: str
 
 
-METHODS = {}
+METHODS = {
+    "twoshot": Method("server.twoshot", needs_noflash=True, kind="pixel",
+                      description="two-shot capture (flash + no-flash guide, stationary material; Publication II)"),
+}
 """Reconstruction methods by name, one line each."""
 
 
@@ -146,7 +149,8 @@ def reconstruct(method, flash, noflash=None, output=None, *, options=None, color
                  **(options or {}))
     timings["fit_s"] = time.perf_counter() - fit_started
 
-    result.info = dict(result.info, warnings=[w.as_dict() for w in warnings])
+    method_warnings = list(result.info.get("warnings", []))
+    result.info = dict(result.info, warnings=[w.as_dict() for w in warnings] + method_warnings)
     written = {}
     if output is not None:
         report("export", 0.9)

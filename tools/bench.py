@@ -95,6 +95,7 @@ from server import eval as metrics  # noqa: E402
 from server.capture import AlignmentError, Photo, align_pair, focal_px, load_photo  # noqa: E402
 from server.material import SVBRDF, Camera, PointLight, flash_light, render  # noqa: E402
 from server.synth import read_capture, standard_benchmark_set, synth_capture, write_capture  # noqa: E402
+from server.twoshot import bench_run as twoshot_run  # noqa: E402
 
 DEFAULT_OUT = Path("bench_out")
 DEFAULT_SIZE = (768, 1024)
@@ -261,6 +262,9 @@ METHODS = {
                               "specular 0.04, roughness 0.5, flat normals"),
     "flash-crop-tile": Method(flash_crop_tile, "tile", ("flash",),
                               "centre crop of flash-as-albedo as the tile"),
+    "twoshot": Method(twoshot_run, "pixel", ("flash", "noflash"), "two-shot capture (server.twoshot), default settings"),
+    "twoshot-norefine": Method(lambda inputs: twoshot_run(inputs, refine=False), "pixel", ("flash", "noflash"), "two-shot without the Heeger-Bergen refinement"),
+    "twoshot-nopriors": Method(lambda inputs: twoshot_run(inputs, priors=0.0), "pixel", ("flash", "noflash"), "two-shot without priors (data term only)"),
 }
 """The registry: method name -> :class:`Method`. Later methods add one line each."""
 

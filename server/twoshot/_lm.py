@@ -1,0 +1,559 @@
+"""The reflectance fit of steps 2 and 4: one Levenberg-Marquardt solve for the whole master tile.
+
+Unknowns
+--------
+Per master-tile pixel, ``P`` parameters in an unconstrained space (the thesis,
+3.2.5: transforms instead of constraints), pixel-major (index ``i * P + k``):
+
+=====  ========================  ==========================================
+k      parameter                 map
+=====  ========================  ==========================================
+0-2    ``a`` log diffuse         ``diffuse = exp(a)``
+3-5    ``b`` log specular        ``specular = exp(b)``, b <= 0
+6      ``z`` roughness logit     ``roughness = R_MIN + (1 - R_MIN) sigmoid(z)``
+7-8    ``(p, q)`` slopes         raw normal ``(p, q, 1)`` (normalised by the renderer)
+9-10   ``w`` anisotropy vector   elongation ``e = |w| = alpha_t / alpha_b - 1``,
+                                 rotation ``phi = atan2(w_1, w_0) / 2``; strength
+                                 ``s = sqrt(alpha e / (1 - alpha)) <= S_MAX``
+=====  ========================  ==========================================
+
+The last two only for an anisotropic fit. ``e`` is the lobe's relative
+elongation (glTF: ``alpha_t = alpha + (1 - alpha) s**2``, ``alpha_b =
+alpha = roughness**2``), so a prior on it means the same for a glossy and a
+rough material (a strength of 0.13 doubles a glossy lobe's length but hardly
+changes a rough one); the lobe is linear in ``w`` near 0, so the fit can
+leave the isotropic point in any direction, and smoothness of ``w`` has no
+angle wrap-around. With ``e`` held, roughness stretches both axes:
+``dL/dr = J_r + J_s r (e + s**2) / ((1 - alpha) s)`` and
+``dL/de = J_s alpha / (2 (1 - alpha) s)`` in the renderer's derivatives
+``J_r``, ``J_s`` (at fixed strength), both finite as ``s -> 0`` since ``J_s``
+is proportional to ``s``.
+
+Objective
+---------
+.. math::
+
+    E(\\theta) = \\sum_{t, i, k} \\rho\\!\\left(\\sqrt{v_{ti}}\\,
+        \\frac{L_k(\\theta_i; x_{ti}) - o_{tik}}{\\sigma_0 + \\kappa o_{tik}}\\right)
+      + \\tfrac12 \\lVert R\\theta - b \\rVert^2
+
+with observations o (the stack), their weights v, the noise model
+``sigma_0 + kappa o`` (sensor noise plus a relative part for JPEG,
+mismatches and model error), the Cauchy loss
+``rho(e) = c**2 / 2 log(1 + e**2 / c**2)`` against false matches, and the
+priors as sparse rows ``R`` (:func:`prior_system`): pointwise
+``(theta_k - mu_k) / sigma_k``, specular chroma (differences of ``b``
+between channels), smoothness ``(theta_k(j) - theta_k(i)) /
+sigma_k`` between 4-neighbours, and the curl of the slope field over every
+2 x 2 cell (``dq/dcol + dp/drow = 0`` for ``n ~ (-dh/dx, -dh/dy, 1)`` with
+y up the image).
+
+Every data residual depends on one pixel's parameters only, so its
+Gauss-Newton matrix is block diagonal (P x P per pixel, held as a
+:class:`scipy.sparse.bsr_matrix`, with IRLS weights ``1 / (1 + e**2 / c**2)``);
+the priors add the constant sparse ``R^T R``. The damped step
+``(J^T W J + R^T R + mu diag) delta = -grad`` (the thesis, eq. 3.37) is
+solved by conjugate gradients preconditioned with the inverted per-pixel
+blocks; a step is kept if it lowers E (then mu /= 3), else mu *= 4.
+
+Uncertainty (the thesis, 7.1): near the optimum ``exp(-E)`` is approximately
+Gaussian with precision ``H = J^T W J + R^T R``. :func:`laplace_blocks`
+returns, per pixel, the P x P block of the data term plus the pointwise
+priors; its inverse is the covariance of the pixel's parameters given its own
+observations (the smoothness coupling left out, see there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cv2
+import numpy as np
+import scipy.sparse as sp
+
+from server.material import SVBRDF, render, render_jacobian
+
+R_MIN = 0.05
+"""Smallest roughness the fit can reach (GGX alpha 0.0025)."""
+S_MAX = 0.97
+"""Largest anisotropy strength the fit can reach."""
+W_FLOOR = 1e-6
+_TILES_PER_PRODUCT = 5
+LOG_DIFFUSE_RANGE = (np.log(1e-4), np.log(4.0))
+LOG_SPECULAR_RANGE = (np.log(1e-4), 0.0)
+Z_RANGE = (-8.0, 8.0)
+SLOPE_MAX = 3.0
+"""Largest normal slope (about 72 degrees from the geometric normal)."""
+
+NAMES_ISOTROPIC = ("a_r", "a_g", "a_b", "b_r", "b_g", "b_b", "z", "p", "q")
+NAMES_ANISOTROPIC = NAMES_ISOTROPIC + ("w_0", "w_1")
+GROUPS = {"diffuse": slice(0, 3), "specular": slice(3, 6), "roughness": slice(6, 7), "slope": slice(7, 9),
+          "anisotropy": slice(9, 11)}
+
+
+def n_params(anisotropic):
+    return 11 if anisotropic else 9
+
+
+def sigmoid(z):
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def roughness_of(z):
+    return R_MIN + (1.0 - R_MIN) * sigmoid(z)
+
+
+def z_of(roughness):
+    u = np.clip((np.asarray(roughness, np.float64) - R_MIN) / (1.0 - R_MIN), 1e-3, 1 - 1e-3)
+    return np.log(u / (1.0 - u))
+
+
+def encode(diffuse, specular, roughness, normal=None, anisotropy=None, rotation=None, *, anisotropic=True):
+    """Parameters (h, w, P) of maps (see the module table)."""
+    h, w = np.shape(roughness)
+    theta = np.zeros((h, w, n_params(anisotropic)))
+    theta[..., 0:3] = np.log(np.clip(diffuse, np.exp(LOG_DIFFUSE_RANGE[0]), np.exp(LOG_DIFFUSE_RANGE[1])))
+    theta[..., 3:6] = np.log(np.clip(specular, np.exp(LOG_SPECULAR_RANGE[0]), 1.0))
+    theta[..., 6] = z_of(roughness)
+    if normal is not None:
+        n = np.asarray(normal, np.float64)
+        nz = np.maximum(n[..., 2], 1.0 / SLOPE_MAX)
+        theta[..., 7] = np.clip(n[..., 0] / nz, -SLOPE_MAX, SLOPE_MAX)
+        theta[..., 8] = np.clip(n[..., 1] / nz, -SLOPE_MAX, SLOPE_MAX)
+    if anisotropic:
+        s = np.zeros((h, w)) if anisotropy is None else np.minimum(np.asarray(anisotropy, np.float64), S_MAX)
+        phi = np.zeros((h, w)) if rotation is None else np.asarray(rotation, np.float64)
+        alpha = roughness_of(theta[..., 6]) ** 2
+        mag = np.maximum(s * s * (1.0 - alpha) / alpha, W_FLOOR)
+        theta[..., 9] = mag * np.cos(2 * phi)
+        theta[..., 10] = mag * np.sin(2 * phi)
+    return theta
+
+
+def encode_svbrdf(svbrdf, *, anisotropic=True):
+    return encode(svbrdf.diffuse, svbrdf.specular, svbrdf.roughness, svbrdf.normal,
+                  svbrdf.anisotropy, svbrdf.anisotropy_rotation, anisotropic=anisotropic)
+
+
+def project(theta):
+    """Clip parameters into their valid ranges (in place) and return them."""
+    theta[..., 0:3] = np.clip(theta[..., 0:3], *LOG_DIFFUSE_RANGE)
+    theta[..., 3:6] = np.clip(theta[..., 3:6], *LOG_SPECULAR_RANGE)
+    theta[..., 6] = np.clip(theta[..., 6], *Z_RANGE)
+    theta[..., 7:9] = np.clip(theta[..., 7:9], -SLOPE_MAX, SLOPE_MAX)
+    if theta.shape[-1] == 11:
+        alpha = roughness_of(theta[..., 6]) ** 2
+        w = theta[..., 9:11]
+        mag = np.sqrt(np.sum(w * w, axis=-1))
+        largest = S_MAX ** 2 * (1.0 - alpha) / alpha
+        w *= np.minimum(1.0, largest / np.maximum(mag, 1e-300))[..., None]
+    return theta
+
+
+def resized(theta, shape):
+    """Parameters resampled (bilinear) to (rows, cols)."""
+    out = cv2.resize(np.asarray(theta, np.float64), (int(shape[1]), int(shape[0])), interpolation=cv2.INTER_LINEAR)
+    return project(out.reshape(int(shape[0]), int(shape[1]), theta.shape[-1]))
+
+
+def decode(theta, *, model="ggx", metadata=None):
+    """The SVBRDF of parameters (h, w, P)."""
+    diffuse = np.exp(theta[..., 0:3])
+    specular = np.exp(theta[..., 3:6])
+    roughness = roughness_of(theta[..., 6])
+    normal = np.concatenate([theta[..., 7:9], np.ones(theta.shape[:2] + (1,))], axis=-1)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    aniso = rotation = None
+    if theta.shape[-1] == 11:
+        w = theta[..., 9:11]
+        alpha = roughness ** 2
+        mag = np.maximum(np.hypot(w[..., 0], w[..., 1]), W_FLOOR)
+        aniso = np.minimum(np.sqrt(alpha * mag / (1.0 - alpha)), 1.0)
+        rotation = 0.5 * np.arctan2(w[..., 1], w[..., 0])
+    return SVBRDF(diffuse=diffuse, specular=specular, roughness=roughness, normal=normal, anisotropy=aniso,
+                  anisotropy_rotation=rotation, model=model, metadata=dict(metadata or {}))
+
+
+def chain(theta, jac):
+    """The renderer's per-pixel Jacobian (dict of (h, w, 3, C)) in parameter space, (h, w, 3, P)."""
+    h, w, n = theta.shape
+    out = np.empty((h, w, 3, n), np.float64)
+    out[..., 0:3] = jac["diffuse"] * np.exp(theta[..., None, 0:3])
+    out[..., 3:6] = jac["specular"] * np.exp(theta[..., None, 3:6])
+    sg = sigmoid(theta[..., 6])
+    dr_dz = ((1.0 - R_MIN) * sg * (1.0 - sg))[..., None]
+    jr = jac["roughness"][..., 0]
+    # the maps hold n = m / |m| for m = (p, q, 1); the renderer's derivative at a unit input
+    # already projects out the radial part, so dL/dm = J_n / |m|
+    norm = np.sqrt(1.0 + theta[..., 7] ** 2 + theta[..., 8] ** 2)
+    out[..., 7:9] = jac["normal"][..., 0:2] / norm[..., None, None]
+    if n == 11:
+        u, v = theta[..., 9], theta[..., 10]
+        e = np.maximum(np.hypot(u, v), W_FLOOR)
+        r = roughness_of(theta[..., 6])
+        alpha = r * r
+        s = np.maximum(np.sqrt(alpha * e / (1.0 - alpha)), 1e-12)
+        js, jp = jac["anisotropy"][..., 0], jac["anisotropy_rotation"][..., 0]
+        jr = jr + js * (r * (e + s * s) / ((1.0 - alpha) * s))[..., None]
+        dl_de = js * (alpha / (2.0 * (1.0 - alpha) * s))[..., None]
+        # e = |w|, phi = atan2(v, u) / 2: de/dw = w / e, dphi/dw = (-v, u) / (2 e**2)
+        out[..., 9] = dl_de * (u / e)[..., None] + jp * (-v / (2 * e * e))[..., None]
+        out[..., 10] = dl_de * (v / e)[..., None] + jp * (u / (2 * e * e))[..., None]
+    out[..., 6] = jr * dr_dz
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Priors:
+    """Prior standard deviations, in parameter units (see the module table); None switches a term off.
+
+    Attributes
+    ----------
+    pointwise : dict
+        Group name -> (target, sigma): a weak pull of every pixel's
+        parameters toward a plausible value.
+    smoothness : dict
+        Group name -> sigma of the difference between 4-neighbours.
+    curl : float or None
+        Sigma of the discrete curl of the slope field per 2 x 2 cell.
+    specular_chroma : float or None
+        Sigma of the differences of log specular between colour channels
+        (dielectrics reflect white; metals need the data to say otherwise).
+    scale : float
+        Multiplies every prior's weight (1 / sigma**2); 0 switches all off.
+    """
+
+    pointwise: dict = dataclasses.field(default_factory=lambda: {
+        "specular": (np.log(0.04), 1.0), "roughness": (0.0, 1.0), "slope": (0.0, 1.0), "anisotropy": (0.0, 0.5)})
+    smoothness: dict = dataclasses.field(default_factory=lambda: {
+        "diffuse": 0.3, "specular": 0.1, "roughness": 0.15, "slope": 0.08, "anisotropy": 0.2})
+    curl: float | None = 0.03
+    specular_chroma: float | None = 0.2
+    scale: float = 1.0
+
+    def __post_init__(self):
+        for table in (self.pointwise, self.smoothness):
+            unknown = set(table) - set(GROUPS)
+            if unknown:
+                raise ValueError(f"unknown prior groups {sorted(unknown)}; known: {sorted(GROUPS)}")
+        if not self.scale >= 0:
+            raise ValueError(f"prior scale must be non-negative, got {self.scale!r}")
+
+    def scaled(self, factor):
+        """The same priors with every weight multiplied by ``factor``."""
+        return dataclasses.replace(self, scale=self.scale * factor)
+
+    def loosened(self, smooth_factor):
+        """Smoothness sigmas (and curl) multiplied by ``smooth_factor`` (weaker for > 1)."""
+        return dataclasses.replace(self, smoothness={k: v * smooth_factor for k, v in self.smoothness.items()},
+                                   curl=None if self.curl is None else self.curl * smooth_factor)
+
+    def centred(self, *, specular=None, roughness=None):
+        """The same priors with the pointwise specular and roughness targets moved to these values.
+
+        Parameters
+        ----------
+        specular : float, optional
+            F0 (the log is the target of every channel's ``b``).
+        roughness : float, optional
+            Perceptual roughness (its logit ``z`` is the target).
+        """
+        table = dict(self.pointwise)
+        if specular is not None and "specular" in table:
+            table["specular"] = (float(np.log(specular)), table["specular"][1])
+        if roughness is not None and "roughness" in table:
+            table["roughness"] = (float(z_of(roughness)), table["roughness"][1])
+        return dataclasses.replace(self, pointwise=table)
+
+    def as_dict(self):
+        return {"pointwise": {k: [float(v[0]), float(v[1])] for k, v in self.pointwise.items()},
+                "smoothness": {k: float(v) for k, v in self.smoothness.items()},
+                "curl": self.curl, "specular_chroma": self.specular_chroma, "scale": self.scale}
+
+
+def prior_system(shape, n, priors):
+    """Sparse prior rows: ``R`` (rows x h*w*n, CSR) and targets ``b`` with residual ``R theta - b``."""
+    h, w = shape
+    idx = np.arange(h * w).reshape(h, w) * n
+    rows, cols, vals, targets = [], [], [], []
+    count = 0
+
+    def add(entries, target):
+        nonlocal count
+        m = entries[0][0].size
+        r = np.arange(count, count + m)
+        for col, val in entries:
+            rows.append(r)
+            cols.append(col.ravel())
+            vals.append(np.broadcast_to(val, (m,)).ravel())
+        targets.append(np.broadcast_to(target, (m,)).astype(np.float64))
+        count += m
+
+    if priors.scale > 0:
+        root = np.sqrt(priors.scale)
+        for group, (target, sigma) in priors.pointwise.items():
+            for k in range(GROUPS[group].start, min(GROUPS[group].stop, n)):
+                add([(idx + k, root / sigma)], root * target / sigma)
+        for group, sigma in priors.smoothness.items():
+            for k in range(GROUPS[group].start, min(GROUPS[group].stop, n)):
+                g = root / sigma
+                add([(idx[:, 1:] + k, g), (idx[:, :-1] + k, -g)], 0.0)
+                add([(idx[1:, :] + k, g), (idx[:-1, :] + k, -g)], 0.0)
+        if priors.specular_chroma is not None:
+            g = root / priors.specular_chroma
+            add([(idx + 3, g), (idx + 4, -g)], 0.0)
+            add([(idx + 4, g), (idx + 5, -g)], 0.0)
+        if priors.curl is not None:
+            g = 0.5 * root / priors.curl
+            p, q = 7, 8
+            a, b_, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+            # dq/dcol + dp/drow over the cell (top-left a, top-right b, bottom-left c, bottom-right d)
+            add([(b_ + q, g), (a + q, -g), (d + q, g), (c + q, -g),
+                 (c + p, g), (a + p, -g), (d + p, g), (b_ + p, -g)], 0.0)
+    size = h * w * n
+    if not count:
+        return sp.csr_matrix((0, size)), np.zeros(0)
+    matrix = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count, size))
+    return matrix, np.concatenate(targets)
+
+
+@dataclasses.dataclass(frozen=True)
+class Noise:
+    """Observation noise ``sigma_0 + kappa * o`` (linear radiance) and the Cauchy scale c (in sigmas)."""
+
+    sigma0: float = 0.01
+    kappa: float = 0.1
+    cauchy: float | None = 2.5
+
+    def as_dict(self):
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass
+class Report:
+    """What a fit did."""
+
+    iterations: int
+    accepted: int
+    cost: list
+    mu: float
+    seconds: float
+    cg_iterations: list
+
+    def as_dict(self):
+        return {"iterations": self.iterations, "accepted_steps": self.accepted,
+                "cost_start": self.cost[0], "cost_end": self.cost[-1], "cost": [round(c, 4) for c in self.cost],
+                "final_damping": self.mu, "seconds": round(self.seconds, 3), "cg_iterations": self.cg_iterations}
+
+
+class _Problem:
+    """Data, geometry and priors of one fit."""
+
+    def __init__(self, stack, eye, light, model, metadata, priors, noise):
+        self.stack, self.eye, self.light = stack, np.asarray(eye, np.float64), light
+        self.model, self.metadata, self.noise = model, dict(metadata or {}), noise
+        self.values = stack.values.astype(np.float64)
+        self.scale = np.sqrt(stack.weights.astype(np.float64))[..., None] / (noise.sigma0 + noise.kappa * np.maximum(self.values, 0.0))
+        self.priors = priors
+
+    def setup_priors(self, shape, n):
+        self.R, self.b = prior_system(shape, n, self.priors)
+        self.RtR = (self.R.T @ self.R).tocsr()
+        self.RtR_diag = self.RtR.diagonal().reshape(-1, n)
+
+    def _rho(self, e):
+        c = self.noise.cauchy
+        if c is None:
+            return 0.5 * e * e, np.ones_like(e)
+        u = (e / c) ** 2
+        return 0.5 * c * c * np.log1p(u), 1.0 / (1.0 + u)
+
+    def data_cost(self, theta):
+        svbrdf = decode(theta, model=self.model, metadata=self.metadata)
+        total = 0.0
+        for t in range(self.stack.n_tiles):
+            rad = render(svbrdf, self.stack.points[t], self.eye, self.light, dtype=np.float64)
+            e = (rad - self.values[t]) * self.scale[t]
+            total += float(self._rho(e)[0].sum())
+        return total
+
+    def prior_residual(self, theta):
+        return self.R @ theta.ravel() - self.b
+
+    def cost(self, theta):
+        r = self.prior_residual(theta)
+        return self.data_cost(theta) + 0.5 * float(r @ r)
+
+    def normal_equations(self, theta):
+        """Data cost, per-pixel Gauss-Newton blocks (N, P, P) and data gradient (N, P)."""
+        h, w, n = theta.shape
+        svbrdf = decode(theta, model=self.model, metadata=self.metadata)
+        blocks = np.zeros((h * w, n, n))
+        grad = np.zeros((h * w, n))
+        total = 0.0
+        for start in range(0, self.stack.n_tiles, _TILES_PER_PRODUCT):
+            group = range(start, min(start + _TILES_PER_PRODUCT, self.stack.n_tiles))
+            js, jws = [], []
+            for t in group:
+                rad, jac = render_jacobian(svbrdf, self.stack.points[t], self.eye, self.light, dtype=np.float64)
+                s = self.scale[t]
+                e = (rad - self.values[t]) * s
+                rho, weight = self._rho(e)
+                total += float(rho.sum())
+                j = (chain(theta, jac) * s[..., None]).reshape(h * w, 3, n)
+                jw = j * weight.reshape(h * w, 3, 1)
+                grad += np.einsum("nkp,nk->np", jw, e.reshape(h * w, 3))
+                js.append(j)
+                jws.append(jw)
+            # one batched product per group of tiles: (N, P, 3G) @ (N, 3G, P)
+            blocks += np.matmul(np.concatenate(jws, axis=1).transpose(0, 2, 1), np.concatenate(js, axis=1))
+        return total, blocks, grad
+
+
+def _solve(blocks, grad_total, problem, mu, n, *, maxiter=30, rtol=1e-2):
+    """The damped Gauss-Newton step by block-preconditioned CG; returns (step (N, P), CG iterations)."""
+    count = blocks.shape[0]
+    diag = np.einsum("npp->np", blocks) + problem.RtR_diag
+    damping = mu * np.maximum(diag, 1e-9)
+    data = sp.bsr_matrix((blocks, np.arange(count), np.arange(count + 1)), shape=(count * n, count * n))
+    damp_flat = damping.ravel()
+    pre_inv = np.linalg.inv(blocks + (problem.RtR_diag + damping)[:, :, None] * np.eye(n))
+    pre = sp.bsr_matrix((pre_inv, np.arange(count), np.arange(count + 1)), shape=(count * n, count * n))
+
+    def apply(x):
+        return data @ x + problem.RtR @ x + damp_flat * x
+
+    def precondition(x):
+        return pre @ x
+
+    rhs = -grad_total.ravel()
+    x = np.zeros_like(rhs)
+    r = rhs.copy()
+    z = precondition(r)
+    p = z.copy()
+    rz = float(np.sum(r * z))
+    stop = rtol * float(np.sqrt(np.sum(rhs * rhs)))
+    done = 0
+    for done in range(1, maxiter + 1):
+        ap = apply(p)
+        alpha = rz / max(float(np.sum(p * ap)), 1e-300)
+        x += alpha * p
+        r -= alpha * ap
+        if float(np.sqrt(np.sum(r * r))) <= stop:
+            break
+        z = precondition(r)
+        rz_new = float(np.sum(r * z))
+        p = z + (rz_new / max(rz, 1e-300)) * p
+        rz = rz_new
+    return x.reshape(count, n), done
+
+
+def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None,
+                        iterations=10, tolerance=1e-4, progress=None):
+    """Minimise the objective of the module docstring from ``theta`` (h, w, P).
+
+    Parameters
+    ----------
+    stack : server.twoshot.transport.Stack
+        Observations (T, h, w).
+    theta : (h, w, P) ndarray
+        Start (see :func:`encode`).
+    eye : (3,) array_like
+        Camera position.
+    light : PointLight
+        The flash.
+    model : str
+        BRDF model of the renderer.
+    metadata : dict, optional
+        SVBRDF metadata (``model_a_exponent``).
+    priors : Priors, optional
+    noise : Noise, optional
+    iterations : int
+        Most Jacobian evaluations.
+    tolerance : float
+        Stop when an accepted step lowers the cost by less than this fraction.
+    progress : callable, optional
+        ``progress(fraction)`` after each iteration.
+
+    Returns
+    -------
+    theta : (h, w, P) ndarray
+    report : Report
+    """
+    started = time.perf_counter()
+    priors = Priors() if priors is None else priors
+    noise = Noise() if noise is None else noise
+    theta = project(np.array(theta, np.float64))
+    h, w, n = theta.shape
+    problem = _Problem(stack, eye, light, model, metadata, priors, noise)
+    problem.setup_priors((h, w), n)
+    mu = 1e-2
+    data_cost, blocks, grad = problem.normal_equations(theta)
+    r = problem.prior_residual(theta)
+    cost = data_cost + 0.5 * float(r @ r)
+    history, cg_counts, accepted = [cost], [], 0
+    done = 0
+    for done in range(1, int(iterations) + 1):
+        grad_total = grad + (problem.R.T @ r).reshape(-1, n)
+        improved = False
+        for _ in range(6):
+            step, its = _solve(blocks, grad_total, problem, mu, n)
+            cg_counts.append(its)
+            trial = project(theta + step.reshape(h, w, n))
+            trial_cost = problem.cost(trial)
+            if trial_cost < cost:
+                improved = True
+                mu = max(mu / 3.0, 1e-7)
+                break
+            mu *= 4.0
+        if progress is not None:
+            progress(done / iterations)
+        if not improved:
+            break
+        accepted += 1
+        gain = (cost - trial_cost) / max(cost, 1e-300)
+        theta, cost = trial, trial_cost
+        history.append(cost)
+        if gain < tolerance or done == iterations:
+            break
+        data_cost, blocks, grad = problem.normal_equations(theta)
+        r = problem.prior_residual(theta)
+    return theta, Report(done, accepted, history, mu, time.perf_counter() - started, cg_counts)
+
+
+def laplace_blocks(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
+    """Per-pixel precision blocks (N, P, P) of each pixel's own data and pointwise priors at ``theta``.
+
+    The smoothness and curl priors are left out: conditioned on its
+    neighbours a pixel would look certain wherever the smoothness prior is
+    strong, which says nothing about the data. What remains is the Laplace
+    approximation of the posterior of the pixel given its own observations
+    (and the pointwise priors), i.e. how well the photo alone pins it down.
+
+    Returns
+    -------
+    blocks : (h*w, P, P) ndarray
+    chi2 : float
+        Twice the data cost over the degrees of freedom (about 1 when the
+        noise model is right); scale the covariances by it.
+    """
+    priors = Priors() if priors is None else priors
+    noise = Noise() if noise is None else noise
+    own = dataclasses.replace(priors, smoothness={}, curl=None)
+    h, w, n = theta.shape
+    problem = _Problem(stack, eye, light, model, metadata, own, noise)
+    problem.setup_priors((h, w), n)
+    data_cost, blocks, _ = problem.normal_equations(theta)
+    diag_blocks = _diagonal_blocks(problem.RtR, h * w, n)
+    used = max(float(np.count_nonzero(stack.weights)) * 3.0 - h * w * n, 1.0)
+    return blocks + diag_blocks, 2.0 * data_cost / used
+
+
+def _diagonal_blocks(matrix, count, n):
+    """The (count, n, n) diagonal blocks of a sparse (count*n)^2 matrix."""
+    coo = matrix.tocoo()
+    same = (coo.row // n) == (coo.col // n)
+    out = np.zeros((count, n, n))
+    np.add.at(out, (coo.row[same] // n, coo.row[same] % n, coo.col[same] % n), coo.data[same])
+    return out

@@ -1,0 +1,290 @@
+"""The front door of the two-shot method: :func:`fit` runs the five steps on a photo pair."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from server.capture import Photo, align_pair, validate_capture
+from server.material import Camera, flash_light
+from server.reconstruct import FitResult
+
+from . import _lm
+from .final_fit import final_fit
+from .initial_fit import TileFit, check_model, initial_fit, render_stack
+from .refine import layout_points, refine_stack, refined_stack
+from .reverse import channels_to_svbrdf, reverse_transport, tile_channels
+from .tiling import check_highlight, estimate_vignetting, plan_tiles, stationarity_issue, working_scale
+from .transport import (brief_descriptors, default_patch_size, forward_transport, guide_structure,
+                        match_quality)
+
+__all__ = ["fit", "bench_run", "DEFAULTS"]
+
+DEFAULTS = {
+    "tile_px": 192, "working_side": 1024, "master": None, "model": "ggx", "anisotropic": True,
+    "model_a_exponent": 2.0, "refine": True, "priors": 1.0, "initial_iterations": 10, "final_iterations": 6,
+    "initial_binning": 2, "match_iterations": 4, "refine_iterations": 4, "screen": 0.05, "clip_level": 0.98,
+    "rng": 0,
+}
+"""Default options of :func:`fit` (see its docstring)."""
+
+_STAGES = (("align", 0.03), ("transport", 0.1), ("initial_fit", 0.25), ("refine", 0.12), ("final_fit", 0.35),
+           ("reverse", 0.1), ("output", 0.05))
+
+
+class _Progress:
+    """Maps a stage's own fraction to the method's overall fraction."""
+
+    def __init__(self, report):
+        self.report = report
+        self.starts, total = {}, 0.0
+        for name, weight in _STAGES:
+            self.starts[name] = (total, weight)
+            total += weight
+
+    def __call__(self, stage, fraction=0.0):
+        if self.report is not None:
+            start, weight = self.starts[stage]
+            self.report(stage, min(1.0, start + weight * float(fraction)))
+
+
+def _options(options):
+    unknown = sorted(set(options) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"unknown two-shot options {unknown}; known: {sorted(DEFAULTS)}")
+    opts = dict(DEFAULTS, **options)
+    check_model(opts["model"])
+    for name in ("tile_px", "working_side", "initial_iterations", "final_iterations", "initial_binning",
+                 "match_iterations", "refine_iterations"):
+        value = opts[name]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (1 if name in (
+                "tile_px", "working_side", "initial_binning") else 0):
+            raise ValueError(f"{name} must be a non-negative integer (positive for sizes), got {value!r}")
+    if not (isinstance(opts["priors"], (int, float)) and opts["priors"] >= 0):
+        raise ValueError(f"priors must be a non-negative prior weight scale (0 = no priors), got {opts['priors']!r}")
+    if not opts["screen"] > 0:
+        raise ValueError(f"screen must be positive, got {opts['screen']!r}")
+    if not (isinstance(opts["model_a_exponent"], (int, float)) and opts["model_a_exponent"] > 0):
+        raise ValueError(f"model_a_exponent must be positive, got {opts['model_a_exponent']!r}")
+    return opts
+
+
+def _resize(image, size, interpolation=cv2.INTER_AREA):
+    if image.shape[1] == size[0] and image.shape[0] == size[1]:
+        return image
+    return cv2.resize(image, size, interpolation=interpolation)
+
+
+def _fill(image, valid):
+    """``image`` with the pixels outside ``valid`` filled from the valid ones (normalised convolution)."""
+    if valid.all():
+        return image
+    weight = valid.astype(np.float32)
+    sigma = 0.02 * max(image.shape[:2]) + 2.0
+    blur = lambda a: cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+    filled = blur(image * weight[..., None]) / np.maximum(blur(weight), 1e-6)[..., None]
+    return np.where(valid[..., None], image, filled).astype(np.float32)
+
+
+def _upsample(svbrdf, shape):
+    """Maps resized to (rows, cols) through their transported channels (bilinear)."""
+    if tuple(svbrdf.shape) == tuple(shape):
+        return svbrdf
+    channels = _resize(tile_channels(svbrdf), (shape[1], shape[0]), cv2.INTER_LINEAR)
+    return channels_to_svbrdf(channels, model=svbrdf.model, metadata=svbrdf.metadata)
+
+
+def fit(flash, noflash, *, camera, progress=None, **options):
+    """Two-shot SVBRDF capture: a flash photo and a no-flash guide photo to full-size maps.
+
+    Parameters
+    ----------
+    flash, noflash : Photo
+        The flash photo and the no-flash guide of the same spot, taken from
+        (nearly) the same place; the guide is aligned to the flash photo here.
+    camera : Camera
+        The flash photo's camera (its size and focal length).
+    progress : callable, optional
+        ``progress(stage, fraction)``: stages ``align``, ``transport``,
+        ``initial_fit``, ``refine``, ``final_fit``, ``reverse``, ``output``;
+        ``fraction`` of the whole method in [0, 1].
+    tile_px : int
+        Tile side at the working resolution (default 192).
+    working_side : int
+        Long side of the working resolution (default 1024); the maps are
+        resampled to the photo's size at the end.
+    master : (int, int), optional
+        Grid (row, col) of the master tile; default the tile nearest the centre.
+    model : {"ggx", "model_a", "blinn_phong"}
+        BRDF model of the fit (default anisotropic GGX; ``model_a`` is the
+        paper's lobe, converted to GGX on export).
+    anisotropic : bool
+        Fit anisotropy (default True).
+    model_a_exponent : float
+        Kurtosis exponent of ``model_a`` (default 2).
+    refine : bool
+        Run step 3 (Heeger-Bergen refinement) and fit its stack in step 4;
+        False fits the forward stack again at full tile resolution instead.
+    priors : float
+        Scale of every prior weight (default 1; 0 fits the data alone).
+    initial_iterations, final_iterations : int
+        Levenberg-Marquardt iterations of steps 2 and 4 (default 10, 6).
+    initial_binning : int
+        Step 2 fits the stack binned by this factor (default 2; it is smooth anyway).
+    match_iterations : int
+        PatchMatch iterations of both transports (default 4).
+    refine_iterations : int
+        Heeger-Bergen rounds (default 4).
+    screen : float
+        Screened Poisson weight of step 5 (default 0.05).
+    clip_level : float
+        Flash values at or above this count as clipped (default 0.98).
+    rng : int
+        Seed of the matching and of the BRIEF pattern (default 0).
+
+    Returns
+    -------
+    FitResult
+        ``svbrdf``: maps of the photo's size, aligned with the flash photo;
+        ``extra_images["confidence"]``: (H, W) in [0, 1];
+        ``extra_results["master_tile"]``: the fitted master tile;
+        ``info``: settings, per-step timings, alignment, tiling, match
+        quality, iterations, confidence summary, method warnings.
+
+    Raises
+    ------
+    ValueError
+        Bad options or inputs.
+    server.capture.CaptureError
+        Photos the method cannot use: :class:`server.capture.AlignmentError`
+        (different scenes, cannot be aligned), :class:`NoHighlight`,
+        :class:`TooFewTiles`, and the errors of
+        :func:`server.capture.validate_capture`.
+    """
+    for name, photo in (("flash", flash), ("noflash", noflash)):
+        if not isinstance(photo, Photo):
+            raise ValueError(f"{name} must be a server.capture.Photo, got {type(photo).__name__}")
+    if not isinstance(camera, Camera) or (camera.width, camera.height) != (flash.width, flash.height):
+        raise ValueError(f"camera must be a Camera of the flash photo's size {flash.width} x {flash.height}")
+    opts = _options(options)
+    step = _Progress(progress)
+    timings, started = {}, time.perf_counter()
+
+    def lap(name):
+        nonlocal started
+        now = time.perf_counter()
+        timings[f"{name}_s"] = round(now - started, 3)
+        started = now
+
+    step("align")
+    alignment = align_pair(flash, noflash)
+    validate_capture(flash, noflash, alignment=alignment, min_side=2 * opts["tile_px"])
+    scale = working_scale((flash.height, flash.width), opts["working_side"])
+    cam = camera.scaled(scale) if scale < 1 else camera
+    size = (cam.width, cam.height)
+    image = _resize(flash.linear, size)
+    covered = _resize(alignment.mask.astype(np.float32), size) > 0.999
+    guide = _fill(_resize(alignment.warped, size), covered)
+    highlight = check_highlight(image, guide, covered)
+    usable = covered & np.all(image < opts["clip_level"], axis=-1)
+    vignetting, corner_loss = estimate_vignetting(guide, covered)
+    image = image / vignetting[..., None]
+    lap("align")
+
+    step("transport")
+    rng = np.random.default_rng(opts["rng"])
+    tiling = plan_tiles((cam.height, cam.width), tile=opts["tile_px"], master=opts["master"], scale=scale)
+    structure = guide_structure(guide, flatten_sigma=opts["tile_px"] / 8.0)
+    descriptors = brief_descriptors(structure, patch_size=default_patch_size(opts["tile_px"]), rng=int(opts["rng"]))
+    points = cam.surface_points()
+    stack, matches = forward_transport(image, descriptors, tiling, points, valid=usable, clip_level=np.inf,
+                                       iterations=opts["match_iterations"], rng=rng)
+    mr, mc = tiling.window(tiling.master)
+    quality = match_quality(matches, descriptors[mr, mc], descriptors, tiling.origins, (tiling.tile,) * 2,
+                            n_sample=500, rng=rng)
+    tile_costs = stack.cost.reshape(stack.n_tiles, -1).mean(axis=1)
+    warnings = [issue for issue in [stationarity_issue(guide, structure, tile_costs, tiling)] if issue is not None]
+    lap("transport")
+
+    model = opts["model"]
+    metadata = {"model_a_exponent": float(opts["model_a_exponent"])} if model == "model_a" else {}
+    eye, light = cam.position, flash_light(cam)
+    priors = _lm.Priors().scaled(opts["priors"])
+    common = dict(eye=eye, light=light, model=model, metadata=metadata)
+    step("initial_fit")
+    coarse = initial_fit(stack.binned(opts["initial_binning"]), anisotropic=opts["anisotropic"], priors=priors,
+                         iterations=opts["initial_iterations"],
+                         progress=lambda f: step("initial_fit", f), **common)
+    initial_theta = _lm.resized(coarse.theta, stack.shape)
+    initial = TileFit(_lm.decode(initial_theta, model=model, metadata=metadata), initial_theta, coarse.report,
+                      coarse.priors)
+    lap("initial_fit")
+
+    step("refine")
+    if opts["refine"]:
+        layout = layout_points(points, tiling)
+        relit = render_stack(initial.svbrdf, layout, eye, light)
+        exemplars = np.stack([image[tiling.window(t)] for t in range(tiling.n_tiles)])
+        refined = refine_stack(relit, exemplars, iterations=opts["refine_iterations"])
+        # a clipped pixel of tile t reads at least clip_level / max(V) there after the vignetting correction
+        tile_clip = [opts["clip_level"] / float(vignetting[tiling.window(t)].max()) for t in range(tiling.n_tiles)]
+        final_stack = refined_stack(refined, layout, clip_level=np.array(tile_clip))
+    else:
+        final_stack = stack
+    lap("refine")
+
+    step("final_fit")
+    tile_fit, uncertainty = final_fit(final_stack, initial,
+                                      iterations=opts["final_iterations"],
+                                      progress=lambda f: step("final_fit", f), **common)
+    lap("final_fit")
+
+    step("reverse")
+    back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
+                             screen=opts["screen"], flatten_sigma=opts["tile_px"] / 4.0)
+    confidence = uncertainty.confidence[back.rows, back.cols] * back.match_confidence
+    lap("reverse")
+
+    step("output")
+    full_shape = (flash.height, flash.width)
+    maps = _upsample(back.svbrdf, full_shape)
+    confidence = _resize(confidence, (flash.width, flash.height), cv2.INTER_LINEAR)
+    provenance = {"albedo_scale": {
+        "calibrated": False, "note": "relative: the flash is given intensity 1 at the camera (1 camera height above "
+        "the sample) and the photo values are used as decoded; flash power and exposure are unknown"}}
+    maps = maps.replace(metadata={**maps.metadata, **provenance})
+    master_tile = tile_fit.svbrdf.replace(metadata={
+        **tile_fit.svbrdf.metadata, **provenance, "tileable": False,
+        "master_tile": {"origin_working_px": list(tiling.master_origin), "working_scale": scale,
+                        "note": "the two-shot fit's master tile: the photo's tile it summarises all tiles in"}})
+    lap("output")
+    info = {
+        "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()},
+        "timings": timings,
+        "alignment": {"method": alignment.method, "residual_px": float(alignment.residual_px),
+                      "correlation": float(alignment.correlation), "n_inliers": int(alignment.n_inliers),
+                      "overlap": float(alignment.overlap)},
+        "highlight": highlight,
+        "vignetting_corner_loss": corner_loss,
+        "tiling": tiling.as_dict(),
+        "transport": {"match_quality_vs_brute_force": quality,
+                      "mean_cost_per_tile_bits": [round(float(c), 2) for c in tile_costs],
+                      "usable_observations": float(stack.weights.mean()),
+                      "reverse_median_cost_bits": float(np.median(back.cost))},
+        "initial_fit": coarse.report,
+        "final_fit": tile_fit.report,
+        "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
+        "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
+        "warnings": [issue.as_dict() for issue in warnings],
+    }
+    step("output", 1.0)
+    return FitResult(svbrdf=maps, extra_images={"confidence": confidence},
+                     extra_results={"master_tile": master_tile}, info=info)
+
+
+def bench_run(inputs, **options):
+    """:func:`fit` on a ``tools/bench.py`` ``Inputs`` (its camera and photos); returns ``(svbrdf, info)``."""
+    result = fit(inputs.flash, inputs.noflash, camera=inputs.camera, **options)
+    return result.svbrdf, result.info

@@ -1,0 +1,137 @@
+"""Step 4: the final reflectance fit on the refined stack, and the confidence of its answer.
+
+The refined tiles (step 3) are crisp and share the master tile's structure,
+so the same Levenberg-Marquardt fit as step 2 (:mod:`server.twoshot._lm`),
+started from step 2's solution and with looser smoothness priors, recovers
+detail the initial fit smoothed away.
+
+Confidence (the thesis, 7.1): the objective is a negative log posterior, and
+its Gauss-Newton matrix at the optimum is the precision of a Laplace
+(Gaussian) approximation. Per pixel, the inverse of the block of its own
+data term and pointwise priors (:func:`server.twoshot._lm.laplace_blocks`),
+times the reduced chi-square of the fit (the noise model's scale error), is
+the covariance of that pixel's parameters given its own observations: what
+the photo alone leaves open, before the smoothness priors share information
+between neighbours. Propagated to the quantities a user sees:
+
+- normal angle standard deviation (degrees), through ``n = (p, q, 1) / |.|``;
+- relative diffuse albedo standard deviation (of ``log rho_d``, mean over
+  channels);
+- roughness standard deviation.
+
+and summarised as
+
+.. math:: c = \\exp\\!\\Big(-\\tfrac12 \\sum_k (\\sigma_k / \\tau_k)^2\\Big)
+
+with tolerances :data:`TOLERANCES` (5 degrees, 10 %, 0.1): c is about 1 where
+the data pins the answer down, and falls toward 0 where it is a guess
+(pixels seen only away from the highlight, or fed by poor matches).
+"""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+
+from . import _lm
+from .initial_fit import TileFit
+
+__all__ = ["TOLERANCES", "Confidence", "final_fit", "confidence"]
+
+TOLERANCES = {"normal_deg": 5.0, "diffuse_rel": 0.1, "roughness": 0.1}
+"""Standard deviations at which each quantity counts one unit against the confidence."""
+
+
+class Confidence(typing.NamedTuple):
+    """Per-pixel uncertainty of a fitted tile (all (h, w) float32)."""
+
+    confidence: np.ndarray
+    normal_std_deg: np.ndarray
+    diffuse_rel_std: np.ndarray
+    roughness_std: np.ndarray
+    chi2: float
+
+    def summary(self):
+        """JSON-ready medians and the chi-square."""
+        return {"chi2": float(self.chi2), "median_confidence": float(np.median(self.confidence)),
+                "median_normal_std_deg": float(np.median(self.normal_std_deg)),
+                "median_diffuse_rel_std": float(np.median(self.diffuse_rel_std)),
+                "median_roughness_std": float(np.median(self.roughness_std))}
+
+
+def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
+    """The Laplace-approximation uncertainty of a fitted tile (see the module docstring).
+
+    Parameters
+    ----------
+    stack : Stack
+        The observations the tile was fitted to.
+    theta : (h, w, P) ndarray
+        The fitted parameters.
+    eye, light, model, metadata, priors, noise
+        As for the fit.
+
+    Returns
+    -------
+    Confidence
+    """
+    h, w, n = theta.shape
+    blocks, chi2 = _lm.laplace_blocks(stack, theta, eye=eye, light=light, model=model, metadata=metadata,
+                                      priors=priors, noise=noise)
+    scale = np.maximum(np.einsum("npp->np", blocks).max(axis=1), 1e-12)
+    cov = np.linalg.inv(blocks + (1e-9 * scale)[:, None, None] * np.eye(n)) * max(chi2, 1e-12)
+    cov = cov.reshape(h, w, n, n)
+    p, q = theta[..., 7], theta[..., 8]
+    m = np.stack([p, q, np.ones_like(p)], axis=-1)
+    norm = np.linalg.norm(m, axis=-1, keepdims=True)
+    unit = m / norm
+    jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
+    cov_n = jac @ cov[..., 7:9, 7:9] @ np.swapaxes(jac, -1, -2)
+    normal_std = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
+    diffuse_std = np.sqrt(np.maximum(np.mean(np.diagonal(cov[..., 0:3, 0:3], axis1=-2, axis2=-1), axis=-1), 0.0))
+    sg = _lm.sigmoid(theta[..., 6])
+    rough_std = (1.0 - _lm.R_MIN) * sg * (1.0 - sg) * np.sqrt(np.maximum(cov[..., 6, 6], 0.0))
+    score = ((normal_std / TOLERANCES["normal_deg"]) ** 2 + (diffuse_std / TOLERANCES["diffuse_rel"]) ** 2
+             + (rough_std / TOLERANCES["roughness"]) ** 2)
+    as32 = lambda a: np.asarray(a, np.float32)
+    return Confidence(as32(np.exp(-0.5 * score)), as32(normal_std), as32(diffuse_std), as32(rough_std), float(chi2))
+
+
+def final_fit(stack, initial, *, eye, light, model="ggx", metadata=None, priors=None, noise=None, iterations=6,
+              progress=None):
+    """Fit the refined stack starting from the initial fit (step 4).
+
+    Parameters
+    ----------
+    stack : Stack
+        The refined observations (:func:`server.twoshot.refine.refined_stack`).
+    initial : TileFit
+        Step 2's result (the start).
+    eye, light, model, metadata, noise
+        As for :func:`server.twoshot.initial_fit.initial_fit`.
+    priors : server.twoshot._lm.Priors, optional
+        Default: step 2's priors with smoothness sigmas doubled.
+    iterations : int
+        Levenberg-Marquardt iterations.
+    progress : callable, optional
+        ``progress(fraction)``.
+
+    Returns
+    -------
+    fit : TileFit
+    uncertainty : Confidence
+    """
+    if not isinstance(initial, TileFit):
+        raise ValueError(f"initial must be a TileFit (from initial_fit), got {type(initial).__name__}")
+    if tuple(stack.shape) != initial.theta.shape[:2]:
+        raise ValueError(f"stack tiles are {stack.shape}, the initial fit is {initial.theta.shape[:2]}")
+    priors = initial.priors.loosened(2.0) if priors is None else priors
+    theta, report = _lm.levenberg_marquardt(stack, initial.theta, eye=eye, light=light, model=model,
+                                            metadata=metadata, priors=priors, noise=noise, iterations=iterations,
+                                            progress=progress)
+    uncertainty = confidence(stack, theta, eye=eye, light=light, model=model, metadata=metadata, priors=priors,
+                             noise=noise)
+    fit = TileFit(_lm.decode(theta, model=model, metadata=metadata), theta,
+                  {**report.as_dict(), "confidence": uncertainty.summary()}, priors)
+    return fit, uncertainty

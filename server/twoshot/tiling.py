@@ -1,0 +1,343 @@
+"""Step 1a: working resolution, the tile grid, the master tile and the method's own input checks.
+
+Conventions: pixel coordinates are ``(row, col)`` of the *working image*, the
+flash photo resized by ``Tiling.scale`` (at most ``working_side`` pixels on
+the long side). Tiles are squares of ``tile`` pixels on a regular grid,
+centred in the image (the left-over margin split evenly), numbered row by
+row; ``origins[t]`` is the top-left pixel of tile t.
+
+The two-shot method needs what :mod:`server.capture` cannot judge alone:
+
+- the flash must visibly light the sample: the flash / no-flash ratio has to
+  show the flash's bright spot (fall-off plus highlight), else
+  :class:`NoHighlight`;
+- the photos' vignetting (the lens darkening the corners) must be divided
+  out of the flash photo, or the fit explains it as a broad retro-reflective
+  lobe: :func:`estimate_vignetting` fits it to the guide, whose soft light
+  leaves mostly the lens's radial fall-off and a gentle directional gradient;
+- the material must look alike in every tile (stationarity): tiles whose
+  best matches to the master tile are barely better than chance are
+  reported by :func:`stationarity_issue` as a warning; the result still
+  arrives, with low confidence there.
+
+Examples
+--------
+>>> t = plan_tiles((768, 1024), tile=192)
+>>> t.grid, t.n_tiles, t.master, tuple(t.origins[t.master])
+((4, 5), 20, 7, (192, 416))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+
+from server.capture import CaptureError, Issue, luminance
+
+__all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
+           "estimate_vignetting",
+           "check_highlight", "tile_statistics", "stationarity_issue", "MIN_TILES", "MIN_HIGHLIGHT_CONTRAST",
+           "STATIONARITY_LIMITS"]
+
+MIN_TILES = 4
+"""Fewest tiles (observations per master-tile pixel) the fit accepts."""
+
+MIN_HIGHLIGHT_CONTRAST = 0.25
+"""Smallest log contrast of the blurred flash / no-flash ratio (see :func:`highlight_contrast`)."""
+
+STATIONARITY_LIMITS = {"chroma": 0.15, "contrast": 0.6, "cost": 1.3}
+"""When a tile counts as unlike the master (see :func:`stationarity_issue`)."""
+
+
+class NoHighlight(CaptureError):
+    """The flash photo shows no flash light: the flash / no-flash ratio is flat."""
+
+    code = "no_highlight"
+
+
+class TooFewTiles(CaptureError):
+    """The photo holds too few tiles of the requested size."""
+
+    code = "too_few_tiles"
+
+
+@dataclasses.dataclass(frozen=True)
+class Tiling:
+    """The tile grid on the working image.
+
+    Attributes
+    ----------
+    shape : (int, int)
+        (rows, cols) of the working image.
+    tile : int
+        Tile side, pixels.
+    origins : (T, 2) ndarray of int
+        Top-left (row, col) of each tile, row-major over the grid.
+    grid : (int, int)
+        Tiles per column and per row.
+    master : int
+        Index of the master tile.
+    scale : float
+        Working image size over the photo size (<= 1).
+    """
+
+    shape: tuple
+    tile: int
+    origins: np.ndarray
+    grid: tuple
+    master: int
+    scale: float = 1.0
+
+    @property
+    def n_tiles(self):
+        return len(self.origins)
+
+    @property
+    def master_origin(self):
+        """(row, col) of the master tile's top-left pixel."""
+        return tuple(int(v) for v in self.origins[self.master])
+
+    def window(self, t):
+        """(row slice, col slice) of tile ``t`` in the working image."""
+        r, c = self.origins[t]
+        return slice(int(r), int(r) + self.tile), slice(int(c), int(c) + self.tile)
+
+    def as_dict(self):
+        """JSON-ready description."""
+        return {"working_shape": list(self.shape), "scale": self.scale, "tile_px": self.tile,
+                "grid": list(self.grid), "n_tiles": self.n_tiles, "master": self.master,
+                "master_origin": list(self.master_origin)}
+
+
+def working_scale(shape, working_side):
+    """Scale (<= 1) bringing an image of ``shape`` (rows, cols) to at most ``working_side`` on the long side."""
+    if not working_side >= 16:
+        raise ValueError(f"working_side must be at least 16 pixels, got {working_side!r}")
+    return min(1.0, float(working_side) / max(shape))
+
+
+def plan_tiles(shape, *, tile=192, master=None, scale=1.0):
+    """The tile grid of a working image.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the working image.
+    tile : int
+        Tile side in pixels (>= 16). It should hold a few repetitions of the
+        texture while the flash light stays roughly constant across it.
+    master : (int, int), optional
+        Grid (row, col) of the master tile; default the tile nearest the
+        image centre (sharpest, least vignetted, near the flash highlight).
+    scale : float
+        Recorded in the result (working size over photo size).
+
+    Returns
+    -------
+    Tiling
+
+    Raises
+    ------
+    ValueError
+        For a bad ``tile`` or ``master``.
+    TooFewTiles
+        When fewer than :data:`MIN_TILES` tiles fit.
+    """
+    if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 16:
+        raise ValueError(f"tile must be an integer of at least 16 pixels, got {tile!r}")
+    rows, cols = (int(v) for v in shape)
+    n_r, n_c = rows // tile, cols // tile
+    if n_r * n_c < MIN_TILES:
+        raise TooFewTiles(
+            f"Only {n_r * n_c} tiles of {tile} pixels fit the {cols} x {rows} working image; the two-shot "
+            f"method needs at least {MIN_TILES}. Use a smaller tile size or a larger photo.")
+    off_r, off_c = (rows - n_r * tile) // 2, (cols - n_c * tile) // 2
+    gr, gc = np.mgrid[0:n_r, 0:n_c]
+    origins = np.stack([off_r + gr.ravel() * tile, off_c + gc.ravel() * tile], axis=1).astype(np.int64)
+    if master is None:
+        centres = origins + (tile - 1) / 2.0
+        index = int(np.argmin(np.hypot(centres[:, 0] - (rows - 1) / 2.0, centres[:, 1] - (cols - 1) / 2.0)))
+    else:
+        try:
+            mr, mc = (int(v) for v in master)
+        except (TypeError, ValueError):
+            raise ValueError(f"master must be a grid (row, col) pair, got {master!r}") from None
+        if not (0 <= mr < n_r and 0 <= mc < n_c):
+            raise ValueError(f"master must lie in the {n_r} x {n_c} tile grid, got {master!r}")
+        index = mr * n_c + mc
+    return Tiling((rows, cols), int(tile), origins, (n_r, n_c), index, float(scale))
+
+
+def highlight_contrast(flash, guide, mask=None):
+    """Log contrast of the flash's light in the photo: how much the flash / no-flash ratio varies.
+
+    Parameters
+    ----------
+    flash, guide : (H, W, 3) ndarray
+        Linear flash photo and the aligned no-flash photo.
+    mask : (H, W) ndarray of bool, optional
+        Pixels where the guide has data.
+
+    Returns
+    -------
+    contrast : float
+        ``log(p99 / p10)`` of the ratio of luminances, blurred on a 64-pixel
+        thumbnail. A flash at the camera makes a bright spot: fall-off alone
+        gives about 0.7 at a 28 mm field of view, a highlight more; a photo
+        without flash light stays near 0.
+    peak : (float, float)
+        (row, col) of the ratio's maximum as fractions of the image size.
+    """
+    lum_f = luminance(np.asarray(flash, np.float32))
+    lum_g = luminance(np.asarray(guide, np.float32))
+    valid = np.ones(lum_f.shape, np.float32) if mask is None else np.asarray(mask, np.float32)
+    side = 64.0 / max(lum_f.shape)
+    size = (max(4, round(lum_f.shape[1] * side)), max(4, round(lum_f.shape[0] * side)))
+    small = [cv2.resize(a, size, interpolation=cv2.INTER_AREA) for a in (lum_f * valid, lum_g * valid, valid)]
+    eps = 1e-4 + 1e-3 * float(np.mean(small[1]))
+    ratio = (small[0] + eps) / (small[1] + eps)
+    ratio = cv2.GaussianBlur(ratio, (0, 0), 2.0, borderType=cv2.BORDER_REFLECT)
+    keep = small[2] > 0.99
+    if not keep.any():
+        return 0.0, (0.5, 0.5)
+    values = ratio[keep]
+    contrast = float(np.log(np.percentile(values, 99) / max(np.percentile(values, 10), 1e-12)))
+    peak = np.unravel_index(int(np.argmax(np.where(keep, ratio, -np.inf))), ratio.shape)
+    return contrast, (float(peak[0] / ratio.shape[0]), float(peak[1] / ratio.shape[1]))
+
+
+def check_highlight(flash, guide, mask=None, *, min_contrast=MIN_HIGHLIGHT_CONTRAST):
+    """Raise :class:`NoHighlight` when the flash photo shows no flash light.
+
+    Returns
+    -------
+    dict
+        ``{"contrast": ..., "peak": [row, col]}`` (fractions) when it does.
+    """
+    contrast, peak = highlight_contrast(flash, guide, mask)
+    if contrast < min_contrast:
+        issue = Issue("no_highlight", "error",
+                      "The flash photo shows no light from the flash: it looks just like the no-flash photo. "
+                      "Force the flash on, hold the phone straight above the surface so the bright flash spot "
+                      "is in view, and take the flash photo again.", contrast, min_contrast, "pair")
+        raise NoHighlight(issue.message, issue=issue)
+    return {"contrast": contrast, "peak": list(peak)}
+
+
+def estimate_vignetting(guide, valid=None, *, max_loss=0.6):
+    """The lens's radial fall-off, fitted to the no-flash guide photo.
+
+    The guide's log luminance, blurred far beyond the texture (a 32-pixel
+    thumbnail), is fitted by least squares with
+    ``c0 + c1 x + c2 y + v2 rho**2 + v4 rho**4`` (x, y, rho in units of the
+    centre-to-corner distance): the linear terms take the room light's
+    gradient, the radial ones the vignetting ``V = exp(v2 rho**2 + v4 rho**4)``
+    (1 at the centre).
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        Linear no-flash photo (aligned to the flash photo).
+    valid : (H, W) ndarray of bool, optional
+        Pixels with data.
+    max_loss : float
+        V is kept within [1 - max_loss, 1] (a fit gone wrong cannot do much harm).
+
+    Returns
+    -------
+    vignetting : (H, W) ndarray of float32
+        Multiply a vignetting-free image by it to get the photo; divide the
+        photo by it to undo it.
+    corner_loss : float
+        ``1 - V`` at the corners.
+    """
+    lum = luminance(np.asarray(guide, np.float32))
+    rows, cols = lum.shape
+    weight = np.ones(lum.shape, np.float32) if valid is None else np.asarray(valid, np.float32)
+    side = 32.0 / max(rows, cols)
+    size = (max(4, round(cols * side)), max(4, round(rows * side)))
+    small_w = cv2.resize(weight, size, interpolation=cv2.INTER_AREA)
+    small = cv2.resize(lum * weight, size, interpolation=cv2.INTER_AREA) / np.maximum(small_w, 1e-6)
+    keep = (small_w > 0.99) & (small > 0)
+
+    def coordinates(n_rows, n_cols):
+        """x right, y up, rho: in units of the centre-to-corner distance."""
+        half = np.hypot(n_rows / 2.0, n_cols / 2.0)
+        y = ((n_rows - 1) / 2.0 - np.arange(n_rows) - 0.0) / half
+        x = (np.arange(n_cols) - (n_cols - 1) / 2.0) / half
+        x, y = np.meshgrid(x, y)
+        return x, y, np.hypot(x, y)
+
+    x, y, rho = coordinates(*small.shape)
+    if keep.sum() < 8:
+        return np.ones((rows, cols), np.float32), 0.0
+    design = np.stack([np.ones_like(x), x, y, rho ** 2, rho ** 4], axis=-1)[keep]
+    coef, *_ = np.linalg.lstsq(design, np.log(small[keep]), rcond=None)
+    _, _, rho_full = coordinates(rows, cols)
+    log_v = np.clip(coef[3] * rho_full ** 2 + coef[4] * rho_full ** 4, np.log(1.0 - max_loss), 0.0)
+    loss = 1.0 - float(np.exp(np.clip(coef[3] + coef[4], np.log(1.0 - max_loss), 0.0)))
+    return np.exp(log_v).astype(np.float32), loss
+
+
+def tile_statistics(guide, structure, tiling):
+    """Per-tile appearance of the guide: log chromaticity (T, 2) and log contrast (T,).
+
+    Chromaticity is ``log(R / G)``, ``log(B / G)`` of the tile's mean colour,
+    unaffected by the brightness of the room light; contrast is the log
+    standard deviation of the structure image (:func:`server.twoshot.transport.guide_structure`).
+    """
+    guide = np.asarray(guide, np.float64)
+    chroma, contrast = [], []
+    for t in range(tiling.n_tiles):
+        window = tiling.window(t)
+        mean = guide[window].reshape(-1, 3).mean(axis=0) + 1e-4
+        chroma.append(np.log([mean[0] / mean[1], mean[2] / mean[1]]))
+        contrast.append(np.log(float(np.std(structure[window])) + 1e-6))
+    return np.array(chroma), np.array(contrast)
+
+
+def stationarity_issue(guide, structure, tile_costs, tiling, *, limits=STATIONARITY_LIMITS):
+    """A warning when some tiles do not look like the master tile.
+
+    A tile is *unlike* the master when its colour, its contrast or how well it
+    matches the master differs by more than ``limits``: the log-chromaticity
+    distance (``chroma``), the absolute log contrast ratio (``contrast``) or
+    the ratio of its mean match distance to the median over the other tiles
+    (``cost``).
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        Aligned no-flash photo at the working resolution.
+    structure : (H, W) ndarray
+        Its structure image.
+    tile_costs : (T,) array_like
+        Mean Hamming distance of each tile's best matches to the master tile.
+    tiling : Tiling
+    limits : dict
+        ``chroma``, ``contrast``, ``cost`` as above.
+
+    Returns
+    -------
+    Issue or None
+        Code ``not_stationary``, severity warning; ``value`` is the fraction
+        of unlike tiles.
+    """
+    chroma, contrast = tile_statistics(guide, structure, tiling)
+    costs = np.asarray(tile_costs, np.float64)
+    m = tiling.master
+    others = np.arange(tiling.n_tiles) != m
+    typical = float(np.median(costs[others])) if others.any() else 0.0
+    unlike = ((np.linalg.norm(chroma - chroma[m], axis=1) > limits["chroma"])
+              | (np.abs(contrast - contrast[m]) > limits["contrast"])
+              | (costs > limits["cost"] * max(typical, 1.0)))
+    fraction = float(np.mean(unlike[others])) if others.any() else 0.0
+    if fraction == 0.0:
+        return None
+    return Issue("not_stationary", "warning",
+                 f"{fraction:.0%} of the photo does not look like the rest (the two-shot method assumes the "
+                 "same material everywhere). The result is still computed; the confidence map shows where it "
+                 "is a guess. For a better result, frame a uniform patch of the material.",
+                 fraction, None, "pair")
