@@ -9,7 +9,7 @@ OUT    ?= out/demo
 $(BIN)/svbrdf: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install -e '.[test,heif]'
+	$(BIN)/pip install -e '.[test,heif,rig]'
 	touch $@
 
 ## setup: the virtual environment, the package, and the ONNX texture descriptor

@@ -24,6 +24,8 @@ COMMAND_MODULES = (
     "server.texsynth.command",
     "server.twoshot.command",
     "server.web.command",
+    "server.fourier.command",
+    "server.oneshot.command",
 )
 """Modules contributing subcommands: each defines ``register(subparsers)``, which adds
 its parsers with ``set_defaults(run=function_of_args)``. One line per module."""

@@ -82,6 +82,7 @@ class Method:
 METHODS = {
     "twoshot": Method("server.twoshot", needs_noflash=True, kind="pixel",
                       description="two-shot capture (flash + no-flash guide, stationary material; Publication II)"),
+    "oneshot": Method("server.oneshot", needs_noflash=False, kind="tile", description="one-shot capture (one flash photo, neural texture descriptor, tileable tile; Publication III)"),
 }
 """Reconstruction methods by name, one line each."""
 

@@ -96,6 +96,7 @@ from server.capture import AlignmentError, Photo, align_pair, focal_px, load_pho
 from server.material import SVBRDF, Camera, PointLight, flash_light, render  # noqa: E402
 from server.synth import read_capture, standard_benchmark_set, synth_capture, write_capture  # noqa: E402
 from server.twoshot import bench_run as twoshot_run  # noqa: E402
+from server.oneshot import bench_run as oneshot_run  # noqa: E402
 
 DEFAULT_OUT = Path("bench_out")
 DEFAULT_SIZE = (768, 1024)
@@ -265,6 +266,11 @@ METHODS = {
     "twoshot": Method(twoshot_run, "pixel", ("flash", "noflash"), "two-shot capture (server.twoshot), default settings"),
     "twoshot-norefine": Method(lambda inputs: twoshot_run(inputs, refine=False), "pixel", ("flash", "noflash"), "two-shot without the Heeger-Bergen refinement"),
     "twoshot-nopriors": Method(lambda inputs: twoshot_run(inputs, priors=0.0), "pixel", ("flash", "noflash"), "two-shot without priors (data term only)"),
+    "oneshot": Method(oneshot_run, "tile", ("flash",), "one-shot capture (server.oneshot), default settings"),
+    "oneshot-noprior": Method(lambda inputs: oneshot_run(inputs, prior_weight=0.0), "tile", ("flash",), "one-shot without the stationarity prior"),
+    "oneshot-noprecond": Method(lambda inputs: oneshot_run(inputs, preconditioner="none"), "tile", ("flash",), "one-shot with pixel variables (no preconditioner)"),
+    "oneshot-pyramid": Method(lambda inputs: oneshot_run(inputs, preconditioner="pyramid"), "tile", ("flash",), "one-shot with a Laplacian-pyramid preconditioner"),
+    "oneshot-spectrum": Method(lambda inputs: oneshot_run(inputs, descriptor="spectrum"), "tile", ("flash",), "one-shot with a power-spectrum descriptor in place of VGG"),
 }
 """The registry: method name -> :class:`Method`. Later methods add one line each."""
 

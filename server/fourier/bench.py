@@ -1,0 +1,202 @@
+"""Round-trip benchmark of the rig: simulate a non-stationary sample, solve, compare with the truth.
+
+``svbrdf rig bench`` runs :func:`round_trip` and writes, into its output folder:
+
+- ``bench.json``: settings, timings (simulation, solve by level and stage) and the figures;
+- ``bench.md``: the same as a table;
+- ``maps/*.png``: colour-coded error maps (:func:`server.eval.error_image`, fixed scales
+  :data:`ERROR_MAP_VMAX`) and the true / estimated maps side by side.
+
+Figures: :func:`server.eval.map_errors` over all texels; roughness MAE where the
+specular is not negligible (:data:`SPECULAR_VISIBLE`: the true specular share of
+the texel's DC measurement is at least 10%); and :func:`server.eval.relighting_errors`
+under :func:`unseen_lights`, point lights and views the rig never showed.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import platform
+import time
+
+import numpy as np
+from PIL import Image
+
+from server.eval import error_image, error_maps, map_errors, relighting_errors
+from server.material import PointLight
+
+from . import model
+from ._samples import SAMPLES
+from .data import Measurements
+from .patterns import FREQUENCIES
+from .rig import default_rig, sample_points
+from .simulate import simulate_measurements
+from .solve import from_svbrdf, solve
+
+ERROR_MAP_VMAX = {"diffuse": 0.1, "specular": 0.1, "roughness": 0.2, "normal_angle_deg": 10.0, "relighting": 0.05}
+"""Top of the colour scale of each error map (map units; degrees; radiance)."""
+
+SPECULAR_VISIBLE = 0.10
+"""A texel's specular counts as not negligible where it makes at least this share of its true DC signal."""
+
+NOISE = {"read_noise": 2.5e-4, "shot_noise": 2.5e-5, "ambient": 0.01}
+"""Default photo noise: a 40k-electron sensor exposed so that white is about 1, ~10 e- read noise."""
+
+
+def unseen_lights(*, distance=0.5, intensity=0.25):
+    """Eight (eye, PointLight) pairs: head-on and oblique views under lights at 25-65 degrees elevation."""
+    pairs = []
+    for k, (elev, azim) in enumerate([(25, 0), (40, 60), (55, 130), (65, 200), (30, 250), (45, 300), (60, 20),
+                                      (35, 160)]):
+        e, a = np.radians(elev), np.radians(azim)
+        light = PointLight((distance * np.cos(e) * np.cos(a), distance * np.cos(e) * np.sin(a), distance * np.sin(e)),
+                           intensity)
+        eye = (0.0, 0.0, 0.5) if k % 2 == 0 else (0.3 * np.cos(a + 2.5), 0.3 * np.sin(a + 2.5), 0.4)
+        pairs.append((np.array(eye), light))
+    return pairs
+
+
+def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None, solve_options=None,
+               out=None, measurements=None):
+    """Simulate, solve and score one sample; optionally write the report into ``out``.
+
+    Parameters
+    ----------
+    size : int
+        Texels per side.
+    sample : str
+        A key of :data:`~server.fourier.SAMPLES`.
+    seed : int
+        Seeds the sample and the noise.
+    sample_size_m : float
+        Width of the texel grid on the rig (metres).
+    noise : dict, optional
+        :func:`~server.fourier.simulate.capture` noise settings; default :data:`NOISE`.
+    solve_options : dict, optional
+        Keyword arguments of :func:`~server.fourier.solve`.
+    out : str or Path, optional
+        Report folder.
+    measurements : str or Path, optional
+        A measurement file to reuse (written there when missing).
+
+    Returns
+    -------
+    dict
+        The report (what ``bench.json`` holds).
+    """
+    if sample not in SAMPLES:
+        raise ValueError(f"sample must be one of {sorted(SAMPLES)}, got {sample!r}")
+    rig = default_rig()
+    truth = SAMPLES[sample]((size, size), rng=seed)
+    points = sample_points((size, size), sample_size_m)
+    noise = dict(NOISE if noise is None else noise)
+    t0 = time.perf_counter()
+    cached = measurements is not None and pathlib.Path(measurements).is_file()
+    if cached:
+        meas = Measurements.load(measurements)
+    else:
+        meas = simulate_measurements(truth, rig, points, rng=seed, **noise)
+        if measurements is not None:
+            meas.save(measurements)
+    sim_s = time.perf_counter() - t0
+    result = solve(meas, rig, **(solve_options or {}))
+    est = result.svbrdf
+    figures = map_errors(est, truth)
+    visible = specular_visible(truth, rig, points)
+    figures["specular_visible_fraction"] = float(visible.mean())
+    if visible.any():
+        figures["roughness_mae_specular_visible"] = float(np.mean(np.abs(est.roughness - truth.roughness)[visible]))
+    geometries = unseen_lights()
+    relight = relighting_errors(est, truth, points, geometries)
+    figures.update({f"relighting_{k}": v for k, v in relight.items()})
+    if sample == "mix":
+        rows, cols = truth.shape
+        regions = {"label": (slice(0, rows // 2), slice(0, cols // 2)),
+                   "tape": (slice(0, rows // 2), slice(cols // 2, cols)), "foil": (slice(rows // 2, rows), slice(None))}
+        figures["regions"] = {}
+        for name, (rs, cs) in regions.items():
+            errs = map_errors(est.crop(rs, cs), truth.crop(rs, cs))
+            rel = relighting_errors(est.crop(rs, cs), truth.crop(rs, cs), points[rs, cs], geometries)
+            figures["regions"][name] = {"diffuse_rmse": errs["diffuse_rmse"], "specular_rmse": errs["specular_rmse"],
+                                        "roughness_mae": errs["roughness_mae"],
+                                        "normal_angle_mean_deg": errs["normal_angle_mean_deg"],
+                                        "relighting_rmse": rel["rmse"], "relighting_relative_rmse": rel["relative_rmse"]}
+    figures["confidence_mean"] = float(result.confidence.mean())
+    report = {"sample": sample, "size": size, "seed": seed, "noise": noise, "rig": rig.to_dict(),
+              "simulation_s": None if cached else sim_s, "solve_s": result.info["time_s"],
+              "status": result.status, "message": result.message, "figures": figures,
+              "solve": result.info, "machine": {"python": platform.python_version(), "cpu": platform.processor()}}
+    if out is not None:
+        write_report(report, result, truth, points, geometries, out)
+        from .session import export
+
+        export(result, pathlib.Path(out) / "result", rig=rig, formats=("png16",))
+    return report
+
+
+def specular_visible(truth, rig, points):
+    """(H, W) bool: where the true specular makes >= :data:`SPECULAR_VISIBLE` of the true DC signal."""
+    dc = FREQUENCIES[:1]
+    prep = model.prepare(rig, points, dc)
+    u = from_svbrdf(truth).reshape(-1, len(model.PARAMS))
+    total = np.abs(model.predict(prep, u)[:, 0]).mean(-1)
+    u[:, model.DIFFUSE] = 0.0
+    spec = np.abs(model.predict(prep, u)[:, 0]).mean(-1)
+    return (spec >= SPECULAR_VISIBLE * np.maximum(total, 1e-30)).reshape(truth.shape)
+
+
+def write_report(report, result, truth, points, geometries, out):
+    """Write bench.json, bench.md and the map images into ``out``."""
+    out = pathlib.Path(out)
+    (out / "maps").mkdir(parents=True, exist_ok=True)
+    maps = error_maps(result.svbrdf, truth, points=points, geometries=geometries)
+    for name, err in maps.items():
+        Image.fromarray(error_image(err, vmax=ERROR_MAP_VMAX.get(name))).save(out / "maps" / f"error_{name}.png")
+    Image.fromarray(np.clip(result.confidence * 255, 0, 255).astype(np.uint8)).save(out / "maps" / "confidence.png")
+    for name in ("diffuse", "specular", "roughness", "normal"):
+        pair = [_visual(getattr(m, name), name) for m in (truth, result.svbrdf)]
+        Image.fromarray(np.concatenate(pair, axis=1)).save(out / "maps" / f"{name}_truth_vs_estimate.png")
+    (out / "bench.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    f = report["figures"]
+    rows = [("normal angle, mean (deg)", f["normal_angle_mean_deg"], "< 3"),
+            ("normal angle, p95 (deg)", f["normal_angle_p95_deg"], ""),
+            ("diffuse RMSE", f["diffuse_rmse"], "< 0.03"),
+            ("specular RMSE", f["specular_rmse"], ""),
+            ("roughness MAE (all texels)", f["roughness_mae"], ""),
+            ("roughness MAE (specular visible)", f.get("roughness_mae_specular_visible", float("nan")), "< 0.08"),
+            ("relighting RMSE (unseen lights)", f["relighting_rmse"], ""),
+            ("relighting relative RMSE", f.get("relighting_relative_rmse", float("nan")), ""),
+            ("mean confidence", f["confidence_mean"], "")]
+    lines = [f"# Rig round trip: {report['sample']} {report['size']}x{report['size']}", "",
+             f"simulation {report['simulation_s'] or 0:.0f} s, solve {report['solve_s']:.0f} s, "
+             f"status {report['status']} ({report['message']})", "", "| figure | value | goal |", "|---|---|---|"]
+    lines += [f"| {name} | {value:.4g} | {goal} |" for name, value, goal in rows]
+    if "regions" in f:
+        lines += ["", "| region | diffuse RMSE | specular RMSE | roughness MAE | normal (deg) | relighting RMSE | relative |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {name} | {r['diffuse_rmse']:.4f} | {r['specular_rmse']:.4f} | {r['roughness_mae']:.4f} | "
+                  f"{r['normal_angle_mean_deg']:.2f} | {r['relighting_rmse']:.4f} | {r['relighting_relative_rmse']:.3f} |"
+                  for name, r in f["regions"].items()]
+    (out / "bench.md").write_text("\n".join(lines) + "\n")
+
+
+def _visual(arr, name):
+    from server.capture import linear_to_srgb
+
+    a = np.asarray(arr, np.float64)
+    if name == "normal":
+        a = 0.5 * (a + 1)
+    elif name in ("diffuse", "specular"):
+        a = linear_to_srgb(np.clip(a, 0, 1))
+    if a.ndim == 2:
+        a = np.repeat(a[..., None], 3, -1)
+    return np.clip(np.round(a * 255), 0, 255).astype(np.uint8)
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,433 @@
+"""The rig solver's front door: measurements and a calibrated rig in, GGX maps and confidence out.
+
+Pipeline (the thesis, 5.2 and 5.3):
+
+1. **Checks.** DC must be measured; saturated measurements are dropped
+   (more than ``max_saturated`` of them is an error); per-texel noise weights
+   :math:`W = 1 / \\sqrt{\\sigma^2 + (\\epsilon |z_{DC}|)^2}` (``model_error``
+   epsilon: the Gaussian model's own accuracy, a few per cent, bounds how
+   much any one measurement is trusted).
+2. **Pyramid.** Measurements and texel positions are averaged 2 x 2 down to
+   at most ``coarse_size`` texels per side.
+3. **Initialisation read off the data** at the coarsest level: for each
+   texel, every (roughness, normal tilt) pair of a small grid is tried on the
+   low frequencies, with the albedos that fit best for it (per channel a
+   two-unknown non-negative linear least-squares problem, in closed form);
+   the best pair wins.
+4. **Levenberg-Marquardt** (:mod:`server.fourier._lm`) at each level, in
+   *frequency stages*: first only frequencies up to ``stages[0]`` (infinity
+   norm), then more (``stages`` at the coarsest level, ``fine_stages`` at the
+   intermediate ones, ``final_stages`` at the finest). The phase of a glossy texel's response moves by
+   :math:`|\\omega|` times the shift of its mirror point, so a normal off by
+   half a degree already wraps the phase of frequency 40; adding frequencies
+   gradually keeps every stage inside the basin of the next.
+5. **Guided upsampling** to the next level's grid: near coarse-level edges
+   each texel takes the best-fitting parameters among the bilinear
+   interpolation and its 3 x 3 coarse neighbours (albedos re-fitted), then 4 again.
+6. **Output**: an isotropic GGX :class:`~server.material.SVBRDF` and a
+   confidence map in [0, 1] from the normal equations (the posterior
+   standard deviations of the albedos, slopes and, where the specular albedo
+   is not negligible, roughness, scaled by the texel's residual),
+   ``1 / sqrt(1 + sum_c (std_c / tol_c)^2)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cv2
+import numpy as np
+
+from server.material import SVBRDF
+
+from . import _lm, model
+from ._priors import PriorOperator, Priors, edge_weights
+from .data import Measurements, RigDataError, check_frequencies, check_saturation
+from .model import DIFFUSE, KURTOSIS, PARAMS, ROUGHNESS, SLOPES, SPECULAR
+from .rig import Rig
+
+STATUS_MESSAGES = {
+    0: "converged: the objective's relative decrease fell below the tolerance",
+    1: "iteration limit reached at the finest level",
+    2: "no texel could improve further (every step rejected at maximal damping)",
+}
+"""Meaning of :attr:`FourierResult.status`."""
+
+DEFAULT_STAGES = ((4, 6), (10, 6), (None, 10))
+"""(max frequency in infinity norm or None for all, LM iterations) per stage at the coarsest level."""
+
+DEFAULT_FINE_STAGES = ((4, 2), (10, 3), (None, 10))
+"""Stages at the intermediate levels (their start is already close)."""
+
+DEFAULT_FINAL_STAGES = ((10, 2), (None, 16))
+"""Stages at the finest level (normals are already within the basin of frequency 10)."""
+
+CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "roughness": 0.05}
+"""Posterior standard deviations that bring the confidence to 1/sqrt(2), per quantity."""
+
+_INIT_ROUGHNESS = (0.06, 0.1, 0.15, 0.22, 0.32, 0.45, 0.65, 0.9)
+_INIT_SLOPES = np.linspace(-0.24, 0.24, 7)
+
+
+@dataclasses.dataclass
+class FourierResult:
+    """What :func:`solve` returns.
+
+    Attributes
+    ----------
+    svbrdf : SVBRDF
+        Isotropic GGX maps (diffuse, specular F0, roughness, normal).
+    confidence : (H, W) float32 ndarray
+        In [0, 1]; see the module notes.
+    kurtosis : (H, W) float32 ndarray
+        Fitted width ratio of the wide slope Gaussian relative to GGX's (1 = GGX tails).
+    params : (H, W, P) float32 ndarray
+        The raw parameter vectors (:data:`server.fourier.model.PARAMS`).
+    status : int
+        A key of :data:`STATUS_MESSAGES`.
+    message : str
+    info : dict
+        Timings, iterations and costs per level and stage, settings, warnings.
+    """
+
+    svbrdf: SVBRDF
+    confidence: np.ndarray
+    kurtosis: np.ndarray
+    params: np.ndarray
+    status: int
+    message: str
+    info: dict
+
+
+def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAGES, fine_stages=DEFAULT_FINE_STAGES,
+          final_stages=DEFAULT_FINAL_STAGES, fit_kurtosis=False, model_error=0.02, max_saturated=0.25, chunk=4096, progress=None):
+    """Recover per-texel GGX maps from rig measurements.
+
+    Parameters
+    ----------
+    measurements : Measurements
+        Rectified complex measurements (must include DC).
+    rig : Rig
+        The calibrated geometry and emission of the rig that took them.
+    priors : Priors, optional
+        Default ``Priors()``.
+    coarse_size : int
+        Largest side of the coarsest pyramid level (>= 4).
+    stages, fine_stages, final_stages : sequence of (int or None, int)
+        Frequency stages (max |omega| in infinity norm, LM iterations) at the
+        coarsest, the intermediate and the finest level (a single-level solve
+        uses ``stages``).
+    fit_kurtosis : bool
+        Fit the kurtosis per texel (else fixed at GGX's).
+    model_error : float
+        Relative accuracy assumed for the model (see the module notes), >= 0.
+    max_saturated : float
+        Largest tolerated fraction of saturated measurements.
+    chunk : int
+        Texels per vectorised Jacobian block (memory ~ chunk x 60 kB).
+    progress : callable, optional
+        ``progress(fraction, text)`` after every LM iteration.
+
+    Returns
+    -------
+    FourierResult
+
+    Raises
+    ------
+    RigDataError
+        For missing DC, too many saturated measurements or bad arrays (a ValueError).
+    ValueError
+        For bad options.
+    """
+    start = time.perf_counter()
+    if not isinstance(measurements, Measurements):
+        raise ValueError(f"measurements must be Measurements, got {type(measurements).__name__}")
+    if not isinstance(rig, Rig):
+        raise ValueError(f"rig must be a Rig, got {type(rig).__name__}")
+    priors = Priors() if priors is None else priors
+    if not isinstance(priors, Priors):
+        raise ValueError(f"priors must be Priors, got {type(priors).__name__}")
+    if int(coarse_size) < 4:
+        raise ValueError(f"coarse_size must be at least 4, got {coarse_size!r}")
+    if not model_error >= 0:
+        raise ValueError(f"model_error must be non-negative, got {model_error!r}")
+    stages, fine_stages = _check_stages("stages", stages), _check_stages("fine_stages", fine_stages)
+    final_stages = _check_stages("final_stages", final_stages)
+    check_frequencies(measurements)
+    saturated = check_saturation(measurements, max_fraction=max_saturated)
+    if min(measurements.shape) < 2:
+        raise RigDataError("bad_array", f"the texel grid must be at least 2 x 2, got {measurements.shape}")
+    free = np.ones(len(PARAMS), bool)
+    free[KURTOSIS] = bool(fit_kurtosis)
+
+    levels = [measurements]
+    while max(levels[-1].shape) > coarse_size and min(levels[-1].shape) >= 4:
+        levels.append(_downsample(levels[-1]))
+    levels = levels[::-1]
+    plan = [stages] + [fine_stages] * max(0, len(levels) - 2) + ([final_stages] if len(levels) > 1 else [])
+    n_total = sum(len(st) for st in plan)
+    done = [0]
+    info = {"levels": [], "settings": {"coarse_size": int(coarse_size), "stages": _jsonable_stages(stages),
+                                       "fine_stages": _jsonable_stages(fine_stages),
+                                       "final_stages": _jsonable_stages(final_stages), "fit_kurtosis": bool(fit_kurtosis),
+                                       "model_error": float(model_error), "priors": dataclasses.asdict(priors)},
+            "saturated_fraction": saturated, "warnings": []}
+    u = None
+    status = 1
+    for depth, meas in enumerate(levels):
+        t0 = time.perf_counter()
+        prep_all = model.prepare(rig, meas.points, meas.frequencies)
+        weight_all = _weights(meas, model_error)
+        wh, wv = edge_weights(meas.z[:, :, _dc_first(meas.frequencies, 10)], edge_scale=priors.edge_scale)
+        prior = PriorOperator(priors, meas.shape, wh, wv, free=free)
+        level_info = {"shape": list(meas.shape), "stages": []}
+        if u is None:
+            t_init = time.perf_counter()
+            u = _initialise(prep_all, meas, weight_all)
+            level_info["init_s"] = time.perf_counter() - t_init
+        else:
+            t_init = time.perf_counter()
+            u = _guided_upsample(u, prep_all, meas, weight_all)
+            level_info["init_s"] = time.perf_counter() - t_init
+        for cap, iters in plan[depth]:
+            idx = _frequency_subset(meas.frequencies, cap)
+            prep = _subset(prep_all, idx)
+
+            def callback(it, cost, accepted, cap=cap, iters=iters):
+                if progress is not None:
+                    frac = (done[0] + (it + 1) / iters) / n_total
+                    progress(min(frac, 1.0), f"level {meas.shape[0]}x{meas.shape[1]}, frequencies <= "
+                                             f"{'all' if cap is None else cap}: iteration {it + 1}, "
+                                             f"cost {cost:.4g}, {100 * accepted:.0f}% steps accepted")
+
+            ts = time.perf_counter()
+            u, lm_info = _lm.levenberg_marquardt(prep, meas.z[:, :, idx], weight_all[:, :, idx], u, prior,
+                                                 free=free, max_iter=int(iters), chunk=chunk, callback=callback)
+            done[0] += 1
+            status = lm_info["status"]
+            level_info["stages"].append({"max_frequency": cap, "frequencies": int(len(idx)),
+                                         "time_s": time.perf_counter() - ts, **lm_info})
+        level_info["time_s"] = time.perf_counter() - t0
+        info["levels"].append(level_info)
+
+    t_conf = time.perf_counter()
+    cov, data_cost = _lm.covariance_blocks(prep_all, u, meas.z, weight_all, prior, free=free, chunk=chunk)
+    confidence = _confidence(u, cov, data_cost, meas, free)
+    info["confidence_s"] = time.perf_counter() - t_conf
+    info["time_s"] = time.perf_counter() - start
+    svbrdf = to_svbrdf(u)
+    svbrdf.metadata.update(method="fourier", scale=("albedos are absolute when rig.radiance is the calibrated "
+                                                    "white radiance; relative otherwise"))
+    return FourierResult(svbrdf, confidence, np.exp(u[..., KURTOSIS]).astype(np.float32), u.astype(np.float32),
+                         status, STATUS_MESSAGES[status], info)
+
+
+def to_svbrdf(params):
+    """GGX maps of a parameter grid (H, W, P)."""
+    u = np.asarray(params, np.float64)
+    return SVBRDF(diffuse=np.clip(u[..., DIFFUSE], 0, 1), specular=np.clip(u[..., SPECULAR], 0, 1),
+                  roughness=np.clip(u[..., ROUGHNESS], 0, 1), normal=model.normals(u[..., SLOPES]), model="ggx")
+
+
+def from_svbrdf(svbrdf):
+    """The parameter grid (H, W, P) of GGX maps (log kurtosis 0)."""
+    n = svbrdf.normal.astype(np.float64)
+    n = n / np.maximum(n[..., 2:], 1e-3)
+    return np.concatenate([svbrdf.diffuse, svbrdf.specular, svbrdf.roughness[..., None], n[..., :2],
+                           np.zeros(svbrdf.shape + (1,))], axis=-1).astype(np.float64)
+
+
+def _check_stages(name, stages):
+    try:
+        out = [(None if cap is None else float(cap), int(iters)) for cap, iters in stages]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of (max frequency or None, iterations)") from None
+    if not out or any(it < 1 or (cap is not None and cap < 0) for cap, it in out):
+        raise ValueError(f"{name} must be non-empty, with iterations >= 1 and max frequencies >= 0")
+    return out
+
+
+def _jsonable_stages(stages):
+    return [[cap, it] for cap, it in stages]
+
+
+def _frequency_subset(frequencies, cap):
+    if cap is None:
+        return np.arange(len(frequencies))
+    return np.flatnonzero(np.max(np.abs(frequencies), axis=1) <= cap)
+
+
+def _dc_first(frequencies, cap):
+    """Indices of the frequencies up to ``cap``, DC first."""
+    idx = _frequency_subset(frequencies, cap)
+    return np.concatenate([idx[np.all(frequencies[idx] == 0, 1)], idx[~np.all(frequencies[idx] == 0, 1)]])
+
+
+def _subset(prep, idx):
+    return prep._replace(frequencies=prep.frequencies[idx], kd=prep.kd[:, idx])
+
+
+def _weights(meas, model_error):
+    """Per-measurement weights (H, W, J, 3): validity / sqrt(sigma^2 + (eps |z_DC|)^2)."""
+    dc = np.abs(meas.z[:, :, meas.index((0, 0))]).astype(np.float64)             # (H, W, 3)
+    sigma = np.ones(dc.shape) if meas.sigma is None else meas.sigma.astype(np.float64)
+    w = 1.0 / np.sqrt(sigma ** 2 + (model_error * dc) ** 2)
+    w = np.broadcast_to(w[:, :, None, :], meas.z.shape).copy()
+    if meas.valid is not None:
+        w *= meas.valid[..., None]
+    return w
+
+
+def _area(arr, shape):
+    rows, cols = shape
+    flat = arr.reshape(arr.shape[0], arr.shape[1], -1).astype(np.float64)
+    out = np.stack([cv2.resize(flat[..., c], (cols, rows), interpolation=cv2.INTER_AREA)
+                    for c in range(flat.shape[-1])], axis=-1)
+    return out.reshape((rows, cols) + arr.shape[2:])
+
+
+def _downsample(meas):
+    """The next pyramid level: 2 x 2 area averages (sigma halves, validity needs every source texel)."""
+    rows, cols = meas.shape
+    shape = ((rows + 1) // 2, (cols + 1) // 2)
+    z = _area(meas.z.real, shape) + 1j * _area(meas.z.imag, shape)
+    valid = None if meas.valid is None else _area(meas.valid.astype(np.float64), shape) > 0.999
+    sigma = None if meas.sigma is None else _area(meas.sigma, shape) / 2
+    return Measurements(z, meas.frequencies, _area(meas.points, shape), sigma, valid)
+
+
+def _upsample(u, shape):
+    rows, cols = shape
+    return np.stack([cv2.resize(u[..., c], (cols, rows), interpolation=cv2.INTER_LINEAR)
+                     for c in range(u.shape[-1])], axis=-1)
+
+
+def _guided_upsample(u, prep_all, meas, weight_all, *, cap=10):
+    """Upsample the parameters; near coarse edges each texel takes the best-fitting of its 3 x 3 coarse neighbours.
+
+    Every candidate's albedos are re-fitted in closed form (:func:`_albedo_fit`)
+    on the frequencies up to ``cap``, so a texel next to a material edge picks
+    the side it belongs to instead of a bilinear blend of both. Texels whose
+    coarse neighbourhood is uniform (every parameter within
+    :data:`_UNIFORM` of the centre) keep the bilinear value without a test.
+    """
+    rows, cols = meas.shape
+    count = rows * cols
+    coarse = u.shape[:2]
+    r = np.minimum(np.arange(rows) * coarse[0] // rows, coarse[0] - 1)
+    c = np.minimum(np.arange(cols) * coarse[1] // cols, coarse[1] - 1)
+    out = _upsample(u, meas.shape).reshape(count, -1)
+    padded = np.pad(u, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    spread = np.zeros(coarse)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            shifted = padded[1 + dr:1 + dr + coarse[0], 1 + dc:1 + dc + coarse[1]]
+            spread = np.maximum(spread, np.max(np.abs(shifted - u) / _UNIFORM, axis=-1))
+    todo = np.flatnonzero((spread[r[:, None], c[None, :]] > 1).reshape(-1))
+    if todo.size == 0:
+        return out.reshape(rows, cols, -1)
+    idx = _frequency_subset(meas.frequencies, cap)
+    prep = _subset(prep_all, idx)
+    z = meas.z[:, :, idx].reshape(count, len(idx), 3)[todo].astype(np.complex128)
+    w = weight_all[:, :, idx].reshape(count, len(idx), 3)[todo]
+    best_params = out[todo].copy()
+    best = _candidate_cost(prep, best_params, z, w, best_params, todo)
+    tr, tc = np.divmod(todo, cols)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            rr = np.clip(r[tr] + dr, 0, coarse[0] - 1)
+            cc = np.clip(c[tc] + dc, 0, coarse[1] - 1)
+            cand = u[rr, cc].copy()
+            cost = _candidate_cost(prep, cand, z, w, cand, todo)
+            better = cost < best
+            best_params[better] = cand[better]
+            best = np.where(better, cost, best)
+    out[todo] = best_params
+    return out.reshape(rows, cols, -1)
+
+
+_UNIFORM = np.array([0.06] * 6 + [0.06, 0.04, 0.04, 0.1])
+"""Per-parameter differences below which a coarse neighbourhood counts as uniform (guided upsampling)."""
+
+
+def _candidate_cost(prep, cand, z, w, out, index=slice(None)):
+    """Cost of parameter candidates (N, P) of texels ``index`` with albedos re-fitted (written into ``out``)."""
+    n = model.normals(cand[:, SLOPES])
+    diffuse = np.einsum("njc,nc->nj", prep.kd[index], n)
+    spec, w5 = model.specular(prep, cand[:, SLOPES], cand[:, ROUGHNESS], cand[:, KURTOSIS], index=index)
+    rho_d, rho_s, cost = _albedo_fit(diffuse, spec * (1 - w5)[:, None], spec * w5[:, None], z, w)
+    out[:, DIFFUSE] = rho_d
+    out[:, SPECULAR] = rho_s
+    return cost
+
+
+def _initialise(prep_all, meas, weight_all):
+    """Grid search over (roughness, slopes) on frequencies <= 4, albedos by non-negative least squares."""
+    idx = _frequency_subset(meas.frequencies, 4)
+    prep = _subset(prep_all, idx)
+    rows, cols = meas.shape
+    count = rows * cols
+    z = meas.z[:, :, idx].reshape(count, len(idx), 3).astype(np.complex128)
+    w = weight_all[:, :, idx].reshape(count, len(idx), 3)
+    best = np.full(count, np.inf)
+    u = np.zeros((count, len(PARAMS)))
+    for q1 in _INIT_SLOPES:
+        for q2 in _INIT_SLOPES:
+            q = np.broadcast_to([q1, q2], (count, 2))
+            n = model.normals(q)
+            diffuse = np.einsum("njc,nc->nj", prep.kd, n)
+            spec, w5 = model.specular(prep, np.broadcast_to(q, (len(_INIT_ROUGHNESS), count, 2)),
+                                      np.repeat(np.array(_INIT_ROUGHNESS)[:, None], count, 1),
+                                      np.zeros((len(_INIT_ROUGHNESS), count)))
+            for k, r in enumerate(_INIT_ROUGHNESS):
+                a = spec[k] * (1 - w5[k])[:, None]
+                b = spec[k] * w5[k][:, None]
+                rho_d, rho_s, cost = _albedo_fit(diffuse, a, b, z, w)
+                better = cost < best
+                best = np.where(better, cost, best)
+                u[better, DIFFUSE] = rho_d[better]
+                u[better, SPECULAR] = rho_s[better]
+                u[better, ROUGHNESS] = r
+                u[better, SLOPES] = [q1, q2]
+    return u.reshape(rows, cols, len(PARAMS))
+
+
+def _albedo_fit(d, a, b, z, w):
+    """Per texel and channel, min over x, y >= 0 of |w (x d + y a + b - z)|^2: x (N, 3), y (N, 3), cost (N,)."""
+    w2 = w * w
+    t = z - b[..., None]
+    dd = np.sum(w2 * np.abs(d[..., None]) ** 2, axis=1)
+    aa = np.sum(w2 * np.abs(a[..., None]) ** 2, axis=1)
+    da = np.sum(w2 * (np.conj(d) * a)[..., None], axis=1).real
+    dt = np.sum(w2 * (np.conj(d)[..., None] * t), axis=1).real
+    at = np.sum(w2 * (np.conj(a)[..., None] * t), axis=1).real
+    tt = np.sum(w2 * np.abs(t) ** 2, axis=1)
+    det = dd * aa - da * da
+    safe = np.where(np.abs(det) > 1e-30, det, 1e-30)
+    x = (aa * dt - da * at) / safe
+    y = (dd * at - da * dt) / safe
+    only_x = np.clip(dt / np.maximum(dd, 1e-30), 0, None)
+    only_y = np.clip(at / np.maximum(aa, 1e-30), 0, None)
+    x_neg, y_neg = x < 0, y < 0
+    x = np.where(x_neg, 0.0, np.where(y_neg, only_x, x))
+    y = np.where(y_neg, 0.0, np.where(x_neg, only_y, y))
+    x, y = np.clip(x, 0, 1), np.clip(y, 0, 1)
+    cost = tt - 2 * x * dt - 2 * y * at + x * x * dd + y * y * aa + 2 * x * y * da
+    return x, y, cost.sum(axis=1)
+
+
+def _confidence(u, cov, data_cost, meas, free):
+    """Confidence in [0, 1] from posterior standard deviations scaled by the residual."""
+    n_resid = 2 * meas.z.shape[2] * 3
+    scale = np.maximum(1.0, data_cost / n_resid)
+    var = np.diagonal(cov, axis1=-2, axis2=-1) * scale[..., None]
+    tol = CONFIDENCE_TOLERANCES
+    ratio = (var[..., DIFFUSE].sum(-1) / tol["diffuse"] ** 2 + var[..., SPECULAR].sum(-1) / tol["specular"] ** 2
+             + var[..., SLOPES].sum(-1) / tol["slope"] ** 2)
+    specular = u[..., SPECULAR].mean(-1) > 0.02
+    ratio = ratio + np.where(specular, var[..., ROUGHNESS] / tol["roughness"] ** 2, 0.0)
+    conf = 1.0 / np.sqrt(1.0 + ratio)
+    if meas.valid is not None:
+        conf = conf * meas.valid.mean(axis=-1)
+    return conf.astype(np.float32)

@@ -1,0 +1,534 @@
+"""The one-shot fit: objective, L-BFGS over scales, and the result."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from server.material import BRDF_MODELS, Camera, render, render_vjp, to_ggx
+from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
+from server.oneshot._maps import Layout
+from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
+from server.oneshot._priors import PRIOR_TERMS, StationarityPrior
+from server.oneshot._setup import build_problem
+
+DEFAULTS = {
+    "n_tiles": 15, "tile": 64, "working_side": 256, "spacing": 0.75, "levels": 2, "iterations": (120, 100),
+    "model": "ggx", "specular": "grey", "highlight": "fit", "preconditioner": "fourier", "descriptor": "gram",
+    "prior_weight": 0.05, "prior_terms": None, "prior_cutoff": 2.0, "low_cut": 2.0, "spectrum_power": 1.0,
+    "step_scales": None, "init_noise": 0.5, "patience": 15, "rel_tol": 1e-3, "max_seconds": None,
+    "expand": None, "rng": 0,
+}
+"""Default options of :func:`fit` (see its docstring)."""
+
+PRESETS = {
+    "default": {},
+    "quick": {"n_tiles": 9, "iterations": (60, 30)},
+}
+"""Named option sets over :data:`DEFAULTS`; explicit options win."""
+
+STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.2}
+"""Default per-group step scales sigma_g (log albedo, roughness variable, slope), see ``_precondition``."""
+
+SPECULAR = {"rgb": 3, "grey": 1}
+
+START_CHROMA = 0.3
+"""Share of the starting noise of the diffuse channels that differs between them."""
+
+
+@dataclasses.dataclass
+class _Level:
+    """One scale of the coarse-to-fine fit."""
+
+    factor: int
+    size: int
+    points: np.ndarray        # (K * S, S, 3)
+    photo_tiles: np.ndarray   # (K, S, S, 3)
+    layout: Layout
+    precond: object
+    transform: TileTransform
+    descriptor: object
+    prior: StationarityPrior | None
+
+
+def _block_mean(a, factor):
+    """Average of factor x factor blocks over axes 1 and 2 of (K, S, S, C)."""
+    if factor == 1:
+        return a
+    k, rows, cols, c = a.shape
+    return a.reshape(k, rows // factor, factor, cols // factor, factor, c).mean(axis=(2, 4))
+
+
+def tile_shifts(count, size):
+    """(K, 2) circular shifts (rows, cols) of the solution tile in each photo tile's rendering.
+
+    The k-th rendering shows the periodic tile rolled by about ``(0.618 k, 0.382 k)`` tiles, so
+    that its wrap-around seams fall inside some renderings: the descriptor sees them, and the tile
+    comes out seamless (the Gram statistics do not care where the tile starts).
+    """
+    k = np.arange(count)[:, None]
+    return (np.round(np.mod(k * np.array([0.618034, 0.381966]), 1.0) * size).astype(int)) % size
+
+
+def _stack(svbrdf, shifts):
+    """The tile's maps, rolled by each shift, stacked down the rows (one block per photo tile)."""
+    return svbrdf.replace(**{name: np.concatenate([np.roll(value, tuple(shift), axis=(0, 1)) for shift in shifts])
+                             for name, value in svbrdf.maps().items()})
+
+
+def _fold(grad, shifts):
+    """The adjoint of :func:`_stack`: the blocks of a stacked gradient rolled back and summed."""
+    blocks = grad.reshape((len(shifts), grad.shape[0] // len(shifts)) + grad.shape[1:])
+    return sum(np.roll(block, tuple(-shift), axis=(0, 1)) for block, shift in zip(blocks, shifts))
+
+
+class Objective:
+    """Total loss and gradient in the preconditioned variables at one level, with timings."""
+
+    def __init__(self, level, problem, *, model, prior_weight):
+        self.level = level
+        self.problem = problem
+        self.model = model
+        self.prior_weight = prior_weight
+        self.count = len(problem.origins)
+        self.shifts = tile_shifts(self.count, level.size)
+        self.timings = {"descriptor_s": 0.0, "render_s": 0.0, "prior_s": 0.0, "objective_s": 0.0, "evaluations": 0}
+        self.last = {}
+        self._cache = (None, None)
+
+    def maps(self, x):
+        u = self.level.precond.forward(np.asarray(x, np.float64))
+        svbrdf, prior_channels = self.level.layout.svbrdf(u, model=self.model)
+        return u, svbrdf, prior_channels
+
+    def render_tiles(self, svbrdf):
+        """(K, S, S, 3) linear renderings of the tile under every photo tile's lighting."""
+        size = self.level.size
+        rad = render(_stack(svbrdf, self.shifts), self.level.points, self.problem.eye, self.problem.light,
+                     model=self.model, dtype=np.float64)
+        return rad.reshape(self.count, size, size, 3)
+
+    def render_vjp(self, svbrdf, grad_rad):
+        """Tile-shaped map gradients of ``sum(grad_rad * renderings)``, ``grad_rad`` (K * S, S, 3)."""
+        _, grads = render_vjp(_stack(svbrdf, self.shifts), self.level.points, self.problem.eye, self.problem.light,
+                              grad_rad, model=self.model, dtype=np.float64)
+        return {name: _fold(g, self.shifts) for name, g in grads.items()}
+
+    def __call__(self, x):
+        if self._cache[0] is not None and np.array_equal(self._cache[0], x):
+            return self._cache[1]
+        start = time.perf_counter()
+        value = self._evaluate(x)
+        self.timings["objective_s"] += time.perf_counter() - start
+        self._cache = (np.array(x, copy=True), value)
+        return value
+
+    def _evaluate(self, x):
+        level = self.level
+        u, svbrdf, prior_channels = self.maps(x)
+        start = time.perf_counter()
+        rad = self.render_tiles(svbrdf)
+        self.timings["render_s"] += time.perf_counter() - start
+        start = time.perf_counter()
+        losses, grad_t = level.descriptor(level.transform(rad))
+        self.timings["descriptor_s"] += time.perf_counter() - start
+        start = time.perf_counter()
+        grad_rad = level.transform.backward(rad, grad_t).reshape(-1, level.size, 3)
+        grads = self.render_vjp(svbrdf, grad_rad)
+        self.timings["render_s"] += time.perf_counter() - start
+        start = time.perf_counter()
+        if level.prior is not None and self.prior_weight > 0:
+            prior, prior_grad, terms = level.prior(prior_channels)
+            prior, prior_grad = self.prior_weight * prior, self.prior_weight * prior_grad
+        else:
+            prior, prior_grad, terms = 0.0, np.zeros_like(prior_channels), {}
+        g_u = level.layout.backward(u, svbrdf, grads, prior_grad)
+        g_x = level.precond.adjoint(g_u)
+        self.timings["prior_s"] += time.perf_counter() - start
+        self.timings["evaluations"] += 1
+        data = float(np.sum(losses))
+        self.last = {"data": data, "prior": float(prior), "terms": terms}
+        return data + prior, g_x
+
+
+def _upsample(u, factor, layout):
+    """Fourier (periodic) upsampling of a channel stack; heights scale with the texel size."""
+    from scipy.signal import resample
+
+    if factor == 1:
+        return u
+    size = u.shape[-1] * factor
+    out = resample(resample(u, size, axis=1), size, axis=2)
+    out[layout.groups.index("height")] *= factor
+    return out
+
+
+def _check_options(options):
+    unknown = set(options) - set(DEFAULTS) - {"preset", "model_dir", "threads", "provider", "layer_weights"}
+    if unknown:
+        raise ValueError(f"unknown oneshot options {sorted(unknown)}; known: {sorted(DEFAULTS)} and preset")
+    preset = options.get("preset", "default")
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)} (got {preset!r})")
+    merged = dict(DEFAULTS, **PRESETS[preset])
+    merged.update({k: v for k, v in options.items() if k in DEFAULTS})
+    extra = {k: options[k] for k in ("model_dir", "threads", "provider", "layer_weights") if k in options}
+
+    def positive_int(name, low=1):
+        value = merged[name]
+        if isinstance(value, bool) or int(value) != value or value < low:
+            raise ValueError(f"{name} must be an integer >= {low} (got {value!r})")
+        merged[name] = int(value)
+
+    positive_int("n_tiles")
+    positive_int("tile", 16)
+    positive_int("working_side", 16)
+    positive_int("levels")
+    positive_int("patience")
+    levels = merged["levels"]
+    if merged["tile"] % (16 * 2 ** (levels - 1)):
+        raise ValueError(f"tile must be a multiple of {16 * 2 ** (levels - 1)} for {levels} level(s) "
+                         f"(the descriptor needs multiples of 16 at every scale; got {merged['tile']})")
+    iterations = merged["iterations"]
+    iterations = [iterations] * levels if np.isscalar(iterations) else list(iterations)
+    if len(iterations) != levels or any(isinstance(i, bool) or int(i) != i or i < 0 for i in iterations):
+        raise ValueError(f"iterations must be a non-negative integer or one per level, coarse to fine "
+                         f"({levels} values; got {merged['iterations']!r})")
+    merged["iterations"] = tuple(int(i) for i in iterations)
+    for name, allowed in (("model", tuple(BRDF_MODELS)), ("specular", tuple(SPECULAR)),
+                          ("preconditioner", PRECONDITIONERS), ("descriptor", DESCRIPTORS)):
+        if merged[name] not in allowed:
+            raise ValueError(f"{name} must be one of {allowed} (got {merged[name]!r})")
+    if merged["model"] == "model_a":
+        raise ValueError("model must be 'ggx' or 'blinn_phong' (the one-shot fit is isotropic)")
+    for name in ("spacing", "prior_cutoff", "low_cut", "init_noise", "rel_tol"):
+        if not (np.isfinite(merged[name]) and merged[name] > 0):
+            raise ValueError(f"{name} must be a positive number (got {merged[name]!r})")
+    for name in ("prior_weight", "spectrum_power"):
+        if not (np.isfinite(merged[name]) and merged[name] >= 0):
+            raise ValueError(f"{name} must be a non-negative number (got {merged[name]!r})")
+    if merged["max_seconds"] is not None and not merged["max_seconds"] > 0:
+        raise ValueError(f"max_seconds must be positive or None (got {merged['max_seconds']!r})")
+    terms = merged["prior_terms"]
+    if terms is not None and (not isinstance(terms, dict) or set(terms) - set(PRIOR_TERMS)):
+        raise ValueError(f"prior_terms must be a dict with keys from {PRIOR_TERMS} (got {terms!r})")
+    scales = dict(STEP_SCALES, **(merged["step_scales"] or {}))
+    if set(scales) != set(STEP_SCALES) or not all(v > 0 for v in scales.values()):
+        raise ValueError(f"step_scales must map {tuple(STEP_SCALES)} to positive numbers "
+                         f"(got {merged['step_scales']!r})")
+    merged["step_scales"] = scales
+    highlight = merged["highlight"]
+    if not (highlight in ("fit", "centre") or (not isinstance(highlight, str) and np.shape(highlight) == (2,))):
+        raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
+    if merged["expand"] is not None:
+        expand = tuple(int(v) for v in np.broadcast_to(merged["expand"], (2,)))
+        if min(expand) < 1:
+            raise ValueError(f"expand must be a positive (rows, cols) size (got {merged['expand']!r})")
+        merged["expand"] = expand
+    merged["preset"] = preset
+    return merged, extra
+
+
+def _photo_array(flash):
+    from server.capture import Photo
+
+    image = flash.linear if isinstance(flash, Photo) else flash
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype.kind != "f":
+        raise ValueError(f"flash must be a Photo or an (H, W, 3) float linear RGB image (got {image.shape}, "
+                         f"{image.dtype})")
+    if not np.all(np.isfinite(image)):
+        raise ValueError("flash contains NaN or infinite values")
+    return np.clip(image, 0.0, None).astype(np.float32)
+
+
+def _make_level(problem, factor, settings, extra):
+    size = problem.tile // factor
+    points = _block_mean(problem.tile_points(), factor).reshape(-1, size, 3)
+    photo_tiles = _block_mean(problem.photo_tiles().astype(np.float64), factor)
+    layout = Layout(size, SPECULAR[settings["specular"]])
+    scales = [settings["step_scales"][g] for g in layout.groups]
+    heights = [g == "height" for g in layout.groups]
+    photo = problem.photo
+    if factor > 1:
+        import cv2
+
+        photo = cv2.resize(photo, (photo.shape[1] // factor, photo.shape[0] // factor), interpolation=cv2.INTER_AREA)
+    precond = make_preconditioner(settings["preconditioner"], size, scales, heights, photo=photo,
+                                  low_cut=settings["low_cut"], spectrum_power=settings["spectrum_power"])
+    transform = TileTransform(photo_tiles)
+    descriptor_options = {} if settings["descriptor"] == "spectrum" else extra
+    descriptor = make_descriptor(settings["descriptor"], transform(photo_tiles), **descriptor_options)
+    prior = (StationarityPrior(size, cutoff=settings["prior_cutoff"], term_weights=settings["prior_terms"])
+             if settings["prior_weight"] > 0 else None)
+    return _Level(factor, size, points, photo_tiles, layout, precond, transform, descriptor, prior)
+
+
+def _start(level, problem, rng, noise):
+    """Variables of the homogeneous fit plus stationary noise shaped by the preconditioner.
+
+    The noise of the three diffuse channels is mostly shared (chroma at :data:`START_CHROMA` of
+    it): textures vary more in brightness than in hue.
+    """
+    u = level.layout.channels_of(problem.homogeneous)
+    wiggle = noise * level.precond.forward(rng.standard_normal(level.precond.n_vars))
+    common = wiggle[0:3].mean(axis=0)
+    wiggle[0:3] = common + START_CHROMA * (wiggle[0:3] - common)
+    return level.precond.inverse(u + wiggle)
+
+
+def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report):
+    """L-BFGS (scipy) with an early stop; returns (x, history, reason, seconds of the iterations)."""
+    from scipy.optimize import minimize
+
+    history = []
+    state = {"reason": "iterations"}
+    f0, _ = objective(x0)
+    history.append((f0, objective.last["data"], objective.last["prior"]))
+    report(0, f0)
+
+    def callback(intermediate_result):
+        history.append((float(intermediate_result.fun), objective.last["data"], objective.last["prior"]))
+        report(len(history) - 1, history[-1][0])
+        if len(history) > patience:
+            before, now = history[-1 - patience][0], history[-1][0]
+            if before - now < rel_tol * patience * abs(now):
+                state["reason"] = "converged"
+                raise StopIteration
+        if deadline is not None and time.perf_counter() > deadline:
+            state["reason"] = "time limit"
+            raise StopIteration
+
+    if iterations == 0:
+        return x0, history, "no iterations", 0.0
+    started = time.perf_counter()
+    result = minimize(objective, x0, jac=True, method="L-BFGS-B", callback=callback,
+                      options={"maxiter": iterations, "maxfun": 2 * iterations + 10, "maxcor": 20,
+                               "ftol": 0.0, "gtol": 0.0})
+    if state["reason"] == "iterations" and not result.success and result.nit < iterations:
+        state["reason"] = str(result.message)
+    return result.x, history, state["reason"], time.perf_counter() - started
+
+
+def _finish(svbrdf):
+    """Unit normals, albedos scaled down so their 99.5th percentile is at most 1; returns (svbrdf, factor)."""
+    normal = svbrdf.normal / np.linalg.norm(svbrdf.normal, axis=-1, keepdims=True)
+    top = max(float(np.percentile(svbrdf.diffuse, 99.5)), float(np.percentile(svbrdf.specular, 99.5)), 1e-12)
+    factor = min(1.0, 1.0 / top)
+    return svbrdf.replace(diffuse=np.clip(svbrdf.diffuse * factor, 0.0, 1.0),
+                          specular=np.clip(svbrdf.specular * factor, 0.0, 1.0), normal=normal), factor
+
+
+def _overlay(problem, renderings):
+    """Display image: the working photo, and the photo with the re-rendered tiles pasted at their places."""
+    import cv2
+
+    from server.export.previews import display_exposure, tone_map
+
+    exposure = display_exposure(problem.photo)
+    photo = tone_map(problem.photo, exposure)
+    pasted = problem.photo.copy()
+    for k in reversed(range(len(problem.origins))):
+        rows, cols = problem.window(k)
+        pasted[rows, cols] = np.minimum(renderings[k], 1.0)
+    pasted = np.ascontiguousarray(tone_map(pasted, exposure))
+    for k in range(len(problem.origins)):
+        r, c = (int(v) for v in problem.origins[k])
+        cv2.rectangle(pasted, (c, r), (c + problem.tile - 1, r + problem.tile - 1), (1.0, 0.85, 0.1), 1)
+    gap = np.full((photo.shape[0], 4, 3), 0.2, np.float32)
+    return np.concatenate([photo, gap, pasted], axis=1).astype(np.float32)
+
+
+def fit(flash, noflash=None, *, camera, progress=None, **options):
+    """Reconstruct a stationary SVBRDF tile from one flash photo (Publication III).
+
+    Parameters
+    ----------
+    flash : server.capture.Photo or (H, W, 3) ndarray
+        The flash photo, linear RGB.
+    noflash : None
+        Not used (the method needs the flash photo only); accepted for the
+        :mod:`server.reconstruct` interface.
+    camera : Camera
+        The photo's camera.
+    progress : callable, optional
+        ``progress(stage, fraction, **details)``: stages ``"setup"``,
+        ``"fit"`` (details ``level``, ``iteration``, ``loss``) and
+        ``"result"``; ``fraction`` in [0, 1].
+    **options
+        ``preset`` ("default" or "quick", :data:`PRESETS`) and any of
+        :data:`DEFAULTS`, which win over the preset:
+
+        - ``n_tiles`` (15), ``tile`` (64 px at the working resolution; a
+          multiple of 16 at every level), ``working_side`` (256: long side
+          the photo is reduced to), ``spacing`` (0.75: least distance between
+          tile centres, in tiles);
+        - ``levels`` (2: coarse-to-fine scales, each halving the tile),
+          ``iterations`` (L-BFGS iterations per level, coarse to fine, or one
+          int for all), ``patience`` and ``rel_tol`` (early stop when the loss
+          fell by less than ``rel_tol`` per iteration over ``patience``
+          iterations), ``max_seconds`` (time limit of the optimisation);
+        - ``model`` ("ggx" or "blinn_phong", the paper's), ``specular``
+          ("grey", default, or "rgb": a coloured specular albedo, for metals);
+        - ``highlight`` ("fit": the mirror point from a homogeneous fit,
+          "centre", or a (row, col) pixel of the photo);
+        - ablations: ``preconditioner`` ("fourier", "none", "pyramid"),
+          ``descriptor`` ("gram", "spectrum"), ``prior_weight`` (0.05; 0 =
+          no stationarity prior);
+        - tuning: ``prior_terms`` (weights of :data:`PRIOR_TERMS`),
+          ``prior_cutoff`` (2 cycles per tile), ``low_cut`` (2 cycles per
+          tile), ``spectrum_power`` (1; 0 = no photo spectrum weighting),
+          ``step_scales`` (:data:`STEP_SCALES`), ``init_noise`` (0.5);
+        - ``expand``: (rows, cols) of the tiled maps in ``extra_results``
+          (default: the working photo's size); ``rng``: seed or Generator of
+          the starting noise; ``model_dir``, ``threads``, ``provider``,
+          ``layer_weights``: passed to :mod:`server.descriptor`.
+
+    Returns
+    -------
+    server.reconstruct.FitResult
+        ``svbrdf``: the S x S tile (``metadata["tileable"] = True``, albedos
+        relative); ``extra_results["expanded"]``: the tile repeated to
+        ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
+        beside the photo with the re-rendered tiles pasted in; ``info``:
+        settings, tiles, loss curves, per-level iterations and timings,
+        ``speed`` and ``warnings``.
+
+    Raises
+    ------
+    ValueError
+        Bad options or photo.
+    server.capture.CaptureError
+        ``NoHighlight``, ``OverExposed`` (the highlight is clipped),
+        ``ImageTooSmall`` (too few tiles fit).
+    """
+    from server.reconstruct import FitResult
+
+    started = time.perf_counter()
+    del noflash
+    settings, extra = _check_options(options)
+    if not isinstance(camera, Camera):
+        raise ValueError(f"camera must be a Camera (got {type(camera).__name__})")
+    image = _photo_array(flash)
+    if (camera.height, camera.width) != image.shape[:2]:
+        raise ValueError(f"camera is {camera.width} x {camera.height}, the photo {image.shape[1]} x {image.shape[0]}")
+    report = progress or (lambda stage, fraction, **details: None)
+    rng = np.random.default_rng(settings["rng"])
+    report("setup", 0.0)
+    problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
+                            spacing=settings["spacing"], working_side=settings["working_side"],
+                            model=settings["model"], highlight=settings["highlight"])
+    setup_s = time.perf_counter() - started
+
+    factors = [2 ** level for level in reversed(range(settings["levels"]))]
+    costs = np.array([(settings["tile"] // f) ** 2 * max(n, 1) for f, n in zip(factors, settings["iterations"])],
+                     np.float64)
+    done = np.concatenate([[0.0], np.cumsum(costs)]) / costs.sum()
+    deadline = None if settings["max_seconds"] is None else time.perf_counter() + settings["max_seconds"]
+    curves = {"loss": [], "data": [], "prior": []}
+    records = []
+    x, previous = None, None
+    for index, (factor, iterations) in enumerate(zip(factors, settings["iterations"])):
+        level_started = time.perf_counter()
+        level = _make_level(problem, factor, settings, extra)
+        objective = Objective(level, problem, model=settings["model"], prior_weight=settings["prior_weight"])
+        if previous is None:
+            x = _start(level, problem, rng, settings["init_noise"])
+        else:
+            x = level.precond.inverse(_upsample(previous[0], previous[1] // factor, level.layout))
+
+        def level_report(iteration, loss, index=index, iterations=iterations):
+            fraction = done[index] + (done[index + 1] - done[index]) * min(iteration / max(iterations, 1), 1.0)
+            report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=iteration, loss=float(loss))
+
+        x, history, reason, loop_s = _minimise(objective, x, iterations=iterations, patience=settings["patience"],
+                                       rel_tol=settings["rel_tol"], deadline=deadline, report=level_report)
+        previous = (level.precond.forward(x), factor)
+        seconds = time.perf_counter() - level_started
+        steps = max(len(history) - 1, 1)
+        evaluations = objective.timings["evaluations"]
+        records.append({
+            "tile": level.size, "iterations": len(history) - 1, "evaluations": evaluations, "stopped": reason,
+            "loss_start": history[0][0], "loss_end": history[-1][0], "data_end": history[-1][1],
+            "prior_end": history[-1][2], "seconds": round(seconds, 3),
+            **{k: round(v, 3) for k, v in objective.timings.items() if k != "evaluations"},
+            "seconds_per_iteration": round(loop_s / steps, 4),
+            "descriptor_seconds_per_call": round(objective.timings["descriptor_s"] / max(evaluations, 1), 4)})
+        for key, column in (("loss", 0), ("data", 1), ("prior", 2)):
+            curves[key].extend(float(h[column]) for h in history)
+        final_objective = objective
+
+    report("result", 0.95)
+    _, tile, _ = final_objective.maps(x)
+    renderings = final_objective.render_tiles(tile)
+    tile, factor = _finish(tile)
+    tile.metadata["tileable"] = True
+    expand = settings["expand"] or problem.photo.shape[:2]
+    reps = (-(-expand[0] // tile.shape[0]), -(-expand[1] // tile.shape[1]))
+    expanded = tile.replace(**{k: np.tile(v, reps + (1,) * (v.ndim - 2))[:expand[0], :expand[1]]
+                               for k, v in tile.maps().items()},
+                            metadata=dict(tile.metadata, tileable=bool(expand[0] % tile.shape[0] == 0
+                                                                       and expand[1] % tile.shape[1] == 0)))
+    fine = records[-1]
+    info = {
+        "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in settings.items() if k != "rng"
+                     } | {"rng": settings["rng"] if isinstance(settings["rng"], int) else None},
+        "working_size": list(problem.photo.shape[:2]), "working_scale": problem.scale,
+        "tiles": [{"row": int(r), "col": int(c)} for r, c in problem.origins], "tile_size": problem.tile,
+        "highlight": {"row": problem.highlight[0], "col": problem.highlight[1],
+                      "world_offset": [float(problem.eye[0]), float(problem.eye[1])],
+                      "contrast": problem.contrast},
+        "stationarity": problem.stationarity,
+        "light_intensity": float(problem.light.intensity[0]) / factor, "albedo_normalisation": factor,
+        "homogeneous_fit": {"diffuse": problem.homogeneous.diffuse[0, 0].tolist(),
+                            "specular": float(problem.homogeneous.specular[0, 0, 0]),
+                            "roughness": float(problem.homogeneous.roughness[0, 0])},
+        "levels": records,
+        "iterations": int(sum(r["iterations"] for r in records)),
+        "loss_curve": curves["loss"], "data_curve": curves["data"], "prior_curve": curves["prior"],
+        "final_prior_terms": final_objective.last.get("terms", {}),
+        "speed": {"seconds_per_iteration": fine["seconds_per_iteration"],
+                  "descriptor_seconds_per_call": fine["descriptor_seconds_per_call"],
+                  "ratio": round(fine["seconds_per_iteration"] / max(fine["descriptor_seconds_per_call"], 1e-9), 3)},
+        "timings": {"setup_s": round(setup_s, 3), "optimise_s": round(sum(r["seconds"] for r in records), 3)},
+        "overlay": "extra image 'overlay': display-encoded (sRGB, exposed like the photo), not linear radiance",
+        "warnings": list(problem.warnings),
+    }
+    overlay = _overlay(problem, renderings)
+    info["timings"]["fit_s"] = round(time.perf_counter() - started, 3)
+    report("result", 1.0)
+    return FitResult(svbrdf=tile, extra_images={"overlay": overlay}, extra_results={"expanded": expanded},
+                     info=info)
+
+
+BENCH_ENVIRONMENT = "SVBRDF_BENCH_ONESHOT"
+"""Environment variable with JSON options for :func:`bench_run` (e.g. ``{"preset": "quick"}``)."""
+
+
+def bench_run(inputs, **options):
+    """:func:`fit` on a ``tools/bench.py`` ``Inputs``; returns ``(tile, info)`` with the tile in GGX.
+
+    Options in the JSON object of ``$SVBRDF_BENCH_ONESHOT`` apply first (a
+    smaller budget for a whole benchmark run); ``options`` (the registry's
+    ablation flags) win over them.
+    """
+    import json
+    import os
+
+    text = os.environ.get(BENCH_ENVIRONMENT, "")
+    try:
+        base = json.loads(text) if text.strip() else {}
+    except json.JSONDecodeError as error:
+        raise ValueError(f"${BENCH_ENVIRONMENT} must hold a JSON object of oneshot options ({error})") from None
+    if not isinstance(base, dict):
+        raise ValueError(f"${BENCH_ENVIRONMENT} must hold a JSON object of oneshot options (got {text!r})")
+    result = fit(inputs.flash, camera=inputs.camera, **{**base, **options})
+    tile = result.svbrdf
+    if tile.model != "ggx":
+        tile, report = to_ggx(tile)
+        result.info["conversion"] = {k: v for k, v in report.items() if k != "table"}
+    info = {k: v for k, v in result.info.items() if k not in ("loss_curve", "data_curve", "prior_curve")}
+    info["loss_curve_every_10"] = result.info["loss_curve"][::10]
+    return tile, info

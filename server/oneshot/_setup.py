@@ -1,0 +1,409 @@
+"""From a flash photo to the fitting problem: working image, lighting, highlight, tiles, input checks.
+
+Geometry (DESIGN.md section 3): the camera looks straight down from
+``(0, 0, 1)``; a pixel's surface point is ``camera.surface_points()``. A
+hand-held phone is never exactly head-on, and the flash sits beside the lens,
+so the highlight (the mirror point of the co-located flash and eye) is seldom
+at the photo's centre. The set-up fits one *homogeneous* material under the
+flash to a small blurred copy of the photo (constant diffuse RGB, grey
+specular, roughness, and the world offset ``(ox, oy)`` of the mirror point),
+and then lights the fit from ``eye = light = (ox, oy, 1)``: the head-on model
+moved over the highlight. Every tile keeps its own window of surface points
+(``camera.surface_points(rows, cols)``), so each one sees the near-field
+directions and ``1 / r**2`` fall-off of its place in the photo.
+
+Tiles (the thesis, 6.3.2: "15 tiles scattered around the specular
+highlight"): candidate centres on a fine grid are taken in order of distance
+from the highlight and kept when at least ``spacing * tile`` pixels from every
+tile kept so far, until ``n_tiles`` are placed.
+
+Checks, each with a message the user can act on:
+
+=====================  =========  ==========================================================
+finding                severity   measure
+=====================  =========  ==========================================================
+no highlight           error      log(peak / median) of the blurred luminance < 0.05
+weak highlight         warning    the same < 0.25
+clipped highlight      error      > 30% of the tile at the highlight saturated (>= 0.98)
+clipped highlight      warning    > 2% of the tiles' pixels saturated
+too small              error      fewer than ``MIN_TILES`` tiles fit, or the photo is
+                                  smaller than one tile
+few tiles              warning    fewer than ``n_tiles`` fit at the spacing (spacing halved)
+highlight off centre   warning    fitted mirror point farther than 60% of the half-diagonal
+not stationary         warning    :func:`stationarity_measure` of the photo over the
+                                  homogeneous fit's shading > 0.6
+=====================  =========  ==========================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+
+from server.capture import CaptureError, ImageTooSmall, Issue, OverExposed, luminance
+from server.material import SVBRDF, Camera, PointLight, render
+from server.oneshot._data import tone
+
+MIN_TILES = 4
+"""Fewest tiles a fit runs with."""
+
+CLIP_LEVEL = 0.98
+"""Photo values at or above this count as saturated (server.capture's level)."""
+
+NO_HIGHLIGHT_CONTRAST = 0.05
+WEAK_HIGHLIGHT_CONTRAST = 0.25
+CLIPPED_TILE_ERROR = 0.30
+CLIPPED_WARNING = 0.02
+OFF_CENTRE_WARNING = 0.6
+STATIONARITY_WARNING = 0.6
+CONTRAST_FLOOR = 0.05
+"""Within-window spreads of log luminance below about this count as flat in :func:`stationarity_measure`."""
+INITIAL_FIT_SIDE = 32
+PULL = 0.05
+"""Weak pull of the homogeneous fit's log specular toward log 0.04 and roughness toward 0.4 (per residual)."""
+MIN_LOBE_RATIO = 0.25
+"""A fitted highlight weaker than this times the diffuse level does not locate the mirror point: use the centre."""
+OFFSET_BOUND = 0.4
+"""The fitted mirror point stays within this fraction of the half-width and half-height of the photo."""
+ALBEDO_TARGET = 0.5
+"""The light intensity is chosen so that the brightest albedo of the homogeneous fit is this."""
+
+
+class NoHighlight(CaptureError):
+    """The flash photo shows no flash highlight: it looks evenly lit."""
+
+    code = "no_highlight"
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """The fitting problem at the working resolution.
+
+    Attributes
+    ----------
+    photo : (H, W, 3) float32 ndarray
+        The working flash photo, linear RGB.
+    camera : Camera
+        The camera of the working photo.
+    eye : (3,) float32 ndarray
+        Viewer position: the camera moved over the fitted mirror point.
+    light : PointLight
+        The flash at ``eye`` with the chosen intensity.
+    tile : int
+        Tile side in pixels.
+    origins : (K, 2) int ndarray
+        (row, col) of each tile's top-left pixel, nearest to the highlight first.
+    highlight : (float, float)
+        (row, col) pixel of the fitted mirror point.
+    homogeneous : SVBRDF
+        The 1 x 1 homogeneous fit (at the chosen light intensity).
+    scale : float
+        Working size over the photo's size.
+    contrast : float
+        log(peak / median) of the blurred luminance.
+    stationarity : float
+        The non-stationarity measure of the table above (0 for a stationary photo).
+    warnings : list of dict
+        :class:`server.capture.Issue` dicts.
+    """
+
+    photo: np.ndarray
+    camera: Camera
+    eye: np.ndarray
+    light: PointLight
+    tile: int
+    origins: np.ndarray
+    highlight: tuple
+    homogeneous: SVBRDF
+    scale: float
+    contrast: float
+    stationarity: float
+    warnings: list
+
+    def window(self, k):
+        """(rows, cols) slices of tile ``k``."""
+        r, c = (int(v) for v in self.origins[k])
+        return slice(r, r + self.tile), slice(c, c + self.tile)
+
+    def photo_tiles(self):
+        """(K, S, S, 3) float32: the photo's tiles."""
+        return np.stack([self.photo[self.window(k)] for k in range(len(self.origins))])
+
+    def tile_points(self):
+        """(K, S, S, 3) float32: the surface points of every tile's window."""
+        return np.stack([self.camera.surface_points(*self.window(k)) for k in range(len(self.origins))])
+
+
+def _warning(code, message, value=None, threshold=None):
+    return Issue(code, "warning", message, None if value is None else float(value),
+                 None if threshold is None else float(threshold), "flash").as_dict()
+
+
+def working_photo(photo, camera, working_side):
+    """The photo area-averaged so that its long side is at most ``working_side``; returns (image, camera, scale)."""
+    rows, cols = photo.shape[:2]
+    scale = min(1.0, working_side / max(rows, cols))
+    if scale >= 1.0:
+        return np.ascontiguousarray(photo, np.float32), camera, 1.0
+    size = (max(1, round(cols * scale)), max(1, round(rows * scale)))
+    small = cv2.resize(np.asarray(photo, np.float32), size, interpolation=cv2.INTER_AREA)
+    scale = size[0] / cols
+    return small, Camera(size[0], size[1], camera.focal_px * scale, camera.distance), scale
+
+
+def highlight_contrast(photo):
+    """log(peak / median) of the luminance blurred by 5% of the long side: 0 for an evenly lit photo."""
+    lum = luminance(photo).astype(np.float32)
+    sigma = 0.05 * max(lum.shape)
+    blurred = cv2.GaussianBlur(lum, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+    median = float(np.median(blurred))
+    return float(np.log(max(float(blurred.max()), 1e-12) / max(median, 1e-12)))
+
+
+def _sigmoid(v):
+    return 1.0 / (1.0 + np.exp(-v))
+
+
+def _logit(roughness):
+    """The homogeneous fit's roughness variable: roughness = 0.03 + 0.97 sigmoid(v)."""
+    q = (roughness - 0.03) / 0.97
+    return float(np.log(q / (1.0 - q)))
+
+
+def homogeneous_fit(photo, camera, *, model, fit_offset=True):
+    """Fit one constant material and the mirror-point offset under the flash to a small copy of the photo.
+
+    Parameters
+    ----------
+    photo : (H, W, 3) ndarray
+        Linear flash photo.
+    camera : Camera
+        Its camera.
+    model : str
+        BRDF model name.
+    fit_offset : bool
+        Fit the world offset of the mirror point (else it stays at the camera's foot).
+
+    Returns
+    -------
+    material : SVBRDF
+        1 x 1 maps at unit light intensity.
+    offset : (float, float)
+        World (x, y) of the mirror point.
+    """
+    from scipy.optimize import least_squares
+
+    small, cam, _ = working_photo(photo, camera, INITIAL_FIT_SIDE)
+    points = cam.surface_points()
+    target = tone(small.astype(np.float64))
+    clipped = small >= CLIP_LEVEL
+    half = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0]) / cam.focal_px
+    bound = OFFSET_BOUND * half if fit_offset else np.full(2, 1e-9)
+    shape = small.shape[:2]
+
+    def material(p):
+        return SVBRDF.constant(shape, diffuse=np.exp(p[:3]), specular=float(np.exp(p[3])),
+                               roughness=0.03 + 0.97 * float(_sigmoid(p[4])), model=model)
+
+    def radiance(p):
+        eye = np.array([p[5], p[6], cam.distance])
+        return render(material(p), points, eye, PointLight(tuple(eye)), dtype=np.float64)
+
+    def residual(p):
+        r = tone(radiance(p)) - target
+        r = np.where(clipped, np.minimum(r, 0.0), r).ravel()
+        return np.concatenate([r, PULL * np.sqrt(r.size) * (p[3:5] - p_prior)])
+
+    level = np.median(small.reshape(-1, 3), axis=0) * np.pi
+    p_prior = np.array([np.log(0.04), _logit(0.4)])
+    best = None
+    for roughness in (0.15, 0.45):
+        p0 = np.concatenate([np.log(np.clip(level, 2e-3, 1e3)), [np.log(0.04)], [_logit(roughness)], [0.0, 0.0]])
+        lower = np.concatenate([np.full(3, np.log(1e-3)), [np.log(1e-3), _logit(0.06)], -bound])
+        upper = np.concatenate([np.full(3, np.log(1e3)), [np.log(1e3), _logit(0.7)], bound])
+        fit = least_squares(residual, p0, bounds=(lower, upper), loss="soft_l1", f_scale=0.05,
+                            diff_step=1e-4, max_nfev=30, tr_solver="lsmr",
+                            x_scale=np.array([1, 1, 1, 1, 1, 0.05, 0.05]))
+        if best is None or fit.cost < best.cost:
+            best = fit
+    p = best.x
+    fitted = material(p).crop(slice(0, 1), slice(0, 1))
+    if fit_offset:
+        eye = np.array([p[5], p[6], cam.distance])
+        here = np.array([[[p[5], p[6], 0.0]]])
+        specular = render(fitted.replace(diffuse=np.zeros_like(fitted.diffuse)), here, eye, PointLight(tuple(eye)))
+        diffuse = render(fitted.replace(specular=np.zeros_like(fitted.specular)), here, eye, PointLight(tuple(eye)))
+        if float(specular.mean()) < MIN_LOBE_RATIO * float(diffuse.mean()):
+            return homogeneous_fit(photo, camera, model=model, fit_offset=False)
+    return fitted, (float(p[5]), float(p[6]))
+
+
+def place_tiles(shape, tile, centre, n_tiles, spacing):
+    """Tile origins around ``centre``: (K, 2) int array, K <= n_tiles, nearest first.
+
+    Candidate centres lie on a grid of step ``max(1, tile // 8)`` inside the
+    image; they are visited by distance from ``centre`` and kept when at least
+    ``spacing * tile`` from every kept one.
+    """
+    rows, cols = shape
+    step = max(1, tile // 8)
+    r0 = np.arange(0, rows - tile + 1, step)
+    c0 = np.arange(0, cols - tile + 1, step)
+    if r0.size == 0 or c0.size == 0:
+        return np.zeros((0, 2), int)
+    grid = np.stack(np.meshgrid(r0, c0, indexing="ij"), -1).reshape(-1, 2)
+    centres = grid + (tile - 1) / 2.0
+    distance = np.hypot(centres[:, 0] - centre[0], centres[:, 1] - centre[1])
+    angle = np.arctan2(centres[:, 0] - centre[0], centres[:, 1] - centre[1])
+    order = np.lexsort((angle, np.round(distance, 6)))
+    kept = []
+    min_distance = spacing * tile
+    for index in order:
+        c = centres[index]
+        if all(np.hypot(*(c - centres[j])) >= min_distance - 1e-9 for j in kept):
+            kept.append(index)
+            if len(kept) == n_tiles:
+                break
+    return grid[kept].astype(int)
+
+
+def stationarity_measure(albedo, tile):
+    """How much local statistics of log luminance differ across windows of an albedo-like image.
+
+    A planar trend of the log luminance (shading the flash model missed) is
+    removed first. Windows of ``tile`` pixels at a stride of half a tile. The measure is the
+    larger of (a) the spread of the window means over the mean spread within
+    windows and (b) the spread of the logarithm of the within-window spreads
+    (regions of different contrast). About 0.05-0.4 for a stationary texture
+    whose features are smaller than a tile; near 1 and above for an image made
+    of different regions.
+    """
+    lum = np.log(np.maximum(luminance(albedo), 1e-4)).astype(np.float64)
+    rows, cols = lum.shape
+    rr, cc = np.mgrid[:rows, :cols]
+    basis = np.stack([np.ones(lum.size), rr.ravel() / rows, cc.ravel() / cols], 1)
+    lum = lum - (basis @ np.linalg.lstsq(basis, lum.ravel(), rcond=None)[0]).reshape(rows, cols)
+    stride = max(1, tile // 2)
+    windows = np.stack([lum[r:r + tile, c:c + tile] for r in range(0, rows - tile + 1, stride)
+                        for c in range(0, cols - tile + 1, stride)])
+    if len(windows) < 2:
+        return 0.0
+    means, spreads = windows.mean(axis=(1, 2)), windows.std(axis=(1, 2))
+    between = np.std(means) / max(float(np.mean(spreads)), 1e-3)
+    contrast = np.std(np.log(spreads + CONTRAST_FLOOR))
+    return float(max(between, contrast))
+
+
+def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model, highlight):
+    """Set up the fit; see the module docstring.
+
+    Parameters
+    ----------
+    photo : (H, W, 3) float ndarray
+        Linear flash photo.
+    camera : Camera
+        Its camera.
+    tile : int
+        Tile side at the working resolution, pixels.
+    n_tiles : int
+        Tiles wanted.
+    spacing : float
+        Smallest distance between tile centres, in tiles.
+    working_side : int
+        Long side of the working image.
+    model : str
+        BRDF model.
+    highlight : {"fit", "centre"} or (float, float)
+        Where the mirror point is: fitted, the camera's foot, or a (row, col)
+        pixel of the photo.
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    NoHighlight, OverExposed, ImageTooSmall
+        See the module docstring.
+    """
+    image, cam, scale = working_photo(photo, camera, working_side)
+    rows, cols = image.shape[:2]
+    warnings = []
+    if min(rows, cols) < tile:
+        raise ImageTooSmall(
+            f"The photo is {cols} x {rows} pixels at the working resolution, smaller than one {tile}-pixel tile. "
+            "Use a smaller tile size or a larger photo (or a larger working size).")
+    contrast = highlight_contrast(image)
+    if contrast < NO_HIGHLIGHT_CONTRAST:
+        raise NoHighlight(
+            "The flash photo shows no flash highlight: it looks evenly lit, so the method cannot tell how "
+            "shiny the surface is. Turn the phone's flash on, hold the phone parallel to the surface about "
+            "20 cm above it, and take the photo again.")
+    if contrast < WEAK_HIGHLIGHT_CONTRAST:
+        warnings.append(_warning(
+            "weak_highlight", "The flash highlight is faint, so the shininess (specular and roughness) is "
+            "poorly determined. A closer photo with the flash, or a darker room, helps.",
+            contrast, WEAK_HIGHLIGHT_CONTRAST))
+
+    material, offset = homogeneous_fit(image, cam, model=model, fit_offset=highlight == "fit")
+    cx, cy = cam.principal_point
+    if isinstance(highlight, str):
+        if highlight not in ("fit", "centre"):
+            raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
+    else:
+        row, col = (float(v) * scale for v in highlight)
+        offset = ((col - cx) / cam.focal_px * cam.distance, (cy - row) / cam.focal_px * cam.distance)
+    centre = (cy - offset[1] * cam.focal_px / cam.distance, cx + offset[0] * cam.focal_px / cam.distance)
+    distance = np.hypot(centre[0] - cy, centre[1] - cx) / max(np.hypot(cx, cy), 1e-9)
+    if distance > OFF_CENTRE_WARNING:
+        warnings.append(_warning(
+            "highlight_off_centre", "The flash highlight is far from the photo's centre, so the camera was "
+            "tilted; the lighting model is less accurate. Hold the phone parallel to the surface.",
+            distance, OFF_CENTRE_WARNING))
+
+    origins = place_tiles((rows, cols), tile, centre, n_tiles, spacing)
+    if len(origins) < n_tiles:
+        origins = place_tiles((rows, cols), tile, centre, n_tiles, spacing / 2)
+    if len(origins) < MIN_TILES:
+        raise ImageTooSmall(
+            f"Only {len(origins)} tiles of {tile} pixels fit in the {cols} x {rows} working image; the fit needs "
+            f"at least {MIN_TILES}. Use a smaller tile size or a larger photo.")
+    if len(origins) < n_tiles:
+        warnings.append(_warning(
+            "few_tiles", f"Only {len(origins)} of the {n_tiles} tiles asked for fit in the photo (overlapping); "
+            "a larger photo or smaller tiles give the fit more views.", len(origins), n_tiles))
+
+    clipped = image.max(axis=2) >= CLIP_LEVEL
+    first = clipped[origins[0][0]:origins[0][0] + tile, origins[0][1]:origins[0][1] + tile].mean()
+    if first > CLIPPED_TILE_ERROR:
+        raise OverExposed(
+            f"{first:.0%} of the flash highlight is overexposed (pure white), so the surface's shine cannot be "
+            "measured. Hold the phone a little farther away, or lower the exposure, and take it again.")
+    in_tiles = np.mean([clipped[r:r + tile, c:c + tile].mean() for r, c in origins])
+    if in_tiles > CLIPPED_WARNING:
+        warnings.append(_warning(
+            "clipped_highlight", f"{in_tiles:.0%} of the fitted tiles is overexposed; the fit treats those pixels "
+            "as 'at least white', so the highlight's strength is uncertain.", in_tiles, CLIPPED_WARNING))
+
+    top = max(float(material.diffuse.max()), float(material.specular.max()), 1e-6)
+    factor = ALBEDO_TARGET / top
+    material = material.replace(diffuse=material.diffuse * factor, specular=material.specular * factor)
+    eye = np.array([offset[0], offset[1], cam.distance], np.float32)
+    light = PointLight(tuple(float(v) for v in eye), 1.0 / factor)
+
+    shading = render(material.replace(**{k: np.broadcast_to(v, (rows, cols) + v.shape[2:]).copy()
+                                          for k, v in material.maps().items()}),
+                     cam.surface_points(), eye, light)
+    stationarity = stationarity_measure(image / np.maximum(shading, 1e-6) * material.diffuse[0, 0], tile)
+    if stationarity > STATIONARITY_WARNING:
+        warnings.append(_warning(
+            "not_stationary", "The material does not look the same everywhere in the photo (large patterns, "
+            "separate regions or objects); the result is a tile that averages them and will not reproduce the "
+            "layout. The method works best on uniform textures such as fabric, leather, wood grain or stone.",
+            stationarity, STATIONARITY_WARNING))
+
+    return Problem(photo=image, camera=cam, eye=eye, light=light, tile=int(tile), origins=origins,
+                   highlight=(float(centre[0]), float(centre[1])), homogeneous=material, scale=float(scale),
+                   contrast=float(contrast), stationarity=float(stationarity), warnings=warnings)

@@ -1,0 +1,145 @@
+"""The solver on simulated measurements (never its own model), the session folder and the bad-input paths."""
+
+import json
+
+import numpy as np
+import pytest
+
+from server.fourier import (FREQUENCIES, Measurements, Priors, RigDataError, SAMPLES, default_rig, sample_points,
+                            simulate, simulate_measurements, solve)
+from server.fourier.bench import round_trip
+from server.fourier.session import export, read_session, write_session
+from server.fourier.simulate import capture
+from server.material import SVBRDF
+
+NOISE = {"read_noise": 2.5e-4, "shot_noise": 2.5e-5}
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return default_rig()
+
+
+@pytest.fixture(scope="module")
+def glossy_grid(rig):
+    """6 x 6 independent texels: dielectric and metallic speculars, roughness 0.08-0.3, normals within ~8 deg."""
+    rng = np.random.default_rng(0)
+    shape = (6, 6)
+    n = np.concatenate([rng.normal(0, 0.07, shape + (2,)), np.ones(shape + (1,))], -1)
+    metal = rng.random(shape) < 0.3
+    f0 = np.where(metal, 0.8, 0.05)[..., None] * np.ones(3)
+    truth = SVBRDF(diffuse=np.where(metal[..., None], 0.02, rng.uniform(0.1, 0.7, shape + (3,))), specular=f0,
+                   roughness=rng.uniform(0.08, 0.3, shape), normal=n / np.linalg.norm(n, axis=-1, keepdims=True))
+    meas = simulate_measurements(truth, rig, sample_points(shape, 0.05), rng=1, **NOISE)
+    return truth, meas
+
+
+def _angles(a, b):
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, -1), -1, 1)))
+
+
+def test_recovers_glossy_texels(rig, glossy_grid):
+    truth, meas = glossy_grid
+    res = solve(meas, rig, priors=Priors(smoothness=0.0), coarse_size=8)
+    assert res.status in (0, 1, 2) and res.message
+    assert np.median(_angles(res.svbrdf.normal, truth.normal)) < 1.0
+    assert np.median(np.abs(res.svbrdf.roughness - truth.roughness)) < 0.03
+    assert np.median(np.abs(res.svbrdf.specular - truth.specular)) < 0.05
+    assert res.confidence.shape == truth.shape and 0 <= res.confidence.min() <= res.confidence.max() <= 1
+
+
+def test_round_trip_on_a_small_mix(tmp_path):
+    report = round_trip(size=16, out=tmp_path, solve_options={"coarse_size": 8,
+                                                              "stages": ((4, 4), (None, 4)),
+                                                              "fine_stages": ((10, 2), (None, 4)),
+                                                              "final_stages": ((10, 2), (None, 4))})
+    f = report["figures"]
+    assert f["normal_angle_mean_deg"] < 8 and f["relighting_relative_rmse"] < 0.6
+    assert (tmp_path / "bench.md").is_file() and (tmp_path / "maps" / "error_diffuse.png").is_file()
+    assert json.loads((tmp_path / "bench.json").read_text())["size"] == 16
+
+
+def test_export_writes_the_confidence_map(rig, glossy_grid, tmp_path):
+    _, meas = glossy_grid
+    res = solve(meas, rig, coarse_size=8, stages=((4, 2), (None, 2)), final_stages=((None, 1),))
+    written = export(res, tmp_path / "out", rig=rig, formats=("png16",))
+    assert "confidence.png" in written and "svbrdf.json" in written
+    manifest = json.loads((tmp_path / "out" / "svbrdf.json").read_text())
+    assert manifest["method"]["name"] == "fourier" and "confidence" in json.dumps(manifest["extras"])
+
+
+def test_missing_dc_is_rejected(rig, glossy_grid):
+    _, meas = glossy_grid
+    with pytest.raises(RigDataError, match="missing") as info:
+        solve(meas.select(np.arange(1, 37)), rig)
+    assert info.value.code == "missing_frequencies"
+
+
+def test_saturated_captures_are_rejected(rig, glossy_grid):
+    _, meas = glossy_grid
+    bad = Measurements(meas.z, meas.frequencies, meas.points, meas.sigma, np.zeros(meas.valid.shape, bool))
+    with pytest.raises(RigDataError, match="saturated") as info:
+        solve(bad, rig)
+    assert info.value.code == "saturated"
+
+
+@pytest.mark.parametrize("kwargs, match", [({"coarse_size": 2}, "coarse_size"), ({"model_error": -1}, "model_error"),
+                                           ({"stages": ()}, "stages"), ({"priors": "strong"}, "priors")])
+def test_bad_options(rig, glossy_grid, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        solve(glossy_grid[1], rig, **kwargs)
+
+
+def test_measurement_file_round_trip_and_errors(glossy_grid, tmp_path):
+    _, meas = glossy_grid
+    path = meas.save(tmp_path / "m.npz")
+    back = Measurements.load(path)
+    np.testing.assert_array_equal(back.z, meas.z)
+    assert not list(tmp_path.glob("*.part"))
+    with pytest.raises(RigDataError) as info:
+        Measurements.load(tmp_path / "nothing.npz")
+    assert info.value.code == "missing_file"
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(RigDataError) as info:
+        Measurements.load(tmp_path / "junk.npz")
+    assert info.value.code == "bad_file"
+    with pytest.raises(RigDataError, match="shape"):
+        Measurements(np.zeros((2, 2, 3)), FREQUENCIES[:3], np.zeros((2, 2, 3)))
+
+
+def test_session_folder(rig, tmp_path):
+    shape = (4, 4)
+    truth = SAMPLES["printed_label"]((8, 8), rng=0).crop(slice(0, 4), slice(0, 4))
+    freq = FREQUENCIES[:5]
+    z, dc = simulate(truth, rig, sample_points(shape, 0.05), frequencies=freq, cell_m=0.02, fine_cells=3,
+                     fine_sub=3)
+    noisy, _, _, photos = capture(z, dc, ambient=0.05, return_photos=True)
+    folder = write_session(tmp_path / "s1", photos, rig, frequencies=freq, shape=shape, size_m=0.05)
+    meas, rig_back = read_session(folder, required=freq)
+    np.testing.assert_allclose(meas.z, noisy, atol=1e-6)
+    assert rig_back == rig and meas.valid.all()
+    with pytest.raises(RigDataError) as info:
+        read_session(folder)                                   # the full 37-frequency set is required by default
+    assert info.value.code == "missing_frequencies"
+    (folder / "photos" / "f02_p3.npy").unlink()
+    with pytest.raises(RigDataError, match="f02_p3") as info:
+        read_session(folder, required=freq)
+    assert info.value.code == "missing_file"
+    with pytest.raises(ValueError, match="already exists"):
+        write_session(folder, photos, rig, frequencies=freq, shape=shape, size_m=0.05)
+    (folder / "session.json").write_text("{")
+    with pytest.raises(RigDataError) as info:
+        read_session(folder)
+    assert info.value.code == "bad_manifest"
+
+
+def test_session_photo_names_cannot_escape_the_folder(rig, tmp_path):
+    freq = FREQUENCIES[:1]
+    photos = np.zeros((1, 4, 2, 2, 3), np.float32)
+    folder = write_session(tmp_path / "s", photos, rig, frequencies=freq, shape=(2, 2), size_m=0.05)
+    manifest = json.loads((folder / "session.json").read_text())
+    manifest["photos"]["0"][0] = "../../etc/passwd"
+    (folder / "session.json").write_text(json.dumps(manifest))
+    with pytest.raises(RigDataError, match="photo names") as info:
+        read_session(folder, required=freq)
+    assert info.value.code == "bad_manifest"

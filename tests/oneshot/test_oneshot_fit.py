@@ -1,0 +1,167 @@
+"""The one-shot fit end to end on small synthetic photos with a tiny random-weight descriptor."""
+
+import numpy as np
+import pytest
+
+from server.material import SVBRDF
+from server.oneshot import DEFAULTS, PRESETS, bench_run, fit
+from server.oneshot import _fit
+from server.oneshot._setup import build_problem
+
+SMALL = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 4, "working_side": 96}
+
+
+@pytest.fixture
+def small(tiny_models):
+    """Options of a fast fit on the tiny network."""
+    return dict(SMALL, model_dir=tiny_models)
+
+
+@pytest.mark.parametrize("preconditioner, descriptor", [("fourier", "gram"), ("none", "gram"), ("pyramid", "gram"),
+                                                        ("fourier", "spectrum")])
+def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_models, preconditioner, descriptor):
+    photo, camera, _ = synthetic_capture
+    settings, extra = _fit._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor,
+                                               prior_weight=0.5, model_dir=tiny_models))
+    problem = build_problem(photo, camera, tile=32, n_tiles=4, spacing=0.75, working_side=96, model="ggx",
+                            highlight="fit")
+    level = _fit._make_level(problem, 1, settings, extra)
+    objective = _fit.Objective(level, problem, model="ggx", prior_weight=0.5)
+    x = _fit._start(level, problem, np.random.default_rng(0), 0.5)
+    value, grad = objective(x)
+    v = np.random.default_rng(1).standard_normal(x.shape)
+    eps = 1e-3 / np.linalg.norm(v) * np.sqrt(v.size)
+    numeric = (objective(x + eps * v)[0] - objective(x - eps * v)[0]) / (2 * eps)
+    assert float(grad @ v) == pytest.approx(numeric, rel=2e-2)
+    assert value > 0 and objective.timings["evaluations"] == 3
+
+
+def test_fit_returns_a_tileable_tile_with_expanded_maps_and_a_report(synthetic_capture, small):
+    photo, camera, _ = synthetic_capture
+    stages = []
+    result = fit(photo, camera=camera, progress=lambda stage, fraction, **d: stages.append((stage, fraction)),
+                 expand=(40, 70), **small)
+    tile = result.svbrdf
+    assert tile.shape == (32, 32) and tile.model == "ggx" and tile.metadata["tileable"] is True
+    for name, value in tile.maps().items():
+        assert np.all(np.isfinite(value)), name
+    assert np.all((tile.diffuse >= 0) & (tile.diffuse <= 1)) and np.all(tile.specular <= 1)
+    np.testing.assert_allclose(np.linalg.norm(tile.normal, axis=-1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(tile.specular[..., 0], tile.specular[..., 2])      # grey by default
+    expanded = result.extra_results["expanded"]
+    assert expanded.shape == (40, 70) and not expanded.metadata["tileable"]
+    np.testing.assert_array_equal(expanded.diffuse[32:40, :32], tile.diffuse[:8])
+    overlay = result.extra_images["overlay"]
+    assert overlay.shape == (96, 2 * 96 + 4, 3) and 0 <= overlay.min() and overlay.max() <= 1
+    info = result.info
+    assert len(info["tiles"]) == 5 and info["iterations"] <= 4
+    assert len(info["loss_curve"]) == info["iterations"] + 1
+    assert info["loss_curve"][-1] < info["loss_curve"][0]
+    assert {"seconds_per_iteration", "descriptor_seconds_per_call", "ratio"} <= set(info["speed"])
+    assert info["settings"]["preconditioner"] == "fourier" and info["warnings"] == []
+    assert stages[0] == ("setup", 0.0) and stages[-1] == ("result", 1.0)
+    assert all(b >= a for (_, a), (_, b) in zip(stages, stages[1:])), stages
+
+
+def test_coarse_to_fine_and_blinn_phong(synthetic_capture, small):
+    photo, camera, _ = synthetic_capture
+    result = fit(photo, camera=camera, **dict(small, levels=2, iterations=(3, 2), model="blinn_phong",
+                                              specular="rgb", highlight="centre"))
+    assert result.svbrdf.model == "blinn_phong" and result.svbrdf.shape == (32, 32)
+    assert [level["tile"] for level in result.info["levels"]] == [16, 32]
+    assert not np.array_equal(result.svbrdf.specular[..., 0], result.svbrdf.specular[..., 2])
+
+
+@pytest.mark.parametrize("options", [{"prior_weight": 0.0}, {"preconditioner": "none"},
+                                     {"preconditioner": "pyramid"}, {"descriptor": "spectrum"}])
+def test_ablations_run(synthetic_capture, small, options):
+    photo, camera, _ = synthetic_capture
+    result = fit(photo, camera=camera, **dict(small, iterations=2, **options))
+    assert result.info["loss_curve"][-1] <= result.info["loss_curve"][0]
+
+
+def test_early_stop_and_time_limit(synthetic_capture, small):
+    photo, camera, _ = synthetic_capture
+    stopped = fit(photo, camera=camera, **dict(small, iterations=50, patience=1, rel_tol=10.0))
+    assert stopped.info["levels"][0]["stopped"] == "converged" and stopped.info["iterations"] == 1
+    limited = fit(photo, camera=camera, **dict(small, iterations=50, max_seconds=1e-6))
+    assert limited.info["levels"][0]["stopped"] == "time limit"
+
+
+def test_tile_shifts_spread_the_seams_and_fold_is_the_adjoint_of_stack():
+    shifts = _fit.tile_shifts(15, 64)
+    assert shifts.shape == (15, 2) and np.all((shifts >= 0) & (shifts < 64))
+    assert len({tuple(s) for s in shifts}) == 15 and tuple(shifts[0]) == (0, 0)
+    rng = np.random.default_rng(0)
+    tile = SVBRDF(diffuse=rng.random((8, 8, 3)), specular=rng.random((8, 8, 3)), roughness=rng.random((8, 8)))
+    stacked = _fit._stack(tile, shifts[:3] % 8)
+    g = rng.standard_normal((24, 8, 3))
+    assert np.sum(stacked.diffuse * g) == pytest.approx(np.sum(tile.diffuse * _fit._fold(g, shifts[:3] % 8)))
+
+
+def test_the_same_seed_gives_the_same_tile(synthetic_capture, small):
+    photo, camera, _ = synthetic_capture
+    a = fit(photo, camera=camera, rng=5, **dict(small, iterations=1)).svbrdf
+    b = fit(photo, camera=camera, rng=5, **dict(small, iterations=1)).svbrdf
+    np.testing.assert_array_equal(a.diffuse, b.diffuse)
+
+
+def test_bench_run_converts_to_ggx(synthetic_capture, small):
+    photo, camera, _ = synthetic_capture
+
+    class Inputs:
+        flash = photo
+
+    Inputs.camera = camera
+    tile, info = bench_run(Inputs, **dict(small, iterations=1, model="blinn_phong"))
+    assert isinstance(tile, SVBRDF) and tile.model == "ggx" and "conversion" in info
+    assert "loss_curve" not in info and info["loss_curve_every_10"]
+
+
+def test_bench_run_takes_options_from_the_environment(synthetic_capture, small, monkeypatch):
+    import json
+
+    photo, camera, _ = synthetic_capture
+
+    class Inputs:
+        flash = photo
+
+    Inputs.camera = camera
+    monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", json.dumps({"iterations": 1, "n_tiles": 4, "tile": 64}))
+    own = {k: v for k, v in small.items() if k not in ("n_tiles", "iterations")}
+    tile, info = bench_run(Inputs, **own)
+    assert tile.shape == (32, 32) and len(info["tiles"]) == 4 and info["iterations"] == 1
+    monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", "[1]")
+    with pytest.raises(ValueError, match="JSON object"):
+        bench_run(Inputs, **small)
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"n_tiles": 0}, "n_tiles"), ({"tile": 40, "levels": 1}, "multiple of 16"),
+    ({"tile": 48, "levels": 2}, "multiple of 32"), ({"iterations": (3,), "levels": 2}, "iterations"),
+    ({"model": "phong"}, "model"), ({"model": "model_a"}, "isotropic"),
+    ({"preconditioner": "wavelet"}, "preconditioner"), ({"descriptor": "lpips"}, "descriptor"),
+    ({"prior_weight": -1}, "prior_weight"), ({"highlight": "left"}, "highlight"), ({"expand": (0, 4)}, "expand"),
+    ({"preset": "slow"}, "preset"), ({"colour": 1}, "unknown"), ({"step_scales": {"diffuse": -1}}, "step_scales"),
+    ({"prior_terms": {"median": 1}}, "prior_terms"), ({"max_seconds": 0}, "max_seconds"),
+])
+def test_bad_options_are_rejected(synthetic_capture, options, match):
+    photo, camera, _ = synthetic_capture
+    with pytest.raises(ValueError, match=match):
+        fit(photo, camera=camera, **options)
+
+
+def test_bad_photo_and_camera_are_rejected(synthetic_capture):
+    photo, camera, _ = synthetic_capture
+    with pytest.raises(ValueError, match="camera must be a Camera"):
+        fit(photo, camera=None)
+    with pytest.raises(ValueError, match="camera is"):
+        fit(photo[:50], camera=camera)
+    with pytest.raises(ValueError, match="flash must be"):
+        fit(photo[..., 0], camera=camera)
+
+
+def test_presets_are_consistent():
+    assert set(PRESETS["quick"]) <= set(DEFAULTS)
+    quick = dict(DEFAULTS, **PRESETS["quick"])
+    assert sum(quick["iterations"]) < sum(DEFAULTS["iterations"]) and quick["n_tiles"] < DEFAULTS["n_tiles"]

@@ -1,0 +1,93 @@
+"""Bad input: every kind gets a clear error, or a warning with a delivered result."""
+
+import numpy as np
+import pytest
+
+from server.capture import CaptureError, ImageTooSmall, OverExposed
+from server.material import SVBRDF, Camera, flash_light, render
+from server.oneshot import NoHighlight, fit
+from server.oneshot._setup import STATIONARITY_WARNING, place_tiles, stationarity_measure
+
+FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 2, "working_side": 96}
+
+
+def _flash_photo(material, camera, gain=1.0):
+    image = render(material, camera.surface_points(), camera.position, flash_light(camera))
+    return np.clip(image * gain / image.mean() * 0.2, 0.0, 1.0).astype(np.float32)
+
+
+def _texture(shape, rng, scale=0.2):
+    rng = np.random.default_rng(rng)
+    noise = rng.random(shape + (1,)).astype(np.float32)
+    return 0.4 * (1 - scale + scale * noise) * np.array([1.0, 0.8, 0.6], np.float32)
+
+
+def test_an_evenly_lit_photo_has_no_highlight(tiny_models):
+    camera = Camera.from_fov(96, 96, 50.0)
+    photo = _texture((96, 96), 0)
+    with pytest.raises(NoHighlight, match="no flash highlight") as error:
+        fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+    assert error.value.code == "no_highlight" and isinstance(error.value, CaptureError)
+
+
+def test_a_clipped_highlight_is_an_error(tiny_models):
+    camera = Camera.from_fov(96, 96, 50.0)
+    shiny = SVBRDF.constant((96, 96), diffuse=0.3, specular=0.5, roughness=0.25)
+    photo = _flash_photo(shiny, camera, gain=6.0)
+    assert 0.05 < np.mean(photo.max(axis=2) >= 0.98) < 0.5
+    with pytest.raises(OverExposed, match="overexposed"):
+        fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+
+
+def test_a_slightly_clipped_highlight_warns_and_delivers(tiny_models):
+    camera = Camera.from_fov(96, 96, 50.0)
+    rng = np.random.default_rng(2)
+    material = SVBRDF(diffuse=_texture((96, 96), 2), specular=np.full((96, 96, 3), 0.3, np.float32),
+                      roughness=np.full((96, 96), 0.12, np.float32) + 0.02 * rng.random((96, 96), np.float32))
+    photo = _flash_photo(material, camera, gain=2.0)
+    clipped = np.mean(photo.max(axis=2) >= 0.98)
+    assert 0.0 < clipped < 0.1
+    result = fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+    assert "clipped_highlight" in [w["code"] for w in result.info["warnings"]]
+    assert np.all(np.isfinite(result.svbrdf.diffuse))
+
+
+@pytest.mark.parametrize("size, tile, match", [(24, 32, "smaller than one 32-pixel tile"),
+                                               (40, 32, "Only 1 tiles of 32 pixels fit")])
+def test_a_photo_too_small_for_the_tiles(tiny_models, size, tile, match):
+    camera = Camera.from_fov(size, size, 50.0)
+    photo = _flash_photo(SVBRDF(diffuse=_texture((size, size), 3), specular=np.full((size, size, 3), 0.04),
+                                roughness=np.full((size, size), 0.4)), camera)
+    with pytest.raises(ImageTooSmall, match=match) as error:
+        fit(photo, camera=camera, model_dir=tiny_models, **dict(FAST, tile=tile))
+    assert error.value.code == "too_small"
+
+
+def test_non_stationary_content_warns_and_delivers(tiny_models):
+    camera = Camera.from_fov(96, 96, 50.0)
+    diffuse = _texture((96, 96), 4)
+    diffuse[:, 48:] *= 0.15                       # two different materials side by side
+    material = SVBRDF(diffuse=diffuse, specular=np.full((96, 96, 3), 0.04), roughness=np.full((96, 96), 0.4))
+    result = fit(_flash_photo(material, camera), camera=camera, model_dir=tiny_models, **FAST)
+    warning = [w for w in result.info["warnings"] if w["code"] == "not_stationary"]
+    assert warning and "does not look the same everywhere" in warning[0]["message"]
+    assert warning[0]["severity"] == "warning" and result.svbrdf.shape == (32, 32)
+
+
+def test_stationarity_measure_separates_texture_from_regions():
+    texture = _texture((96, 96), 5, scale=0.5)
+    assert stationarity_measure(texture, 32) < 0.3
+    regions = texture.copy()
+    regions[48:] *= 0.2
+    assert stationarity_measure(regions, 32) > STATIONARITY_WARNING
+
+
+def test_tiles_are_placed_around_the_highlight_and_spaced():
+    origins = place_tiles((96, 128), 32, (40.0, 70.0), 9, 0.75)
+    assert len(origins) == 9
+    centres = origins + 15.5
+    first = centres[0]
+    assert np.hypot(first[0] - 40, first[1] - 70) < 4
+    distances = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))
+    assert distances[np.triu_indices(9, 1)].min() >= 24 - 1e-9
+    assert np.all(origins >= 0) and np.all(origins[:, 0] <= 64) and np.all(origins[:, 1] <= 96)
