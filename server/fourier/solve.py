@@ -57,10 +57,10 @@ STATUS_MESSAGES = {
 DEFAULT_STAGES = ((4, 6), (10, 6), (None, 10))
 """(max frequency in infinity norm or None for all, LM iterations) per stage at the coarsest level."""
 
-DEFAULT_FINE_STAGES = ((4, 2), (10, 3), (None, 10))
+DEFAULT_FINE_STAGES = ((4, 2), (10, 3), (None, 6))
 """Stages at the intermediate levels (their start is already close)."""
 
-DEFAULT_FINAL_STAGES = ((10, 2), (None, 16))
+DEFAULT_FINAL_STAGES = ((10, 2), (None, 8))
 """Stages at the finest level (normals are already within the basin of frequency 10)."""
 
 CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "roughness": 0.05}

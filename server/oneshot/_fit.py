@@ -29,7 +29,7 @@ PRESETS = {
 }
 """Named option sets over :data:`DEFAULTS`; explicit options win."""
 
-STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.2}
+STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.1}
 """Default per-group step scales sigma_g (log albedo, roughness variable, slope), see ``_precondition``."""
 
 SPECULAR = {"rgb": 3, "grey": 1}
