@@ -54,7 +54,9 @@ Gauss-Newton matrix is block diagonal (P x P per pixel, held as a
 the priors add the constant sparse ``R^T R``. The damped step
 ``(J^T W J + R^T R + mu diag) delta = -grad`` (the thesis, eq. 3.37) is
 solved by conjugate gradients preconditioned with the inverted per-pixel
-blocks; a step is kept if it lowers E (then mu /= 3), else mu *= 4.
+blocks; a step is kept if it lowers E (then mu /= 3), else mu *= 4. Every
+iterate is projected onto the valid ranges and onto zero mean slope
+(:func:`flatten_slopes`: the sample is flat).
 
 Uncertainty (the thesis, 7.1): near the optimum ``exp(-E)`` is approximately
 Gaussian with precision ``H = J^T W J + R^T R``. :func:`laplace_blocks`
@@ -148,6 +150,18 @@ def project(theta):
         mag = np.sqrt(np.sum(w * w, axis=-1))
         largest = S_MAX ** 2 * (1.0 - alpha) / alpha
         w *= np.minimum(1.0, largest / np.maximum(mag, 1e-300))[..., None]
+    return theta
+
+
+def flatten_slopes(theta):
+    """Subtract the tile's mean normal slope (in place) and return ``theta``.
+
+    The sample is flat, so over a tile holding several repetitions of the
+    texture the slopes average to zero; a tilt of the whole tile is the fit
+    explaining a lighting mismatch (the flash not quite at the camera, a
+    focal length guess) with geometry.
+    """
+    theta[..., 7:9] -= theta[..., 7:9].mean(axis=(0, 1))
     return theta
 
 
@@ -484,7 +498,7 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
     started = time.perf_counter()
     priors = Priors() if priors is None else priors
     noise = Noise() if noise is None else noise
-    theta = project(np.array(theta, np.float64))
+    theta = flatten_slopes(project(np.array(theta, np.float64)))
     h, w, n = theta.shape
     problem = _Problem(stack, eye, light, model, metadata, priors, noise)
     problem.setup_priors((h, w), n)
@@ -500,7 +514,7 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
         for _ in range(6):
             step, its = _solve(blocks, grad_total, problem, mu, n)
             cg_counts.append(its)
-            trial = project(theta + step.reshape(h, w, n))
+            trial = flatten_slopes(project(theta + step.reshape(h, w, n)))
             trial_cost = problem.cost(trial)
             if trial_cost < cost:
                 improved = True

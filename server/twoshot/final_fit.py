@@ -7,12 +7,15 @@ detail the initial fit smoothed away.
 
 Confidence (the thesis, 7.1): the objective is a negative log posterior, and
 its Gauss-Newton matrix at the optimum is the precision of a Laplace
-(Gaussian) approximation. Per pixel, the inverse of the block of its own
-data term and pointwise priors (:func:`server.twoshot._lm.laplace_blocks`),
-times the reduced chi-square of the fit (the noise model's scale error), is
-the covariance of that pixel's parameters given its own observations: what
-the photo alone leaves open, before the smoothness priors share information
-between neighbours. Propagated to the quantities a user sees:
+(Gaussian) approximation. Per pixel we take the block of its own data term
+and pointwise priors (:func:`server.twoshot._lm.laplace_blocks`; the
+smoothness priors, which would make every pixel look certain given its
+neighbours, are left out) and, for each quantity, the inverse of its
+sub-block times the reduced chi-square of the fit (the noise model's scale
+error): the spread the pixel's own observations leave that quantity when the
+others are held (the diffuse-specular-roughness trade-off of a single
+pixel is settled by the tile as a whole, not per pixel). Propagated to the
+quantities a user sees:
 
 - normal angle standard deviation (degrees), through ``n = (p, q, 1) / |.|``;
 - relative diffuse albedo standard deviation (of ``log rho_d``, mean over
@@ -23,7 +26,7 @@ and summarised as
 
 .. math:: c = \\exp\\!\\Big(-\\tfrac12 \\sum_k (\\sigma_k / \\tau_k)^2\\Big)
 
-with tolerances :data:`TOLERANCES` (5 degrees, 10 %, 0.1): c is about 1 where
+with tolerances :data:`TOLERANCES` (10 degrees, 20 %, 0.2): c is about 1 where
 the data pins the answer down, and falls toward 0 where it is a guess
 (pixels seen only away from the highlight, or fed by poor matches).
 """
@@ -39,7 +42,7 @@ from .initial_fit import TileFit
 
 __all__ = ["TOLERANCES", "Confidence", "final_fit", "confidence"]
 
-TOLERANCES = {"normal_deg": 5.0, "diffuse_rel": 0.1, "roughness": 0.1}
+TOLERANCES = {"normal_deg": 10.0, "diffuse_rel": 0.2, "roughness": 0.2}
 """Standard deviations at which each quantity counts one unit against the confidence."""
 
 
@@ -79,19 +82,26 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     h, w, n = theta.shape
     blocks, chi2 = _lm.laplace_blocks(stack, theta, eye=eye, light=light, model=model, metadata=metadata,
                                       priors=priors, noise=noise)
-    scale = np.maximum(np.einsum("npp->np", blocks).max(axis=1), 1e-12)
-    cov = np.linalg.inv(blocks + (1e-9 * scale)[:, None, None] * np.eye(n)) * max(chi2, 1e-12)
-    cov = cov.reshape(h, w, n, n)
+    blocks = blocks.reshape(h, w, n, n)
+
+    def covariance(group):
+        """Covariance of one parameter group given the pixel's other parameters: (A_gg)^-1 chi2."""
+        sub = blocks[..., group, group]
+        size = sub.shape[-1]
+        floor = 1e-9 * np.maximum(np.einsum("...ii->...i", sub).max(axis=-1), 1e-12)
+        return np.linalg.inv(sub + floor[..., None, None] * np.eye(size)) * max(chi2, 1e-12)
+
+    cov_slope, cov_diffuse, cov_z = (covariance(_lm.GROUPS[g]) for g in ("slope", "diffuse", "roughness"))
     p, q = theta[..., 7], theta[..., 8]
     m = np.stack([p, q, np.ones_like(p)], axis=-1)
     norm = np.linalg.norm(m, axis=-1, keepdims=True)
     unit = m / norm
     jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
-    cov_n = jac @ cov[..., 7:9, 7:9] @ np.swapaxes(jac, -1, -2)
+    cov_n = jac @ cov_slope @ np.swapaxes(jac, -1, -2)
     normal_std = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
-    diffuse_std = np.sqrt(np.maximum(np.mean(np.diagonal(cov[..., 0:3, 0:3], axis1=-2, axis2=-1), axis=-1), 0.0))
+    diffuse_std = np.sqrt(np.maximum(np.mean(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), axis=-1), 0.0))
     sg = _lm.sigmoid(theta[..., 6])
-    rough_std = (1.0 - _lm.R_MIN) * sg * (1.0 - sg) * np.sqrt(np.maximum(cov[..., 6, 6], 0.0))
+    rough_std = (1.0 - _lm.R_MIN) * sg * (1.0 - sg) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
     score = ((normal_std / TOLERANCES["normal_deg"]) ** 2 + (diffuse_std / TOLERANCES["diffuse_rel"]) ** 2
              + (rough_std / TOLERANCES["roughness"]) ** 2)
     as32 = lambda a: np.asarray(a, np.float32)

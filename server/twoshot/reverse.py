@@ -242,7 +242,7 @@ def screened_poisson(values, grad_rows, grad_cols, *, screen=0.05):
 
 
 def reverse_transport(tile, descriptors, tiling, *, iterations=4, rng=None, screen=0.05, passes=3, slack=8,
-                      flatten_sigma=None):
+                      flatten_sigma=None, margin=4):
     """Copy the master tile's maps to the whole working image (step 5).
 
     Parameters
@@ -262,6 +262,10 @@ def reverse_transport(tile, descriptors, tiling, *, iterations=4, rng=None, scre
     flatten_sigma : float, optional
         :func:`stationarise` the tile's channels at this scale first; None
         copies them as they are.
+    margin : int
+        Pixels along the master tile's border that are never copied: the fit
+        is least sure there (fewer neighbours share their data), and the
+        master tile's own pixels would show its outline.
 
     Returns
     -------
@@ -271,9 +275,14 @@ def reverse_transport(tile, descriptors, tiling, *, iterations=4, rng=None, scre
         raise ValueError(f"tile maps are {tile.shape}, the tiling's tile is {tiling.tile}")
     r0, c0 = tiling.master_origin
     side = tiling.tile
-    matches = match_windows(descriptors, descriptors, [(r0, c0)], (side, side), iterations=iterations, rng=rng)
+    if isinstance(margin, bool) or not isinstance(margin, (int, np.integer)) or not 0 <= margin < side // 4:
+        raise ValueError(f"margin must be an integer in [0, {side // 4}), got {margin!r}")
+    inner = (r0 + margin, c0 + margin)
+    window = (side - 2 * margin,) * 2
+    matches = match_windows(descriptors, descriptors, [inner], window, iterations=iterations, rng=rng)
     mr, mc, cost = coherence_filter(matches.rows[0], matches.cols[0], matches.cost[0], descriptors, descriptors,
-                                    (r0, c0), (side, side), slack=slack, passes=passes)
+                                    inner, window, slack=slack, passes=passes)
+    mr, mc = mr + margin, mc + margin
     channels = tile_channels(tile)
     if flatten_sigma is not None:
         channels = stationarise(channels, flatten_sigma)

@@ -92,7 +92,7 @@ def test_reverse_transport_copies_a_periodic_tile_everywhere():
     d = brief_descriptors(image, patch_size=9)
     tiling = plan_tiles(image.shape, tile=period)
     tile = MATERIALS["bumpy_plastic"]((period, period), rng=2, feature_px=5.0)
-    back = reverse_transport(tile, d, tiling, iterations=4, rng=0, screen=0.05)
+    back = reverse_transport(tile, d, tiling, iterations=4, rng=0, screen=0.05, margin=0)
     assert back.svbrdf.shape == image.shape
     r0, c0 = tiling.master_origin
     rows, cols = np.mgrid[0:96, 0:128]
@@ -101,5 +101,9 @@ def test_reverse_transport_copies_a_periodic_tile_everywhere():
     assert np.abs(back.svbrdf.diffuse - expected)[inner].mean() < 0.1 * expected.mean()
     assert np.mean((back.rows == (rows - r0) % period) & (back.cols == (cols - c0) % period)) > 0.9
     assert back.match_confidence.min() >= 0 and np.median(back.match_confidence) == 1
+    inner = reverse_transport(tile, d, tiling, iterations=4, rng=0, margin=3)
+    assert inner.rows.min() >= 3 and inner.cols.max() <= period - 4      # the tile's border is never copied
     with pytest.raises(ValueError, match="tile maps"):
         reverse_transport(tile.crop(slice(0, 8), slice(0, 8)), d, tiling)
+    with pytest.raises(ValueError, match="margin"):
+        reverse_transport(tile, d, tiling, margin=8)
