@@ -15,7 +15,7 @@ from . import _lm
 from .final_fit import final_fit
 from .initial_fit import TileFit, check_model, initial_fit, render_stack
 from .refine import layout_points, refine_stack, refined_stack
-from .reverse import channels_to_svbrdf, reverse_transport, tile_channels
+from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from .tiling import check_highlight, estimate_vignetting, plan_tiles, stationarity_issue, working_scale
 from .transport import (brief_descriptors, default_patch_size, forward_transport, guide_structure,
                         match_quality)
@@ -244,7 +244,8 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     step("reverse")
     back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
                              screen=opts["screen"], flatten_sigma=opts["tile_px"] / 4.0)
-    confidence = uncertainty.confidence[back.rows, back.cols] * back.match_confidence
+    confidence = (uncertainty.confidence[back.rows, back.cols] * back.match_confidence
+                  * colour_consistency(guide, back.rows, back.cols, tiling, sigma=opts["tile_px"] / 12.0))
     lap("reverse")
 
     step("output")
@@ -276,6 +277,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         "initial_fit": coarse.report,
         "final_fit": tile_fit.report,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
+        "noise_model": _lm.Noise().as_dict(),
         "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
         "warnings": [issue.as_dict() for issue in warnings],
     }

@@ -49,7 +49,7 @@ from server.material import SVBRDF
 from .transport import match_windows
 
 __all__ = ["ReverseTransport", "tile_channels", "channels_to_svbrdf", "stationarise", "coherence_filter",
-           "screened_poisson", "reverse_transport"]
+           "screened_poisson", "reverse_transport", "colour_consistency"]
 
 CHANCE_BITS = 128.0
 """Hamming distance of unrelated 256-bit descriptors."""
@@ -296,3 +296,40 @@ def reverse_transport(tile, descriptors, tiling, *, iterations=4, rng=None, scre
     typical = min(float(np.median(cost)), CHANCE_BITS - 1.0)
     match_conf = np.clip((CHANCE_BITS - cost) / (CHANCE_BITS - typical), 0.0, 1.0).astype(np.float32)
     return ReverseTransport(svbrdf, mr, mc, cost, match_conf)
+
+
+def colour_consistency(guide, rows, cols, tiling, *, sigma=8.0, tolerance=0.2):
+    """How well each pixel's local colour is found where it was copied from, in [0, 1].
+
+    The guide's local chromaticity ``(log R/G, log B/G)`` (Gaussian mean of
+    ``sigma`` pixels; unaffected by the brightness of the light, so fall-off
+    and vignetting cancel) at each pixel is compared with that of the master
+    tile at its match: ``exp(-(d / tolerance)**2)`` for the distance d. A
+    region of another colour than anything in the master tile (a stain, a
+    label, another material) gets a low value, however good its texture
+    matches look.
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        The aligned no-flash photo at the working resolution.
+    rows, cols : (H, W) ndarray of int
+        Master-tile pixel each pixel copied from (``ReverseTransport.rows`` / ``cols``).
+    tiling : Tiling
+    sigma : float
+        Scale of the local colour (pixels).
+    tolerance : float
+        Chromaticity distance at which the value is 1/e.
+
+    Returns
+    -------
+    (H, W) ndarray of float32
+    """
+    g = np.log(np.maximum(np.asarray(guide, np.float32), 1e-4))
+    chroma = np.stack([g[..., 0] - g[..., 1], g[..., 2] - g[..., 1]], axis=-1)
+    local = cv2.GaussianBlur(chroma, (0, 0), float(sigma), borderType=cv2.BORDER_REFLECT)
+    r0, c0 = tiling.master_origin
+    source = local[r0 + np.asarray(rows), c0 + np.asarray(cols)]
+    distance = np.linalg.norm(local - source, axis=-1)
+    return np.exp(-((distance / tolerance) ** 2)).astype(np.float32)
+

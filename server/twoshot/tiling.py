@@ -16,14 +16,14 @@ The two-shot method needs what :mod:`server.capture` cannot judge alone:
   lobe: :func:`estimate_vignetting` fits it to the guide, whose soft light
   leaves mostly the lens's radial fall-off and a gentle directional gradient;
 - the material must look alike in every tile (stationarity): tiles whose
-  best matches to the master tile are barely better than chance are
-  reported by :func:`stationarity_issue` as a warning; the result still
-  arrives, with low confidence there.
+  colour or contrast in the guide differ from the master's, or which match
+  it much worse than the others, are reported by :func:`stationarity_issue`
+  as a warning; the result still arrives, with low confidence there.
 
 Examples
 --------
 >>> t = plan_tiles((768, 1024), tile=192)
->>> t.grid, t.n_tiles, t.master, tuple(t.origins[t.master])
+>>> t.grid, t.n_tiles, t.master, t.master_origin
 ((4, 5), 20, 7, (192, 416))
 """
 
@@ -47,7 +47,7 @@ MIN_TILES = 4
 MIN_HIGHLIGHT_CONTRAST = 0.25
 """Smallest log contrast of the blurred flash / no-flash ratio (see :func:`highlight_contrast`)."""
 
-STATIONARITY_LIMITS = {"chroma": 0.15, "contrast": 0.6, "cost": 1.3}
+STATIONARITY_LIMITS = {"chroma": 0.2, "contrast": 0.6, "cost": 1.3}
 """When a tile counts as unlike the master (see :func:`stationarity_issue`)."""
 
 

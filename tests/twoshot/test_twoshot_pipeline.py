@@ -82,6 +82,9 @@ def test_non_stationary_photo_warns_and_still_delivers():
     (warning,) = result.info["warnings"]
     assert warning["code"] == "not_stationary" and warning["severity"] == "warning"
     assert 0.2 < warning["value"] < 0.8
+    assert result.info["tiling"]["master_origin"][1] + TILE <= half        # the master is in the left half
+    confidence = result.extra_images["confidence"]
+    assert confidence[:, half + 8:].mean() < 0.25 * confidence[:, :half - 8].mean()   # the guess is marked
 
 
 def test_too_small_for_the_tiles(photos, capture):

@@ -6,8 +6,8 @@ import pytest
 from conftest import periodic_image
 from server.material import SVBRDF
 from server.synth import MATERIALS
-from server.twoshot.reverse import (channels_to_svbrdf, coherence_filter, reverse_transport, screened_poisson,
-                                    stationarise, tile_channels)
+from server.twoshot.reverse import (channels_to_svbrdf, coherence_filter, colour_consistency, reverse_transport,
+                                    screened_poisson, stationarise, tile_channels)
 from server.twoshot.tiling import plan_tiles
 from server.twoshot.transport import brief_descriptors
 
@@ -107,3 +107,15 @@ def test_reverse_transport_copies_a_periodic_tile_everywhere():
         reverse_transport(tile.crop(slice(0, 8), slice(0, 8)), d, tiling)
     with pytest.raises(ValueError, match="margin"):
         reverse_transport(tile, d, tiling, margin=8)
+
+
+def test_colour_consistency_marks_colours_the_master_lacks():
+    tiling = plan_tiles((64, 128), tile=32)
+    guide = np.full((64, 128, 3), (0.3, 0.2, 0.1), np.float32)
+    guide *= np.linspace(0.6, 1.0, 128)[None, :, None]       # brightness fall-off does not matter
+    guide[:, 100:] = (0.1, 0.2, 0.3)                           # another colour at the right
+    rows, cols = np.zeros((64, 128), int), np.zeros((64, 128), int)
+    c = colour_consistency(guide, rows, cols, tiling, sigma=2.0)
+    assert c.shape == (64, 128) and c.dtype == np.float32
+    assert c[:, :90].min() > 0.99 and c[:, 106:].max() < 0.01
+
