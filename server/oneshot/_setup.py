@@ -5,10 +5,13 @@ Geometry (DESIGN.md section 3): the camera looks straight down from
 hand-held phone is never exactly head-on, and the flash sits beside the lens,
 so the highlight (the mirror point of the co-located flash and eye) is seldom
 at the photo's centre. The set-up fits one *homogeneous* material under the
-flash to a small blurred copy of the photo (constant diffuse RGB, grey
-specular, roughness, and the world offset ``(ox, oy)`` of the mirror point),
-and then lights the fit from ``eye = light = (ox, oy, 1)``: the head-on model
-moved over the highlight. Every tile keeps its own window of surface points
+flash to a 32-pixel copy of the photo (constant diffuse RGB, grey specular,
+roughness, and the world offset ``(ox, oy)`` of the mirror point, within 40%
+of the half-width and half-height; residuals of the tone-mapped radiance of
+:mod:`server.oneshot._data`, robust loss), and then lights the fit from
+``eye = light = (ox, oy, 1)``: the head-on model moved over the highlight.
+Where the fitted highlight is weaker than a quarter of the diffuse level it
+cannot locate the mirror point, and the camera's foot is used. Every tile keeps its own window of surface points
 (``camera.surface_points(rows, cols)``), so each one sees the near-field
 directions and ``1 / r**2`` fall-off of its place in the photo.
 
@@ -29,7 +32,7 @@ clipped highlight      warning    > 2% of the tiles' pixels saturated
 too small              error      fewer than ``MIN_TILES`` tiles fit, or the photo is
                                   smaller than one tile
 few tiles              warning    fewer than ``n_tiles`` fit at the spacing (spacing halved)
-highlight off centre   warning    fitted mirror point farther than 60% of the half-diagonal
+highlight off centre   warning    mirror point farther than 35% of the half-diagonal
 not stationary         warning    :func:`stationarity_measure` of the photo over the
                                   homogeneous fit's shading > 0.6
 =====================  =========  ==========================================================
@@ -56,7 +59,7 @@ NO_HIGHLIGHT_CONTRAST = 0.05
 WEAK_HIGHLIGHT_CONTRAST = 0.25
 CLIPPED_TILE_ERROR = 0.30
 CLIPPED_WARNING = 0.02
-OFF_CENTRE_WARNING = 0.6
+OFF_CENTRE_WARNING = 0.35
 STATIONARITY_WARNING = 0.6
 CONTRAST_FLOOR = 0.05
 """Within-window spreads of log luminance below about this count as flat in :func:`stationarity_measure`."""

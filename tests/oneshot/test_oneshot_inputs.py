@@ -91,3 +91,14 @@ def test_tiles_are_placed_around_the_highlight_and_spaced():
     distances = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))
     assert distances[np.triu_indices(9, 1)].min() >= 24 - 1e-9
     assert np.all(origins >= 0) and np.all(origins[:, 0] <= 64) and np.all(origins[:, 1] <= 96)
+
+
+def test_a_highlight_far_from_the_centre_warns(tiny_models):
+    camera = Camera.from_fov(96, 96, 50.0)
+    material = SVBRDF(diffuse=_texture((96, 96), 6), specular=np.full((96, 96, 3), 0.04),
+                      roughness=np.full((96, 96), 0.4))
+    result = fit(_flash_photo(material, camera), camera=camera, model_dir=tiny_models,
+                 **dict(FAST, highlight=(10.0, 85.0)))
+    assert "highlight_off_centre" in [w["code"] for w in result.info["warnings"]]
+    highlight = result.info["highlight"]
+    assert highlight["row"] == pytest.approx(10.0) and highlight["col"] == pytest.approx(85.0)
