@@ -5,7 +5,7 @@ Public API
 - :class:`SVBRDF`, :data:`MAP_NAMES` -- the maps container (``svbrdf.py``)
 - :class:`Camera`, :class:`PointLight`, :func:`flash_light`,
   :data:`DEFAULT_FOCAL_35MM` -- capture geometry (``geometry.py``)
-- :func:`render`, :func:`render_jacobian`, :func:`render_vjp`,
+- :func:`render`, :func:`render_jacobian`, :func:`render_vjp`, :func:`render_with_vjp`,
   :func:`render_flash`, :func:`brdf` -- the renderer (``render.py``)
 - :data:`BRDF_MODELS` -- the model registry, name -> module (one file per
   model: ``ggx.py``, ``blinn_phong.py``, ``model_a.py``); shared maths in
@@ -17,7 +17,7 @@ Public API
 from . import blinn_phong, ggx, model_a
 from .convert import to_ggx
 from .geometry import DEFAULT_FOCAL_35MM, Camera, PointLight, flash_light
-from .render import brdf, render, render_flash, render_jacobian, render_vjp
+from .render import brdf, render, render_flash, render_jacobian, render_vjp, render_with_vjp
 from .svbrdf import MAP_NAMES, SVBRDF
 
 BRDF_MODELS = {
@@ -31,5 +31,5 @@ alpha_b, *, params, grad=False)``."""
 
 __all__ = [
     "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight",
-    "brdf", "flash_light", "render", "render_flash", "render_jacobian", "render_vjp", "to_ggx",
+    "brdf", "flash_light", "render", "render_flash", "render_jacobian", "render_vjp", "render_with_vjp", "to_ggx",
 ]

@@ -178,18 +178,71 @@ def render_vjp(svbrdf, points, eye, lights, grad_out, *, model=None, dtype=np.fl
     grads : dict
         Map name -> ndarray shaped like that map (``svbrdf.maps()``):
         ``sum_{l, k} grad_out[l, ..., k] d radiance[l, ..., k] / d map``.
+
+    See Also
+    --------
+    render_with_vjp : the same product when ``grad_out`` depends on the radiance.
     """
     setup = _setup(svbrdf, points, eye, lights, model, dtype)
-    shape = svbrdf.shape
+    go = _grad_out(setup, svbrdf.shape, grad_out)
+    rad = np.empty((len(setup.lights),) + svbrdf.shape + (3,), setup.dtype)
+
+    def shaded():                                   # one light's intermediates alive at a time
+        for i, light in enumerate(setup.lights):
+            s = _shade_light(setup, light, grad=True)
+            rad[i] = s.radiance
+            yield s, go[i]
+
+    grads = _vjp(setup, svbrdf, shaded())
+    return (rad[0] if setup.single else rad), grads
+
+
+def render_with_vjp(svbrdf, points, eye, lights, *, model=None, dtype=np.float32):
+    """Radiance now, and a function for its vector-Jacobian product later.
+
+    For losses on the rendering itself, whose upstream gradient is only known
+    once the radiance is: one shading pass instead of :func:`render` followed
+    by :func:`render_vjp`. Every light's intermediates (about 40 float64
+    values per texel) stay alive until ``vjp`` is released.
+
+    Parameters
+    ----------
+    svbrdf, points, eye, lights, model, dtype
+        As for :func:`render`.
+
+    Returns
+    -------
+    radiance : ndarray
+        As :func:`render` returns it.
+    vjp : callable
+        ``vjp(grad_out) -> grads``, with ``grad_out`` and ``grads`` as for
+        :func:`render_vjp`; may be called more than once.
+    """
+    setup = _setup(svbrdf, points, eye, lights, model, dtype)
+    shaded = [_shade_light(setup, light, grad=True) for light in setup.lights]
+    rad = np.stack([s.radiance for s in shaded])
+
+    def vjp(grad_out):
+        go = _grad_out(setup, svbrdf.shape, grad_out)
+        return _vjp(setup, svbrdf, zip(shaded, go))
+
+    return (rad[0] if setup.single else rad), vjp
+
+
+def _grad_out(setup, shape, grad_out):
+    """``grad_out`` checked against the render's output shape, as float64 (L, H, W, 3)."""
     go = np.asarray(grad_out, np.float64)
     want = ((len(setup.lights),) if not setup.single else ()) + shape + (3,)
     if go.shape != want:
         raise ValueError(f"grad_out must have shape {want} (like render's output), got {go.shape}")
     if not np.all(np.isfinite(go)):
         raise ValueError("grad_out contains NaN or infinite values")
-    if setup.single:
-        go = go[None]
-    rad = np.empty((len(setup.lights),) + shape + (3,), setup.dtype)
+    return go[None] if setup.single else go
+
+
+def _vjp(setup, svbrdf, shaded_and_grads):
+    """Map gradients from ``(shaded light, its grad_out)`` pairs (see the module's derivation)."""
+    shape = svbrdf.shape
     g_rho = np.zeros(shape + (3,))
     g_f0 = np.zeros(shape + (3,))
     acc_at = np.zeros(shape)
@@ -197,10 +250,8 @@ def render_vjp(svbrdf, points, eye, lights, grad_out, *, model=None, dtype=np.fl
     acc_t = np.zeros(shape + (3,))
     acc_b = np.zeros(shape + (3,))
     acc_n = np.zeros(shape + (3,))
-    for i, light in enumerate(setup.lights):
-        s = _shade_light(setup, light, grad=True)
-        rad[i] = s.radiance
-        gc = go[i] * s.c                                # gbar_k c_k
+    for s, go in shaded_and_grads:
+        gc = go * s.c                                   # gbar_k c_k
         gcc = gc * s.cos_i[..., None]
         g_rho += gcc / np.pi
         g_f0 += gcc * (s.k * (1.0 - s.w5))[..., None]
@@ -224,7 +275,7 @@ def render_vjp(svbrdf, points, eye, lights, grad_out, *, model=None, dtype=np.fl
             grads["anisotropy"] = np.zeros(shape)
             grads["anisotropy_rotation"] = np.zeros(shape)
     order = [name for name in svbrdf.maps() if name in grads]
-    return (rad[0] if setup.single else rad), {name: grads[name].astype(setup.dtype) for name in order}
+    return {name: grads[name].astype(setup.dtype) for name in order}
 
 
 def render_flash(svbrdf, camera, *, intensity=1.0, offset=(0.0, 0.0, 0.0), model=None, dtype=np.float32):
@@ -421,10 +472,9 @@ def _shade_light(setup, light, *, grad):
     lg = e.grad
     zero = np.zeros_like(e.k)
     # g_axis = sum_w dK/dw_axis * w over the directions the lobe depends on
-    pairs = [(p, w) for p, w in ((lg.h, e.h), (lg.wi, e.wi), (lg.wo, e.wo)) if p is not None]
-    partials = np.stack([p for p, _ in pairs], axis=-2)       # (H, W, D, 3 local axes)
-    dirs = np.stack([w for _, w in pairs], axis=-2)           # (H, W, D, 3 world components)
-    gk = np.swapaxes(partials, -1, -2) @ dirs                 # (H, W, 3 axes, 3)
+    # (H, W, 3 local axes, 3 world components): a sum of outer products
+    gk = sum(p[..., :, None] * w[..., None, :] for p, w in ((lg.h, e.h), (lg.wi, e.wi), (lg.wo, e.wo))
+             if p is not None)
     return _Shaded(radiance, c, e.cos_i, e.k, e.w5, e.fresnel, e.f, e.wi,
                    zero if lg.alpha_t is None else lg.alpha_t,
                    zero if lg.alpha_b is None else lg.alpha_b, gk[..., 0, :], gk[..., 1, :], gk[..., 2, :])

@@ -27,7 +27,7 @@ Modules, in the order of the pipeline:
   descriptors;
 - ``_priors``: the stationarity priors;
 - ``_fit``: the objective (descriptor gradient chained through
-  :func:`server.material.render_vjp`), L-BFGS with early stop, the result.
+  :func:`server.material.render_with_vjp`: one shading pass per evaluation), L-BFGS with early stop, the result.
 
 Public API: :func:`fit` (a :mod:`server.reconstruct` method), :func:`bench_run`
 (the ``tools/bench.py`` adapter), :data:`DEFAULTS`, :data:`PRESETS`,

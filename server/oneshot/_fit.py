@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from server.material import BRDF_MODELS, Camera, render, render_vjp, to_ggx
+from server.material import BRDF_MODELS, Camera, render, render_with_vjp, to_ggx
 from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
 from server.oneshot._maps import Layout
 from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
@@ -110,11 +110,16 @@ class Objective:
                      model=self.model, dtype=np.float64)
         return rad.reshape(self.count, size, size, 3)
 
-    def render_vjp(self, svbrdf, grad_rad):
-        """Tile-shaped map gradients of ``sum(grad_rad * renderings)``, ``grad_rad`` (K * S, S, 3)."""
-        _, grads = render_vjp(_stack(svbrdf, self.shifts), self.level.points, self.problem.eye, self.problem.light,
-                              grad_rad, model=self.model, dtype=np.float64)
-        return {name: _fold(g, self.shifts) for name, g in grads.items()}
+    def render_with_vjp(self, svbrdf):
+        """``render_tiles`` and a function from d loss / d renderings (K * S, S, 3) to tile-shaped map gradients."""
+        size = self.level.size
+        rad, vjp = render_with_vjp(_stack(svbrdf, self.shifts), self.level.points, self.problem.eye,
+                                   self.problem.light, model=self.model, dtype=np.float64)
+
+        def tile_vjp(grad_rad):
+            return {name: _fold(g, self.shifts) for name, g in vjp(grad_rad).items()}
+
+        return rad.reshape(self.count, size, size, 3), tile_vjp
 
     def __call__(self, x):
         if self._cache[0] is not None and np.array_equal(self._cache[0], x):
@@ -129,14 +134,14 @@ class Objective:
         level = self.level
         u, svbrdf, prior_channels = self.maps(x)
         start = time.perf_counter()
-        rad = self.render_tiles(svbrdf)
+        rad, tile_vjp = self.render_with_vjp(svbrdf)
         self.timings["render_s"] += time.perf_counter() - start
         start = time.perf_counter()
         losses, grad_t = level.descriptor(level.transform(rad))
         self.timings["descriptor_s"] += time.perf_counter() - start
         start = time.perf_counter()
         grad_rad = level.transform.backward(rad, grad_t).reshape(-1, level.size, 3)
-        grads = self.render_vjp(svbrdf, grad_rad)
+        grads = tile_vjp(grad_rad)
         self.timings["render_s"] += time.perf_counter() - start
         start = time.perf_counter()
         if level.prior is not None and self.prior_weight > 0:

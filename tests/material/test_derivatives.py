@@ -1,9 +1,9 @@
-"""render_jacobian and render_vjp against central finite differences, for every model."""
+"""render_jacobian, render_vjp and render_with_vjp against central finite differences, for every model."""
 
 import numpy as np
 import pytest
 
-from server.material import MAP_NAMES, render, render_jacobian, render_vjp
+from server.material import MAP_NAMES, render, render_jacobian, render_vjp, render_with_vjp
 from server.material.svbrdf import MAP_CHANNELS
 
 from .conftest import random_geometry, random_svbrdf
@@ -78,6 +78,25 @@ def test_vjp_is_contracted_jacobian(rng, model, aniso, exponent):
         assert g.shape == getattr(svbrdf, name).shape
         want = expected[name][..., 0] if g.ndim == 2 else expected[name]
         np.testing.assert_allclose(g, want, rtol=1e-9, atol=1e-12 * np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("model,aniso,exponent", CASES, ids=IDS)
+@pytest.mark.parametrize("n_lights", [1, 3])
+def test_render_with_vjp_equals_render_vjp(rng, model, aniso, exponent, n_lights):
+    svbrdf = random_svbrdf(rng, model, anisotropic=aniso, exponent=exponent)
+    points, eye, lights = random_geometry(rng, n_lights=n_lights)
+    lights = lights[0] if n_lights == 1 else lights
+    rad, vjp = render_with_vjp(svbrdf, points, eye, lights, dtype=np.float64)
+    np.testing.assert_allclose(rad, render(svbrdf, points, eye, lights, dtype=np.float64), rtol=1e-12)
+    for _ in range(2):                       # the product can be taken more than once
+        grad_out = rng.normal(size=rad.shape)
+        _, want = render_vjp(svbrdf, points, eye, lights, grad_out, dtype=np.float64)
+        got = vjp(grad_out)
+        assert list(got) == list(want)
+        for name in want:
+            np.testing.assert_array_equal(got[name], want[name])
+    with pytest.raises(ValueError, match="grad_out must have shape"):
+        vjp(np.zeros((2,) + rad.shape))
 
 
 @pytest.mark.parametrize("model", ["ggx", "blinn_phong", "model_a"])
