@@ -1,7 +1,10 @@
 """The ``svbrdf`` command line.
 
 Each subcommand is a thin front over the library; bad input ends with a
-one-line message on stderr and exit status 2, never a traceback.
+one-line message on stderr and exit status 2, never a traceback
+(:func:`run_command`, also used by the standalone fronts). Sizes on the
+command line are ``WIDTHxHEIGHT`` everywhere (:func:`parse_size`); inside,
+arrays are (rows, cols).
 """
 
 from __future__ import annotations
@@ -35,6 +38,91 @@ class CommandError(Exception):
     """A user-facing error of a subcommand (one line, exit status 2)."""
 
 
+BAD_INPUT_ERRORS = (CommandError, ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError,
+                    PermissionError)
+"""What a ``svbrdf`` subcommand reports as bad input (one line, exit status 2) rather than a traceback."""
+
+
+def run_command(run, args, *, name, errors=BAD_INPUT_ERRORS):
+    """Run a command for parsed ``args``; returns its exit status.
+
+    Parameters
+    ----------
+    run : callable
+        ``run(args)``, the command.
+    args : argparse.Namespace
+        Its parsed arguments.
+    name : str
+        Command name that opens the error line, e.g. ``"svbrdf info"``.
+    errors : tuple of type, optional
+        Exceptions that mean bad input.
+
+    Returns
+    -------
+    int
+        0, or :data:`EXIT_BAD_INPUT` after printing ``name: error`` on stderr
+        for one of ``errors``.
+    """
+    try:
+        run(args)
+    except errors as error:
+        print(f"{name}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def add_reconstruction_arguments(parser):
+    """Add the options :func:`run_reconstruction` reads (``--focal35``, ``--linear``, ``--no-progress``)."""
+    parser.add_argument("--focal35", type=float, default=None, metavar="MM",
+                        help="35 mm-equivalent focal length, overriding EXIF (default: EXIF, else 28)")
+    parser.add_argument("--linear", action="store_true", help="the photo files are already linear (no sRGB curve)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_reconstruction(method, args, *, noflash=None, options, stage_text, summary):
+    """Run a reconstruction method for a subcommand, with a progress bar on stderr, and print its summary.
+
+    Parameters
+    ----------
+    method : str
+        Key of :data:`server.reconstruct.METHODS`; also the bar's label and
+        the summary's prefix.
+    args : argparse.Namespace
+        Parsed arguments with ``flash`` and ``output`` (paths) and those of
+        :func:`add_reconstruction_arguments`.
+    noflash : Path, optional
+        The no-flash photo, for methods that need one.
+    options : dict
+        Options of the method's ``fit``.
+    stage_text : callable
+        ``stage_text(stage, details)``: the bar's text for a progress report
+        (``details`` the report's keyword arguments).
+    summary : callable
+        ``summary(result, written)``: the summary line after ``"METHOD: "``.
+        One ``warning: ...`` line per warning of the result follows it.
+    """
+    from tqdm import tqdm
+
+    from server.reconstruct import reconstruct
+
+    bar = tqdm(total=100, desc=method, unit="%", file=sys.stderr, disable=args.no_progress,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
+
+    def progress(stage, fraction, **details):
+        bar.n = round(100 * fraction)
+        bar.set_postfix_str(stage_text(stage, details))
+
+    try:
+        result, written = reconstruct(method, args.flash, noflash, args.output, options=options,
+                                      colorspace="linear" if args.linear else "srgb", focal_35mm=args.focal35,
+                                      progress=progress)
+    finally:
+        bar.close()
+    print(f"{method}: {summary(result, written)}")
+    for warning in result.info.get("warnings", []):
+        print(f"warning: {warning['message']}")
+
+
 def _parse_vec3(text):
     try:
         values = [float(v) for v in text.split(",")]
@@ -45,13 +133,52 @@ def _parse_vec3(text):
     return tuple(values)
 
 
-def _parse_size(text):
+def parse_size(text, *, minimum=16, multiple=1, square=False):
+    """Parse a command-line image size ``WIDTHxHEIGHT`` (an argparse ``type``).
+
+    Parameters
+    ----------
+    text : str
+        ``WIDTHxHEIGHT`` such as ``1024x768`` (``x`` in either case); with
+        ``square``, also ``N`` for ``NxN``.
+    minimum : int, optional
+        Smallest width and height allowed (pixels).
+    multiple : int, optional
+        Width and height must be multiples of this.
+    square : bool, optional
+        Also accept a single number ``N``.
+
+    Returns
+    -------
+    width, height : int
+        In pixels, in the order written (columns, then rows).
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        For text of another form or a size out of bounds, naming the text.
+
+    Examples
+    --------
+    >>> parse_size("1024x768")
+    (1024, 768)
+    >>> parse_size("256", square=True, multiple=16)
+    (256, 256)
+    """
+    form = "N or WIDTHxHEIGHT" if square else "WIDTHxHEIGHT"
     try:
-        width, height = (int(v) for v in text.lower().split("x"))
+        parts = [int(v) for v in text.lower().split("x")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT like 1024x768 (got {text!r})") from None
-    if width < 16 or height < 16:
-        raise argparse.ArgumentTypeError(f"size must be at least 16x16 (got {text!r})")
+        parts = []
+    if square and len(parts) == 1:
+        parts *= 2
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected {form} like 1024x768 (got {text!r})")
+    width, height = parts
+    if width < minimum or height < minimum:
+        raise argparse.ArgumentTypeError(f"size must be at least {minimum}x{minimum} (got {text!r})")
+    if width % multiple or height % multiple:
+        raise argparse.ArgumentTypeError(f"width and height must be multiples of {multiple} (got {text!r})")
     return width, height
 
 
@@ -194,7 +321,7 @@ def build_parser():
                                    "held-out relighting shots) of a procedural material into a folder.")
     p.add_argument("family", help="material family: " + ", ".join(_material_families()))
     p.add_argument("-o", "--output", required=True, type=Path, help="folder to write")
-    p.add_argument("--size", type=_parse_size, default=(1024, 768), help="image size WIDTHxHEIGHT (default 1024x768)")
+    p.add_argument("--size", type=parse_size, default=(1024, 768), help="image size WIDTHxHEIGHT (default 1024x768)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--focal35", type=float, default=28.0, help="35 mm-equivalent focal length (default 28)")
     p.add_argument("--heldout", type=int, default=4, help="number of held-out relighting shots (default 4)")
@@ -235,7 +362,7 @@ def build_parser():
                                    "end to end: the embedded-defaults run of the README.")
     p.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="folder to write (default out/demo)")
     p.add_argument("--family", default="leather", help="material family (default leather)")
-    p.add_argument("--size", type=_parse_size, default=(1024, 768), help="image size WIDTHxHEIGHT (default 1024x768)")
+    p.add_argument("--size", type=parse_size, default=(1024, 768), help="image size WIDTHxHEIGHT (default 1024x768)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(run=_cmd_demo)
 
@@ -251,13 +378,7 @@ def main(argv=None):
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
-    try:
-        args.run(args)
-    except (CommandError, ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError,
-            PermissionError) as error:
-        print(f"svbrdf {args.command}: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return 0
+    return run_command(args.run, args, name=f"svbrdf {args.command}")
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """The ``svbrdf`` command line, end to end on small synthetic captures."""
 
+import argparse
 import json
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from server.cli import main
+from server.cli import main, parse_size
 from server.export import read_maps
 from server.synth import read_capture
 
@@ -77,3 +78,28 @@ def test_bad_option_values_exit_2(capsys):
         main(["render", "x", "-o", "y.png", "--light", "1,2"])
     assert exit_info.value.code == 2
     assert "three comma-separated numbers" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text, options, size", [
+    ("1024x768", {}, (1024, 768)),
+    ("64X48", {}, (64, 48)),
+    ("1x1", {"minimum": 1}, (1, 1)),
+    ("256", {"square": True}, (256, 256)),
+    ("48x32", {"minimum": 32, "multiple": 16}, (48, 32)),
+])
+def test_parse_size_reads_width_by_height(text, options, size):
+    assert parse_size(text, **options) == size
+
+
+@pytest.mark.parametrize("text, options, message", [
+    ("1024", {}, "expected WIDTHxHEIGHT"),
+    ("10x20x30", {}, "expected WIDTHxHEIGHT"),
+    ("wide x high", {}, "expected WIDTHxHEIGHT"),
+    ("big", {"square": True}, "expected N or WIDTHxHEIGHT"),
+    ("8x64", {}, "at least 16x16"),
+    ("0x5", {"minimum": 1}, "at least 1x1"),
+    ("40x32", {"multiple": 16}, "multiples of 16"),
+])
+def test_parse_size_rejects_other_text(text, options, message):
+    with pytest.raises(argparse.ArgumentTypeError, match=message):
+        parse_size(text, **options)

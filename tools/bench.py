@@ -18,7 +18,9 @@ Run ``python tools/bench.py --help``. Outputs, in ``--out`` (default ``bench_out
 Inputs
 ------
 *Synthetic*: every case of :func:`server.synth.standard_benchmark_set` (fixed
-materials and seeds) at ``--size``, captured by :func:`server.synth.synth_capture`
+materials and seeds) at ``--size WIDTHxHEIGHT`` (as everywhere on the command line,
+:func:`server.cli.parse_size`; the Python API takes ``size`` as (rows, cols)),
+captured by :func:`server.synth.synth_capture`
 with its default phone degradations and seeded by the case. Methods get the
 photo files decoded by :func:`server.capture.load_photo`, exactly as an upload.
 *Real*: ``../shared/data/real/`` beside the repository: ``flash_single/*.png``
@@ -93,6 +95,7 @@ from tqdm import tqdm  # noqa: E402
 
 from server import eval as metrics  # noqa: E402
 from server.capture import AlignmentError, Photo, align_pair, focal_px, load_photo  # noqa: E402
+from server.cli import parse_size  # noqa: E402
 from server.material import SVBRDF, Camera, PointLight, flash_light, render  # noqa: E402
 from server.synth import read_capture, standard_benchmark_set, synth_capture, write_capture  # noqa: E402
 from server.twoshot import bench_run as twoshot_run  # noqa: E402
@@ -640,7 +643,7 @@ def markdown(report):
              f"Created {report['created']} on {report['machine']['platform']} ({report['machine']['cpus']} CPUs), "
              f"Python {report['machine']['python']}, numpy {report['machine']['numpy']}.", "",
              f"Synthetic: {len(s['materials'])} materials of `server.synth.standard_benchmark_set` at "
-             f"{s['size'][0]}x{s['size'][1]} (rows x cols), default phone degradations, 4 held-out shots. "
+             f"{s['size'][1]}x{s['size'][0]} (width x height), default phone degradations, 4 held-out shots. "
              + ("Real: skipped." if s["real_dir"] is None else
                 f"Real: `{s['real_dir']}`" + (f", first {s['real_limit']} per folder" if s["real_limit"] else "")
                 + (f", long side <= {s['real_max_side']} px" if s["real_max_side"] else "") + "."), "",
@@ -670,16 +673,6 @@ def markdown(report):
 
 # --- command line -------------------------------------------------------------------------------
 
-def _size(text):
-    try:
-        rows, cols = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be ROWSxCOLS, e.g. 384x512, got {text!r}") from None
-    if rows < 16 or cols < 16:
-        raise argparse.ArgumentTypeError(f"size must be at least 16x16, got {text!r}")
-    return rows, cols
-
-
 def _names(text):
     return [n.strip() for n in text.split(",") if n.strip()]
 
@@ -692,15 +685,15 @@ def build_parser():
                     "and write bench.json, bench.md and error-map images.",
         epilog=f"Methods: {', '.join(METHODS)}. Example: python tools/bench.py --quick")
     parser.add_argument("--quick", action="store_true",
-                        help=f"tiny smoke run: {QUICK_SIZE[0]}x{QUICK_SIZE[1]} captures of {', '.join(QUICK_MATERIALS)}, "
+                        help=f"tiny smoke run: {QUICK_SIZE[1]}x{QUICK_SIZE[0]} captures of {', '.join(QUICK_MATERIALS)}, "
                              f"the first real photo of each folder at <= {QUICK_REAL_MAX_SIDE} px "
                              "(explicit --size/--materials win)")
     parser.add_argument("--methods", type=_names, default=None, metavar="M[,M...]",
                         help="methods to run (default: all registered)")
     parser.add_argument("--materials", type=_names, default=None, metavar="NAME[,NAME...]",
                         help="synthetic cases to use (default: all; see --list); 'none' for real inputs only")
-    parser.add_argument("--size", type=_size, default=None, metavar="ROWSxCOLS",
-                        help=f"size of the synthetic captures (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    parser.add_argument("--size", type=parse_size, default=None, metavar="WIDTHxHEIGHT",
+                        help=f"size of the synthetic captures (default {DEFAULT_SIZE[1]}x{DEFAULT_SIZE[0]})")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT}/)")
     parser.add_argument("--real", type=Path, default=DEFAULT_REAL,
                         help="folder of the real inputs (default ../shared/data/real beside the repository)")
@@ -713,13 +706,13 @@ def build_parser():
 def main(argv=None):
     """Command-line entry; returns the exit status (1 if any run failed)."""
     args = build_parser().parse_args(argv)
+    size = args.size[::-1] if args.size else (QUICK_SIZE if args.quick else DEFAULT_SIZE)   # (rows, cols)
     if args.list:
         for name, method in METHODS.items():
             print(f"method   {name:20s} {method.kind:5s} needs {'+'.join(method.needs):14s} {method.description}")
-        for case in standard_benchmark_set(args.size or DEFAULT_SIZE):
+        for case in standard_benchmark_set(size if args.size else DEFAULT_SIZE):
             print(f"material {case.name:20s} {case.material_fn.__name__} seed {case.seed}")
         return 0
-    size = args.size or (QUICK_SIZE if args.quick else DEFAULT_SIZE)
     materials = args.materials or (list(QUICK_MATERIALS) if args.quick else None)
     if materials == ["none"]:
         materials = []

@@ -21,18 +21,8 @@ from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import DEFAULT_LIMITS, CheckLimits, Issue, check_flash_photo, check_pair, validate_capture
 from ._colour import linear_to_srgb, luminance, srgb_to_linear
 from ._decode import DEFAULT_MAX_PIXELS, heif_supported, load_photo
-from ._errors import (
-    AlignmentError,
-    Blurred,
-    CaptureError,
-    CorruptImage,
-    ImageTooLarge,
-    ImageTooSmall,
-    OverExposed,
-    SizeMismatch,
-    TooDark,
-    UnsupportedFormat,
-)
+from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
+from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
 from ._photo import COLORSPACES, Photo
 
@@ -65,14 +55,5 @@ __all__ = [
     "check_pair",
     "validate_capture",
     # errors
-    "CaptureError",
-    "UnsupportedFormat",
-    "CorruptImage",
-    "ImageTooLarge",
-    "ImageTooSmall",
-    "TooDark",
-    "OverExposed",
-    "Blurred",
-    "SizeMismatch",
-    "AlignmentError",
+    *_ERRORS,
 ]

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
+from server.cli import run_command
 from server.descriptor._vgg import DEFAULT_LAYERS
 
 
@@ -53,10 +53,4 @@ def main(argv=None):
         prog="export_onnx.py",
         description="Build the texture-descriptor ONNX graphs (gram, gram_loss_grad, lpips_vgg) from pretrained "
                     "VGG weights and write them with a manifest; a no-op when the hashes match."))
-    args = parser.parse_args(argv)
-    try:
-        run_export(args)
-    except (ValueError, OSError) as error:
-        print(f"export-models: {error}", file=sys.stderr)
-        return 2
-    return 0
+    return run_command(run_export, parser.parse_args(argv), name="export-models", errors=(ValueError, OSError))

@@ -6,22 +6,12 @@ camera from EXIF, export), with a tqdm progress bar on stderr.
 
 from __future__ import annotations
 
-import sys
+import functools
 from pathlib import Path
 
+from server.cli import add_reconstruction_arguments, parse_size, run_reconstruction
+
 from ._fit import DEFAULTS, PRESETS
-
-
-def _size(text):
-    import argparse
-
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT like 512x512 (got {text!r})") from None
-    if width < 1 or height < 1:
-        raise argparse.ArgumentTypeError(f"size must be positive (got {text!r})")
-    return height, width
 
 
 def _pixel(text):
@@ -74,13 +64,10 @@ def register(subparsers):
     p.add_argument("--prior", type=float, default=None, metavar="WEIGHT",
                    help=f"weight of the stationarity prior (default {DEFAULTS['prior_weight']})")
     p.add_argument("--no-prior", action="store_true", help="no stationarity prior (ablation)")
-    p.add_argument("--expand", type=_size, default=None, metavar="WxH",
+    p.add_argument("--expand", type=functools.partial(parse_size, minimum=1), default=None, metavar="WxH",
                    help="size of the tiled maps written to expanded/ (default: the working photo's size)")
-    p.add_argument("--focal35", type=float, default=None, metavar="MM",
-                   help="35 mm-equivalent focal length, overriding EXIF (default: EXIF, else 28)")
-    p.add_argument("--linear", action="store_true", help="the photo file is already linear (no sRGB curve)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the starting noise (default 0)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_reconstruction_arguments(p)
     p.set_defaults(run=run)
 
 
@@ -90,10 +77,13 @@ def options_from_args(args):
     for flag, name in (("tiles", "n_tiles"), ("tile", "tile"), ("working_side", "working_side"), ("levels", "levels"),
                        ("max_seconds", "max_seconds"), ("model", "model"), ("specular", "specular"),
                        ("highlight", "highlight"), ("preconditioner", "preconditioner"),
-                       ("descriptor", "descriptor"), ("prior", "prior_weight"), ("expand", "expand")):
+                       ("descriptor", "descriptor"), ("prior", "prior_weight")):
         value = getattr(args, flag)
         if value is not None:
             options[name] = value
+    if args.expand is not None:
+        width, height = args.expand
+        options["expand"] = (height, width)
     if args.iterations is not None:
         options["iterations"] = args.iterations[0] if len(args.iterations) == 1 else tuple(args.iterations)
     if args.no_prior:
@@ -105,33 +95,20 @@ def options_from_args(args):
 
 def run(args):
     """Run the reconstruction for parsed ``args`` and print a summary."""
-    from tqdm import tqdm
-
-    from server.reconstruct import reconstruct
-
     if not args.flash.is_file():
         raise FileNotFoundError(f"the flash photo {args.flash} does not exist")
-    options = options_from_args(args)
-    bar = tqdm(total=100, desc="oneshot", unit="%", file=sys.stderr, disable=args.no_progress,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
 
-    def progress(stage, fraction, **details):
-        bar.n = round(100 * fraction)
-        text = stage
-        if "iteration" in details:
-            text = f"level {details['level'] + 1} iteration {details['iteration']} loss {details['loss']:.4f}"
-        bar.set_postfix_str(text)
+    def summary(result, written):
+        info = result.info
+        rows, cols = result.svbrdf.shape
+        return (f"{cols} x {rows} tile from {len(info['tiles'])} photo tiles, {info['iterations']} iterations, "
+                f"written to {args.output} ({len(written)} files) in {info['timings']['total_s']:.1f} s; "
+                f"final loss {info['loss_curve'][-1]:.4f}")
 
-    try:
-        result, written = reconstruct("oneshot", args.flash, None, args.output, options=options,
-                                      colorspace="linear" if args.linear else "srgb", focal_35mm=args.focal35,
-                                      progress=progress)
-    finally:
-        bar.close()
-    info = result.info
-    rows, cols = result.svbrdf.shape
-    print(f"oneshot: {cols} x {rows} tile from {len(info['tiles'])} photo tiles, {info['iterations']} iterations, "
-          f"written to {args.output} ({len(written)} files) in {info['timings']['total_s']:.1f} s; "
-          f"final loss {info['loss_curve'][-1]:.4f}")
-    for warning in info.get("warnings", []):
-        print(f"warning: {warning['message']}")
+    run_reconstruction("oneshot", args, options=options_from_args(args), stage_text=_stage_text, summary=summary)
+
+
+def _stage_text(stage, details):
+    if "iteration" in details:
+        return f"level {details['level'] + 1} iteration {details['iteration']} loss {details['loss']:.4f}"
+    return stage

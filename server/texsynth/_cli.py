@@ -10,19 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
+from server.cli import parse_size, run_command
 from server.texsynth._synth import DEFAULT_ITERATIONS, synthesize, tile_preview
 
 
 def _size(text):
-    try:
-        parts = [int(v) for v in text.lower().split("x")]
-    except ValueError:
-        parts = []
-    if len(parts) == 1:
-        parts = parts * 2
-    if len(parts) != 2 or min(parts) < 32 or parts[0] % 16 or parts[1] % 16:
-        raise argparse.ArgumentTypeError(f"expected N or WIDTHxHEIGHT, multiples of 16, at least 32 (got {text!r})")
-    return parts[1], parts[0]  # (rows, cols)
+    width, height = parse_size(text, minimum=32, multiple=16, square=True)
+    return height, width  # (rows, cols)
 
 
 def add_arguments(parser):
@@ -103,10 +97,4 @@ def main(argv=None):
     parser = add_arguments(argparse.ArgumentParser(prog="texture-synth", description=
                                                    "Gatys et al. texture synthesis on the ONNX descriptor: a "
                                                    "seamlessly tileable texture that looks like the exemplar."))
-    args = parser.parse_args(argv)
-    try:
-        run(args)
-    except (ValueError, OSError) as error:
-        print(f"texture-synth: {error}", file=sys.stderr)
-        return 2
-    return 0
+    return run_command(run, parser.parse_args(argv), name="texture-synth", errors=(ValueError, OSError))

@@ -6,8 +6,9 @@ camera from EXIF, export), with a tqdm progress bar on stderr.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+
+from server.cli import add_reconstruction_arguments, run_reconstruction
 
 from .tiling import MIN_TILES
 
@@ -37,42 +38,25 @@ def register(subparsers):
                    help="scale of the smoothness, curl and pointwise prior weights (default 1; 0 = none)")
     p.add_argument("--iterations", type=int, nargs=2, default=(10, 6), metavar=("INITIAL", "FINAL"),
                    help="Levenberg-Marquardt iterations of the initial and the final fit (default 10 6)")
-    p.add_argument("--focal35", type=float, default=None, metavar="MM",
-                   help="35 mm-equivalent focal length, overriding EXIF (default: EXIF, else 28)")
-    p.add_argument("--linear", action="store_true", help="the photo files are already linear (no sRGB curve)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the matching (default 0)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_reconstruction_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args):
     """Run the reconstruction for parsed ``args`` and print a summary."""
-    from tqdm import tqdm
-
-    from server.reconstruct import reconstruct
-
     for role, path in (("flash", args.flash), ("no-flash", args.noflash)):
         if not path.is_file():
             raise FileNotFoundError(f"the {role} photo {path} does not exist")
     options = {"tile_px": args.tile, "working_side": args.working_side, "model": args.model,
                "anisotropic": not args.isotropic, "refine": not args.no_refine, "priors": args.priors,
                "initial_iterations": args.iterations[0], "final_iterations": args.iterations[1], "rng": args.seed}
-    bar = tqdm(total=100, desc="twoshot", unit="%", file=sys.stderr, disable=args.no_progress,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
 
-    def progress(stage, fraction, **details):
-        bar.n = round(100 * fraction)
-        bar.set_postfix_str(stage.replace("_", " "))
+    def summary(result, written):
+        rows, cols = result.svbrdf.shape
+        return (f"{cols} x {rows} maps written to {args.output} ({len(written)} files) in "
+                f"{result.info['timings']['total_s']:.1f} s; median confidence "
+                f"{result.info['confidence']['median']:.2f}")
 
-    try:
-        result, written = reconstruct("twoshot", args.flash, args.noflash, args.output, options=options,
-                                      colorspace="linear" if args.linear else "srgb", focal_35mm=args.focal35,
-                                      progress=progress)
-    finally:
-        bar.close()
-    info = result.info
-    rows, cols = result.svbrdf.shape
-    print(f"twoshot: {cols} x {rows} maps written to {args.output} ({len(written)} files) in "
-          f"{info['timings']['total_s']:.1f} s; median confidence {info['confidence']['median']:.2f}")
-    for warning in info.get("warnings", []):
-        print(f"warning: {warning['message']}")
+    run_reconstruction("twoshot", args, noflash=args.noflash, options=options,
+                       stage_text=lambda stage, details: stage.replace("_", " "), summary=summary)

@@ -45,6 +45,7 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
     text = (tmp_path / "bench.md").read_text()
     assert "## photo-as-albedo" in text and "## flash-crop-tile" in text
     assert "| plastic_red |" in text and "diffuse RMSE" in text and "relit spectrum log-RMSE" in text
+    assert "at 128x96 (width x height)" in text
 
 
 def test_bench_reuses_cached_captures(bench, tmp_path):
@@ -71,6 +72,19 @@ def test_bench_cli_help_and_list(bench, capsys):
     assert bench.main(["--list"]) == 0
     listing = capsys.readouterr().out
     assert "photo-as-albedo" in listing and "plastic_red" in listing
+
+
+def test_bench_size_is_width_by_height_like_the_cli(bench, monkeypatch, tmp_path, capsys):
+    calls = []
+    monkeypatch.setattr(bench, "run_bench", lambda out, **options: calls.append(options) or {"runs": []})
+    assert bench.main(["--size", "128x96", "--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
+    assert bench.main(["--quick", "--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
+    assert bench.main(["--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
+    assert [call["size"] for call in calls] == [(96, 128), bench.QUICK_SIZE, bench.DEFAULT_SIZE]   # (rows, cols)
+    assert bench.DEFAULT_SIZE == (768, 1024)
+    with pytest.raises(SystemExit):
+        bench.main(["--size", "8x8"])
+    assert "at least 16x16" in capsys.readouterr().err
 
 
 def test_bench_real_inputs_load(bench):
