@@ -44,7 +44,8 @@ Public API
 - :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
 - :mod:`~server.fourier.solve`: :func:`solve` -> :class:`FourierResult`, :class:`Priors`
 - :mod:`~server.fourier.session`: session folders (manifest, photos) -> measurements
-  (:class:`SessionWriter`, :func:`read_session`) and :func:`~server.fourier.session.export`
+  (:class:`SessionWriter`, :func:`read_session`), their zip archives for upload
+  (:func:`pack_session`, :func:`unpack_session`) and :func:`~server.fourier.session.export`
 - :mod:`~server.fourier.bench`: the simulator round trip (``svbrdf rig bench``)
 - :mod:`~server.fourier.command`: the ``svbrdf rig`` subcommands
 - :data:`SAMPLES`: non-stationary test materials (printed label, tape on paper, embossed foil, mix)

@@ -1,16 +1,32 @@
-"""``svbrdf rig ...``: simulate, solve and benchmark monitor-rig datasets from the command line.
+"""``svbrdf rig ...``: simulate, solve, benchmark and upload monitor-rig datasets from the command line.
 
-- ``svbrdf rig simulate OUT.npz --sample mix --size 64``: a simulated dataset (and its rig.json beside it)
-- ``svbrdf rig solve DATA.npz -o RESULT/ [--rig rig.json]``: solve and export (with ``confidence.png``)
+- ``svbrdf rig simulate OUT.npz --sample mix --size 64``: a simulated dataset (and its rig.json beside it);
+  with ``--session``, OUT is a session folder of simulated part photos instead
+- ``svbrdf rig solve DATA.npz|SESSION/ -o RESULT/ [--rig rig.json]``: solve and export (with ``confidence.png``)
 - ``svbrdf rig bench -o REPORT/ --size 256``: the round trip of :mod:`server.fourier.bench`
 - ``svbrdf rig app -o SESSION/ [--camera simulated|opencv|gphoto2|manual] ...``: the desktop app
   (``tools/rig``, imported only when it runs)
+- ``svbrdf rig upload SESSION/ --server URL [--token T] [-o OUT.zip]``: zip the session, upload it to
+  ``POST /api/v1/rig-sessions``, follow the job's events with a progress bar, download ``result.zip``
+  (standard library HTTP; no import of :mod:`server.web`)
 """
 
 from __future__ import annotations
 
+import io
 import json
+import os
 import pathlib
+import secrets
+import sys
+import urllib.error
+import urllib.request
+
+UPLOAD_TIMEOUT_S = 600
+"""Seconds the upload may take (the server reads and checks the session before it answers)."""
+
+EVENTS_TIMEOUT_S = 120
+"""Seconds without a byte from the event stream before the upload gives up (the server pings every 15 s)."""
 
 
 def register(subparsers):
@@ -23,10 +39,12 @@ def register(subparsers):
     p.add_argument("--size", type=int, default=64, help="texels per side (default 64)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--truth", help="also export the true maps into this folder")
+    p.add_argument("--session", action="store_true",
+                   help="write OUTPUT as a session folder (session.json + photos/, what the rig app records)")
     p.set_defaults(run=_simulate)
 
-    p = sub.add_parser("solve", help="solve a measurement file and export the maps")
-    p.add_argument("measurements", help="a .npz written by 'svbrdf rig simulate' or a rig session")
+    p = sub.add_parser("solve", help="solve a measurement file or a session folder and export the maps")
+    p.add_argument("measurements", help="a .npz written by 'svbrdf rig simulate', or a rig session folder")
     p.add_argument("-o", "--output", required=True, help="result folder")
     p.add_argument("--rig", help="rig.json (default: the one beside the measurements, else the default rig)")
     p.add_argument("--fit-kurtosis", action="store_true", help="fit the lobe kurtosis per texel")
@@ -42,6 +60,14 @@ def register(subparsers):
     p = sub.add_parser("app", help="the desktop rig app (pygame): calibrate, capture, solve, export")
     add_app_arguments(p)
     p.set_defaults(run=_app)
+
+    p = sub.add_parser("upload", help="upload a session folder to a server, follow the solve, download the result")
+    p.add_argument("session", help="the session folder (or a zip of one)")
+    p.add_argument("--server", required=True, help="the server's URL, e.g. http://192.168.1.20:8000")
+    p.add_argument("--token", help="the server's API token, if it has one")
+    p.add_argument("-o", "--output", help="result zip to write (default: SESSION-result.zip beside the session)")
+    p.add_argument("--options", help="solver options as a JSON object, e.g. '{\"fit_kurtosis\": true}'")
+    p.set_defaults(run=_upload)
 
 
 def add_app_arguments(parser):
@@ -82,35 +108,58 @@ def _simulate(args):
     from ._samples import SAMPLES
     from .bench import NOISE
     from .rig import default_rig, sample_points
-    from .simulate import simulate_measurements
+    from .session import write_session
+    from .simulate import capture, simulate, simulate_measurements
 
     if args.sample not in SAMPLES:
         raise ValueError(f"unknown sample {args.sample!r}; choose one of: {', '.join(SAMPLES)}")
     if args.size < 8:
         raise ValueError(f"--size must be at least 8, got {args.size}")
+    out = pathlib.Path(args.output)
+    if args.session and out.exists():
+        raise ValueError(f"session folder {out} already exists")
     rig = default_rig()
     truth = SAMPLES[args.sample]((args.size, args.size), rng=args.seed)
-    meas = simulate_measurements(truth, rig, sample_points(truth.shape, 0.05), rng=args.seed, **NOISE)
-    out = pathlib.Path(args.output)
+    points = sample_points(truth.shape, 0.05)
     out.parent.mkdir(parents=True, exist_ok=True)
-    meas.save(out)
-    (out.with_name("rig.json")).write_text(json.dumps(rig.to_dict(), indent=2))
+    if args.session:
+        z, dc = simulate(truth, rig, points)
+        *_, photos = capture(z, dc, rng=args.seed, white_level=1.0, return_photos=True, **NOISE)
+        write_session(out, photos, rig, shape=truth.shape, size_m=0.05, white_level=1.0,
+                      read_noise=NOISE["read_noise"], extra={"camera": {"backend": "simulated", "sample": args.sample}})
+        written = f"the session folder {out}"
+    else:
+        meas = simulate_measurements(truth, rig, points, rng=args.seed, **NOISE)
+        meas.save(out)
+        (out.with_name("rig.json")).write_text(json.dumps(rig.to_dict(), indent=2))
+        written = f"{out} and {out.with_name('rig.json')}"
     if args.truth:
         export_result(truth, args.truth, formats=("png16",), zip=False)
-    print(f"wrote {args.sample} {args.size}x{args.size}: {out} and {out.with_name('rig.json')}")
+    print(f"wrote {args.sample} {args.size}x{args.size}: {written}")
 
 
 def _solve(args):
     from .data import Measurements
     from .session import export
-
-    meas = Measurements.load(args.measurements)
-    rig = _rig_for(args.measurements, args.rig)
     from .solve import solve
 
-    result = solve(meas, rig, fit_kurtosis=args.fit_kurtosis,
-                   progress=lambda frac, text: print(f"[{100 * frac:5.1f}%] {text}", flush=True))
-    export(result, args.output, rig=rig)
+    def progress(frac, text):
+        print(f"[{100 * frac:5.1f}%] {text}", flush=True)
+
+    if pathlib.Path(args.measurements).is_dir():
+        from server.reconstruct import reconstruct_session
+
+        if args.rig:
+            raise ValueError("--rig does not apply to a session folder: its session.json holds the rig")
+        result, _ = reconstruct_session(args.measurements, args.output, options={"fit_kurtosis": args.fit_kurtosis},
+                                        progress=lambda stage, frac, message="": progress(frac, message or stage))
+        for warning in result.info["warnings"]:
+            print(f"warning: {warning['message']}")
+    else:
+        meas = Measurements.load(args.measurements)
+        rig = _rig_for(args.measurements, args.rig)
+        result = solve(meas, rig, fit_kurtosis=args.fit_kurtosis, progress=progress)
+        export(result, args.output, rig=rig)
     print(f"{result.message}; solved in {result.info['time_s']:.1f} s; wrote {args.output}")
 
 
@@ -139,3 +188,111 @@ def _app(args):
     status = app.main_args(args)
     if status:
         raise SystemExit(status)
+
+
+def _upload(args):
+    from tqdm import tqdm
+
+    from .session import pack_session
+
+    session = pathlib.Path(args.session)
+    if session.is_dir():
+        archive = io.BytesIO()
+        pack_session(session, archive)
+        archive = archive.getvalue()
+    elif session.is_file():
+        archive = session.read_bytes()
+    else:
+        raise ValueError(f"session {session} does not exist")
+    options = args.options
+    if options is not None:
+        try:
+            json.loads(options)
+        except ValueError:
+            raise ValueError(f"--options must be a JSON object, got {options!r}") from None
+    output = pathlib.Path(args.output) if args.output else session.with_name(session.stem + "-result.zip")
+    base = args.server.rstrip("/")
+    headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
+    body, content_type = _multipart({"options": options} if options is not None else {},
+                                    {"session": (session.stem + ".zip", archive, "application/zip")})
+    job = _request(base + "/api/v1/rig-sessions", data=body, headers={**headers, "Content-Type": content_type})
+    print(f"job {job['id']}: {base}{job['links']['self']}", flush=True)
+    bar = tqdm(total=100, desc="fourier", unit="%", file=sys.stderr,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
+    try:
+        while job["state"] not in ("succeeded", "failed"):
+            job = _follow_events(base + job["links"]["events"], headers, job, bar)
+    finally:
+        bar.close()
+    if job["state"] == "failed":
+        raise ValueError(f"the server could not solve the session ({job['error']['code']}): {job['error']['message']}")
+    data = _request(base + job["links"]["zip"], headers=headers, raw=True)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    partial = output.with_name(output.name + ".part")
+    partial.write_bytes(data)
+    os.replace(partial, output)
+    for warning in job["warnings"]:
+        print(f"warning: {warning['message']}")
+    print(f"job {job['id']} succeeded in {job['timings'].get('total_s', 0):.1f} s; wrote {output}")
+
+
+def _multipart(fields, files):
+    """A multipart/form-data body and its content type: ``fields`` name -> text, ``files`` name -> (file name,
+    bytes, type)."""
+    boundary = secrets.token_hex(16)
+    parts = [f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"\r\n\r\n{value}\r\n'.encode()
+             for name, value in fields.items()]
+    for name, (filename, data, media_type) in files.items():
+        parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"; filename="{filename}"\r\n'
+                     f"Content-Type: {media_type}\r\n\r\n".encode() + data + b"\r\n")
+    parts.append(f"--{boundary}--\r\n".encode())
+    return b"".join(parts), f"multipart/form-data; boundary={boundary}"
+
+
+def _request(url, *, data=None, headers=None, raw=False):
+    """One API call: the JSON answer (or the bytes with ``raw``); the server's error message as a ValueError."""
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, data=data, headers=headers or {}),
+                                    timeout=UPLOAD_TIMEOUT_S) as response:
+            body = response.read()
+    except urllib.error.HTTPError as error:
+        raise ValueError(f"the server refused it ({_error_text(error)})") from None
+    except OSError as error:
+        raise ValueError(f"cannot reach {url}: {getattr(error, 'reason', error)}") from None
+    return body if raw else json.loads(body)
+
+
+def _error_text(error):
+    try:
+        detail = json.loads(error.read())["error"]
+        return f"{error.code} {detail['code']}: {detail['message']}"
+    except (ValueError, KeyError, TypeError):
+        return f"{error.code} {error.reason}"
+
+
+def _follow_events(url, headers, job, bar):
+    """Read the job's event stream until it ends; update the bar; return the last job seen."""
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, headers={**headers, "Accept": "text/event-stream"}),
+                                    timeout=EVENTS_TIMEOUT_S) as stream:
+            event, data = None, []
+            for raw in stream:
+                line = raw.decode("utf-8").rstrip("\r\n")
+                if line.startswith("event:"):
+                    event = line[6:].strip()
+                elif line.startswith("data:"):
+                    data.append(line[5:].strip())
+                elif line == "" and data:
+                    if event == "gone":
+                        raise ValueError(f"job {job['id']} was deleted on the server")
+                    if event == "job":
+                        job = json.loads("\n".join(data))
+                        bar.n = round(100 * job["progress"])
+                        bar.set_postfix_str(job["stage"])
+                    event, data = None, []
+    except urllib.error.HTTPError as error:
+        raise ValueError(f"the server refused the event stream ({_error_text(error)})") from None
+    except OSError as error:
+        raise ValueError(f"lost the connection to the server while job {job['id']} ran: "
+                         f"{getattr(error, 'reason', error)}") from None
+    return job

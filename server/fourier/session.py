@@ -24,17 +24,34 @@ rectifies each photo into the texel grid, recombines the parts and flags
 saturated texels. :class:`SessionWriter` (and :func:`write_session`) records
 into a temporary ``<name>.part`` folder renamed only when every photo is
 there, so an interrupted capture leaves nothing half-written under the final name.
+
+A session travels as a zip archive (:func:`pack_session`: the manifest and the
+photos it lists, relative to the session folder). :func:`unpack_session`
+extracts one that came from elsewhere (the server's uploads) and trusts
+nothing in it: only ``zip`` archives with stored or deflated members, no
+absolute, ``..``, backslash or symbolic-link member, exactly one manifest,
+a cap on the total unpacked size (a zip bomb is refused from the archive's
+directory, before anything is written, and ``zipfile`` never inflates a
+member past its declared size), and only the manifest and photo-named files
+are written. Messages name files relative to the session folder.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import pathlib
 import re
 import shutil
+import stat
+import warnings
+import zipfile
+import zlib
 
 import cv2
 import numpy as np
+import PIL.Image
 
 from .data import Measurements, RigDataError, check_frequencies
 from .patterns import FREQUENCIES, recombine
@@ -44,6 +61,10 @@ MANIFEST = "session.json"
 _PHOTO_NAME = re.compile(r"photos/f\d{2,3}_p[0-3]\.(npy|png|tif|tiff)")
 """Accepted photo paths (relative, inside photos/: nothing from a manifest can point elsewhere)."""
 VERSION = 1
+MAX_ARCHIVE_MEMBERS = 10_000
+"""Most entries :func:`unpack_session` reads from an archive (a session of 37 frequencies has 149)."""
+_ZIP_METHODS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
+"""Member compressions accepted from outside: deflate bounds its output per read, bzip2 and LZMA do not."""
 
 
 def photo_name(j, k, ext=".npy"):
@@ -140,17 +161,48 @@ def read_manifest(folder):
     try:
         manifest = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RigDataError("bad_manifest", f"{path} is not valid JSON: {exc}") from None
+        raise RigDataError("bad_manifest", f"{MANIFEST} is not valid JSON: {exc}") from None
+    if not isinstance(manifest, dict):
+        raise RigDataError("bad_manifest", f"{MANIFEST} must hold a JSON object")
     for key in ("rig", "frequencies", "texels", "photos"):
         if key not in manifest:
-            raise RigDataError("bad_manifest", f"{path} lacks the {key!r} entry")
+            raise RigDataError("bad_manifest", f"{MANIFEST} lacks the {key!r} entry")
     if manifest.get("version") != VERSION:
-        raise RigDataError("bad_manifest", f"{path} has version {manifest.get('version')!r}, expected {VERSION}")
+        raise RigDataError("bad_manifest", f"{MANIFEST} has version {manifest.get('version')!r}, expected {VERSION}")
     return manifest
 
 
-def read_session(folder, *, required=FREQUENCIES):
+def _photo_names(folder, manifest, n_freq):
+    """The manifest's part-photo names per frequency, checked: safe names, four per frequency, all present."""
+    names = manifest["photos"]
+    if not isinstance(names, dict) or not all(isinstance(v, list) for v in names.values()):
+        raise RigDataError("bad_manifest", f"{MANIFEST}: 'photos' must map frequency indices to lists")
+    bad = [name for v in names.values() for name in v if not (isinstance(name, str) and _PHOTO_NAME.fullmatch(name))]
+    if bad:
+        raise RigDataError("bad_manifest", f"{MANIFEST}: photo names must look like photos/f00_p0.npy, "
+                           f"got {str(bad[0])[:60]!r}")
+    missing = [f"frequency {j}" for j in range(n_freq) if str(j) not in names or len(names[str(j)]) != 4]
+    missing += [name for j in range(n_freq) for name in names.get(str(j), []) if not (folder / name).is_file()]
+    if missing:
+        raise RigDataError("missing_file", f"the session lacks {len(missing)} photos: "
+                           + ", ".join(missing[:6]) + (" ..." if len(missing) > 6 else ""))
+    return [names[str(j)] for j in range(n_freq)]
+
+
+def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=None):
     """Rectified measurements and the rig of a session folder.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The session folder (``session.json`` and ``photos/``).
+    required : (K, 2) array_like
+        Frequencies the session must have (default all 37); DC always.
+    max_texels : int, optional
+        Largest texel grid (rows x cols) accepted; None: any.
+    max_pixels : int, optional
+        Largest photo (width x height) decoded, checked from each file's
+        header before it is read; None: any.
 
     Returns
     -------
@@ -160,12 +212,17 @@ def read_session(folder, *, required=FREQUENCIES):
     ------
     RigDataError
         ``missing_file`` (every missing photo is listed), ``missing_frequencies``,
-        ``bad_manifest``, ``bad_file``.
+        ``bad_manifest``, ``calibration`` (an unusable rig or homography),
+        ``bad_file``, ``too_many_texels``, ``image_too_large``.
     """
     folder = pathlib.Path(folder)
     manifest = read_manifest(folder)
     try:
         rig = Rig.from_dict(manifest["rig"])
+    except (ValueError, TypeError) as exc:
+        raise RigDataError("calibration", f"the rig calibration in {MANIFEST} is unusable ({exc}); calibrate "
+                                          "the rig again") from None
+    try:
         freq = np.asarray(manifest["frequencies"], np.float64).reshape(-1, 2)
         shape = tuple(int(v) for v in manifest["texels"]["shape"])
         size_m = float(manifest["texels"]["size_m"])
@@ -173,25 +230,22 @@ def read_session(folder, *, required=FREQUENCIES):
         white = float(manifest.get("white_level", np.inf))
         read_noise = float(manifest.get("read_noise", 0.0))
     except (ValueError, TypeError, KeyError) as exc:
-        raise RigDataError("bad_manifest", f"{folder / MANIFEST}: {exc}") from None
-    names = manifest["photos"]
-    if not isinstance(names, dict) or not all(isinstance(v, list) for v in names.values()):
-        raise RigDataError("bad_manifest", f"{folder / MANIFEST}: 'photos' must map frequency indices to lists")
-    bad = [name for v in names.values() for name in v if not (isinstance(name, str) and _PHOTO_NAME.fullmatch(name))]
-    if bad:
-        raise RigDataError("bad_manifest", f"{folder / MANIFEST}: photo names must look like photos/f00_p0.npy, "
-                           f"got {str(bad[0])[:60]!r}")
-    missing = [f"frequency {j}" for j in range(len(freq)) if str(j) not in names or len(names[str(j)]) != 4]
-    missing += [name for j in range(len(freq)) for name in names.get(str(j), [])
-                if not (folder / name).is_file()]
-    if missing:
-        raise RigDataError("missing_file", f"the session lacks {len(missing)} photos: "
-                           + ", ".join(missing[:6]) + (" ..." if len(missing) > 6 else ""))
+        raise RigDataError("bad_manifest", f"{MANIFEST}: {exc}") from None
+    if len(shape) != 2 or min(shape) < 1 or not (np.isfinite(size_m) and size_m > 0):
+        raise RigDataError("bad_manifest", f"{MANIFEST}: texels must have a shape [rows, cols] >= 1 and a "
+                                           f"size_m > 0, got {manifest['texels']!r:.80}")
+    if max_texels is not None and shape[0] * shape[1] > max_texels:
+        raise RigDataError("too_many_texels", f"the session's texel grid {shape[0]} x {shape[1]} is larger than "
+                                              f"the {max_texels} texels accepted: record a smaller grid")
+    if not np.all(np.isfinite(homography)) or np.linalg.cond(homography) > 1e12:
+        raise RigDataError("calibration", f"the texel-to-photo homography in {MANIFEST} is not invertible; "
+                                          "calibrate the sample plane again")
+    names = _photo_names(folder, manifest, len(freq))
     z = np.zeros(shape + (len(freq), 3), np.complex64)
     saturated = np.zeros(shape + (len(freq),), bool)
     dc_sum = np.zeros(shape + (3,))
-    for j in range(len(freq)):
-        parts = np.stack([_rectify(_load_photo(folder / name), homography, shape) for name in names[str(j)]])
+    for j, parts in enumerate(names):
+        parts = np.stack([_rectify(_load_photo(folder, name, max_pixels), homography, shape) for name in parts])
         saturated[:, :, j] = np.any(parts >= white, axis=(0, 3))
         z[:, :, j] = recombine(parts)
         dc_sum += parts.sum(0)
@@ -203,20 +257,46 @@ def read_session(folder, *, required=FREQUENCIES):
     return meas, rig
 
 
-def _load_photo(path):
+def _load_photo(folder, name, max_pixels):
+    path = folder / name
     try:
         if path.suffix == ".npy":
-            img = np.load(path, allow_pickle=False)
+            with open(path, "rb") as fh:
+                version = np.lib.format.read_magic(fh)
+                read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                    np.lib.format.read_array_header_2_0
+                dims, _, dtype = read_header(fh)
+                if math.prod(dims) * dtype.itemsize > path.stat().st_size - fh.tell():
+                    raise ValueError(f"the file is shorter than its header's {dims} array")
+                _check_pixels(name, dims[1::-1], max_pixels)
+                img = np.load(path, allow_pickle=False)
         else:
+            if max_pixels is not None:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", PIL.Image.DecompressionBombWarning)
+                    with PIL.Image.open(path) as im:
+                        _check_pixels(name, im.size, max_pixels)
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             if img is None:
                 raise ValueError("not an image")
             img = img[..., ::-1].astype(np.float32) / (65535.0 if img.dtype == np.uint16 else 255.0)
-    except (OSError, ValueError) as exc:
-        raise RigDataError("bad_file", f"cannot read photo {path}: {exc}") from None
+    except PIL.Image.DecompressionBombError:
+        raise RigDataError("image_too_large", f"photo {name} has more than the {max_pixels / 1e6:g} megapixels "
+                                              "accepted") from None
+    except (OSError, ValueError, SyntaxError) as exc:
+        if isinstance(exc, RigDataError):
+            raise
+        reason = "not a PNG or TIFF image" if isinstance(exc, PIL.UnidentifiedImageError) else exc
+        raise RigDataError("bad_file", f"cannot read photo {name}: {reason}") from None
     if img.ndim != 3 or img.shape[2] != 3 or not np.all(np.isfinite(img)):
-        raise RigDataError("bad_file", f"photo {path} must be a finite (h, w, 3) image, got shape {img.shape}")
+        raise RigDataError("bad_file", f"photo {name} must be a finite (h, w, 3) image, got shape {img.shape}")
     return img.astype(np.float32)
+
+
+def _check_pixels(name, size, max_pixels):
+    if max_pixels is not None and len(size) == 2 and size[0] * size[1] > max_pixels:
+        raise RigDataError("image_too_large", f"photo {name} has {size[0]} x {size[1]} pixels, more than the "
+                                              f"{max_pixels / 1e6:g} megapixels accepted")
 
 
 def _rectify(img, homography, shape):
@@ -225,6 +305,134 @@ def _rectify(img, homography, shape):
         return img
     return cv2.warpPerspective(img, homography, (cols, rows), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                borderMode=cv2.BORDER_REPLICATE)
+
+
+def pack_session(folder, target):
+    """Zip a session folder: its manifest and the photos it lists, relative to the folder.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A session folder (checked: manifest, photo names, every listed photo present).
+    target : str, Path or binary file
+        Where the archive goes.
+
+    Returns
+    -------
+    int
+        Number of files archived.
+
+    Raises
+    ------
+    RigDataError
+        As :func:`read_manifest`, and ``missing_file`` for listed photos that are not there.
+    """
+    folder = pathlib.Path(folder)
+    manifest = read_manifest(folder)
+    try:
+        n_freq = len(manifest["frequencies"])
+    except TypeError:
+        raise RigDataError("bad_manifest", f"{MANIFEST}: 'frequencies' must be a list of [f1, f2] pairs") from None
+    names = [name for parts in _photo_names(folder, manifest, n_freq) for name in parts]
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        zf.write(folder / MANIFEST, MANIFEST)
+        for name in names:
+            zf.write(folder / name, name)
+    return 1 + len(names)
+
+
+def unpack_session(archive, folder, *, max_bytes, max_members=MAX_ARCHIVE_MEMBERS):
+    """Safely extract a zipped session (from :func:`pack_session`, or a zip of a session folder).
+
+    The manifest may sit at the top of the archive or inside one folder (a
+    zipped session folder). Everything is checked from the archive's
+    directory before anything is written (see the module notes); only the
+    manifest and the files named like photos beside it are extracted.
+
+    Parameters
+    ----------
+    archive : bytes, str, Path or binary file
+        The zip archive.
+    folder : str or Path
+        Folder to create for the session; must not exist. Removed again if
+        the archive is refused.
+    max_bytes : int
+        Largest total unpacked size of the extracted files (bytes).
+    max_members : int
+        Most entries the archive may have.
+
+    Returns
+    -------
+    dict
+        ``files`` (extracted) and ``unpacked_bytes``.
+
+    Raises
+    ------
+    RigDataError
+        ``not_a_zip``, ``unsafe_path`` (absolute, ``..``, backslash or link
+        members), ``bad_archive`` (encrypted, unsupported compression,
+        duplicate names, several manifests, damaged data), ``archive_too_large``,
+        ``missing_manifest``.
+    """
+    folder = pathlib.Path(folder)
+    if folder.exists():
+        raise ValueError(f"folder {folder} already exists")
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(archive) if isinstance(archive, (bytes, bytearray)) else archive)
+    except (zipfile.BadZipFile, EOFError, ValueError) as exc:
+        raise RigDataError("not_a_zip", f"the session must be a zip archive of a session folder ({exc})") from None
+    with zf:
+        members = _session_members(zf.infolist(), max_bytes, max_members)
+        folder.mkdir(parents=True)
+        try:
+            for name, info in members.items():
+                target = folder / name
+                target.parent.mkdir(exist_ok=True)
+                with zf.open(info) as src, open(target, "wb") as dst:
+                    shutil.copyfileobj(src, dst, 1 << 20)
+        except BaseException as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            if isinstance(exc, (zipfile.BadZipFile, EOFError, zlib.error)):
+                raise RigDataError("bad_archive", f"the archive is damaged ({exc})") from None
+            raise
+    return {"files": len(members), "unpacked_bytes": sum(info.file_size for info in members.values())}
+
+
+def _session_members(infos, max_bytes, max_members):
+    """Check an archive's directory; the members to extract, by their name in the session folder."""
+    if len(infos) > max_members:
+        raise RigDataError("archive_too_large", f"the archive has {len(infos)} entries, more than the "
+                                                f"{max_members} accepted")
+    seen = set()
+    for info in infos:
+        name = info.filename
+        parts = name.split("/")
+        if ("\\" in name or "\0" in name or name.startswith("/") or re.match(r"[A-Za-z]:", name)
+                or ".." in parts or stat.S_ISLNK(info.external_attr >> 16)):
+            raise RigDataError("unsafe_path", f"the archive holds {name[:80]!r}: absolute paths, '..', "
+                                              "backslashes and links are not accepted; zip the session folder "
+                                              "itself")
+        if info.flag_bits & 0x1 or info.compress_type not in _ZIP_METHODS:
+            raise RigDataError("bad_archive", f"{name[:80]!r} is encrypted or compressed with an unsupported "
+                                              "method; make a plain zip (deflate)")
+        if name in seen:
+            raise RigDataError("bad_archive", f"the archive lists {name[:80]!r} twice")
+        seen.add(name)
+    roots = [name[:-len(MANIFEST)] for name in seen if name == MANIFEST or name.endswith("/" + MANIFEST)]
+    if not roots:
+        raise RigDataError("missing_manifest", f"the archive has no {MANIFEST}: zip a whole session folder "
+                                               f"(its {MANIFEST} and photos/)")
+    if len(roots) > 1:
+        raise RigDataError("bad_archive", f"the archive holds {len(roots)} sessions; upload one at a time")
+    root = roots[0]
+    members = {info.filename[len(root):]: info for info in infos if info.filename.startswith(root)
+               and not info.is_dir() and (info.filename[len(root):] == MANIFEST
+                                          or _PHOTO_NAME.fullmatch(info.filename[len(root):]))}
+    total = sum(info.file_size for info in members.values())
+    if total > max_bytes:
+        raise RigDataError("archive_too_large", f"the session unpacks to {total / 2**20:.1f} MB, more than the "
+                                                f"{max_bytes / 2**20:g} MB accepted")
+    return members
 
 
 def export(result, folder, *, rig=None, manifest_extra=None, formats=("png16", "exr", "gltf")):

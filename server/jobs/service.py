@@ -6,6 +6,7 @@ owns the job store, the Huey queue and the data directory::
     <data_dir>/jobs.sqlite3          job records (embedded mode; Redis otherwise)
     <data_dir>/queue.sqlite3         the Huey queue (embedded mode)
     <data_dir>/jobs/<id>/flash.jpg   the uploaded photos, under server-chosen names
+    <data_dir>/jobs/<id>/session/    or an uploaded rig session (manifest and photos/)
     <data_dir>/jobs/<id>/result/     the result folder (server.export layout), once done
 
 Life of a job: :meth:`Jobs.submit` decodes and checks the photos (so bad
@@ -14,6 +15,12 @@ message), stores them and enqueues ``(job_id, attempt)``. A worker's
 :meth:`Jobs.run` claims the job (``queued -> running``), runs
 :func:`server.reconstruct.reconstruct` into a scratch folder, reports progress
 and a heartbeat, and publishes the folder as ``result/`` when it succeeds.
+A rig session (:meth:`Jobs.submit_session`, a zip of a session folder) is the
+same kind of job with method ``fourier``: unpacked and read
+(:func:`server.fourier.session.unpack_session`,
+:func:`server.reconstruct.check_session`) before it is queued, so an unsafe
+archive or an unusable session is refused at once and leaves no folder; the
+worker runs :func:`server.reconstruct.reconstruct_session`.
 :meth:`Jobs.reap` (the janitor, in the web server and in every worker) puts
 jobs whose worker stopped beating back in the queue, up to ``max_attempts``
 runs, and fails them with a reason after that; :meth:`Jobs.cleanup` deletes
@@ -37,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from server.capture import DEFAULT_MAX_PIXELS, CaptureError, load_photo, validate_capture
+from server.fourier import RigDataError
 
 from .queue import make_huey, start_embedded_consumer
 from .store import FINAL_STATES, new_record, open_store
@@ -88,6 +96,10 @@ class Settings:
         Seconds between janitor passes (reap, cleanup).
     check_concurrency : int
         Uploads decoded and checked at the same time (bounds memory).
+    max_session_bytes : int
+        Largest unpacked size of an uploaded rig session (bytes; zip bombs).
+    max_session_texels : int
+        Largest texel grid (rows x cols) of a rig session.
     """
 
     data_dir: str
@@ -101,11 +113,14 @@ class Settings:
     job_ttl_s: float = 3 * 24 * 3600.0
     janitor_s: float = 10.0
     check_concurrency: int = 2
+    max_session_bytes: int = 256 * 2**20
+    max_session_texels: int = 512 * 512
 
     def __post_init__(self):
         if not self.data_dir:
             raise ValueError("data_dir must be a folder path")
-        for name in ("workers", "max_pixels", "max_attempts", "check_concurrency"):
+        for name in ("workers", "max_pixels", "max_attempts", "check_concurrency", "max_session_bytes",
+                     "max_session_texels"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "workers" else 1):
                 raise ValueError(f"{name} must be a {'non-negative' if name == 'workers' else 'positive'} int, "
@@ -136,7 +151,7 @@ class SubmitError(ValueError):
     Attributes
     ----------
     code : str
-        ``unknown_method``, ``missing_photo`` or ``bad_options``.
+        ``unknown_method``, ``missing_photo``, ``missing_session`` or ``bad_options``.
     message : str
         What to change, in words for the user.
     field : str or None
@@ -311,21 +326,79 @@ class Jobs:
         self.tasks.run_job(job_id, 1)
         return record
 
-    def _check_options(self, spec, method, options):
-        if options is None:
-            return {}
-        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
-            raise SubmitError("bad_options", "options must be a JSON object of option names and values.",
+    def submit_session(self, archive, *, options=None):
+        """Check a zipped rig session and queue its solve (method ``fourier``).
+
+        Parameters
+        ----------
+        archive : bytes
+            A zip of a session folder (``svbrdf rig upload``, or any zip of
+            one; :func:`server.fourier.session.unpack_session`).
+        options : dict, optional
+            Options of :func:`server.reconstruct.reconstruct_session` (JSON values).
+
+        Returns
+        -------
+        dict
+            The new job record (state ``queued``).
+
+        Raises
+        ------
+        SubmitError
+            No archive, unknown options.
+        server.fourier.RigDataError
+            An unsafe archive or an unusable session (``.code`` says which);
+            nothing is left in the data directory.
+        """
+        from server.fourier.session import unpack_session
+        from server.reconstruct import SESSION_METHOD, check_session, session_options
+
+        if not archive:
+            raise SubmitError("missing_session", "The session archive is missing: upload a zip of the session "
+                                                 "folder as 'session'.", field="session")
+        options = self._check_option_names(options, session_options(), SESSION_METHOD)
+        limit = options.get("max_saturated")
+        if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float))
+                                  or not 0 <= limit <= 1):
+            raise SubmitError("bad_options", f"max_saturated must be a fraction between 0 and 1, got {limit!r}.",
                               field="options")
+        job_id = secrets.token_urlsafe(18)
+        folder = self.jobs_dir / job_id
+        try:
+            with self._checks:
+                unpacked = unpack_session(archive, folder / "session", max_bytes=self.settings.max_session_bytes)
+                meas, _, warnings = check_session(folder / "session", max_saturated=options.get("max_saturated"),
+                                                  max_texels=self.settings.max_session_texels,
+                                                  max_pixels=self.settings.max_pixels)
+            inputs = {"session": {"bytes": len(archive), **unpacked, "texels": list(meas.shape),
+                                  "frequencies": len(meas.frequencies)}}
+            record = new_record(job_id, method=SESSION_METHOD, options=options, inputs=inputs, warnings=warnings)
+            self.store.create(record)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        self.tasks.run_job(job_id, 1)
+        return record
+
+    def _check_options(self, spec, method, options):
         try:
             params, var_kw = _fit_parameters(spec)
         except ImportError as error:
             raise SubmitError("unknown_method", f"Method {method!r} cannot be loaded on this server ({error}).",
                               field="method") from None
-        unknown = sorted(set(options) - set(params))
-        if unknown and not var_kw:
+        return self._check_option_names(options, params, method, any_name=var_kw)
+
+    @staticmethod
+    def _check_option_names(options, accepted, method, *, any_name=False):
+        if options is None:
+            return {}
+        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+            raise SubmitError("bad_options", "options must be a JSON object of option names and values.",
+                              field="options")
+        unknown = sorted(set(options) - set(accepted))
+        if unknown and not any_name:
             raise SubmitError("bad_options", f"Unknown option(s) {', '.join(unknown)} for method {method!r}; "
-                                             f"it accepts: {', '.join(params) or 'none'}.", field="options")
+                                             f"it accepts: {', '.join(accepted) or 'none'}.", field="options")
         return dict(options)
 
     def _decode(self, data, role, colorspace):
@@ -440,7 +513,7 @@ class Jobs:
             shutil.rmtree(folder, ignore_errors=True)
 
     def _reconstruct(self, record, folder, scratch, beat):
-        from server.reconstruct import reconstruct
+        from server.reconstruct import reconstruct, reconstruct_session
 
         inputs = record["inputs"]
         job_id, attempt = record["id"], record["attempt"]
@@ -462,13 +535,18 @@ class Jobs:
                 raise JobCancelled
 
         try:
-            photos = {role: load_photo(folder / inputs[role]["file"], colorspace=inputs["colorspace"],
-                                       max_pixels=self.settings.max_pixels, name=PHOTO_ROLES[role])
-                      for role in PHOTO_ROLES if role in inputs}
-            result, written = reconstruct(record["method"], photos["flash"], photos.get("noflash"), scratch,
-                                          options=record["options"], focal_35mm=inputs["focal_35mm"],
-                                          progress=progress)
-        except CaptureError as error:
+            if "session" in inputs:
+                result, written = reconstruct_session(folder / "session", scratch, options=record["options"],
+                                                      max_texels=self.settings.max_session_texels,
+                                                      max_pixels=self.settings.max_pixels, progress=progress)
+            else:
+                photos = {role: load_photo(folder / inputs[role]["file"], colorspace=inputs["colorspace"],
+                                           max_pixels=self.settings.max_pixels, name=PHOTO_ROLES[role])
+                          for role in PHOTO_ROLES if role in inputs}
+                result, written = reconstruct(record["method"], photos["flash"], photos.get("noflash"), scratch,
+                                              options=record["options"], focal_35mm=inputs["focal_35mm"],
+                                              progress=progress)
+        except (CaptureError, RigDataError) as error:
             return _failed(error.as_dict())
         except ValueError as error:  # bad options, or a method's own input check
             return _failed({"code": "method_rejected",
@@ -476,8 +554,10 @@ class Jobs:
                                        f"and submit again; otherwise report job {job_id}."})
         except MemoryError:
             return _failed({"code": "out_of_memory",
-                            "message": "The server ran out of memory reconstructing these photos. Upload "
-                                       "smaller photos (about 12 megapixels or less)."})
+                            "message": "The server ran out of memory solving this rig session. Record a smaller "
+                                       "texel grid." if "session" in inputs else
+                            "The server ran out of memory reconstructing these photos. Upload smaller photos "
+                            "(about 12 megapixels or less)."})
         except Exception as error:  # a bug in a method must not take the worker down
             log.exception("job %s failed", job_id)
             return _failed({"code": "internal_error",

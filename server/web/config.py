@@ -10,6 +10,8 @@ WORKERS              1                       worker threads in the server (embed
 BACKGROUND           True                    start the embedded workers and the janitor
 MAX_CONTENT_LENGTH   64 MiB                  largest request body (413 above)
 MAX_PIXELS           40 000 000              largest photo, width x height (decompression bombs)
+MAX_SESSION_BYTES    4 x MAX_CONTENT_LENGTH  largest unpacked rig session (zip bombs; 413 above)
+MAX_SESSION_TEXELS   262 144 (512 x 512)     largest texel grid of a rig session (413 above)
 API_TOKEN            None                    if set, REST calls need ``Authorization: Bearer``
 CORS_ORIGINS         ``[]``                  origins allowed to call the API (``["*"]``: any)
 JOB_TTL_S            259 200 (3 days)        jobs older than this are deleted
@@ -47,6 +49,8 @@ DEFAULTS = {
     "BACKGROUND": True,
     "MAX_CONTENT_LENGTH": 64 * 1024 * 1024,
     "MAX_PIXELS": DEFAULT_MAX_PIXELS,
+    "MAX_SESSION_BYTES": None,
+    "MAX_SESSION_TEXELS": 512 * 512,
     "API_TOKEN": None,
     "CORS_ORIGINS": [],
     "JOB_TTL_S": 3 * 24 * 3600,
@@ -94,7 +98,9 @@ def load_config(config, *, instance_path, overrides=None):
     token = config["API_TOKEN"]
     if token is not None and (not isinstance(token, str) or len(token) < 16):
         raise ValueError("API_TOKEN must be a string of at least 16 characters (or unset)")
-    for key in ("MAX_CONTENT_LENGTH", "SERVER_THREADS"):
+    if config["MAX_SESSION_BYTES"] is None and isinstance(config["MAX_CONTENT_LENGTH"], int):
+        config["MAX_SESSION_BYTES"] = 4 * config["MAX_CONTENT_LENGTH"]
+    for key in ("MAX_CONTENT_LENGTH", "SERVER_THREADS", "MAX_SESSION_BYTES", "MAX_SESSION_TEXELS"):
         if not isinstance(config[key], int) or config[key] < 1:
             raise ValueError(f"{key} must be a positive int, got {config[key]!r}")
     return config

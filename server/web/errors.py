@@ -3,11 +3,17 @@
 =====================================  ======  ================================================
 raised                                 status  ``code``
 =====================================  ======  ================================================
-:class:`server.jobs.SubmitError`       400     ``unknown_method``, ``missing_photo``, ``bad_options``
+:class:`server.jobs.SubmitError`       400     ``unknown_method``, ``missing_photo``, ``missing_session``,
+                                               ``bad_options``
 ``CaptureError`` unsupported_format    415     the photo is not a JPEG, PNG or HEIC
 ``CaptureError`` image_too_large       413     too many pixels (decompression bomb guard)
 other ``CaptureError``                 422     corrupt, too small, too dark, clipped, blurred,
                                                size mismatch, not aligned
+``RigDataError`` not_a_zip             415     the rig session upload is not a zip archive
+``RigDataError`` archive_too_large,    413     unpacks past MAX_SESSION_BYTES, too many entries,
+image_too_large, too_many_texels               a photo or texel grid over its limit
+other ``RigDataError``                 422     unsafe paths, no manifest, missing photos or
+                                               frequencies, calibration, saturation, ...
 request body over MAX_CONTENT_LENGTH   413     ``upload_too_large``
 :func:`api_error`                      any     as given
 other HTTP errors                      any     ``not_found``, ``method_not_allowed``, ...
@@ -21,10 +27,14 @@ from flask import jsonify, request
 from werkzeug.exceptions import HTTPException, RequestEntityTooLarge
 
 from server.capture import CaptureError
+from server.fourier import RigDataError
 from server.jobs import SubmitError
 
 CAPTURE_STATUS = {"unsupported_format": 415, "image_too_large": 413}
 """HTTP status of CaptureError codes (others: 422)."""
+
+SESSION_STATUS = {"not_a_zip": 415, "archive_too_large": 413, "image_too_large": 413, "too_many_texels": 413}
+"""HTTP status of RigDataError codes of rig-session uploads (others: 422)."""
 
 
 class ApiError(Exception):
@@ -68,12 +78,19 @@ def init_app(app):
         status = CAPTURE_STATUS.get(error.code, 422)
         return error_response(status, error.code, error.message, field=getattr(error, "field", None))
 
+    @app.errorhandler(RigDataError)
+    def _session(error):
+        message = error.message[:1].upper() + error.message[1:]
+        return error_response(SESSION_STATUS.get(error.code, 422), error.code, message, field="session")
+
     @app.errorhandler(RequestEntityTooLarge)
     def _too_large(error):
         limit = app.config["MAX_CONTENT_LENGTH"] / 2**20
+        advice = ("Record a smaller texel grid or crop the photos to the sample, or ask the operator to raise "
+                  "SVBRDF_MAX_CONTENT_LENGTH." if request.blueprint == "rig" else
+                  "Send photos straight from the camera (JPEG or HEIC), not raw or 16-bit files.")
         return error_response(413, "upload_too_large",
-                              f"The upload is larger than the {limit:g} MB this server accepts. Send photos "
-                              "straight from the camera (JPEG or HEIC), not raw or 16-bit files.")
+                              f"The upload is larger than the {limit:g} MB this server accepts. {advice}")
 
     @app.errorhandler(HTTPException)
     def _http(error):

@@ -14,7 +14,8 @@ GET      /jobs/{id}/result.zip       every result file as a download
 =======  ==========================  ===============================================
 
 Views stay thin: parse the request, call :class:`server.jobs.Jobs`, shape the
-answer (:func:`job_view`).
+answer (:func:`job_view`). Rig sessions are created by ``POST /rig-sessions``
+(:mod:`.rig_api`) and are jobs of this resource like any other.
 """
 
 from __future__ import annotations
@@ -99,23 +100,36 @@ def _form_photo(name):
     return upload.read()
 
 
+def parse_form(accepted, what):
+    """Check a multipart upload's field names; return its ``options`` field parsed as JSON (or None).
+
+    Parameters
+    ----------
+    accepted : set of str
+        The form and file fields the endpoint takes.
+    what : str
+        What to send, for the ``not_multipart`` message ("the photos as ...").
+    """
+    if request.mimetype != "multipart/form-data":
+        api_error(415, "not_multipart", f"Send {what}.")
+    unknown = sorted((set(request.form) | set(request.files)) - accepted)
+    if unknown:
+        api_error(400, "unknown_field", f"Unknown form field(s): {', '.join(unknown)}. Accepted: "
+                                        f"{', '.join(sorted(accepted))}.", field=unknown[0])
+    options = request.form.get("options")
+    if options is None:
+        return None
+    try:
+        return json.loads(options) if options.strip() else None
+    except ValueError:
+        api_error(400, "bad_options", "options must be a JSON object, e.g. {\"iterations\": 20}.", field="options")
+
+
 @bp.post("")
 def create_job():
     """Accept a capture: multipart ``flash`` (file), ``noflash`` (file), ``method``, ``options`` (JSON)."""
-    if request.mimetype != "multipart/form-data":
-        api_error(415, "not_multipart", "Send the photos as multipart/form-data with a 'flash' file "
-                                        "(and a 'noflash' file for two-shot).")
-    unknown = sorted((set(request.form) | set(request.files)) - _FORM_FIELDS)
-    if unknown:
-        api_error(400, "unknown_field", f"Unknown form field(s): {', '.join(unknown)}. Accepted: "
-                                        f"{', '.join(sorted(_FORM_FIELDS))}.", field=unknown[0])
-    options = request.form.get("options")
-    if options is not None:
-        try:
-            options = json.loads(options) if options.strip() else None
-        except ValueError:
-            api_error(400, "bad_options", "options must be a JSON object, e.g. {\"iterations\": 20}.",
-                      field="options")
+    options = parse_form(_FORM_FIELDS, "the photos as multipart/form-data with a 'flash' file (and a 'noflash' "
+                                       "file for two-shot)")
     focal = request.form.get("focal_35mm")
     if focal is not None and focal != "":
         try:

@@ -38,5 +38,6 @@ def methods():
 @bp.get("/openapi.json")
 def openapi():
     """The OpenAPI 3.0 description of this API."""
-    return openapi_document(token=bool(current_app.config["API_TOKEN"]),
-                            max_bytes=current_app.config["MAX_CONTENT_LENGTH"])
+    config = current_app.config
+    return openapi_document(token=bool(config["API_TOKEN"]), max_bytes=config["MAX_CONTENT_LENGTH"],
+                            session_bytes=config["MAX_SESSION_BYTES"], session_texels=config["MAX_SESSION_TEXELS"])

@@ -7,7 +7,7 @@ route is in it and fuzzes the server against it (schemathesis).
 from __future__ import annotations
 
 from server import __version__
-from server.jobs import TEXTURE_MAPS
+from server.jobs import TEXTURE_MAPS, Settings
 
 _NULLABLE_STRING = {"type": "string", "nullable": True}
 _NULLABLE_NUMBER = {"type": "number", "nullable": True}
@@ -43,13 +43,24 @@ _SCHEMAS = {
                                 "description": "width, height in pixels"},
                        "bytes": {"type": "integer"}},
     },
+    "Session": {
+        "type": "object",
+        "description": "An uploaded rig session, as read by the server.",
+        "properties": {"bytes": {"type": "integer", "description": "size of the uploaded archive"},
+                       "files": {"type": "integer", "description": "files unpacked (manifest and photos)"},
+                       "unpacked_bytes": {"type": "integer"},
+                       "texels": {"type": "array", "items": {"type": "integer"}, "minItems": 2, "maxItems": 2,
+                                  "description": "rows, cols of the texel grid"},
+                       "frequencies": {"type": "integer"}},
+    },
     "Job": {
         "type": "object",
         "required": ["id", "state", "method", "stage", "progress", "warnings", "error", "links", "created_at"],
         "properties": {
             "id": {"type": "string", "pattern": "^[A-Za-z0-9_-]{24}$"},
             "state": {"type": "string", "enum": ["queued", "running", "succeeded", "failed"]},
-            "method": {"type": "string"},
+            "method": {"type": "string", "description": "A photo method from /methods, or `fourier` for a "
+                                                        "rig session."},
             "options": {"type": "object", "additionalProperties": True},
             "stage": {"type": "string", "description": "`queued`, `starting`, `checks`, the method's own "
                                                        "stages, `export`, `done` or `failed`."},
@@ -65,7 +76,8 @@ _SCHEMAS = {
                 "flash": {"$ref": "#/components/schemas/Photo"},
                 "noflash": {"$ref": "#/components/schemas/Photo"},
                 "colorspace": {"type": "string", "enum": ["srgb", "linear"]},
-                "focal_35mm": _NULLABLE_NUMBER}},
+                "focal_35mm": _NULLABLE_NUMBER,
+                "session": {"$ref": "#/components/schemas/Session"}}},
             "links": {"type": "object", "required": ["self", "events"], "properties": {
                 "self": {"type": "string"}, "events": {"type": "string"}, "files": {"type": "string"},
                 "zip": {"type": "string"}, "gltf": {"type": "string"}, "manifest": {"type": "string"},
@@ -109,7 +121,7 @@ _TOKEN_QUERY = {"name": "access_token", "in": "query", "required": False,
 _JOB = {"$ref": "#/components/schemas/Job"}
 
 
-def _paths(max_bytes):
+def _paths(max_bytes, session_bytes, session_texels):
     unknown_job = _error("No job with this id (deleted, expired, or a wrong link).")
     unauthorized = _error("The API token is missing or wrong (only when the server has one).")
     not_finished = _error("The job has not succeeded (still queued or running, or failed).")
@@ -165,6 +177,40 @@ def _paths(max_bytes):
                 "422": _error("A photo that cannot be used: damaged, too small, too dark, blown out, "
                               "blurred, or a pair that does not match."),
             }}},
+        "/api/v1/rig-sessions": {"post": {
+            "operationId": "createRigSession", "summary": "Upload a monitor-rig session and start its solve",
+            "tags": ["jobs"],
+            "description": "A zip of a rig session folder (`session.json` and `photos/`, as `svbrdf rig app` "
+                           "records it; `svbrdf rig upload` sends one). The archive is unpacked and the session "
+                           "read before the job is queued, so an unsafe or unusable session is refused at once "
+                           "with the reason: not a zip (`not_a_zip`), absolute, `..` or link members "
+                           "(`unsafe_path`), no manifest (`missing_manifest`), missing photos (`missing_file`) "
+                           "or frequencies (`missing_frequencies`), an unusable calibration (`calibration`), "
+                           "too many saturated measurements (`saturated`). The job is an ordinary job (method "
+                           "`fourier`) of /jobs/{job_id}: its events, files and result.zip. "
+                           f"The request may be at most {max_bytes} bytes, the session at most {session_bytes} "
+                           f"bytes unpacked and {session_texels} texels.",
+            "requestBody": {"required": True, "content": {"multipart/form-data": {
+                "schema": {"type": "object", "required": ["session"], "properties": {
+                    "session": {"type": "string", "format": "binary",
+                                "description": "The zipped session folder (stored or deflated members)."},
+                    "options": {"type": "string",
+                                "description": "JSON object of solver options (server.fourier.solve): "
+                                               "`coarse_size`, `stages`, `fine_stages`, `final_stages` "
+                                               "(lists of [max frequency or null, iterations]), "
+                                               "`fit_kurtosis`, `model_error`, `max_saturated`, `chunk`."}}}}}},
+            "responses": {
+                "202": {"description": "Accepted; the job is queued.",
+                        "headers": {"Location": {"schema": {"type": "string"}, "description": "The job's URL."}},
+                        "content": {"application/json": {"schema": _JOB}}},
+                "400": _error("Bad request: no session file, bad options, unknown field."),
+                "401": unauthorized,
+                "413": _error("Upload too large, a session that unpacks past the limit (zip bomb), or a photo "
+                              "or texel grid over its limit."),
+                "415": _error("Not multipart, or a session that is not a zip archive."),
+                "422": _error("An unsafe archive or a session that cannot be solved: no manifest, missing "
+                              "photos or frequencies, unusable calibration, saturated."),
+            }}},
         "/api/v1/jobs/{job_id}": {
             "parameters": [_JOB_ID, _TOKEN_QUERY],
             "get": {"operationId": "getJob", "summary": "State, stage, progress, warnings, timings, links",
@@ -215,7 +261,7 @@ def _paths(max_bytes):
     }
 
 
-def openapi_document(*, token=False, max_bytes):
+def openapi_document(*, token=False, max_bytes, session_bytes=None, session_texels=None):
     """The OpenAPI 3.0.3 document.
 
     Parameters
@@ -223,8 +269,13 @@ def openapi_document(*, token=False, max_bytes):
     token : bool
         The server requires an API token (adds the bearer security requirement).
     max_bytes : int
-        The request size limit, stated in the upload's description.
+        The request size limit, stated in the uploads' descriptions.
+    session_bytes, session_texels : int, optional
+        The rig-session limits (unpacked bytes, texels), stated in its
+        description; default the service's defaults.
     """
+    session_bytes = Settings.max_session_bytes if session_bytes is None else session_bytes
+    session_texels = Settings.max_session_texels if session_texels is None else session_texels
     doc = {
         "openapi": "3.0.3",
         "info": {"title": "svbrdf capture service", "version": __version__,
@@ -233,7 +284,7 @@ def openapi_document(*, token=False, max_bytes):
                                 "roughness, anisotropy, normals, as PNG/EXR, glTF and a zip. Errors are "
                                 "`{\"error\": {\"code\", \"message\"}}` with a message for the user."},
         "servers": [{"url": "/"}],
-        "paths": _paths(max_bytes),
+        "paths": _paths(max_bytes, session_bytes, session_texels),
         "components": {"schemas": _SCHEMAS,
                        "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}}},
         "tags": [{"name": "service"}, {"name": "methods"}, {"name": "jobs"}, {"name": "results"}],

@@ -13,9 +13,9 @@ from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 EXAMPLES = 8
 
-# A schema-valid upload is still refused when its bytes are not a usable photo (checked by decoding,
-# which a schema cannot express), so "valid data is accepted" does not hold for createJob.
-EXCLUDED = {"createJob": [positive_data_acceptance]}
+# A schema-valid upload is still refused when its bytes are not a usable photo or rig session (checked by
+# decoding and unpacking, which a schema cannot express), so "valid data is accepted" does not hold for them.
+EXCLUDED = {"createJob": [positive_data_acceptance], "createRigSession": [positive_data_acceptance]}
 
 
 def _operations(url):
