@@ -32,6 +32,36 @@ shading (fall-off, vignetting, exposure) and keeps the texture.
    the zero-mean normalised correlation of the aligned structure images.
    Unrelated photos give a correlation near 0.
 
+Brushed metal and other strongly anisotropic materials defeat those structure
+images: under the flash their fine grooves turn into bright and dark
+*streaks* along the brushing direction (the stretched highlight moves across
+them), which the dome-lit guide does not show, and the scratches both photos
+do show change sign between the highlight (dark on bright) and its wings
+(bright on dark).
+A pair that fails the stages above is therefore tried once more on
+*across-streak structure* when the flash photo has a dominant orientation
+(coherence of its structure tensor [4]_ at least ``_MIN_STREAK_COHERENCE``):
+the magnitude of the second derivative of the log luminance along the
+streaks, ``|t^T H t|`` for the Hessian ``H`` and the unit streak direction
+``t``, with its local mean removed and its local contrast normalised.
+Whatever is constant along ``t`` (the streaks, the cross-section of the
+stretched highlight) drops out, and the magnitude counts a scratch alike at
+either polarity. On the synthetic brushed metals of the benchmark
+(``server.synth.standard_benchmark_set``, 768 x 1024) the correlation of the
+truly aligned structure images goes from -0.06 (aluminium) and -0.004 (gold,
+brushed at 35 degrees) to 0.71 and 0.75. That structure is sparse (the
+scratches), so the retry fits a *similarity* (rotation, scale, shift;
+``cv2.estimateAffinePartial2D``) where the first attempt fits a homography,
+and ECC refines it by a Euclidean correction (hand-held re-takes from above
+are nearly similarities). On 192 x 256 brushed metal captures with few
+scratches (``server.synth.brushed_metal`` defaults, four seeds, brushed at 0
+and 35 degrees) homographies fitted to the same blocks were off by 1.2 to 6.7
+pixels on average, similarities by 0.4 to 3.2; on the benchmark's metals at
+that size by 0.6 and 1.1 against 0.35 and 0.6. The retry runs the same
+stages with the same guards (different spots of brushed metal correlate at
+most about 0.05 on it); when it fails too, the first attempt's error is
+raised.
+
 References
 ----------
 .. [1] D. G. Lowe, "Distinctive image features from scale-invariant
@@ -41,6 +71,8 @@ References
    2008 (ECC).
 .. [3] C. D. Kuglin and D. C. Hines, "The phase correlation image alignment
    method", Proc. IEEE Conf. Cybernetics and Society, 1975.
+.. [4] J. Bigun and G. H. Granlund, "Optimal orientation detection of linear
+   symmetry", Proc. ICCV, 1987 (the structure tensor and its coherence).
 """
 
 from __future__ import annotations
@@ -63,6 +95,16 @@ STRATEGIES = ("auto", "features", "blocks")
 """Initial estimates :func:`align_pair` can use: features then blocks, or one of them."""
 
 _MIN_BLOCK_RESPONSE = 0.05
+_MIN_STREAK_COHERENCE = 0.5
+"""Coherence of the flash photo's structure tensor above which it counts as streaked.
+
+Measured on the synthetic benchmark captures (flash / guide, 512-pixel grid):
+brushed metals 0.92 and 0.88 (their guides 0.15 and 0.13), paint strokes
+0.54, denim twill 0.47, leather, plastic and tiles <= 0.04, and wood 0.98
+(its grain shows in the guide as well; it aligns at the first attempt).
+"""
+_STREAK_SIGMA_PX = 1.0
+"""Gaussian pre-smoothing (grid pixels) of the second derivative along the streaks."""
 _ADVICE = "Hold the phone still between the two shots, keep the same spot in view, and take both photos again."
 
 
@@ -96,6 +138,12 @@ class Alignment:
         Fraction of the flash photo covered by the no-flash photo.
     method : str
         ``'features'`` or ``'blocks'``, with ``'+ecc'`` when ECC refined it.
+    streak_deg : float or None
+        When the pair was aligned on across-streak structure (the flash
+        photo streaked, as brushed metal is): the streaks' direction in
+        degrees in [0, 180), counter-clockwise from image right (image up
+        is +90, as ``server.synth``'s ``brushing_deg``); None when the
+        ordinary structure images aligned.
     """
 
     homography: np.ndarray
@@ -107,6 +155,7 @@ class Alignment:
     correlation: float
     overlap: float
     method: str
+    streak_deg: float | None = None
 
     @property
     def refined(self):
@@ -139,21 +188,57 @@ def _normalise(h):
     return h / h[2, 2]
 
 
-def _structure(grey, grid, *, blur):
+def _log_luminance(grey, grid):
+    small = cv2.resize(grey, grid[::-1], interpolation=cv2.INTER_AREA)
+    return np.log(small + (1e-3 + 0.01 * float(small.mean())))
+
+
+def _structure(grey, grid, *, blur, streaks=None):
     """Locally normalised log luminance on ``grid``, float32.
 
     Local mean and contrast use a Gaussian of sigma = 1/50 of the long side,
-    then a Gaussian pre-blur of ``blur`` times 1/250 of the long side.
+    then a Gaussian pre-blur of ``blur`` times 1/250 of the long side. With
+    ``streaks`` (unit direction ``(x, y)`` in grid pixels, rows down), the
+    detail normalised is the across-streak structure: the magnitude of the
+    second derivative of the log luminance along the streaks, after a
+    Gaussian of ``_STREAK_SIGMA_PX``, minus its local mean.
     """
-    small = cv2.resize(grey, grid[::-1], interpolation=cv2.INTER_AREA)
-    log = np.log(small + (1e-3 + 0.01 * float(small.mean())))
+    log = _log_luminance(grey, grid)
     sigma = max(grid) / 50.0
-    detail = log - cv2.GaussianBlur(log, (0, 0), sigma)
+    if streaks is None:
+        detail = log - cv2.GaussianBlur(log, (0, 0), sigma)
+    else:
+        smooth = cv2.GaussianBlur(log, (0, 0), _STREAK_SIGMA_PX)
+        tx, ty = streaks
+        along = np.abs(tx * tx * cv2.Sobel(smooth, cv2.CV_32F, 2, 0, ksize=3)
+                       + 2.0 * tx * ty * cv2.Sobel(smooth, cv2.CV_32F, 1, 1, ksize=3)
+                       + ty * ty * cv2.Sobel(smooth, cv2.CV_32F, 0, 2, ksize=3))
+        detail = along - cv2.GaussianBlur(along, (0, 0), sigma)
     spread = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), sigma))
     out = detail / (spread + 0.1 * float(spread.mean()) + 1e-6)
     if blur:
         out = cv2.GaussianBlur(out, (0, 0), blur * max(grid) / 250.0)
     return out.astype(np.float32)
+
+
+def _streaks(grey, side):
+    """Unit direction ``(x, y)`` (rows down) of the streaks of ``grey``, or None if it has no dominant orientation.
+
+    The structure tensor of the log luminance detail (its local mean removed
+    as in :func:`_structure`), Sobel gradients after a Gaussian of 1 pixel,
+    averaged over the whole image on a grid of long side ``side``; the
+    streaks run across its main eigenvector. None when its coherence
+    ``(l1 - l2) / (l1 + l2)`` is below ``_MIN_STREAK_COHERENCE``.
+    """
+    grid = _grid(grey.shape, side)
+    log = _log_luminance(grey, grid)
+    detail = cv2.GaussianBlur(log - cv2.GaussianBlur(log, (0, 0), max(grid) / 50.0), (0, 0), 1.0)
+    gx, gy = cv2.Sobel(detail, cv2.CV_64F, 1, 0, ksize=3), cv2.Sobel(detail, cv2.CV_64F, 0, 1, ksize=3)
+    jxx, jyy, jxy = float((gx * gx).mean()), float((gy * gy).mean()), float((gx * gy).mean())
+    if jxx + jyy <= 0 or np.hypot(jxx - jyy, 2.0 * jxy) < _MIN_STREAK_COHERENCE * (jxx + jyy):
+        return None
+    across = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)  # the dominant gradient direction
+    return -np.sin(across), np.cos(across)
 
 
 def _as_u8(structure):
@@ -219,12 +304,12 @@ def _global_shift(a, b):
     return np.array([[1.0, 0, dx], [0, 1.0, dy], [0, 0, 1.0]])
 
 
-def _block_homography(grey_f, grey_n, ecc_side, threshold, needed):
+def _block_homography(grey_f, grey_n, ecc_side, threshold, needed, streaks, motion):
     """Coarse-to-fine block matching: (full-resolution homography, src, dst, inliers, matches) or None.
 
     Levels have long sides 128, 256, ... up to ``ecc_side``; each refines the
-    previous level's homography. src/dst/inliers are those of the last level,
-    in full-resolution pixels.
+    previous level's estimate, a ``motion`` fitted to the blocks.
+    src/dst/inliers are those of the last level, in full-resolution pixels.
     """
     shape_f, shape_n = grey_f.shape, grey_n.shape
     sides = [side for side in (128, 256, 512, 1024, 2048) if side < ecc_side] + [ecc_side]
@@ -232,10 +317,10 @@ def _block_homography(grey_f, grey_n, ecc_side, threshold, needed):
     for side in sides:
         grid = _grid(shape_f, side)
         to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
-        a, b = _structure(grey_f, grid, blur=1), _structure(grey_n, grid, blur=1)
+        a, b = _structure(grey_f, grid, blur=1, streaks=streaks), _structure(grey_n, grid, blur=1, streaks=streaks)
         h = _global_shift(a, b) if h_full is None else _normalise(to_f @ h_full @ np.linalg.inv(to_n))
         src, dst = _block_matches(a, b, h)
-        h_new, inliers = _robust_homography(src, dst, threshold)
+        h_new, inliers = _robust_fit(src, dst, threshold, motion)
         if h_new is None or inliers.sum() < needed or _overlap(h_new, grid) == 0.0:
             if h_full is None:
                 h_full = _normalise(np.linalg.inv(to_f) @ h @ to_n)  # keep the global shift
@@ -270,10 +355,16 @@ def _overlap(h, shape):
     return float(inter) / full
 
 
-def _robust_homography(src, dst, threshold):
+def _robust_fit(src, dst, threshold, motion):
+    """RANSAC fit of a ``motion`` ('homography' or 'similarity') taking src to dst: (3 x 3 or None, inlier mask)."""
     if len(src) < 4:
         return None, np.zeros(len(src), bool)
-    h, inliers = cv2.findHomography(src, dst, cv2.RANSAC, threshold, maxIters=2000, confidence=0.999)
+    if motion == "homography":
+        h, inliers = cv2.findHomography(src, dst, cv2.RANSAC, threshold, maxIters=2000, confidence=0.999)
+    else:
+        h, inliers = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=threshold,
+                                                 maxIters=2000, confidence=0.999)
+        h = None if h is None else np.vstack([h, [0.0, 0.0, 1.0]])
     if h is None or not np.isfinite(h).all() or abs(h[2, 2]) < 1e-12:
         return None, np.zeros(len(src), bool)
     return _normalise(h), inliers.ravel().astype(bool)
@@ -298,27 +389,34 @@ def _zncc(a, b, mask):
     return float((x * y).sum()) / denom if denom > 0 else 0.0
 
 
-def _refine_ecc(a, b, h, iterations):
+def _refine_ecc(a, b, h, iterations, motion):
     """ECC-refined ``h`` (grid coordinates, b -> a), or None if rejected.
 
     The template is the inner part of ``a`` (a margin of 10% cut on every
     side, where flash fall-off and vignetting leave little signal); the
     refinement must stay within a trust region and raise the correlation on
-    the pixels both homographies cover.
+    the pixels both estimates cover. A ``'homography'`` is refined as a
+    whole; a ``'similarity'`` keeps its scale and gets a Euclidean correction
+    (``MOTION_EUCLIDEAN`` of ``a`` against ``b`` resampled by ``h``).
     """
     rows, cols = a.shape
     top, left = rows // 10, cols // 10
     shift = np.array([[1.0, 0, left], [0, 1.0, top], [0, 0, 1.0]])
-    warp = np.linalg.inv(h) @ shift  # ECC's warp maps template (inner a) to input (b)
-    try:
-        _, warp = cv2.findTransformECC(
-            np.ascontiguousarray(a[top : rows - top, left : cols - left]), b,
-            (warp / warp[2, 2]).astype(np.float32), cv2.MOTION_HOMOGRAPHY,
-            (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, 1e-5), None, 1,
-        )
+    template = np.ascontiguousarray(a[top : rows - top, left : cols - left])
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, 1e-5)
+    try:  # ECC's warp maps the template (inner a) to its input image
+        if motion == "homography":
+            warp = np.linalg.inv(h) @ shift
+            _, warp = cv2.findTransformECC(template, b, (warp / warp[2, 2]).astype(np.float32),
+                                           cv2.MOTION_HOMOGRAPHY, criteria, None, 1)
+            refined = shift @ np.linalg.inv(warp.astype(np.float64))
+        else:
+            _, warp = cv2.findTransformECC(template, _warp(b, h, a.shape), shift[:2].astype(np.float32),
+                                           cv2.MOTION_EUCLIDEAN, criteria, None, 1)
+            refined = shift @ np.linalg.inv(np.vstack([warp.astype(np.float64), [0.0, 0.0, 1.0]])) @ h
     except cv2.error:
         return None
-    refined = _normalise(shift @ np.linalg.inv(warp.astype(np.float64)))
+    refined = _normalise(refined)
     moved = np.abs(cv2.perspectiveTransform(_corners(b.shape), refined) - cv2.perspectiveTransform(_corners(b.shape), h))
     if not np.isfinite(moved).all() or moved.max() > max(3.0, 0.02 * max(a.shape)):
         return None  # left the trust region: ECC locked onto something else
@@ -330,6 +428,59 @@ def _refine_ecc(a, b, h, iterations):
 
 def _fail(reason):
     return AlignmentError(f"The flash and no-flash photos do not show the same spot ({reason}). {_ADVICE}")
+
+
+def _estimate(grey_f, grey_n, streaks, *, detector, feature_side, ecc_side, max_features, ratio, ransac_px,
+              min_inliers, min_blocks, min_correlation, min_overlap, refine, ecc_iterations, strategy):
+    """Stages 1 to 3 and the correlation guard on one kind of structure image (``streaks``: see :func:`_structure`).
+
+    Returns (homography, inlier src, inlier dst, candidate count, method,
+    correlation), full-resolution pixels; raises :class:`AlignmentError`.
+    """
+    shape_f, shape_n = grey_f.shape, grey_n.shape
+    motion = "homography" if streaks is None else "similarity"
+    estimate = None  # (homography, inlier src, inlier dst, candidate count, stage), full resolution
+    if strategy != "blocks":  # feature stage on the feature grid
+        grid = _grid(shape_f, feature_side)
+        to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
+        src, dst = _feature_matches(
+            _structure(grey_f, grid, blur=0, streaks=streaks), _structure(grey_n, grid, blur=0, streaks=streaks),
+            detector, max_features, ratio,
+        )
+        h_grid, inliers = _robust_fit(src, dst, ransac_px, motion)
+        if h_grid is not None and inliers.sum() >= min_inliers and _overlap(h_grid, grid) >= min_overlap:
+            h_full = _normalise(np.linalg.inv(to_f) @ h_grid @ to_n)
+            estimate = (h_full, _from_grid(src[inliers], to_n), _from_grid(dst[inliers], to_f), len(src), "features")
+        elif strategy == "features":
+            raise _fail(f"only {int(inliers.sum())} consistent feature matches between them, {min_inliers} needed")
+    if estimate is None:  # block stage, coarse to fine up to the ECC grid
+        blocks = _block_homography(grey_f, grey_n, ecc_side, ransac_px / 2, min_blocks, streaks, motion)
+        if blocks is None:
+            raise _fail(f"fewer than {min_blocks} consistent matches between them")
+        h_full, src_full, dst_full, inliers = blocks
+        estimate = (h_full, src_full[inliers], dst_full[inliers], len(inliers), "blocks")
+        grid = _grid(shape_f, ecc_side)
+        h_grid = _normalise(_to_grid(shape_f, grid) @ h_full @ np.linalg.inv(_to_grid(shape_n, grid)))
+        if _overlap(h_grid, grid) < min_overlap:
+            raise _fail(f"they overlap by less than {min_overlap:.0%}")
+    h_full, src_full, dst_full, n_matches, method = estimate
+
+    # ECC refinement and the correlation measure on the ECC grid.
+    grid = _grid(shape_f, ecc_side)
+    to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
+    a_ecc, b_ecc = _structure(grey_f, grid, blur=1, streaks=streaks), _structure(grey_n, grid, blur=1, streaks=streaks)
+    h_ecc = _normalise(to_f @ h_full @ np.linalg.inv(to_n))
+    if refine:
+        refined = _refine_ecc(a_ecc, b_ecc, h_ecc, ecc_iterations, motion)
+        if refined is not None:
+            h_ecc, method = refined, method + "+ecc"
+            h_full = _normalise(np.linalg.inv(to_f) @ h_ecc @ to_n)
+    valid = _valid(h_ecc, grid, grid)
+    correlation = _zncc(a_ecc, _warp(b_ecc, h_ecc, grid), valid)
+    if correlation < min_correlation:
+        raise _fail(f"after the best alignment found they still differ, correlation {correlation:.2f}")
+
+    return h_full, src_full, dst_full, n_matches, method, correlation
 
 
 def align_pair(
@@ -422,46 +573,23 @@ def align_pair(
             "pixels). Take them at the camera's full resolution."
         )
     grey_f, grey_n = luminance(a_lin), luminance(b_lin)
-
-    estimate = None  # (homography, inlier src, inlier dst, candidate count, stage), full resolution
-    if strategy != "blocks":  # feature stage on the feature grid
-        grid = _grid(shape_f, feature_side)
-        to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
-        src, dst = _feature_matches(
-            _structure(grey_f, grid, blur=0), _structure(grey_n, grid, blur=0), detector, max_features, ratio
-        )
-        h_grid, inliers = _robust_homography(src, dst, ransac_px)
-        if h_grid is not None and inliers.sum() >= min_inliers and _overlap(h_grid, grid) >= min_overlap:
-            h_full = _normalise(np.linalg.inv(to_f) @ h_grid @ to_n)
-            estimate = (h_full, _from_grid(src[inliers], to_n), _from_grid(dst[inliers], to_f), len(src), "features")
-        elif strategy == "features":
-            raise _fail(f"only {int(inliers.sum())} consistent feature matches between them, {min_inliers} needed")
-    if estimate is None:  # block stage, coarse to fine up to the ECC grid
-        blocks = _block_homography(grey_f, grey_n, ecc_side, ransac_px / 2, min_blocks)
-        if blocks is None:
-            raise _fail(f"fewer than {min_blocks} consistent matches between them")
-        h_full, src_full, dst_full, inliers = blocks
-        estimate = (h_full, src_full[inliers], dst_full[inliers], len(inliers), "blocks")
-        grid = _grid(shape_f, ecc_side)
-        h_grid = _normalise(_to_grid(shape_f, grid) @ h_full @ np.linalg.inv(_to_grid(shape_n, grid)))
-        if _overlap(h_grid, grid) < min_overlap:
-            raise _fail(f"they overlap by less than {min_overlap:.0%}")
-    h_full, src_full, dst_full, n_matches, method = estimate
-
-    # ECC refinement and the correlation measure on the ECC grid.
-    grid = _grid(shape_f, ecc_side)
-    to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
-    a_ecc, b_ecc = _structure(grey_f, grid, blur=1), _structure(grey_n, grid, blur=1)
-    h_ecc = _normalise(to_f @ h_full @ np.linalg.inv(to_n))
-    if refine:
-        refined = _refine_ecc(a_ecc, b_ecc, h_ecc, ecc_iterations)
-        if refined is not None:
-            h_ecc, method = refined, method + "+ecc"
-            h_full = _normalise(np.linalg.inv(to_f) @ h_ecc @ to_n)
-    valid = _valid(h_ecc, grid, grid)
-    correlation = _zncc(a_ecc, _warp(b_ecc, h_ecc, grid), valid)
-    if correlation < min_correlation:
-        raise _fail(f"after the best alignment found they still differ, correlation {correlation:.2f}")
+    settings = dict(detector=detector, feature_side=feature_side, ecc_side=ecc_side, max_features=max_features,
+                    ratio=ratio, ransac_px=ransac_px, min_inliers=min_inliers, min_blocks=min_blocks,
+                    min_correlation=min_correlation, min_overlap=min_overlap, refine=refine,
+                    ecc_iterations=ecc_iterations, strategy=strategy)
+    streaks = None
+    try:
+        found = _estimate(grey_f, grey_n, None, **settings)
+    except AlignmentError as first:  # retry on across-streak structure if the flash photo is streaked
+        streaks = _streaks(grey_f, ecc_side)
+        if streaks is None:
+            raise
+        try:
+            found = _estimate(grey_f, grey_n, streaks, **settings)
+        except AlignmentError:
+            raise first from None
+    h_full, src_full, dst_full, n_matches, method, correlation = found
+    streak_deg = None if streaks is None else float(np.degrees(np.arctan2(-streaks[1], streaks[0])) % 180.0)
 
     mapped = cv2.perspectiveTransform(src_full.reshape(-1, 1, 2).astype(np.float64), h_full).reshape(-1, 2)
     errors = np.linalg.norm(mapped - dst_full, axis=-1)
@@ -476,4 +604,5 @@ def align_pair(
         correlation=correlation,
         overlap=float(mask.mean()),
         method=method,
+        streak_deg=streak_deg,
     )

@@ -266,7 +266,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         "timings": timings,
         "alignment": {"method": alignment.method, "residual_px": float(alignment.residual_px),
                       "correlation": float(alignment.correlation), "n_inliers": int(alignment.n_inliers),
-                      "overlap": float(alignment.overlap)},
+                      "overlap": float(alignment.overlap), "streak_deg": alignment.streak_deg},
         "highlight": highlight,
         "vignetting_corner_loss": corner_loss,
         "tiling": tiling.as_dict(),

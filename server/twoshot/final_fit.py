@@ -18,8 +18,12 @@ pixel is settled by the tile as a whole, not per pixel). Propagated to the
 quantities a user sees:
 
 - normal angle standard deviation (degrees), through ``n = (p, q, 1) / |.|``;
-- relative diffuse albedo standard deviation (of ``log rho_d``, mean over
-  channels);
+- diffuse albedo standard deviation relative to the pixel's whole albedo,
+  ``sqrt(mean_c rho_d,c^2 var(log rho_d,c)) / (mean rho_d + mean F0)``: for
+  a dielectric (F0 ~ 0.04) about the relative error of ``rho_d``; for a metal,
+  whose residual diffuse is a few thousandths beside F0 ~ 0.9, the photos
+  leave ``log rho_d`` free (standard deviations of 9 to 30 on the synthetic
+  brushed metals), yet the pixel's appearance hardly depends on it;
 - roughness standard deviation.
 
 and summarised as
@@ -99,7 +103,9 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
     cov_n = jac @ cov_slope @ np.swapaxes(jac, -1, -2)
     normal_std = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
-    diffuse_std = np.sqrt(np.maximum(np.mean(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), axis=-1), 0.0))
+    rho_d, f0 = np.exp(theta[..., 0:3]), np.exp(theta[..., 3:6])
+    var_diffuse = np.maximum(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), 0.0) * rho_d**2
+    diffuse_std = np.sqrt(np.mean(var_diffuse, axis=-1)) / (rho_d.mean(axis=-1) + f0.mean(axis=-1))
     sg = _lm.sigmoid(theta[..., 6])
     rough_std = (1.0 - _lm.R_MIN) * sg * (1.0 - sg) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
     score = ((normal_std / TOLERANCES["normal_deg"]) ** 2 + (diffuse_std / TOLERANCES["diffuse_rel"]) ** 2

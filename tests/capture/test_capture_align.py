@@ -5,8 +5,13 @@ import numpy as np
 import pytest
 
 from server.capture import AlignmentError, Photo, align_pair, load_photo
+from server.material import Camera
+from server.synth import standard_benchmark_set, synth_capture
 
 SHAPE = (120, 160)
+METAL_SHAPE = (192, 256)
+METALS = {"metal_aluminium": 0.0, "metal_gold_diagonal": 35.0}
+"""The benchmark's brushed metals and their brushing directions (degrees)."""
 
 
 def max_point_error(h_found, h_true, shape):
@@ -30,6 +35,7 @@ def test_recovers_known_homography(synth, seed, options):
     assert alignment.residual_px < 1.0 and alignment.n_inliers >= 10
     assert alignment.method.startswith("blocks" if options.get("strategy") == "blocks" else "features")
     assert alignment.refined == (options.get("refine", True) and alignment.method.endswith("+ecc"))
+    assert alignment.streak_deg is None
 
 
 def test_larger_motion(synth):
@@ -101,6 +107,49 @@ def test_inputs_checked():
         align_pair(np.zeros((32, 32, 3), np.float32), np.zeros((32, 32), np.float32))
     with pytest.raises(ValueError, match="flash"):
         align_pair(np.zeros((32, 32, 3), np.uint8), np.zeros((32, 32, 3), np.float32))
+
+
+def metal_capture(name, cols=METAL_SHAPE[1]):
+    """The benchmark's brushed metal ``name`` at 192 rows (texture scaled as the benchmark does), ``cols`` wide."""
+    case = {c.name: c for c in standard_benchmark_set(METAL_SHAPE)}[name]
+    shape = (METAL_SHAPE[0], cols)
+    material = case.material_fn(shape, rng=case.seed, **case.params)
+    return synth_capture(material, camera=Camera.from_focal_35mm(cols, shape[0]), rng=case.seed, n_heldout=0)
+
+
+@pytest.fixture(scope="module")
+def metals():
+    return {name: metal_capture(name) for name in METALS}
+
+
+@pytest.mark.parametrize("name", METALS)
+def test_brushed_metal_aligns_across_streaks(metals, name):
+    # streaks under the flash, an even grey guide: the ordinary structure images do not correlate
+    capture = metals[name]
+    alignment = align_pair(capture.flash, capture.noflash)
+    truth = np.linalg.inv(capture.homography)  # synth_capture's homography maps flash to no-flash pixels
+    assert max_point_error(alignment.homography, truth, METAL_SHAPE) < 2.0  # the identity: 2.8 and 3.9
+    assert alignment.streak_deg is not None and 0 <= alignment.streak_deg < 180
+    assert abs((alignment.streak_deg - METALS[name] + 90) % 180 - 90) < 3
+    assert alignment.correlation > 0.15 and alignment.overlap > 0.9
+    np.testing.assert_allclose(alignment.homography[2], [0, 0, 1])  # a similarity, not a homography
+
+
+def test_brushed_metal_pairs_that_do_not_match_fail(metals):
+    flash = metals["metal_aluminium"].flash
+    wide = metal_capture("metal_aluminium", cols=2 * METAL_SHAPE[1])
+    cols = METAL_SHAPE[1]
+    bad = {
+        "another spot": (wide.flash[:, :cols], wide.noflash[:, cols:]),
+        "another metal": (flash, metals["metal_gold_diagonal"].noflash),
+        "turned guide": (flash, np.ascontiguousarray(metals["metal_aluminium"].noflash[::-1, ::-1])),
+        "featureless guide": (flash, np.full_like(flash, 0.2)),
+    }
+    for case, (a, b) in bad.items():
+        with pytest.raises(AlignmentError, match="do not show the same spot") as info:
+            align_pair(a, b)
+        assert info.value.code == "not_aligned", case
+    assert align_pair(wide.flash[:, :cols], wide.noflash[:, :cols]).streak_deg is not None  # same spot: aligns
 
 
 def test_real_towel_pair_aligns(real_dir):

@@ -9,7 +9,7 @@ from conftest import FAST, SHAPE, TILE, make_capture
 from server import eval as metrics
 from server.capture import AlignmentError, CaptureError, Photo
 from server.material import SVBRDF, Camera
-from server.synth import MATERIALS, synth_capture
+from server.synth import MATERIALS, standard_benchmark_set, synth_capture
 from server.twoshot import DEFAULTS, NoHighlight, TooFewTiles, fit
 
 
@@ -38,6 +38,7 @@ def test_extras_and_report(run):
     assert set(info["timings"]) == {f"{s}_s" for s in ("align", "transport", "initial_fit", "refine",
                                                        "final_fit", "reverse", "output")}
     assert info["alignment"]["residual_px"] < 2 and info["tiling"]["n_tiles"] == 12
+    assert info["alignment"]["streak_deg"] is None
     assert info["initial_fit"]["iterations"] >= 1 and info["final_fit"]["cost_end"] > 0
     assert 0 < info["transport"]["match_quality_vs_brute_force"]["exact_fraction"] <= 1
     assert info["settings"]["tile_px"] == TILE and info["warnings"] == []
@@ -61,6 +62,23 @@ def test_pair_that_cannot_be_aligned_is_refused():
         fit(Photo.from_array(shot.flash[:, :SHAPE[1]]), Photo.from_array(shot.noflash[:, SHAPE[1]:]),
             camera=camera, **FAST)
     assert info.value.code == "not_aligned"
+
+
+def test_brushed_metal_is_aligned_across_its_streaks_and_fitted():
+    # the guide is an even grey, the flash photo streaks along the brushing: server.capture aligns the pair
+    # on the scratches both show (the benchmark's gold, brushed at 35 degrees, texture scaled to 192 rows)
+    case = {c.name: c for c in standard_benchmark_set(SHAPE)}["metal_gold_diagonal"]
+    capture = make_capture("brushed_metal", seed=case.seed, **case.params)
+    result = fit(Photo.from_array(capture.flash), Photo.from_array(capture.noflash), camera=capture.camera, **FAST)
+    alignment = result.info["alignment"]
+    assert abs(alignment["streak_deg"] - 35.0) < 3 and alignment["residual_px"] < 1
+    maps = result.svbrdf
+    assert maps.specular.mean() > 10 * maps.diffuse.mean()                     # a metal
+    errors = metrics.map_errors(maps, capture.material)
+    assert errors["anisotropy_direction_mean_deg"] < 10 and errors["normal_angle_mean_deg"] < 8
+    assert errors["roughness_mae"] < 0.1
+    # its residual diffuse is left free by the photos, but that does not make the whole result a guess
+    assert np.median(result.extra_images["confidence"]) > 0.5
 
 
 def test_photo_without_flash_light_is_refused(capture):
