@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from conftest import Api, ServerProcess, serve
+from .conftest import Api, ServerProcess, serve
 
 pytestmark = pytest.mark.skipif(
     not os.environ.get("SVBRDF_TEST_REDIS_URL") and shutil.which("redis-server") is None,

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-import web_launch
+from . import web_launch
 from server.jobs import Jobs, Settings, SqliteJobStore, SubmitError, method_catalogue
 from server.jobs.store import new_record
 

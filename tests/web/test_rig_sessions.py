@@ -19,7 +19,7 @@ import requests
 from werkzeug.datastructures import FileStorage, MultiDict
 from werkzeug.test import encode_multipart
 
-from conftest import serve
+from .conftest import serve
 from server import cli
 from server.fourier.session import pack_session
 

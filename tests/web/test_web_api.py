@@ -11,7 +11,7 @@ import pytest
 import requests
 from PIL import Image
 
-from conftest import Api, jpeg_bytes, serve
+from .conftest import Api, jpeg_bytes, serve
 
 
 def sse_events(response):

@@ -13,7 +13,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import ARTIFACTS, jpeg_bytes
+from .conftest import ARTIFACTS, jpeg_bytes
 
 playwright = pytest.importorskip("playwright.sync_api", reason="needs the playwright package")
 
