@@ -12,7 +12,7 @@ from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
 from server.oneshot._maps import Layout
 from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
 from server.oneshot._priors import PRIOR_TERMS, StationarityPrior
-from server.oneshot._setup import build_problem
+from server.oneshot._setup import _warning, build_problem
 
 DEFAULTS = {
     "n_tiles": 15, "tile": 64, "working_side": 256, "spacing": 0.75, "levels": 2, "iterations": (120, 100),
@@ -33,6 +33,9 @@ STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.1}
 """Default per-group step scales sigma_g (log albedo, roughness variable, slope), see ``_precondition``."""
 
 SPECULAR = {"rgb": 3, "grey": 1}
+
+POOR_FIT_LOSS = 0.5
+"""Final relative data loss above which the result is flagged ``poor_fit``: half the error of a black rendering."""
 
 START_CHROMA = 0.3
 """Share of the starting noise of the diffuse channels that differs between them."""
@@ -499,7 +502,7 @@ def fit(flash, noflash=None, *, camera, progress=None, **options):
                   "ratio": round(fine["seconds_per_iteration"] / max(fine["descriptor_seconds_per_call"], 1e-9), 3)},
         "timings": {"setup_s": round(setup_s, 3), "optimise_s": round(sum(r["seconds"] for r in records), 3)},
         "overlay": "extra image 'overlay': display-encoded (sRGB, exposed like the photo), not linear radiance",
-        "warnings": list(problem.warnings),
+        "warnings": list(problem.warnings) + _fit_warnings(records[-1]["data_end"]),
     }
     overlay = _overlay(problem, renderings)
     info["timings"]["fit_s"] = round(time.perf_counter() - started, 3)
@@ -510,6 +513,17 @@ def fit(flash, noflash=None, *, camera, progress=None, **options):
 
 BENCH_ENVIRONMENT = "SVBRDF_BENCH_ONESHOT"
 """Environment variable with JSON options for :func:`bench_run` (e.g. ``{"preset": "quick"}``)."""
+
+
+def _fit_warnings(data_loss):
+    """``poor_fit`` when the final relative data loss exceeds :data:`POOR_FIT_LOSS`."""
+    if data_loss <= POOR_FIT_LOSS:
+        return []
+    return [_warning(
+        "poor_fit", f"The fitted material does not reproduce the photo's texture (relative texture error "
+        f"{data_loss:.2f}; good fits end near 0.01-0.2), so the maps are unreliable. This happens when the "
+        "photo shows separate regions or large objects rather than one repeating material: photograph a "
+        "patch of a single material, filling the frame.", data_loss, POOR_FIT_LOSS)]
 
 
 def bench_run(inputs, **options):
