@@ -9,7 +9,7 @@ import numpy as np
 
 from server.material import BRDF_MODELS, Camera, render, render_with_vjp, to_ggx
 from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
-from server.oneshot._maps import Layout
+from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
 from server.oneshot._priors import PRIOR_TERMS, StationarityPrior
 from server.oneshot._setup import _warning, build_problem
@@ -529,6 +529,10 @@ def _fit_warnings(data_loss):
 def bench_run(inputs, **options):
     """:func:`fit` on a ``tools/bench.py`` ``Inputs``; returns ``(tile, info)`` with the tile in GGX.
 
+    The tile is resampled (:func:`server.oneshot._maps.resample_tile`) from the
+    working resolution to the input photo's texel size, so that the
+    benchmark's texture statistics compare like with like.
+
     Options in the JSON object of ``$SVBRDF_BENCH_ONESHOT`` apply first (a
     smaller budget for a whole benchmark run); ``options`` (the registry's
     ablation flags) win over them.
@@ -545,6 +549,9 @@ def bench_run(inputs, **options):
         raise ValueError(f"${BENCH_ENVIRONMENT} must hold a JSON object of oneshot options (got {text!r})")
     result = fit(inputs.flash, camera=inputs.camera, **{**base, **options})
     tile = result.svbrdf
+    scale = result.info["working_scale"]
+    if scale != 1.0:
+        tile = resample_tile(tile, tuple(round(n / scale) for n in tile.shape))
     if tile.model != "ggx":
         tile, report = to_ggx(tile)
         result.info["conversion"] = {k: v for k, v in report.items() if k != "table"}

@@ -115,6 +115,8 @@ def test_bench_run_converts_to_ggx(synthetic_capture, small):
     Inputs.camera = camera
     tile, info = bench_run(Inputs, **dict(small, iterations=1, model="blinn_phong"))
     assert isinstance(tile, SVBRDF) and tile.model == "ggx" and "conversion" in info
+    side = round(info["tile_size"] / info["working_scale"])     # at the photo's texel size
+    assert tile.shape == (side, side)
     assert "loss_curve" not in info and info["loss_curve_every_10"]
 
 
@@ -130,7 +132,7 @@ def test_bench_run_takes_options_from_the_environment(synthetic_capture, small, 
     monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", json.dumps({"iterations": 1, "n_tiles": 4, "tile": 64}))
     own = {k: v for k, v in small.items() if k not in ("n_tiles", "iterations")}
     tile, info = bench_run(Inputs, **own)
-    assert tile.shape == (32, 32) and len(info["tiles"]) == 4 and info["iterations"] == 1
+    assert info["tile_size"] == 32 and len(info["tiles"]) == 4 and info["iterations"] == 1
     monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", "[1]")
     with pytest.raises(ValueError, match="JSON object"):
         bench_run(Inputs, **small)
