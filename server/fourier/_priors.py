@@ -6,7 +6,7 @@ Hessian operator ``apply`` (matrix-free, on (H, W, P) arrays), its diagonal
 ``diagonal`` for the preconditioner, and per-texel cost shares ``local_cost``
 for step acceptance.
 
-- Pointwise: :math:`\\sum_c ((u_c - \\mu_c) / s_c)^2` per texel.
+- Pointwise: :math:`\\sum_c ((u_c - \\mu_c) / s_c)^2` per texel, over the parameters that have one.
 - Smoothness: :math:`\\sum_{(i, j)} w_{ij} \\sum_c ((u_{i,c} - u_{j,c}) / t_c)^2`
   over 4-neighbour pairs, with data-driven weights
   :math:`w_{ij} = \\exp(-(\\Delta_{ij} / \\text{edge\\_scale})^2)`, where
@@ -17,6 +17,34 @@ for step acceptance.
   map is integrable, so :math:`\\partial q_2 / \\partial x - \\partial q_1 / \\partial y`
   (x = col, y = -row) vanishes; we penalise its 2 x 2-cell discretisation,
   :math:`\\sum (\\text{curl} / \\text{curl\\_sigma})^2`.
+
+Defaults: which terms are on, and why
+-------------------------------------
+The data cannot tell every parameter apart, so a prior's *pull* (its
+gradient at the truth) moves the solution along the data's flat directions,
+and the model-error floor of the weights (:func:`server.fourier.solve.solve`,
+``model_error``) keeps the data from outweighing it. Measured on the
+simulator (docs/fourier.md, "Where the diffuse error came from"):
+
+- Under this rig the diffuse albedo of a dull texel is nearly
+  interchangeable with the specular albedo of a broad lobe (their
+  correlation is -0.86 per texel for paper, F0 0.03 at roughness 0.7) and
+  with the normal's tilt toward the monitor (correlation 0.99 for a
+  Lambertian texel). A pointwise albedo prior therefore pulls the albedos
+  of such texels by a large fraction of its offset from the truth: the old
+  ``diffuse=(0.3, 1.0)`` and ``specular=(0.04, 0.5)`` moved the diffuse
+  albedo of flat paper (0.8) by -0.07 under the benchmark's noise and that
+  of gold foil (0.02) by +0.03 without noise. The bounds [0, 1] already keep albedos physical, so the
+  albedos have no pointwise term by default (``None``).
+- Slope smoothness says that normals vary slowly; bumpy surfaces do not,
+  and where the data fixes the normal only weakly (diffuse texels) it
+  flattens the bumps; the fit then explains the lost shading with the
+  albedos (paper with 0.12 slope bumps, 64 x 64 through the pyramid: diffuse
+  error -0.031 without it +0.002 and normals 2.5 / 0.9 degrees noise-free;
+  -0.087 / -0.002 and 4.7 / 3.5 degrees with the benchmark's noise). It is off
+  by default (``smooth_slope=None``); the curl prior, which every height
+  field satisfies, stays on and ties the poorly measured tilt toward the
+  monitor to the well measured sideways tilt of the neighbours.
 """
 
 from __future__ import annotations
@@ -34,11 +62,13 @@ class Priors:
 
     Parameters
     ----------
-    diffuse, specular, roughness, slope, log_kurtosis : (float, float)
-        Pointwise (preferred value, spread).
-    smooth_diffuse, smooth_specular, smooth_roughness, smooth_slope, smooth_kurtosis : float
+    diffuse, specular, roughness, slope, log_kurtosis : (float, float) or None
+        Pointwise (preferred value, spread); None for no pointwise term
+        (the default for the albedos, see the module notes).
+    smooth_diffuse, smooth_specular, smooth_roughness, smooth_slope, smooth_kurtosis : float or None
         Change between neighbouring texels that costs as much as one noise
-        standard deviation of the data.
+        standard deviation of the data; None for no smoothness term (the
+        default for the slopes, see the module notes).
     edge_scale : float
         Relative data difference at which the smoothness weight drops to 1/e.
     curl_sigma : float
@@ -47,15 +77,15 @@ class Priors:
         Multiplier of the smoothness and curl terms (0 switches them off).
     """
 
-    diffuse: tuple = (0.3, 1.0)
-    specular: tuple = (0.04, 0.5)
+    diffuse: tuple | None = None
+    specular: tuple | None = None
     roughness: tuple = (0.4, 0.6)
     slope: tuple = (0.0, 0.6)
     log_kurtosis: tuple = (0.0, 0.25)
     smooth_diffuse: float = 0.03
     smooth_specular: float = 0.02
     smooth_roughness: float = 0.02
-    smooth_slope: float = 0.1
+    smooth_slope: float | None = None
     smooth_kurtosis: float = 0.05
     edge_scale: float = 0.15
     curl_sigma: float = 0.05
@@ -63,33 +93,53 @@ class Priors:
 
     def __post_init__(self):
         for name in ("diffuse", "specular", "roughness", "slope", "log_kurtosis"):
-            mean, spread = getattr(self, name)
-            if not (np.isfinite(mean) and spread > 0):
-                raise ValueError(f"{name} prior must be (finite mean, positive spread), got {getattr(self, name)!r}")
-        for name in ("smooth_diffuse", "smooth_specular", "smooth_roughness", "smooth_slope", "smooth_kurtosis",
-                     "edge_scale", "curl_sigma"):
-            if not getattr(self, name) > 0:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            try:
+                mean, spread = value
+                ok = bool(np.isfinite(mean) and spread > 0)
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(f"{name} prior must be None or (finite mean, positive spread), got {value!r}")
+        for name in ("smooth_diffuse", "smooth_specular", "smooth_roughness", "smooth_slope", "smooth_kurtosis"):
+            value = getattr(self, name)
+            if value is not None and not _positive(value):
+                raise ValueError(f"{name} must be None or positive, got {value!r}")
+        for name in ("edge_scale", "curl_sigma"):
+            if not _positive(getattr(self, name)):
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        if not self.smoothness >= 0:
+        if not (_positive(self.smoothness) or self.smoothness == 0):
             raise ValueError(f"smoothness must be non-negative, got {self.smoothness!r}")
 
     def pointwise(self):
-        """(P,) means and (P,) spreads."""
+        """(P,) means and (P,) precisions 1 / s_c^2 (0 where the term is None)."""
         mean = np.zeros(len(PARAMS))
-        spread = np.ones(len(PARAMS))
-        for sl, (m, s) in ((DIFFUSE, self.diffuse), (SPECULAR, self.specular), (ROUGHNESS, self.roughness),
-                           (SLOPES, self.slope), (KURTOSIS, self.log_kurtosis)):
-            mean[sl], spread[sl] = m, s
-        return mean, spread
+        precision = np.zeros(len(PARAMS))
+        for sl, value in ((DIFFUSE, self.diffuse), (SPECULAR, self.specular), (ROUGHNESS, self.roughness),
+                          (SLOPES, self.slope), (KURTOSIS, self.log_kurtosis)):
+            if value is not None:
+                mean[sl], precision[sl] = value[0], 1.0 / value[1] ** 2
+        return mean, precision
 
     def smooth_weights(self):
-        """(P,) smoothness precisions 1 / t_c^2 (times ``smoothness``)."""
-        t = np.ones(len(PARAMS))
-        for sl, s in ((DIFFUSE, self.smooth_diffuse), (SPECULAR, self.smooth_specular),
+        """(P,) smoothness precisions 1 / t_c^2 times ``smoothness`` (0 where the term is None)."""
+        precision = np.zeros(len(PARAMS))
+        for sl, t in ((DIFFUSE, self.smooth_diffuse), (SPECULAR, self.smooth_specular),
                       (ROUGHNESS, self.smooth_roughness), (SLOPES, self.smooth_slope),
                       (KURTOSIS, self.smooth_kurtosis)):
-            t[sl] = s
-        return self.smoothness / t ** 2
+            if t is not None:
+                precision[sl] = 1.0 / t ** 2
+        return self.smoothness * precision
+
+
+def _positive(value):
+    """Whether ``value`` is a number above 0 (False for None and other non-numbers)."""
+    try:
+        return bool(value > 0)
+    except TypeError:
+        return False
 
 
 def edge_weights(z, *, edge_scale):
@@ -126,8 +176,8 @@ class PriorOperator:
     """The quadratic prior terms on an (H, W, P) parameter grid."""
 
     def __init__(self, priors, shape, wh, wv, *, free):
-        self.mean, spread = priors.pointwise()
-        self.point = np.where(free, 1.0 / spread ** 2, 0.0)
+        self.mean, precision = priors.pointwise()
+        self.point = np.where(free, precision, 0.0)
         self.smooth = np.where(free, priors.smooth_weights(), 0.0)
         self.curl = priors.smoothness / priors.curl_sigma ** 2 if free[7] and free[8] else 0.0
         self.wh, self.wv = wh, wv

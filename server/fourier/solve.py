@@ -23,7 +23,8 @@ Pipeline (the thesis, 5.2 and 5.3):
    gradually keeps every stage inside the basin of the next.
 5. **Guided upsampling** to the next level's grid: near coarse-level edges
    each texel takes the best-fitting parameters among the bilinear
-   interpolation and its 3 x 3 coarse neighbours (albedos re-fitted), then 4 again.
+   interpolation and its 3 x 3 coarse neighbours (albedos re-fitted, held
+   to the candidate's by the texel's prior precisions), then 4 again.
 6. **Output**: an isotropic GGX :class:`~server.material.SVBRDF` and a
    confidence map in [0, 1] from the normal equations (the posterior
    standard deviations of the albedos, slopes and, where the specular albedo
@@ -188,7 +189,7 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
             level_info["init_s"] = time.perf_counter() - t_init
         else:
             t_init = time.perf_counter()
-            u = _guided_upsample(u, prep_all, meas, weight_all)
+            u = _guided_upsample(u, prep_all, meas, weight_all, prior.diagonal())
             level_info["init_s"] = time.perf_counter() - t_init
         for cap, iters in plan[depth]:
             idx = _frequency_subset(meas.frequencies, cap)
@@ -303,13 +304,22 @@ def _upsample(u, shape):
                      for c in range(u.shape[-1])], axis=-1)
 
 
-def _guided_upsample(u, prep_all, meas, weight_all, *, cap=10):
+def _guided_upsample(u, prep_all, meas, weight_all, anchor, *, cap=10):
     """Upsample the parameters; near coarse edges each texel takes the best-fitting of its 3 x 3 coarse neighbours.
 
     Every candidate's albedos are re-fitted in closed form (:func:`_albedo_fit`)
     on the frequencies up to ``cap``, so a texel next to a material edge picks
-    the side it belongs to instead of a bilinear blend of both. Texels whose
-    coarse neighbourhood is uniform (every parameter within
+    the side it belongs to instead of a bilinear blend of both. The re-fit is
+    anchored to the candidate's own albedos with the precisions ``anchor``
+    (H, W, P), the diagonal of the prior Hessian: the texel is held as its
+    priors would hold it if its neighbours had the candidate's values, so the
+    smoothness weights (which the data lowers at likely edges) decide how
+    freely it may move. Without the anchor, a texel whose diffuse / specular
+    split the data cannot tell apart (a dull, broad lobe) takes a split
+    fitted to its own noise, and the non-negativity of the albedos turns that
+    noise into a bias (lower diffuse, higher specular) that the fine levels,
+    whose steps along such flat valleys are small, do not undo.
+    Texels whose coarse neighbourhood is uniform (every parameter within
     :data:`_UNIFORM` of the centre) keep the bilinear value without a test.
     """
     rows, cols = meas.shape
@@ -331,15 +341,16 @@ def _guided_upsample(u, prep_all, meas, weight_all, *, cap=10):
     prep = _subset(prep_all, idx)
     z = meas.z[:, :, idx].reshape(count, len(idx), 3)[todo].astype(np.complex128)
     w = weight_all[:, :, idx].reshape(count, len(idx), 3)[todo]
+    anchor = anchor.reshape(count, -1)[todo]
     best_params = out[todo].copy()
-    best = _candidate_cost(prep, best_params, z, w, best_params, todo)
+    best = _candidate_cost(prep, best_params, z, w, anchor, todo)
     tr, tc = np.divmod(todo, cols)
     for dr in (-1, 0, 1):
         for dc in (-1, 0, 1):
             rr = np.clip(r[tr] + dr, 0, coarse[0] - 1)
             cc = np.clip(c[tc] + dc, 0, coarse[1] - 1)
             cand = u[rr, cc].copy()
-            cost = _candidate_cost(prep, cand, z, w, cand, todo)
+            cost = _candidate_cost(prep, cand, z, w, anchor, todo)
             better = cost < best
             best_params[better] = cand[better]
             best = np.where(better, cost, best)
@@ -351,14 +362,15 @@ _UNIFORM = np.array([0.06] * 6 + [0.06, 0.04, 0.04, 0.1])
 """Per-parameter differences below which a coarse neighbourhood counts as uniform (guided upsampling)."""
 
 
-def _candidate_cost(prep, cand, z, w, out, index=slice(None)):
-    """Cost of parameter candidates (N, P) of texels ``index`` with albedos re-fitted (written into ``out``)."""
+def _candidate_cost(prep, cand, z, w, anchor, index=slice(None)):
+    """Cost of parameter candidates (N, P) of texels ``index``, albedos re-fitted in place, anchored (N, P)."""
     n = model.normals(cand[:, SLOPES])
     diffuse = np.einsum("njc,nc->nj", prep.kd[index], n)
     spec, w5 = model.specular(prep, cand[:, SLOPES], cand[:, ROUGHNESS], cand[:, KURTOSIS], index=index)
-    rho_d, rho_s, cost = _albedo_fit(diffuse, spec * (1 - w5)[:, None], spec * w5[:, None], z, w)
-    out[:, DIFFUSE] = rho_d
-    out[:, SPECULAR] = rho_s
+    held = (cand[:, DIFFUSE], cand[:, SPECULAR], anchor[:, DIFFUSE], anchor[:, SPECULAR])
+    rho_d, rho_s, cost = _albedo_fit(diffuse, spec * (1 - w5)[:, None], spec * w5[:, None], z, w, anchor=held)
+    cand[:, DIFFUSE] = rho_d
+    cand[:, SPECULAR] = rho_s
     return cost
 
 
@@ -393,8 +405,14 @@ def _initialise(prep_all, meas, weight_all):
     return u.reshape(rows, cols, len(PARAMS))
 
 
-def _albedo_fit(d, a, b, z, w):
-    """Per texel and channel, min over x, y >= 0 of |w (x d + y a + b - z)|^2: x (N, 3), y (N, 3), cost (N,)."""
+def _albedo_fit(d, a, b, z, w, *, anchor=None):
+    """Per texel and channel, min over x, y in [0, 1] of the albedo cost: x (N, 3), y (N, 3), cost (N,).
+
+    The cost is :math:`|w (x d + y a + b - z)|^2`, plus, with ``anchor`` =
+    (x0, y0, px, py) (each (N, 3)), the Gaussian anchor
+    :math:`p_x (x - x_0)^2 + p_y (y - y_0)^2`. The two-unknown problem is
+    solved in closed form, then on each edge of the non-negative quadrant.
+    """
     w2 = w * w
     t = z - b[..., None]
     dd = np.sum(w2 * np.abs(d[..., None]) ** 2, axis=1)
@@ -403,6 +421,11 @@ def _albedo_fit(d, a, b, z, w):
     dt = np.sum(w2 * (np.conj(d)[..., None] * t), axis=1).real
     at = np.sum(w2 * (np.conj(a)[..., None] * t), axis=1).real
     tt = np.sum(w2 * np.abs(t) ** 2, axis=1)
+    if anchor is not None:
+        x0, y0, px, py = anchor
+        dd, aa = dd + px, aa + py
+        dt, at = dt + px * x0, at + py * y0
+        tt = tt + px * x0 * x0 + py * y0 * y0
     det = dd * aa - da * da
     safe = np.where(np.abs(det) > 1e-30, det, 1e-30)
     x = (aa * dt - da * at) / safe

@@ -7,9 +7,11 @@ import pytest
 
 from server.fourier import (FREQUENCIES, Measurements, Priors, RigDataError, SAMPLES, default_rig, sample_points,
                             simulate, simulate_measurements, solve)
+from server.fourier import _samples
 from server.fourier.bench import round_trip
 from server.fourier.session import export, read_session, write_session
 from server.fourier.simulate import capture
+from server.fourier.solve import _albedo_fit
 from server.material import SVBRDF
 
 NOISE = {"read_noise": 2.5e-4, "shot_noise": 2.5e-5}
@@ -46,6 +48,57 @@ def test_recovers_glossy_texels(rig, glossy_grid):
     assert np.median(np.abs(res.svbrdf.roughness - truth.roughness)) < 0.03
     assert np.median(np.abs(res.svbrdf.specular - truth.specular)) < 0.05
     assert res.confidence.shape == truth.shape and 0 <= res.confidence.min() <= res.confidence.max() <= 1
+
+
+def test_albedos_are_unbiased_where_the_data_barely_separates_them(rig):
+    """Noise-free foil (0.02 diffuse under an F0 0.9 lobe) and bumpy paper (0.8 under a dull lobe, 0.12 slopes).
+
+    The data hardly tells these albedos from the specular or the normal's tilt
+    (docs/fourier.md, "Where the diffuse error came from"): the former priors
+    (pointwise albedo priors, slope smoothness) moved the foil's diffuse by
+    +0.05 (red) and the paper's by -0.03, and its normals to 3 degrees.
+    """
+    foil = SVBRDF.constant((8, 8), diffuse=(0.02, 0.02, 0.015), specular=(0.9, 0.68, 0.3), roughness=0.22)
+    res = solve(simulate_measurements(foil, rig, sample_points(foil.shape, 0.05)), rig)
+    assert np.all(np.abs((res.svbrdf.diffuse - foil.diffuse).mean(axis=(0, 1))) < 0.01)
+    paper = _samples._assemble(*_samples._paper((16, 16), np.random.default_rng(1)))
+    res = solve(simulate_measurements(paper, rig, sample_points(paper.shape, 0.05)), rig, coarse_size=8)
+    assert abs(float((res.svbrdf.diffuse - paper.diffuse).mean())) < 0.02
+    assert _angles(res.svbrdf.normal, paper.normal).mean() < 2.0
+
+
+def test_albedo_fit_anchor():
+    """No anchor: the non-negative least-squares albedos; a strong anchor: the anchor's; the cost includes it."""
+    rng = np.random.default_rng(3)
+    d, a, b = (rng.normal(size=(2, 5)) + 1j * rng.normal(size=(2, 5)) for _ in range(3))
+    truth_x, truth_y = np.full((2, 3), 0.6), np.full((2, 3), 0.2)
+    z = truth_x[:, None] * d[..., None] + truth_y[:, None] * a[..., None] + b[..., None]
+    w = np.ones(z.shape)
+    x, y, cost = _albedo_fit(d, a, b, z, w)
+    np.testing.assert_allclose(x, truth_x, atol=1e-12)
+    np.testing.assert_allclose(y, truth_y, atol=1e-12)
+    np.testing.assert_allclose(cost, 0.0, atol=1e-12)
+    held = (np.full((2, 3), 0.1), np.full((2, 3), 0.5), np.full((2, 3), 1e9), np.full((2, 3), 1e9))
+    x, y, cost = _albedo_fit(d, a, b, z, w, anchor=held)
+    np.testing.assert_allclose(x, 0.1, atol=1e-6)
+    np.testing.assert_allclose(y, 0.5, atol=1e-6)
+    assert np.all(cost > 0)
+
+
+@pytest.mark.parametrize("kwargs, match", [({"diffuse": (0.3, -1.0)}, "diffuse"), ({"roughness": 0.4}, "roughness"),
+                                           ({"smooth_slope": 0.0}, "smooth_slope"),
+                                           ({"curl_sigma": None}, "curl_sigma")])
+def test_bad_priors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Priors(**kwargs)
+
+
+def test_priors_without_a_term_have_zero_precision():
+    priors = Priors(diffuse=None, roughness=(0.4, 0.5), smooth_slope=None, smooth_diffuse=0.05)
+    mean, precision = priors.pointwise()
+    assert np.all(precision[:6] == 0) and precision[6] == pytest.approx(4.0) and mean[6] == 0.4
+    smooth = priors.smooth_weights()
+    assert np.all(smooth[7:9] == 0) and smooth[0] == pytest.approx(400.0)
 
 
 def test_round_trip_on_a_small_mix(tmp_path):
