@@ -427,7 +427,8 @@ def fit(flash, noflash=None, *, camera, progress=None, **options):
     report("setup", 0.0)
     problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
                             spacing=settings["spacing"], working_side=settings["working_side"],
-                            model=settings["model"], highlight=settings["highlight"])
+                            model=settings["model"], highlight=settings["highlight"],
+                            descriptor_options={k: v for k, v in extra.items() if k != "layer_weights"})
     setup_s = time.perf_counter() - started
 
     factors = [2 ** level for level in reversed(range(settings["levels"]))]

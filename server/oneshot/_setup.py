@@ -33,9 +33,30 @@ too small              error      fewer than ``MIN_TILES`` tiles fit, or the pho
                                   smaller than one tile
 few tiles              warning    fewer than ``n_tiles`` fit at the spacing (spacing halved)
 highlight off centre   warning    mirror point farther than 35% of the half-diagonal
-not stationary         warning    :func:`stationarity_measure` of the photo over the
-                                  homogeneous fit's shading > 0.6
+not stationary         warning    :func:`stationarity_measure` (relative spread of the
+                                  descriptor's Gram matrices) of the tiles of the photo over
+                                  the homogeneous fit's shading > 0.22
 =====================  =========  ==========================================================
+
+The stationarity warning level is calibrated on synthetic 256 x 256 flash
+photos (45 degree field of view, the default 15 tiles of 64 pixels), not on
+real ones. Stationary: 36 captures of 12 of the 14 benchmark materials of
+:mod:`server.synth` (each clean, degraded, and degraded with another seed
+and an offset flash; the two metals aside, see below). The measure stays at
+or below 0.195 (median 0.085; fabrics 0.01-0.02; the bumpiest materials,
+black leather, paint and plastic, 0.16-0.195, partly because their bumps are
+lit from a different side in every tile). Non-stationary: two materials side
+by side, a large printed disk, triangle or ring, a carved (grooved and
+darkened) star, ring or disk on each material, and the rig's printed label,
+tape, foil and mix: 32 of 46 are above 0.22 (median 0.27; the misses are
+shapes and halves on the fabrics, ceramic tiles and wood grain, regular
+textures whose tiles stay alike once the per-tile mean and contrast are
+normalised away). The level is 13% above the stationary maximum, about four
+times the spread of that maximum over the three captures of one material.
+Brushed aluminium (0.27-0.34) is left out of the stationary set and warns:
+its highlight is a streak that the isotropic fit can neither correct nor
+reproduce, so its tiles do differ (polished gold is rejected as
+overexposed).
 """
 
 from __future__ import annotations
@@ -47,7 +68,7 @@ import numpy as np
 
 from server.capture import CaptureError, ImageTooSmall, Issue, OverExposed, luminance
 from server.material import SVBRDF, Camera, PointLight, render
-from server.oneshot._data import tone
+from server.oneshot._data import TileTransform, tone
 
 MIN_TILES = 4
 """Fewest tiles a fit runs with."""
@@ -60,9 +81,8 @@ WEAK_HIGHLIGHT_CONTRAST = 0.25
 CLIPPED_TILE_ERROR = 0.30
 CLIPPED_WARNING = 0.02
 OFF_CENTRE_WARNING = 0.35
-STATIONARITY_WARNING = 0.6
-CONTRAST_FLOOR = 0.05
-"""Within-window spreads of log luminance below about this count as flat in :func:`stationarity_measure`."""
+STATIONARITY_WARNING = 0.22
+"""Warning level of :func:`stationarity_measure`, calibrated on synthetic photos (module docstring)."""
 INITIAL_FIT_SIDE = 32
 PULL = 0.05
 """Weak pull of the homogeneous fit's log specular toward log 0.04 and roughness toward 0.4 (per residual)."""
@@ -107,7 +127,7 @@ class Problem:
     contrast : float
         log(peak / median) of the blurred luminance.
     stationarity : float
-        The non-stationarity measure of the table above (0 for a stationary photo).
+        :func:`stationarity_measure` of the tiles (0 when every tile has the same statistics).
     warnings : list of dict
         :class:`server.capture.Issue` dicts.
     """
@@ -272,34 +292,54 @@ def place_tiles(shape, tile, centre, n_tiles, spacing):
     return grid[kept].astype(int)
 
 
-def stationarity_measure(albedo, tile):
-    """How much local statistics of log luminance differ across windows of an albedo-like image.
+def stationarity_measure(tiles, *, model_dir=None, threads=None, provider="auto"):
+    """How much the texture statistics the fit matches differ between tiles of an albedo-like image.
 
-    A planar trend of the log luminance (shading the flash model missed) is
-    removed first. Windows of ``tile`` pixels at a stride of half a tile. The measure is the
-    larger of (a) the spread of the window means over the mean spread within
-    windows and (b) the spread of the logarithm of the within-window spreads
-    (regions of different contrast). About 0.05-0.4 for a stationary texture
-    whose features are smaller than a tile; near 1 and above for an image made
-    of different regions.
+    The tiles go through the fit's transform (:class:`server.oneshot._data.TileTransform`: tone
+    curve, per-tile mean and contrast) and the descriptor's Gram matrices
+    (:func:`server.descriptor.gram_matrices`, zero padding, every layer of the exported models).
+    Per layer l, the Gram loss the tiles' mean Gram matrix would leave, relative to the tiles' own
+    Gram energy (the normalisation of the fit's data term), averaged over the layers:
+
+    .. math::
+
+        m = \\frac{1}{L} \\sum_l \\frac{\\sum_k \\lVert G^l_k - \\bar G^l \\rVert_F^2}
+                                       {\\sum_k \\lVert G^l_k \\rVert_F^2}
+
+    It is the part of the photo's statistics that no single stationary tile can match. The
+    per-tile mean and contrast are normalised away, so a flash beam, lens shading or exposure drift
+    does not count, and neither do regions that differ only in brightness or colour (their borders
+    do).
+
+    Parameters
+    ----------
+    tiles : (K, S, S, 3) float ndarray
+        K >= 2 linear tiles, S a multiple of 16 (the descriptor's poolings).
+    model_dir, threads, provider
+        Passed to :func:`server.descriptor.gram_matrices`.
+
+    Returns
+    -------
+    float
+        In [0, 1): 0 when every tile has the same statistics. See the module docstring for the
+        values of stationary and non-stationary photos.
     """
-    lum = np.log(np.maximum(luminance(albedo), 1e-4)).astype(np.float64)
-    rows, cols = lum.shape
-    rr, cc = np.mgrid[:rows, :cols]
-    basis = np.stack([np.ones(lum.size), rr.ravel() / rows, cc.ravel() / cols], 1)
-    lum = lum - (basis @ np.linalg.lstsq(basis, lum.ravel(), rcond=None)[0]).reshape(rows, cols)
-    stride = max(1, tile // 2)
-    windows = np.stack([lum[r:r + tile, c:c + tile] for r in range(0, rows - tile + 1, stride)
-                        for c in range(0, cols - tile + 1, stride)])
-    if len(windows) < 2:
-        return 0.0
-    means, spreads = windows.mean(axis=(1, 2)), windows.std(axis=(1, 2))
-    between = np.std(means) / max(float(np.mean(spreads)), 1e-3)
-    contrast = np.std(np.log(spreads + CONTRAST_FLOOR))
-    return float(max(between, contrast))
+    from server.descriptor import gram_matrices
+
+    tiles = np.asarray(tiles, np.float64)
+    if tiles.ndim != 4 or tiles.shape[0] < 2 or tiles.shape[3] != 3 or tiles.shape[1] != tiles.shape[2]:
+        raise ValueError(f"tiles must be (K, S, S, 3) with K >= 2 (got shape {tiles.shape})")
+    grams = gram_matrices(TileTransform(tiles)(tiles).astype(np.float32), padding="zero", model_dir=model_dir,
+                          threads=threads, provider=provider)
+    spreads = []
+    for gram in grams.values():
+        gram = gram.astype(np.float64)
+        energy = np.sum(gram ** 2)
+        spreads.append(np.sum((gram - gram.mean(axis=0)) ** 2) / max(energy, 1e-300))
+    return float(np.mean(spreads))
 
 
-def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model, highlight):
+def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model, highlight, descriptor_options=None):
     """Set up the fit; see the module docstring.
 
     Parameters
@@ -321,6 +361,9 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
     highlight : {"fit", "centre"} or (float, float)
         Where the mirror point is: fitted, the camera's foot, or a (row, col)
         pixel of the photo.
+    descriptor_options : dict, optional
+        ``model_dir``, ``threads``, ``provider`` of :mod:`server.descriptor`
+        for the stationarity check.
 
     Returns
     -------
@@ -399,7 +442,9 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
     shading = render(material.replace(**{k: np.broadcast_to(v, (rows, cols) + v.shape[2:]).copy()
                                           for k, v in material.maps().items()}),
                      cam.surface_points(), eye, light)
-    stationarity = stationarity_measure(image / np.maximum(shading, 1e-6) * material.diffuse[0, 0], tile)
+    albedo = image / np.maximum(shading, 1e-6) * material.diffuse[0, 0]
+    stationarity = stationarity_measure(np.stack([albedo[r:r + tile, c:c + tile] for r, c in origins]),
+                                        **(descriptor_options or {}))
     if stationarity > STATIONARITY_WARNING:
         warnings.append(_warning(
             "not_stationary", "The material does not look the same everywhere in the photo (large patterns, "

@@ -6,7 +6,7 @@ import pytest
 from server.capture import CaptureError, ImageTooSmall, OverExposed
 from server.material import SVBRDF, Camera, flash_light, render
 from server.oneshot import NoHighlight, fit
-from server.oneshot._setup import STATIONARITY_WARNING, place_tiles, stationarity_measure
+from server.oneshot._setup import STATIONARITY_WARNING, build_problem, place_tiles, stationarity_measure
 
 FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 2, "working_side": 96}
 
@@ -16,10 +16,9 @@ def _flash_photo(material, camera, gain=1.0):
     return np.clip(image * gain / image.mean() * 0.2, 0.0, 1.0).astype(np.float32)
 
 
-def _texture(shape, rng, scale=0.2):
-    rng = np.random.default_rng(rng)
-    noise = rng.random(shape + (1,)).astype(np.float32)
-    return 0.4 * (1 - scale + scale * noise) * np.array([1.0, 0.8, 0.6], np.float32)
+def _texture(shape, rng):
+    noise = np.random.default_rng(rng).random(shape + (1,)).astype(np.float32)
+    return 0.4 * (0.8 + 0.2 * noise) * np.array([1.0, 0.8, 0.6], np.float32)
 
 
 def test_an_evenly_lit_photo_has_no_highlight(tiny_models):
@@ -63,23 +62,53 @@ def test_a_photo_too_small_for_the_tiles(tiny_models, size, tile, match):
     assert error.value.code == "too_small"
 
 
-def test_non_stationary_content_warns_and_delivers(tiny_models):
-    camera = Camera.from_fov(96, 96, 50.0)
-    diffuse = _texture((96, 96), 4)
-    diffuse[:, 48:] *= 0.15                       # two different materials side by side
-    material = SVBRDF(diffuse=diffuse, specular=np.full((96, 96, 3), 0.04), roughness=np.full((96, 96), 0.4))
-    result = fit(_flash_photo(material, camera), camera=camera, model_dir=tiny_models, **FAST)
+def _benchmark_flash(*names, size=256):
+    """A clean synthetic flash photo (45 degree FOV) of benchmark materials side by side, left to right."""
+    from server.synth import standard_benchmark_set, synth_capture
+
+    cases = {case.name: case for case in standard_benchmark_set((size, size))}
+    parts = [cases[name].material_fn((size, size), rng=cases[name].seed, **cases[name].params) for name in names]
+    bounds = np.linspace(0, size, len(parts) + 1).astype(int)
+    material = parts[0].replace(**{key: np.concatenate([getattr(part, key)[:, a:b] for part, a, b
+                                                        in zip(parts, bounds[:-1], bounds[1:])], axis=1)
+                                   for key in ("diffuse", "specular", "roughness", "normal")})
+    camera = Camera.from_fov(size, size, 45.0)
+    capture = synth_capture(material, camera=camera, rng=1, degrade=False, n_heldout=0)
+    return np.asarray(capture.flash, np.float32), camera
+
+
+DEFAULT_SETUP = {"tile": 64, "n_tiles": 15, "spacing": 0.75, "working_side": 256, "model": "ggx", "highlight": "fit"}
+
+
+def test_a_stationary_synthetic_photo_does_not_warn(real_models):
+    photo, camera = _benchmark_flash("leather_brown")
+    problem = build_problem(photo, camera, descriptor_options={"model_dir": real_models}, **DEFAULT_SETUP)
+    assert problem.stationarity < 0.7 * STATIONARITY_WARNING
+    assert "not_stationary" not in [w["code"] for w in problem.warnings]
+
+
+def test_two_materials_side_by_side_warn_and_the_result_is_delivered(real_models):
+    photo, camera = _benchmark_flash("paint_blue", "plastic_red")
+    # the check runs the real network; the cheap spectrum descriptor keeps the fit itself short
+    result = fit(photo, camera=camera, model_dir=real_models, descriptor="spectrum", levels=1, iterations=1,
+                 **{k: DEFAULT_SETUP[k] for k in ("tile", "n_tiles", "working_side")})
     warning = [w for w in result.info["warnings"] if w["code"] == "not_stationary"]
     assert warning and "does not look the same everywhere" in warning[0]["message"]
-    assert warning[0]["severity"] == "warning" and result.svbrdf.shape == (32, 32)
+    assert warning[0]["severity"] == "warning" and warning[0]["threshold"] == pytest.approx(STATIONARITY_WARNING)
+    assert warning[0]["value"] > STATIONARITY_WARNING
+    assert result.info["stationarity"] == pytest.approx(warning[0]["value"])
+    assert result.svbrdf.shape == (64, 64) and np.all(np.isfinite(result.svbrdf.diffuse))
 
 
-def test_stationarity_measure_separates_texture_from_regions():
-    texture = _texture((96, 96), 5, scale=0.5)
-    assert stationarity_measure(texture, 32) < 0.3
-    regions = texture.copy()
-    regions[48:] *= 0.2
-    assert stationarity_measure(regions, 32) > STATIONARITY_WARNING
+def test_stationarity_measure_is_the_relative_gram_spread(tiny_models):
+    rng = np.random.default_rng(5)
+    texture = np.clip(0.3 + 0.1 * rng.standard_normal((1, 32, 32, 3)), 0, 1)
+    assert stationarity_measure(np.repeat(texture, 3, axis=0), model_dir=tiny_models) == pytest.approx(0.0, abs=1e-6)
+    ramp = np.clip(texture * np.linspace(0.2, 1.8, 32)[:, None, None], 0, 1)      # a different structure
+    regions = np.concatenate([texture, texture, ramp, ramp])
+    assert 0.0 < stationarity_measure(regions, model_dir=tiny_models) < 1.0
+    with pytest.raises(ValueError, match="tiles must be"):
+        stationarity_measure(texture, model_dir=tiny_models)
 
 
 def test_tiles_are_placed_around_the_highlight_and_spaced():
