@@ -89,6 +89,9 @@ def load_config(config, *, instance_path, overrides=None):
         config.from_mapping(overrides)
     if not config["DATA_DIR"]:
         config["DATA_DIR"] = str(Path(instance_path) / "data")
+    # absolute, as the process's working directory had it: Flask's send_file reads relative
+    # paths against the package folder, not the working directory
+    config["DATA_DIR"] = str(Path(config["DATA_DIR"]).resolve())
     origins = config["CORS_ORIGINS"]
     if isinstance(origins, str):
         origins = [o.strip() for o in origins.split(",") if o.strip()]

@@ -53,6 +53,16 @@ def test_openapi_describes_every_route(tmp_path):
     app.extensions["svbrdf.jobs"].close()
 
 
+def test_a_relative_data_dir_is_taken_from_the_working_directory(tmp_path, monkeypatch):
+    """``make run`` passes ``--data-dir out/service``; files must be served from there."""
+    from server.web import create_app
+
+    monkeypatch.chdir(tmp_path)
+    app = create_app({"DATA_DIR": "out/service", "BACKGROUND": False})
+    assert app.config["DATA_DIR"] == str(tmp_path / "out" / "service")
+    app.extensions["svbrdf.jobs"].close()
+
+
 def test_methods_lists_every_registered_method(api):
     from server.reconstruct import METHODS
 
