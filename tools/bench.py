@@ -5,10 +5,10 @@ Run ``python tools/bench.py --help``. Outputs, in ``--out`` (default ``bench_out
 
 - ``bench.json``: settings, machine, the method registry and one record per
   (method, input) run: wall time, memory, the method's own ``info``, and the
-  quality figures of :mod:`server.eval`;
+  quality figures of :mod:`server.metrics`;
 - ``bench.md``: one markdown table per method and input family;
 - ``maps/<method>/<input>/*.png``: colour-coded error maps of pixel methods
-  (:func:`server.eval.error_image`, fixed scales in :data:`ERROR_MAP_VMAX`),
+  (:func:`server.metrics.error_image`, fixed scales in :data:`ERROR_MAP_VMAX`),
   after the fitted albedo and radiance scales: ``diffuse``, ``specular``,
   ``roughness``, ``normal_angle_deg``, ``anisotropy``, ``relighting`` (held-out
   shots) and ``input_rerender`` (the flash photo; also for real inputs);
@@ -30,14 +30,14 @@ A method runs on every input that has the photos it ``needs``.
 
 Figures
 -------
-Pixel methods on synthetic inputs: :func:`server.eval.map_errors`,
-:func:`server.eval.relighting_errors` and :func:`server.eval.statistics_errors`
+Pixel methods on synthetic inputs: :func:`server.metrics.map_errors`,
+:func:`server.metrics.relighting_errors` and :func:`server.metrics.statistics_errors`
 under the capture's held-out shots (``SynthCapture.heldout``,
 :func:`server.synth.heldout_geometry`), and ``input_rerender``: the
-:func:`server.eval.radiance_errors` of the result rendered under the input
+:func:`server.metrics.radiance_errors` of the result rendered under the input
 flash against the flash photo, over the pixels no channel of which is clipped
-(>= 0.99). Tile methods: :func:`server.eval.statistics_errors`, and
-``input_rerender`` as :func:`server.eval.image_statistics_errors` of the tile
+(>= 0.99). Tile methods: :func:`server.metrics.statistics_errors`, and
+``input_rerender`` as :func:`server.metrics.image_statistics_errors` of the tile
 repeated over the photo and rendered under the flash, against the photo.
 Real inputs have no ground truth, so only ``input_rerender`` is reported.
 Photos are auto-exposed and flash power is unknown, so albedos are relative;
@@ -93,7 +93,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from server import eval as metrics  # noqa: E402
+from server import metrics  # noqa: E402
 from server.capture import AlignmentError, Photo, align_pair, focal_px, load_photo  # noqa: E402
 from server.cli import parse_size  # noqa: E402
 from server.material import SVBRDF, Camera, PointLight, flash_light, render  # noqa: E402
@@ -652,7 +652,7 @@ def markdown(report):
              "in albedo units, relative errors are over the mean true radiance, `relit` is under the held-out "
              "shots, `flash re-render` is the result under the input flash against the flash photo. Tile "
              "columns are mean absolute differences of per-map mean / standard deviation (albedos scaled) and "
-             "texture statistics of relit images (`server.eval`). Time is the method call alone in a fresh "
+             "texture statistics of relit images (`server.metrics`). Time is the method call alone in a fresh "
              "process; memory is its peak RSS (+ the increase during the call).", ""]
     for name, meta in report["methods"].items():
         runs = [r for r in report["runs"] if r["method"] == name]

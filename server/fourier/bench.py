@@ -23,7 +23,7 @@ import time
 import numpy as np
 from PIL import Image
 
-from server.eval import error_image, error_maps, map_errors, relighting_errors
+from server.metrics import error_image, error_maps, map_errors, relighting_errors
 from server.material import PointLight
 
 from . import model
@@ -129,9 +129,10 @@ def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None
               "solve": result.info, "machine": {"python": platform.python_version(), "cpu": platform.processor()}}
     if out is not None:
         write_report(report, result, truth, points, geometries, out)
-        from .session import export
+        from server.export import export_result
 
-        export(result, pathlib.Path(out) / "result", rig=rig, formats=("png16",))
+        export_result(result.svbrdf, pathlib.Path(out) / "result", formats=("png16",),
+                      extra_images={"confidence": result.confidence}, manifest_extra={"capture": {"rig": rig.to_dict()}})
     return report
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import FAST, SHAPE, TILE, make_capture
-from server import eval as metrics
+from server import metrics
 from server.capture import AlignmentError, CaptureError, Photo
 from server.material import SVBRDF, Camera
 from server.synth import MATERIALS, standard_benchmark_set, synth_capture

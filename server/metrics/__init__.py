@@ -27,10 +27,10 @@ Examples
 0.0
 """
 
-from server.eval._maps import error_image, error_maps, fit_albedo_scale, map_errors
-from server.eval._relight import radiance_errors, relighting_errors
-from server.eval._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
-                                statistics_errors, texture_statistics, tile_to_shape)
+from server.metrics._maps import error_image, error_maps, fit_albedo_scale, map_errors
+from server.metrics._relight import radiance_errors, relighting_errors
+from server.metrics._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
+                                   statistics_errors, texture_statistics, tile_to_shape)
 
 __all__ = [
     "DEFAULT_QUANTILES",

@@ -34,8 +34,8 @@ from __future__ import annotations
 import numpy as np
 
 from server.material import SVBRDF, render
-from server.eval._common import (check_aligned, check_geometries, check_mask, check_points,
-                                 least_squares_scale, rmse)
+from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points,
+                                    least_squares_scale, rmse)
 
 def radiance_errors(estimate, truth, *, mask=None) -> dict:
     """Errors between estimated and true radiance images.

@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from server.material import SVBRDF, render
-from server.eval._common import check_geometries, check_points, check_svbrdf, least_squares_scale
+from server.metrics._common import check_geometries, check_points, check_svbrdf, least_squares_scale
 
 DEFAULT_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 """Quantile levels of :func:`texture_statistics`."""

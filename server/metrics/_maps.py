@@ -42,8 +42,8 @@ import cv2
 import numpy as np
 
 from server.material import SVBRDF, render
-from server.eval._common import (check_aligned, check_geometries, check_mask, check_points,
-                                 least_squares_scale, rmse, select)
+from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points,
+                                    least_squares_scale, rmse, select)
 
 
 def fit_albedo_scale(estimate: SVBRDF, truth: SVBRDF, *, mask=None) -> float:

@@ -1,4 +1,4 @@
-"""Tests of server.eval: known cases, invariances and input validation."""
+"""Tests of server.metrics: known cases, invariances and input validation."""
 
 import doctest
 
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-import server.eval
-from server.eval import (compare_statistics, error_image, error_maps, fit_albedo_scale, image_statistics_errors,
-                         map_errors, radiance_errors, relighting_errors, scale_statistics, statistics_errors,
-                         texture_statistics, tile_to_shape)
-from server.eval import _maps, _relight, _stats
+import server.metrics
+from server.metrics import (compare_statistics, error_image, error_maps, fit_albedo_scale, image_statistics_errors,
+                            map_errors, radiance_errors, relighting_errors, scale_statistics, statistics_errors,
+                            texture_statistics, tile_to_shape)
+from server.metrics import _maps, _relight, _stats
 from server.material import SVBRDF, Camera, PointLight, render
 from server.synth import heldout_geometry
 
@@ -40,7 +40,7 @@ def _tilted_normals(shape, degrees):
     return normal
 
 
-@pytest.mark.parametrize("module", [server.eval, _maps, _relight, _stats])
+@pytest.mark.parametrize("module", [server.metrics, _maps, _relight, _stats])
 def test_doctests(module):
     failed, attempted = doctest.testmod(module)
     assert attempted > 0 and failed == 0
