@@ -4,15 +4,11 @@ import io
 import struct
 import types
 import zlib
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 from PIL import Image
-
-SHARED = Path(__file__).resolve().parents[2] / ".." / "shared"
-REAL = SHARED / "data" / "real"
 
 
 def texture(shape, rng):
@@ -115,11 +111,3 @@ def synth():
         flash_photo=flash_photo, encode=encode, png_header_only=png_header_only,
         with_exif_chunk=with_exif_chunk, make_exif=make_exif,
     )
-
-
-@pytest.fixture
-def real_dir():
-    """shared/data/real beside the checkout; the test is skipped where it is missing."""
-    if not REAL.is_dir():
-        pytest.skip(f"real data not found at {REAL}")
-    return REAL

@@ -152,8 +152,8 @@ def test_brushed_metal_pairs_that_do_not_match_fail(metals):
     assert align_pair(wide.flash[:, :cols], wide.noflash[:, :cols]).streak_deg is not None  # same spot: aligns
 
 
-def test_real_towel_pair_aligns(real_dir):
-    folder = real_dir / "flash_pair_towel"
+def test_real_towel_pair_aligns(real_data):
+    folder = real_data / "flash_pair_towel"
     flash, noflash = load_photo(folder / "point.jpg"), load_photo(folder / "ambient.jpg")
     start = time.perf_counter()
     alignment = align_pair(flash, noflash)

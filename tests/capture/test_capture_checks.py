@@ -229,8 +229,8 @@ def test_alignment_type_exported():
     assert dataclasses.is_dataclass(Alignment)
 
 
-def test_real_flash_photos_pass(real_dir):
-    paths = sorted((real_dir / "flash_single").glob("*.png"))
+def test_real_flash_photos_pass(real_data):
+    paths = sorted((real_data / "flash_single").glob("*.png"))
     assert paths
     for path in paths:
         photo = load_photo(path, colorspace="linear")
@@ -238,8 +238,8 @@ def test_real_flash_photos_pass(real_dir):
         assert all(issue.severity == "warning" for issue in issues), (path.name, issues)
 
 
-def test_real_towel_pair_passes(real_dir):
-    folder = real_dir / "flash_pair_towel"
+def test_real_towel_pair_passes(real_data):
+    folder = real_data / "flash_pair_towel"
     flash, noflash = load_photo(folder / "point.jpg"), load_photo(folder / "ambient.jpg")
     assert validate_capture(flash, noflash) == []
     swapped = validate_capture(noflash, flash)  # EXIF says which one had the flash

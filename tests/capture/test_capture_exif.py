@@ -71,12 +71,12 @@ def test_text_tags_cleaned(synth):
     assert photo.exif["make"] == "ACME" and photo.exif["model"] == "X1"
 
 
-def test_real_towel_exif(real_dir):
-    photo = load_photo(real_dir / "flash_pair_towel" / "point.jpg")
+def test_real_towel_exif(real_data):
+    photo = load_photo(real_data / "flash_pair_towel" / "point.jpg")
     assert photo.exif["make"] == "HUAWEI" and photo.exif["flash_fired"] is True
     assert focal_px(photo) == (pytest.approx(27 / 36 * 800), 27.0, True)
     assert exposure_scale(photo) == pytest.approx(0.1 * 100)
-    assert load_photo(real_dir / "flash_pair_towel" / "ambient.jpg").exif["flash_fired"] is False
+    assert load_photo(real_data / "flash_pair_towel" / "ambient.jpg").exif["flash_fired"] is False
 
 
 class TestFromArray:

@@ -1,14 +1,9 @@
 """Fixtures: small synthetic captures and a real flash photo (the descriptor's models: tests/conftest.py)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from server.material import Camera
-
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-REAL = SHARED / "data" / "real" / "flash_single"
 
 
 @pytest.fixture(scope="session")
@@ -23,12 +18,9 @@ def synthetic_capture():
 
 
 @pytest.fixture
-def real_photo():
-    """(photo, camera) of a real flash_single photo; skipped when shared/ is absent."""
-    path = REAL / "IMG_20180115_135508.png"
-    if not path.is_file():
-        pytest.skip(f"{path} is not available (shared/ beside the repository)")
+def real_photo(real_data):
+    """(photo, camera) of a real flash_single photo (linear, 45-degree field of view)."""
     from server.capture import load_photo
 
-    photo = load_photo(path, colorspace="linear")
+    photo = load_photo(real_data / "flash_single" / "IMG_20180115_135508.png", colorspace="linear")
     return photo, Camera.from_fov(photo.width, photo.height, 45.0)

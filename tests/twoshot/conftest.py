@@ -1,7 +1,5 @@
 """Small synthetic captures shared by the two-shot tests (192 x 256 photos, 64-pixel tiles)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -11,8 +9,6 @@ from server.synth import MATERIALS, synth_capture
 
 SHAPE = (192, 256)
 TILE = 64
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-REAL = SHARED / "data" / "real"
 FAST = {"tile_px": TILE, "initial_iterations": 4, "final_iterations": 3, "match_iterations": 3,
         "refine_iterations": 2}
 """Options of a quick two-shot run on the small captures."""

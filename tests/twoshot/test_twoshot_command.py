@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 
-from conftest import REAL
 from server import cli
 from server.export import read_maps
 from server.material import Camera
@@ -51,9 +50,8 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, pair_folder):
     assert status == cli.EXIT_BAD_INPUT and "tile" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not (REAL / "flash_pair_towel").is_dir(), reason="shared/data/real not present")
-def test_real_towel_pair_runs_end_to_end(tmp_path):
-    folder = REAL / "flash_pair_towel"
+def test_real_towel_pair_runs_end_to_end(tmp_path, real_data):
+    folder = real_data / "flash_pair_towel"
     out = tmp_path / "towel"
     status = cli.main(["twoshot", str(folder / "point.jpg"), str(folder / "ambient.jpg"), "-o", str(out),
                        "--working-side", "320", *QUICK])
