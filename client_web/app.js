@@ -195,7 +195,7 @@ async function review(blob) {
   let result;
   try {
     const bitmap = await createImageBitmap(blob);
-    result = checkPhoto(samplePixels(bitmap, bitmap.width, bitmap.height), state.role);
+    result = await checkPhoto(samplePixels(bitmap, bitmap.width, bitmap.height), state.role);
     bitmap.close();
   } catch {
     result = { issues: [{ code: "unreadable", severity: "error", message: "This file is not a photo this browser can read. Take it again." }] };

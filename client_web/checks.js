@@ -1,11 +1,16 @@
-// Instant checks on the phone, before uploading: the same measures and thresholds as the
-// server's server.capture checks (which have the last word), on a copy at most 512 px wide.
-//   clipped highlight: area with a channel >= 253/255 (linear 0.98): warning 2 %, error 15 %
-//   too dark: 99th percentile of linear luminance < 0.02
-//   blurred: blur effect of Crete-Roffet et al. (2007), 0 sharp .. 1 blurred: warning 0.6, error 0.8
+// Instant checks on the phone, before uploading: the measures of the server's server.capture checks
+// (which have the last word) on a copy at most SIDE px wide, with the server's own thresholds from
+// GET /api/v1/checks (server.capture.DEFAULT_LIMITS). Those are in linear units; the pixels here are
+// 8-bit sRGB codes, converted through LINEAR (the sRGB curve of server.capture):
+//   clipped highlight: area with a channel whose linear value >= clip_level: clip_warning, clip_error
+//   too dark: 99th percentile of linear luminance < dark_level
+//   blurred: blur effect of Crete-Roffet et al. (2007), 0 sharp .. 1 blurred: blur_warning, blur_error
+// Without the thresholds (the server did not answer) nothing is judged here: the page says the server
+// will check the photo.
 
-export const LIMITS = { clipCode: 250, clipWarning: 0.02, clipError: 0.15, darkLevel: 0.02,
-  blurWarning: 0.6, blurError: 0.8, side: 512 };
+import { getJSON } from "./api.js";
+
+const SIDE = 512;
 
 const LINEAR = new Float32Array(256);
 for (let i = 0; i < 256; i++) {
@@ -13,8 +18,29 @@ for (let i = 0; i < 256; i++) {
   LINEAR[i] = v <= 0.04045 ? v / 12.92 : Math.pow((v + 0.055) / 1.055, 2.4);
 }
 
+// The smallest 8-bit sRGB code whose linear value is at least `level` (256 if none is).
+export function saturationCode(level) {
+  const code = LINEAR.findIndex((v) => v >= level);
+  return code < 0 ? 256 : code;
+}
+
+let served = null;
+
+// The server's thresholds ({clip_level, clip_warning, ...}), fetched once; null if it did not answer
+// (asked again at the next photo).
+export async function loadLimits() {
+  if (!served) {
+    try {
+      served = (await getJSON("/checks")).limits;
+    } catch {
+      return null;
+    }
+  }
+  return served;
+}
+
 // Pixels of an image source (ImageBitmap, <img>, <video>, <canvas>) scaled to at most `side` pixels.
-export function samplePixels(source, width, height, side = LIMITS.side) {
+export function samplePixels(source, width, height, side = SIDE) {
   const scale = Math.min(1, side / Math.max(width, height));
   const w = Math.max(1, Math.round(width * scale));
   const h = Math.max(1, Math.round(height * scale));
@@ -59,8 +85,16 @@ export function blurEffect(grey, w, h, size = 11) {
   return worst;
 }
 
-// Run the checks on ImageData; returns [{code, severity: ok|warning|error, message}].
-export function checkPhoto(image, role) {
+// Run the checks on ImageData with the server's thresholds;
+// returns {issues: [{code, severity: ok|warning|error, message}], measures (null without thresholds)}.
+export async function checkPhoto(image, role) {
+  const limits = await loadLimits();
+  if (!limits) {
+    return { issues: [{ code: "checks_unavailable", severity: "warning",
+      message: "The photo could not be checked on the phone; the server will check it after the upload." }],
+      measures: null };
+  }
+  const clipCode = saturationCode(limits.clip_level);
   const { data, width: w, height: h } = image;
   const n = w * h;
   const lum = new Float32Array(n);
@@ -68,7 +102,7 @@ export function checkPhoto(image, role) {
   let clipped = 0;
   for (let i = 0, p = 0; i < n; i++, p += 4) {
     const r = data[p], g = data[p + 1], b = data[p + 2];
-    if (r >= LIMITS.clipCode || g >= LIMITS.clipCode || b >= LIMITS.clipCode) clipped++;
+    if (r >= clipCode || g >= clipCode || b >= clipCode) clipped++;
     lum[i] = 0.2126 * LINEAR[r] + 0.7152 * LINEAR[g] + 0.0722 * LINEAR[b];
     grey[i] = (0.2126 * r + 0.7152 * g + 0.0722 * b) / 255;
   }
@@ -77,7 +111,7 @@ export function checkPhoto(image, role) {
   const clipFraction = clipped / n;
   const blur = blurEffect(grey, w, h);
   const out = [];
-  if (p99 < LIMITS.darkLevel) {
+  if (p99 < limits.dark_level) {
     out.push({ code: "too_dark", severity: "error",
       message: role === "flash" ? "Too dark: is the flash on? Move closer (20 to 40 cm) and try again."
                                 : "Too dark: turn on the room light (not the flash) and try again." });
@@ -85,18 +119,18 @@ export function checkPhoto(image, role) {
     out.push({ code: "exposure", severity: "ok", message: "Bright enough." });
   }
   const pct = Math.round(clipFraction * 100);
-  if (role === "flash" && clipFraction >= LIMITS.clipError) {
+  if (role === "flash" && clipFraction >= limits.clip_error) {
     out.push({ code: "clipped_highlight", severity: "error",
       message: `The flash reflection is blown out over ${pct} % of the photo. Hold the phone a little higher or tilt it slightly.` });
-  } else if (clipFraction >= LIMITS.clipWarning) {
+  } else if (clipFraction >= limits.clip_warning) {
     out.push({ code: "clipped_highlight", severity: "warning",
       message: `${pct} % of the photo is pure white. A little is fine; a large white spot loses detail.` });
   } else {
     out.push({ code: "clipped_highlight", severity: "ok", message: "No blown-out highlight." });
   }
-  if (blur >= LIMITS.blurError) {
+  if (blur >= limits.blur_error) {
     out.push({ code: "blurred", severity: "error", message: "Blurred: hold still (brace your elbows) and tap to focus." });
-  } else if (blur >= LIMITS.blurWarning) {
+  } else if (blur >= limits.blur_warning) {
     out.push({ code: "blurred", severity: "warning", message: "A little soft. Sharper photos give more detail." });
   } else {
     out.push({ code: "blurred", severity: "ok", message: "Sharp." });

@@ -148,6 +148,18 @@ def _paths(max_bytes, session_bytes, session_texels):
                 "type": "object", "required": ["methods", "default"],
                 "properties": {"methods": {"type": "array", "items": {"$ref": "#/components/schemas/Method"}},
                                "default": _NULLABLE_STRING}}), "401": unauthorized}}},
+        "/api/v1/checks": {"get": {
+            "operationId": "getChecks", "summary": "Thresholds of the input checks, for checking on the device",
+            "tags": ["service"],
+            "description": "The fields of server.capture.CheckLimits, the thresholds POST /jobs applies: "
+                           "`dark_level` and `clip_level` in linear units (an 8-bit sRGB code c is saturated "
+                           "when srgb_to_linear(c / 255) >= clip_level), area fractions (`clip_warning`, "
+                           "`clip_error`), blur-effect values from 0 sharp to 1 blurred (`blur_warning`, "
+                           "`blur_error`), pixels (`min_side_flash_only`, `min_side_pair`, `analysis_side`).",
+            "responses": {"200": _json("The thresholds.", {
+                "type": "object", "required": ["limits"],
+                "properties": {"limits": {"type": "object", "additionalProperties": {"type": "number"}}}}),
+                "401": unauthorized}}},
         "/api/v1/jobs": {"post": {
             "operationId": "createJob", "summary": "Upload a capture and start its reconstruction",
             "tags": ["jobs"],
