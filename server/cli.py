@@ -2,9 +2,12 @@
 
 Each subcommand is a thin front over the library; bad input ends with a
 one-line message on stderr and exit status 2, never a traceback
-(:func:`run_command`, also used by the standalone fronts). Sizes on the
-command line are ``WIDTHxHEIGHT`` everywhere (:func:`parse_size`); inside,
-arrays are (rows, cols).
+(:func:`run_command`, also used by the standalone fronts). Every command
+checks its arguments, output paths included (:func:`check_output_file`,
+:func:`check_output_folder`, :func:`check_input_file`), before it loads or
+computes anything, so bad input fails at once and writes nothing. Sizes on
+the command line are ``WIDTHxHEIGHT`` everywhere (:func:`parse_size`);
+inside, arrays are (rows, cols).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -34,8 +38,12 @@ COMMAND_MODULES = (
 its parsers with ``set_defaults(run=function_of_args)``. One line per module."""
 
 
-class CommandError(Exception):
-    """A user-facing error of a subcommand (one line, exit status 2)."""
+class CommandError(ValueError):
+    """A user-facing error of a subcommand (one line, exit status 2).
+
+    A :class:`ValueError`, so fronts that report ``ValueError`` as bad input
+    (:func:`run_command`'s ``errors``) report it too.
+    """
 
 
 BAD_INPUT_ERRORS = (CommandError, ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError,
@@ -182,12 +190,143 @@ def parse_size(text, *, minimum=16, multiple=1, square=False):
     return width, height
 
 
+def _nearest_existing(path):
+    """``path`` or its nearest ancestor that exists (the folder a write would create folders in)."""
+    path = Path(os.path.abspath(path))
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_creatable(path, name):
+    """Raise :class:`CommandError` unless the folders up to ``path`` exist or can be created and written."""
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise CommandError(f"{name} {path}: {base} is a file, not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise CommandError(f"{name} {path}: cannot write into {base} (permission denied)")
+
+
+def check_output_file(path, suffixes, *, name="output"):
+    """Check, before any work, that a command can write the file ``path``.
+
+    Writes nothing: missing parent folders are only checked to be creatable
+    (the command creates them when it writes). Call it for every file a
+    command will write, right after parsing and before loading or computing,
+    so that a bad path fails at once and not after minutes of work.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to be written.
+    suffixes : sequence of str
+        Allowed extensions with their dot, lower case, e.g. ``(".png",)`` or
+        ``(".jpg", ".jpeg")``; the path's extension is compared in lower
+        case.
+    name : str, optional
+        How the error message names the argument, e.g. ``"-o/--output"``.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    CommandError
+        One line naming ``name`` and the path when the extension is not one
+        of ``suffixes``, ``path`` is an existing folder or an unwritable
+        file, or its parent cannot be created or written (an ancestor is a
+        file, or permission is denied).
+
+    Examples
+    --------
+    >>> check_output_file("out/texture.png", (".png",))
+    PosixPath('out/texture.png')
+    >>> check_output_file("out/texture", (".png",))
+    Traceback (most recent call last):
+    ...
+    server.cli.CommandError: output out/texture: unknown file extension '' (expected .png)
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in suffixes:
+        raise CommandError(f"{name} {path}: unknown file extension {suffix!r} (expected {' or '.join(suffixes)})")
+    if path.is_dir():
+        raise CommandError(f"{name} {path}: is a folder, not a file")
+    if path.exists():
+        if not os.access(path, os.W_OK):
+            raise CommandError(f"{name} {path}: cannot overwrite it (permission denied)")
+    else:
+        _check_creatable(path.parent, name)
+    return path
+
+
+def check_output_folder(path, *, name="output", exist_ok=True):
+    """Check, before any work, that a command can write into the folder ``path``.
+
+    Writes nothing (the command creates the folder when it writes); see
+    :func:`check_output_file`, its counterpart for files.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The folder to be written (created with its parents if missing).
+    name : str, optional
+        How the error message names the argument, e.g. ``"-o/--output"``.
+    exist_ok : bool, optional
+        Whether ``path`` may exist already (default); False for commands
+        that create a new folder and refuse to write into an existing one.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    CommandError
+        One line naming ``name`` and the path when ``path`` is an existing
+        file, exists although ``exist_ok`` is False, or cannot be created or
+        written (an ancestor is a file, or permission is denied).
+
+    Examples
+    --------
+    >>> check_output_folder("out/result")
+    PosixPath('out/result')
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise CommandError(f"{name} {path}: is a file, not a folder")
+    if path.exists() and not exist_ok:
+        raise CommandError(f"{name} {path}: already exists")
+    _check_creatable(path, name)
+    return path
+
+
+def check_input_file(path, *, name="input"):
+    """Check, before any work, that the input file ``path`` exists; returns it as a Path.
+
+    Raises :class:`CommandError` (one line naming ``name``) when ``path``
+    does not exist or is a folder.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise CommandError(f"{name} {path} does not exist")
+    if path.is_dir():
+        raise CommandError(f"{name} {path} is a folder, not a file")
+    return path
+
+
 def _cmd_synth(args):
     from server.material import Camera
     from server.synth import MATERIALS, synth_capture, write_capture
 
-    if args.family not in MATERIALS:
-        raise CommandError(f"unknown material family {args.family!r}; choose one of: {', '.join(MATERIALS)}")
+    _check_family(args.family)
+    if args.heldout < 0:
+        raise CommandError(f"--heldout must be at least 0 (got {args.heldout})")
+    _check_focal(args.focal35)
+    check_output_folder(args.output, name="-o/--output")
     width, height = args.size
     material = MATERIALS[args.family]((height, width), rng=args.seed)
     camera = Camera.from_focal_35mm(width, height, args.focal35)
@@ -197,16 +336,38 @@ def _cmd_synth(args):
     print(f"wrote synthetic {args.family} capture ({width}x{height}, seed {args.seed}) to {args.output}")
 
 
+def _check_family(family):
+    from server.synth import MATERIALS
+
+    if family not in MATERIALS:
+        raise CommandError(f"unknown material family {family!r}; choose one of: {', '.join(MATERIALS)}")
+
+
+def _check_focal(focal35):
+    if not focal35 > 0:
+        raise CommandError(f"--focal35 must be positive (got {focal35})")
+
+
+def _is_capture(folder):
+    return (folder / "gt").is_dir() and (folder / "capture.json").is_file()
+
+
+def _check_maps(folder):
+    """The maps folder as a Path; :class:`CommandError` unless it is a folder (checked before loading)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise CommandError(f"{folder} is not a folder of maps (a result folder or a synthetic capture)")
+    return folder
+
+
 def _load_maps(folder):
     from server.export import read_maps
 
-    folder = Path(folder)
-    if (folder / "gt").is_dir() and (folder / "capture.json").is_file():
+    folder = _check_maps(folder)
+    if _is_capture(folder):
         from server.synth import read_capture
 
         return read_capture(folder).material
-    if not folder.is_dir():
-        raise CommandError(f"{folder} is not a folder of maps (a result folder or a synthetic capture)")
     return read_maps(folder)
 
 
@@ -214,6 +375,13 @@ def _cmd_render(args):
     from server.capture import linear_to_srgb
     from server.material import Camera, PointLight, render
 
+    _check_maps(args.maps)
+    check_output_file(args.output, RENDER_SUFFIXES, name="-o/--output")
+    _check_focal(args.focal35)
+    if not args.intensity >= 0:
+        raise CommandError(f"--intensity must be at least 0 (got {args.intensity})")
+    if not args.exposure > 0:
+        raise CommandError(f"--exposure must be positive (got {args.exposure})")
     material = _load_maps(args.maps)
     height, width = material.shape
     camera = Camera.from_focal_35mm(width, height, args.focal35)
@@ -222,6 +390,10 @@ def _cmd_render(args):
     image = render(material, camera.surface_points(), np.asarray(eye), PointLight(light_pos, args.intensity))
     _write_image(args.output, linear_to_srgb(np.clip(image * args.exposure, 0.0, 1.0)))
     print(f"rendered {width}x{height} under a light at {light_pos} seen from {eye} to {args.output}")
+
+
+RENDER_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+"""Image files ``svbrdf render`` writes (8-bit sRGB, the format from the extension)."""
 
 
 def _write_image(path, srgb):
@@ -235,6 +407,8 @@ def _write_image(path, srgb):
 def _cmd_export(args):
     from server.export import export_result
 
+    _check_maps(args.maps)
+    check_output_folder(args.output, name="-o/--output")
     material = _load_maps(args.maps)
     written = export_result(material, args.output, normal_convention=args.normals,
                             manifest_extra={"exported_from": str(args.maps)})
@@ -279,7 +453,8 @@ def _cmd_demo(args):
     from server.material import Camera
     from server.synth import MATERIALS, synth_capture, write_capture
 
-    out = Path(args.output)
+    _check_family(args.family)
+    out = check_output_folder(args.output, name="-o/--output")
     width, height = args.size
     stages = tqdm(total=3, desc="demo", unit="stage", file=sys.stderr)
     started = time.perf_counter()
@@ -333,7 +508,8 @@ def build_parser():
                                    "point light. Positions are in units of the camera height above the sample, "
                                    "x right, y up the image, z toward the camera.")
     p.add_argument("maps", type=Path, help="result folder or synthetic capture folder")
-    p.add_argument("-o", "--output", required=True, type=Path, help="image file to write (PNG, sRGB)")
+    p.add_argument("-o", "--output", required=True, type=Path,
+                   help="image file to write (sRGB; PNG, JPEG or TIFF by its extension)")
     p.add_argument("--light", type=_parse_vec3, help="light position x,y,z (default: the flash, 0,0,1)")
     p.add_argument("--eye", type=_parse_vec3, help="viewer position x,y,z (default: the camera, 0,0,1)")
     p.add_argument("--intensity", type=float, default=1.0, help="light intensity (default 1)")

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from server.cli import run_command
+from server.cli import CommandError, check_output_folder, run_command
 from server.descriptor._vgg import DEFAULT_LAYERS
 
 
@@ -37,10 +37,14 @@ def run_export(args):
     """Run ``export-models`` for parsed arguments; returns the one-line summary it printed."""
     from server.descriptor._export import default_model_dir, export_models
 
+    out = check_output_folder(args.output or default_model_dir(), name="-o/--output")
+    for option, path, what in [("--weights-archive", args.weights_archive, "weights archive"),
+                               ("--weights", args.weights, "weights file")]:
+        if path is not None and not path.is_file():
+            raise CommandError(f"{option} {path}: no such {what}")
     start = time.perf_counter()
     manifest = export_models(args.output, weights_archive=args.weights_archive, weights=args.weights,
                              layers=args.layers, force=args.force)
-    out = args.output or default_model_dir()
     summary = (f"export-models: {len(manifest['models'])} graphs in {out} "
                f"({', '.join(manifest['recipe']['layers'])}; {time.perf_counter() - start:.1f} s)")
     print(summary)

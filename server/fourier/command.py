@@ -22,6 +22,8 @@ import sys
 import urllib.error
 import urllib.request
 
+from server.cli import check_output_file, check_output_folder
+
 UPLOAD_TIMEOUT_S = 600
 """Seconds the upload may take (the server reads and checks the session before it answers)."""
 
@@ -115,9 +117,13 @@ def _simulate(args):
         raise ValueError(f"unknown sample {args.sample!r}; choose one of: {', '.join(SAMPLES)}")
     if args.size < 8:
         raise ValueError(f"--size must be at least 8, got {args.size}")
-    out = pathlib.Path(args.output)
-    if args.session and out.exists():
-        raise ValueError(f"session folder {out} already exists")
+    if args.session:
+        out = check_output_folder(args.output, name="session folder", exist_ok=False)
+    else:
+        out = check_output_file(args.output, (".npz",))
+        check_output_file(out.with_name("rig.json"), (".json",), name="rig file")
+    if args.truth:
+        check_output_folder(args.truth, name="--truth")
     rig = default_rig()
     truth = SAMPLES[args.sample]((args.size, args.size), rng=args.seed)
     points = sample_points(truth.shape, 0.05)
@@ -164,8 +170,14 @@ def _solve(args):
 
 
 def _bench(args):
+    from ._samples import SAMPLES
     from .bench import round_trip
 
+    if args.sample not in SAMPLES:
+        raise ValueError(f"unknown sample {args.sample!r}; choose one of: {', '.join(SAMPLES)}")
+    if args.size < 8:
+        raise ValueError(f"--size must be at least 8, got {args.size}")
+    check_output_folder(args.output, name="-o/--output")
     report = round_trip(size=args.size, sample=args.sample, seed=args.seed, out=args.output)
     f = report["figures"]
     print(f"normal {f['normal_angle_mean_deg']:.2f} deg, diffuse RMSE {f['diffuse_rmse']:.4f}, "
@@ -196,21 +208,24 @@ def _upload(args):
     from .session import pack_session
 
     session = pathlib.Path(args.session)
-    if session.is_dir():
-        archive = io.BytesIO()
-        pack_session(session, archive)
-        archive = archive.getvalue()
-    elif session.is_file():
-        archive = session.read_bytes()
-    else:
+    if not session.exists():
         raise ValueError(f"session {session} does not exist")
     options = args.options
     if options is not None:
         try:
-            json.loads(options)
+            parsed = json.loads(options)
         except ValueError:
-            raise ValueError(f"--options must be a JSON object, got {options!r}") from None
-    output = pathlib.Path(args.output) if args.output else session.with_name(session.stem + "-result.zip")
+            parsed = None
+        if not isinstance(parsed, dict):
+            raise ValueError(f"--options must be a JSON object, got {options!r}")
+    output = check_output_file(args.output or session.with_name(session.stem + "-result.zip"), (".zip",),
+                               name="-o/--output")
+    if session.is_dir():
+        archive = io.BytesIO()
+        pack_session(session, archive)
+        archive = archive.getvalue()
+    else:
+        archive = session.read_bytes()
     base = args.server.rstrip("/")
     headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
     body, content_type = _multipart({"options": options} if options is not None else {},

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from server.cli import parse_size, run_command
+from server.cli import check_input_file, check_output_file, parse_size, run_command
 from server.texsynth._synth import DEFAULT_ITERATIONS, synthesize, tile_preview
 
 
@@ -46,8 +46,6 @@ def _load(path, scale, linear):
     photo = load_photo(path, colorspace="linear" if linear else "srgb")
     image = photo.linear
     if scale != 1.0:
-        if not 0.05 <= scale <= 4.0:
-            raise ValueError(f"--exemplar-scale must be in [0.05, 4] (got {scale})")
         encoded = np.asarray(photo.srgb, dtype=np.float32)
         encoded = encoded / 255.0 if photo.srgb.dtype == np.uint8 else encoded
         rows, cols = (max(1, round(n * scale)) for n in image.shape[:2])
@@ -57,6 +55,18 @@ def _load(path, scale, linear):
     return image
 
 
+def _check(args):
+    """Check the arguments before any work (:class:`~server.cli.CommandError`, one line)."""
+    check_input_file(args.exemplar, name="exemplar")
+    check_output_file(args.output, (".png",), name="-o/--output")
+    if not 0.05 <= args.exemplar_scale <= 4.0:
+        raise ValueError(f"--exemplar-scale must be in [0.05, 4] (got {args.exemplar_scale})")
+    if args.iterations < 1:
+        raise ValueError(f"--iterations must be at least 1 (got {args.iterations})")
+    if args.threads is not None and args.threads < 1:
+        raise ValueError(f"--threads must be at least 1 (got {args.threads})")
+
+
 def run(args):
     """Run ``texture-synth`` for parsed arguments; returns the one-line summary it printed."""
     from tqdm import tqdm
@@ -64,6 +74,7 @@ def run(args):
     from server.capture import linear_to_srgb
     from PIL import Image
 
+    _check(args)
     exemplar = _load(args.exemplar, args.exemplar_scale, args.linear)
     rows, cols = args.size
     bar = tqdm(total=args.iterations, desc="texture-synth", unit="it", file=sys.stderr)
