@@ -193,6 +193,42 @@ def test_on_phone_checks_flag_a_dark_photo(page, capture_pair, tmp_path):
     shot(page, "check-too-dark")
 
 
+def review_flash_photo(page, capture_pair, tmp_path):
+    """Pick the flash photo through the file input; returns the review's [(code, severity)]."""
+    page.add_init_script("Object.defineProperty(navigator, 'mediaDevices', {value: undefined})")
+    choose_pair_method(page)
+    page.click("#start")
+    path = tmp_path / "flash.jpg"
+    path.write_bytes(capture_pair["flash"])
+    page.set_input_files("#file-input", str(path))
+    page.wait_for_selector("#review-checks li")
+    return page.eval_on_selector_all("#review-checks li", "els => els.map(e => [e.dataset.code, e.className])")
+
+
+def test_on_phone_checks_use_the_servers_thresholds(page, api, capture_pair, tmp_path):
+    """The page judges with what GET /api/v1/checks serves (here raised past any photo), not its own copy."""
+    from server.capture import srgb_to_linear
+
+    limits = api.get("/checks").json()["limits"]
+    strict = dict(limits, dark_level=2.0, blur_warning=0.0, blur_error=0.0)
+    page.route("**/api/v1/checks", lambda route: route.fulfill(json={"limits": strict}))
+    checks = dict(review_flash_photo(page, capture_pair, tmp_path))
+    assert checks["too_dark"] == "error" and checks["blurred"] == "error"
+    served = page.evaluate("async (level) => (await import('/checks.js')).saturationCode(level)",
+                           limits["clip_level"])
+    assert served == int(np.argmax(srgb_to_linear(np.arange(256) / 255) >= limits["clip_level"]))  # 253 for 0.98
+    assert page.errors == []
+
+
+def test_on_phone_checks_defer_to_the_server_without_thresholds(page, capture_pair, tmp_path):
+    page.route("**/api/v1/checks", lambda route: route.abort())
+    assert review_flash_photo(page, capture_pair, tmp_path) == [["checks_unavailable", "warning"]]
+    assert "server will check" in page.inner_text("#review-checks")
+    assert page.inner_text("#accept") == "Use photo"
+    shot(page, "check-unavailable")
+    assert page.errors == []
+
+
 def test_viewer_matches_the_server_renderer(page, api, capture_pair):
     """The WebGL shader and server.material.render agree on the same (8-bit) maps."""
     from PIL import Image
