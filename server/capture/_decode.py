@@ -175,7 +175,7 @@ def load_photo(source, *, colorspace="srgb", max_pixels=DEFAULT_MAX_PIXELS, name
     colorspace : {'srgb', 'linear'}, optional
         How the file's values are encoded. ``'srgb'`` (phone JPEGs, the
         default) removes the sRGB curve; ``'linear'`` takes the values as
-        linear already (e.g. ``shared/data/real/flash_single``).
+        linear already (e.g. ``tests/data/real/flash_single``).
     max_pixels : int or None, optional
         Largest accepted width x height, checked from the header before any
         pixels are decoded. Pillow's own guard (``PIL.Image.MAX_IMAGE_PIXELS``)
