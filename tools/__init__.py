@@ -1,1 +1,1 @@
-"""Developer tools: the benchmark runner (bench.py) and the other thin fronts over server/."""
+"""Developer tools: the benchmark runner (bench/) and the other thin fronts over server/."""

@@ -1,6 +1,6 @@
 """Quality metrics of SVBRDF estimates against ground truth.
 
-Two families, used by every benchmark (tools/bench.py):
+Two families, used by every benchmark (tools.bench):
 
 - **Pixel-aligned** results (two-shot, Fourier rig): :func:`map_errors` (per-map
   RMSE / MAE / normal angle, raw and after the best global albedo scale),

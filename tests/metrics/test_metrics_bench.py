@@ -1,4 +1,4 @@
-"""Smoke tests of the benchmark runner tools/bench.py (tiny sizes; the real benchmark is not a test)."""
+"""Smoke tests of the benchmark runner tools.bench (tiny sizes; the real benchmark is not a test)."""
 
 import json
 import sys
@@ -76,7 +76,7 @@ def test_bench_cli_help_and_list(bench, capsys):
 
 def test_bench_size_is_width_by_height_like_the_cli(bench, monkeypatch, tmp_path, capsys):
     calls = []
-    monkeypatch.setattr(bench, "run_bench", lambda out, **options: calls.append(options) or {"runs": []})
+    monkeypatch.setattr(bench.cli, "run_bench", lambda out, **options: calls.append(options) or {"runs": []})
     assert bench.main(["--size", "128x96", "--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
     assert bench.main(["--quick", "--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
     assert bench.main(["--out", str(tmp_path), "--no-real", "--no-progress"]) == 0
@@ -88,8 +88,7 @@ def test_bench_size_is_width_by_height_like_the_cli(bench, monkeypatch, tmp_path
 
 
 def test_bench_real_inputs_load(bench):
-    if not (bench.DEFAULT_REAL / "flash_pair_towel").is_dir():
-        pytest.skip("../shared/data/real is not beside the checkout")
+    assert bench.DEFAULT_REAL == REPO / "tests" / "data" / "real"
     found = {inputs.name: inputs for inputs in bench.real_inputs(bench.DEFAULT_REAL, limit=1, max_side=64)}
     towel = found["real/flash_pair_towel"]
     assert towel.available == {"flash", "noflash"} and max(towel.flash.linear.shape[:2]) == 64

@@ -1,0 +1,84 @@
+"""tools.bench.report (JSON, markdown, error-map images) and tools.bench.measure, on hand-made records."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def bench():
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))
+    from tools import bench
+    return bench
+
+
+def _report(runs):
+    return {"created": "2026-01-01T00:00:00+00:00",
+            "machine": {"platform": "Linux", "cpus": 2, "python": "3.11", "numpy": "2"},
+            "settings": {"size": [96, 128], "materials": ["plastic_red"], "methods": ["m", "idle"],
+                         "real_dir": None, "real_limit": None, "real_max_side": None},
+            "methods": {"m": {"kind": "pixel", "needs": ["flash"], "description": "a method"},
+                        "idle": {"kind": "tile", "needs": ["flash", "noflash"], "description": "never run"}},
+            "runs": runs}
+
+
+def _run(name, diffuse_rmse, wall):
+    return {"method": "m", "input": name, "source": "synthetic", "size": [96, 128], "status": "ok",
+            "wall_time_s": wall, "peak_rss_mib": 100.0, "peak_rss_increase_mib": 20.0,
+            "metrics": {"maps": {"diffuse_rmse": diffuse_rmse, "diffuse_rmse_scaled": diffuse_rmse / 2}}}
+
+
+def test_jsonable_gives_plain_json_types(bench):
+    value = {1: (np.float32(0.5), np.int64(3), np.bool_(True)), "a": np.arange(2), "nan": float("nan"),
+             "inf": np.float64(np.inf), "path": Path("x/y")}
+    plain = bench.report.jsonable(value)
+    assert plain == {"1": [0.5, 3, True], "a": [0, 1], "nan": None, "inf": None, "path": "x/y"}
+    assert json.loads(json.dumps(plain, allow_nan=False)) == plain
+
+
+def test_markdown_tables_means_failures_and_idle_methods(bench):
+    failed = {"method": "m", "input": "leather_brown", "source": "synthetic", "size": [96, 128],
+              "status": "error", "error": "ValueError: boom"}
+    text = bench.markdown(_report([_run("plastic_red", 0.2, 1.0), _run("fabric_red_plain", 0.4, 3.0), failed]))
+    assert "## m" in text and "pixel method, needs flash: a method." in text
+    assert "| plastic_red | 0.2 / 0.1 |" in text and "| fabric_red_plain | 0.4 / 0.2 |" in text
+    assert "| **mean** | 0.3 / 0.15 |" in text and "| 2 | 100 (+20) |" in text   # mean time, memory
+    assert "- **failed** on `leather_brown`: ValueError: boom" in text
+    assert "## idle" in text and "No input had the photos this method needs." in text
+    assert "at 128x96 (width x height)" in text and "Real: skipped." in text
+
+
+def test_write_report_writes_what_it_returns(bench, tmp_path):
+    report = _report([_run("plastic_red", np.float32(0.25), float("nan"))])
+    written = bench.write_report(tmp_path, report)
+    assert json.loads((tmp_path / "bench.json").read_text()) == written
+    assert written["runs"][0]["wall_time_s"] is None
+    assert (tmp_path / "bench.md").read_text() == bench.markdown(written)
+
+
+def test_write_error_maps(bench, tmp_path):
+    error = np.linspace(0.0, 1.0, 12, dtype=np.float32).reshape(3, 4)
+    written = bench.report.write_error_maps(tmp_path, "m", "real/towel", {"diffuse": (error, 0.5),
+                                                                          "relit": (error, None)})
+    assert written == {"diffuse": {"file": "maps/m/real_towel/diffuse.png", "vmax": 0.5},
+                       "relit": {"file": "maps/m/real_towel/relit.png", "vmax": None}}
+    for entry in written.values():
+        with Image.open(tmp_path / entry["file"]) as image:
+            assert image.size == (4, 3) and image.mode == "RGB"
+
+
+def test_measured_call_returns_the_output_and_its_cost(bench):
+    output, measures = bench.measure.measured_call(np.ones, (256, 1024))     # 2 MiB
+    assert output.shape == (256, 1024)
+    assert measures["wall_time_s"] > 0 and measures["peak_rss_mib"] > 0 and measures["peak_rss_increase_mib"] >= 0
+    assert measures["peak_rss_source"] in {"VmHWM", "ru_maxrss"}
+    if sys.platform.startswith("linux"):
+        assert bench.measure.status_mib("VmRSS") > 0
+    assert bench.measure.status_mib("NoSuchField") is None

@@ -1,0 +1,53 @@
+"""The benchmark runner: every registered method on synthetic and real captures.
+
+Run ``python -m tools.bench --help`` from the repository root. Outputs, in
+``--out`` (default ``bench_out/``): ``bench.json``, ``bench.md`` and the error
+maps (:mod:`tools.bench.report`), and under ``captures/`` the synthetic
+captures, generated once and reused (:mod:`tools.bench.cache`).
+
+One module per concern:
+
+- :mod:`tools.bench.registry` -- the methods it can run (:data:`METHODS`), and how to plug one in;
+- :mod:`tools.bench.baselines` -- the photos as the albedo, the figures a real method must beat;
+- :mod:`tools.bench.inputs` -- the synthetic cases and the real photos (``tests/data/real``);
+- :mod:`tools.bench.cache` -- the cache of synthetic captures;
+- :mod:`tools.bench.measure` -- time and peak memory of one call in a fresh process;
+- :mod:`tools.bench.evaluate` -- quality figures and error maps of one result;
+- :mod:`tools.bench.report` -- ``bench.json``, ``bench.md`` and the error-map images;
+- :mod:`tools.bench.runner` -- :func:`run_bench`, the whole run;
+- :mod:`tools.bench.cli` -- the command line.
+
+Sizes on the command line are ``WIDTHxHEIGHT`` (:func:`server.cli.parse_size`);
+the Python API takes ``size`` as (rows, cols).
+"""
+
+from tools.bench.cli import QUICK_MATERIALS, QUICK_REAL_MAX_SIDE, QUICK_SIZE, build_parser, main
+from tools.bench.evaluate import ERROR_MAP_VMAX, evaluate
+from tools.bench.inputs import CLIPPED, DEFAULT_REAL, PHOTOS, Inputs, real_inputs, synthetic_inputs
+from tools.bench.registry import KINDS, METHODS, Method
+from tools.bench.report import markdown, write_report
+from tools.bench.runner import DEFAULT_OUT, DEFAULT_SIZE, run_bench
+
+__all__ = [
+    "CLIPPED",
+    "DEFAULT_OUT",
+    "DEFAULT_REAL",
+    "DEFAULT_SIZE",
+    "ERROR_MAP_VMAX",
+    "Inputs",
+    "KINDS",
+    "METHODS",
+    "Method",
+    "PHOTOS",
+    "QUICK_MATERIALS",
+    "QUICK_REAL_MAX_SIDE",
+    "QUICK_SIZE",
+    "build_parser",
+    "evaluate",
+    "main",
+    "markdown",
+    "real_inputs",
+    "run_bench",
+    "synthetic_inputs",
+    "write_report",
+]

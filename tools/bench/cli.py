@@ -1,0 +1,75 @@
+"""The command line: ``python -m tools.bench`` (run from the repository root; ``--help`` lists the options)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from server.cli import parse_size
+from server.synth import standard_benchmark_set
+
+from tools.bench.inputs import DEFAULT_REAL
+from tools.bench.registry import METHODS
+from tools.bench.runner import DEFAULT_OUT, DEFAULT_SIZE, run_bench
+
+QUICK_SIZE = (96, 128)
+"""(rows, cols) of ``--quick``: the smallest at which server.capture.align_pair aligns most synthetic pairs."""
+QUICK_MATERIALS = ("plastic_red", "fabric_red_plain")
+"""Synthetic cases of ``--quick``."""
+QUICK_REAL_MAX_SIDE = 128
+"""Long side in pixels of the real photos of ``--quick``."""
+
+
+def _names(text):
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def build_parser():
+    """The argument parser of :func:`main`."""
+    parser = argparse.ArgumentParser(
+        prog="python -m tools.bench",
+        description="Run every registered SVBRDF method on the seeded synthetic benchmark captures "
+                    "(server.synth.standard_benchmark_set) and on the real photos in tests/data/real/, "
+                    "and write bench.json, bench.md and error-map images.",
+        epilog=f"Methods: {', '.join(METHODS)}. Example: python -m tools.bench --quick")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"tiny smoke run: {QUICK_SIZE[1]}x{QUICK_SIZE[0]} captures of {', '.join(QUICK_MATERIALS)}, "
+                             f"the first real photo of each folder at <= {QUICK_REAL_MAX_SIDE} px "
+                             "(explicit --size/--materials win)")
+    parser.add_argument("--methods", type=_names, default=None, metavar="M[,M...]",
+                        help="methods to run (default: all registered)")
+    parser.add_argument("--materials", type=_names, default=None, metavar="NAME[,NAME...]",
+                        help="synthetic cases to use (default: all; see --list); 'none' for real inputs only")
+    parser.add_argument("--size", type=parse_size, default=None, metavar="WIDTHxHEIGHT",
+                        help=f"size of the synthetic captures (default {DEFAULT_SIZE[1]}x{DEFAULT_SIZE[0]})")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT}/)")
+    parser.add_argument("--real", type=Path, default=DEFAULT_REAL,
+                        help="folder of the real inputs (default tests/data/real of the repository)")
+    parser.add_argument("--no-real", action="store_true", help="skip the real inputs")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--list", action="store_true", help="list the methods and synthetic cases, and exit")
+    return parser
+
+
+def main(argv=None):
+    """Command-line entry; returns the exit status (1 if any run failed)."""
+    args = build_parser().parse_args(argv)
+    size = args.size[::-1] if args.size else (QUICK_SIZE if args.quick else DEFAULT_SIZE)   # (rows, cols)
+    if args.list:
+        for name, method in METHODS.items():
+            print(f"method   {name:20s} {method.kind:5s} needs {'+'.join(method.needs):14s} {method.description}")
+        for case in standard_benchmark_set(size if args.size else DEFAULT_SIZE):
+            print(f"material {case.name:20s} {case.material_fn.__name__} seed {case.seed}")
+        return 0
+    materials = args.materials or (list(QUICK_MATERIALS) if args.quick else None)
+    if materials == ["none"]:
+        materials = []
+    report = run_bench(args.out, methods=args.methods, materials=materials, size=size,
+                       real_dir=None if args.no_real else args.real,
+                       real_limit=1 if args.quick else None,
+                       real_max_side=QUICK_REAL_MAX_SIDE if args.quick else None,
+                       progress=not args.no_progress, settings={"argv": sys.argv[1:] if argv is None else list(argv)})
+    failed = [r for r in report["runs"] if r["status"] != "ok"]
+    print(f"{len(report['runs'])} runs, {len(failed)} failed; wrote {args.out / 'bench.json'} and {args.out / 'bench.md'}")
+    return 1 if failed else 0

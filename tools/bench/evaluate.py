@@ -1,0 +1,97 @@
+"""Quality figures and error maps of one benchmark result.
+
+Pixel methods on synthetic inputs: :func:`server.metrics.map_errors`,
+:func:`server.metrics.relighting_errors` and :func:`server.metrics.statistics_errors`
+under the capture's held-out shots (``SynthCapture.heldout``,
+:func:`server.synth.heldout_geometry`), and ``input_rerender``: the
+:func:`server.metrics.radiance_errors` of the result rendered under the input
+flash against the flash photo, over the pixels no channel of which is clipped
+(:data:`~tools.bench.inputs.CLIPPED`). Tile methods:
+:func:`server.metrics.statistics_errors`, and ``input_rerender`` as
+:func:`server.metrics.image_statistics_errors` of the tile repeated over the
+photo and rendered under the flash, against the photo. Real inputs have no
+ground truth, so only ``input_rerender`` is reported. Photos are auto-exposed
+and flash power is unknown, so albedos are relative; the ``*_scaled`` figures
+(after the least-squares global scale) are the ones to compare, the raw ones
+are kept beside them.
+
+Error maps (pixel methods), after the fitted albedo and radiance scales:
+``diffuse``, ``specular``, ``roughness``, ``normal_angle_deg``, ``anisotropy``,
+``relighting`` (held-out shots) and ``input_rerender`` (the flash photo; also
+for real inputs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server import metrics
+from server.material import render
+
+from tools.bench.inputs import CLIPPED
+
+ERROR_MAP_VMAX = {"diffuse": 0.25, "specular": 0.25, "roughness": 0.5, "normal_angle_deg": 30.0,
+                  "anisotropy": 0.5}
+"""Top of the colour scale of each error map; relighting and re-rendering maps
+use the mean true (or photo) radiance, i.e. 100% relative error."""
+
+
+def evaluate(method, result, inputs, capture=None):
+    """Quality figures and error maps of one result.
+
+    Parameters
+    ----------
+    method : Method
+        The registry entry that made ``result`` (its ``kind`` matters).
+    result : SVBRDF
+        The method's maps (pixel) or tile.
+    inputs : Inputs
+        What the method got.
+    capture : SynthCapture, optional
+        The synthetic capture with its ground truth; None for real inputs.
+
+    Returns
+    -------
+    figures : dict
+        Figure groups: ``input_rerender``, and on synthetic inputs
+        ``statistics`` (and, for pixel methods, ``maps`` and ``relighting``).
+    maps : dict
+        ``name -> ((H, W) error map, colour-scale top)``.
+
+    Raises
+    ------
+    ValueError
+        If a pixel method's maps do not have the flash photo's size.
+    """
+    camera = inputs.camera
+    points, eye = camera.surface_points(), camera.position
+    photo = np.asarray(inputs.flash.linear)
+    unclipped = np.all(photo < CLIPPED, axis=-1)
+    figures, maps = {}, {}
+    if method.kind == "pixel":
+        if result.shape != photo.shape[:2]:
+            raise ValueError(f"pixel method returned {result.shape} maps for a {photo.shape[:2]} photo")
+        rerendered = render(result, points, eye, inputs.flash_light)
+        figures["input_rerender"] = metrics.radiance_errors(rerendered, photo, mask=unclipped if unclipped.any() else None)
+        scale = figures["input_rerender"]["radiance_scale"]
+        maps["input_rerender"] = (np.sqrt(np.mean((scale * rerendered - photo) ** 2, axis=-1)), float(photo.mean()))
+    else:
+        tiled = metrics.tile_to_shape(result, photo.shape[:2])
+        figures["input_rerender"] = metrics.image_statistics_errors(
+            render(tiled, points, eye, inputs.flash_light), photo, min_period=min(64, *photo.shape[:2]))
+    if capture is None:
+        return figures, maps
+    truth = capture.material
+    geometries = [(np.asarray(shot.eye, np.float32), shot.light) for shot in capture.heldout]
+    figures["statistics"] = metrics.statistics_errors(result, truth, points, geometries,
+                                                      min_period=min(64, *truth.shape))
+    if method.kind == "pixel":
+        figures["maps"] = metrics.map_errors(result, truth)
+        figures["relighting"] = metrics.relighting_errors(result, truth, points, geometries)
+        level = float(np.mean([shot.image.mean() for shot in capture.heldout]))
+        scaled = metrics.error_maps(result, truth, points=points, geometries=geometries,
+                                    albedo_scale=figures["maps"]["albedo_scale"],
+                                    radiance_scale=figures["relighting"]["radiance_scale"])
+        for name, error in scaled.items():
+            maps[name] = (error, ERROR_MAP_VMAX.get(name, level))
+    return figures, maps
