@@ -13,7 +13,7 @@ inside, arrays are (rows, cols).
 from __future__ import annotations
 
 import argparse
-import importlib
+import importlib.metadata
 import json
 import os
 import sys
@@ -26,16 +26,27 @@ from server import __version__
 
 EXIT_BAD_INPUT = 2
 
-COMMAND_MODULES = (
-    "server.descriptor.command",
-    "server.texsynth.command",
-    "server.twoshot.command",
-    "server.web.command",
-    "server.fourier.command",
-    "server.oneshot.command",
-)
-"""Modules contributing subcommands: each defines ``register(subparsers)``, which adds
-its parsers with ``set_defaults(run=function_of_args)``. One line per module."""
+COMMAND_GROUP = "svbrdf.commands"
+"""Entry-point group of the ``svbrdf`` subcommands beyond this module's own
+(``[project.entry-points."svbrdf.commands"]`` in pyproject.toml; see
+:func:`register_commands`)."""
+
+
+def register_commands(subparsers, group):
+    """Add the subcommands that the installed packages declare in an entry-point group.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        Where the subcommands go (``add_subparsers()``'s result).
+    group : str
+        Entry-point group, e.g. :data:`COMMAND_GROUP`. Each entry point names
+        a ``register(subparsers)`` function, which adds its parsers with
+        ``set_defaults(run=function_of_args)``; they are called in the order
+        of the entry points' names.
+    """
+    for entry_point in sorted(importlib.metadata.entry_points(group=group), key=lambda e: e.name):
+        entry_point.load()(subparsers)
 
 
 class CommandError(ValueError):
@@ -542,8 +553,7 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(run=_cmd_demo)
 
-    for module_name in COMMAND_MODULES:
-        importlib.import_module(module_name).register(sub)
+    register_commands(sub, COMMAND_GROUP)
     return parser
 
 

@@ -4,8 +4,8 @@
   with ``--session``, OUT is a session folder of simulated part photos instead
 - ``svbrdf rig solve DATA.npz|SESSION/ -o RESULT/ [--rig rig.json]``: solve and export (with ``confidence.png``)
 - ``svbrdf rig bench -o REPORT/ --size 256``: the round trip of :mod:`server.fourier.bench`
-- ``svbrdf rig app -o SESSION/ [--camera simulated|opencv|gphoto2|manual] ...``: the desktop app
-  (``tools/rig``, imported only when it runs)
+- ``svbrdf rig app -o SESSION/ [--camera simulated|opencv|gphoto2|manual] ...``: the desktop app, a verb
+  that ``tools/rig`` adds through the ``svbrdf.rig_commands`` entry points (:data:`RIG_COMMAND_GROUP`)
 - ``svbrdf rig upload SESSION/ --server URL [--token T] [-o OUT.zip]``: zip the session, upload it to
   ``POST /api/v1/rig-sessions``, follow the job's events with a progress bar, download ``result.zip``
   (standard library HTTP; no import of :mod:`server.web`)
@@ -29,6 +29,10 @@ UPLOAD_TIMEOUT_S = 600
 
 EVENTS_TIMEOUT_S = 120
 """Seconds without a byte from the event stream before the upload gives up (the server pings every 15 s)."""
+
+RIG_COMMAND_GROUP = "svbrdf.rig_commands"
+"""Entry-point group of the ``svbrdf rig`` verbs defined outside this module (the desktop app's ``app``),
+added by :func:`server.cli.register_commands`."""
 
 
 def register(subparsers):
@@ -59,10 +63,6 @@ def register(subparsers):
     p.add_argument("--seed", type=int, default=1)
     p.set_defaults(run=_bench)
 
-    p = sub.add_parser("app", help="the desktop rig app (pygame): calibrate, capture, solve, export")
-    add_app_arguments(p)
-    p.set_defaults(run=_app)
-
     p = sub.add_parser("upload", help="upload a session folder to a server, follow the solve, download the result")
     p.add_argument("session", help="the session folder (or a zip of one)")
     p.add_argument("--server", required=True, help="the server's URL, e.g. http://192.168.1.20:8000")
@@ -71,23 +71,9 @@ def register(subparsers):
     p.add_argument("--options", help="solver options as a JSON object, e.g. '{\"fit_kurtosis\": true}'")
     p.set_defaults(run=_upload)
 
+    from server.cli import register_commands
 
-def add_app_arguments(parser):
-    """Options of the desktop app (``tools/rig/app.py``), defined once here."""
-    parser.add_argument("-o", "--output", required=True, help="folder for the session and the result")
-    parser.add_argument("--camera", default="simulated", choices=("simulated", "opencv", "gphoto2", "manual"))
-    parser.add_argument("--camera-index", type=int, default=0, help="OpenCV camera index")
-    parser.add_argument("--import-folder", help="manual camera: folder the photos arrive in")
-    parser.add_argument("--display", type=int, default=0, help="index of the rig's monitor")
-    parser.add_argument("--windowed", action="store_true", help="a window instead of full screen")
-    parser.add_argument("--size", type=int, default=64, help="texels per side")
-    parser.add_argument("--sample", default="mix", help="simulated camera: the sample (server.fourier.SAMPLES)")
-    parser.add_argument("--frames", type=int, default=120, help="black/white frames per exposure")
-    parser.add_argument("--exposure", type=float, default=2.0, help="exposure per part photo (s)")
-    parser.add_argument("--monitor", default="1920x1080", help="monitor resolution COLSxROWS")
-    parser.add_argument("--pitch-mm", type=float, default=0.2766, help="monitor pixel pitch (mm)")
-    parser.add_argument("--screenshots", help="save each screen as a PNG here")
-    parser.add_argument("--auto", action="store_true", help="advance without key presses")
+    register_commands(sub, RIG_COMMAND_GROUP)
 
 
 def _rig_for(measurements, rig_path):
@@ -183,23 +169,6 @@ def _bench(args):
     print(f"normal {f['normal_angle_mean_deg']:.2f} deg, diffuse RMSE {f['diffuse_rmse']:.4f}, "
           f"roughness MAE (specular visible) {f.get('roughness_mae_specular_visible', float('nan')):.4f}, "
           f"relighting RMSE {f['relighting_rmse']:.4f}; solve {report['solve_s']:.0f} s; report in {args.output}")
-
-
-def _app(args):
-    import importlib
-    import sys
-
-    try:
-        app = importlib.import_module("tools.rig.app")
-    except ImportError:
-        root = pathlib.Path(__file__).resolve().parents[2]
-        if not (root / "tools" / "rig" / "app.py").is_file():
-            raise ValueError("the desktop app lives in tools/rig of the source tree, which is not here") from None
-        sys.path.insert(0, str(root))
-        app = importlib.import_module("tools.rig.app")
-    status = app.main_args(args)
-    if status:
-        raise SystemExit(status)
 
 
 def _upload(args):

@@ -6,6 +6,7 @@ Screenshots of every screen are kept in ``$RIG_SCREENSHOTS`` when set (CI artefa
 import json
 import os
 import pathlib
+import sys
 
 import numpy as np
 import pytest
@@ -38,6 +39,14 @@ def test_full_simulated_session(tmp_path, capsys):
     assert (out / "result" / "material.gltf").is_file() and (out / "result" / "confidence.png").is_file()
     names = {p.stem.split("_", 1)[1] for p in shots.glob("*.png")}
     assert set(SCREENS) <= names
+
+
+def test_without_pygame_the_app_says_so_in_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "pygame", None)          # what `import pygame` finds when it is not installed
+    assert cli.main(["rig", "app", "-o", str(tmp_path / "run")] + ARGS) == 2
+    err = capsys.readouterr().err.strip()
+    assert "needs pygame" in err and "svbrdf-capture[rig]" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "run").exists()
 
 
 class _NoDisplay:

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from server.cli import CommandError
 from server.fourier import FREQUENCIES, RigDataError, on_counts, pattern_parts, solve
 from server.fourier.session import SessionWriter, export, read_session
 
@@ -224,10 +225,7 @@ class Display:
     """The pygame window: guidance screens, patterns and timed binary frames; optional screenshots."""
 
     def __init__(self, monitor_px, *, display_index=0, fullscreen=True, screenshots=None, auto=False, fps=60):
-        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-        import pygame
-
-        self.pg = pygame
+        self.pg = pygame = _import_pygame()
         pygame.display.init()
         pygame.font.init()
         flags = pygame.FULLSCREEN if fullscreen else 0
@@ -348,12 +346,30 @@ def emission_exponent(emission):
     return float(np.polyfit(np.log(c), np.log(emission.value[1:]), 1)[0])
 
 
+def _import_pygame():
+    """The :mod:`pygame` module, imported quietly.
+
+    Raises
+    ------
+    server.cli.CommandError
+        One line saying how to install it, when pygame is not installed (it is the ``rig`` extra).
+    """
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import pygame
+    except ImportError:
+        raise CommandError("the rig app needs pygame, which is not installed: "
+                           "pip install 'svbrdf-capture[rig]' (or pip install pygame)") from None
+    return pygame
+
+
 def main_args(args):
-    """Entry point for ``svbrdf rig app`` (parsed arguments)."""
+    """Entry point for ``svbrdf rig app`` (parsed arguments, :func:`tools.rig.command.add_app_arguments`)."""
     from server.fourier import SAMPLES, default_rig
 
     from .cameras import open_camera
 
+    _import_pygame()
     try:
         cols, rows = (int(v) for v in args.monitor.lower().split("x"))
     except ValueError:
@@ -396,7 +412,7 @@ def main_args(args):
 
 def main(argv=None):
     """``python -m tools.rig.app ...``: the same options as ``svbrdf rig app``."""
-    from server.fourier.command import add_app_arguments
+    from .command import add_app_arguments
 
     parser = argparse.ArgumentParser(prog="svbrdf rig app", description=__doc__.split("\n")[0])
     add_app_arguments(parser)
