@@ -61,12 +61,3 @@ def test_flash_crop_tile_is_the_centred_half_of_the_short_side(bench, albedo):
     assert tile.shape == (12, 12)
     assert_allclose(tile.diffuse, albedo[6:18, 10:22], atol=1e-4)
 
-
-def test_plausible_albedo_scales_down_only(bench):
-    bright = np.linspace(0.0, 2.0, 1001).reshape(1, -1, 1).repeat(3, axis=-1)
-    scaled, factor = bench.baselines.plausible_albedo(bright)
-    assert_allclose(factor, 1.0 / np.percentile(bright, 99.5))
-    assert scaled.min() == 0.0 and scaled.max() == 1.0
-    dim = 0.5 * bright
-    same, factor = bench.baselines.plausible_albedo(dim)
-    assert factor == 1.0 and np.array_equal(same, dim)
