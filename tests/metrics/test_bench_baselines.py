@@ -60,4 +60,3 @@ def test_flash_crop_tile_is_the_centred_half_of_the_short_side(bench, albedo):
     tile, _ = bench.baselines.flash_crop_tile(_inputs(bench, albedo))
     assert tile.shape == (12, 12)
     assert_allclose(tile.diffuse, albedo[6:18, 10:22], atol=1e-4)
-
