@@ -37,7 +37,9 @@ Examples
 
 from __future__ import annotations
 
+import os
 import pathlib
+import threading
 
 import cv2
 import numpy as np
@@ -193,6 +195,42 @@ def write_previews(svbrdf, folder, *, photo=None, camera=None, max_side=PREVIEW_
               "preview_maps": maps_sheet(svbrdf, max_side=max_side)}
     return {name: write_png(folder / f"{name}.png", image / np.float32(255), bits=8)
             for name, image in images.items()}
+
+
+def viewer_texture(source, target, *, max_side=1024):
+    """Write an 8-bit copy of a map file, long side at most ``max_side``, for viewers on phones.
+
+    Parameters
+    ----------
+    source : str or Path
+        A map PNG of a result folder (8 or 16 bits; sRGB colour maps, linear
+        otherwise: the encoding is kept, only the bit depth and size change).
+    target : str or Path
+        The PNG to write; written to a temporary name in the same folder and
+        renamed, so a reader never sees half a file.
+    max_side : int
+        Longest side in pixels (area-averaged down; never enlarged).
+
+    Returns
+    -------
+    Path or None
+        ``target``, or None if ``source`` cannot be read.
+    """
+    image = cv2.imread(str(source), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None
+    scale = max_side / max(image.shape[:2])
+    if scale < 1:
+        size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    if image.dtype != np.uint8:
+        image = np.round(image.astype(np.float32) * (255.0 / np.iinfo(image.dtype).max)).astype(np.uint8)
+    target = pathlib.Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(f".{target.stem}.{os.getpid()}.{threading.get_ident()}{target.suffix}")
+    cv2.imwrite(str(partial), image)
+    os.replace(partial, target)
+    return target
 
 
 def linear_photo(photo):

@@ -43,9 +43,11 @@ Public API
 - :mod:`~server.fourier.simulate`: :func:`simulate`, :func:`capture`, :func:`simulate_measurements`
 - :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
 - :mod:`~server.fourier.solve`: :func:`solve` -> :class:`FourierResult`, :class:`Priors`
+- :mod:`~server.fourier.method`: the rig as a method of :mod:`server.methods`: :func:`load_session`
+  -> :class:`Session`, :func:`fit` -> :class:`server.methods.FitResult`
 - :mod:`~server.fourier.session`: session folders (manifest, photos) -> measurements
   (:class:`SessionWriter`, :func:`read_session`), their zip archives for upload
-  (:func:`pack_session`, :func:`unpack_session`) and :func:`~server.fourier.session.export`
+  (:func:`pack_session`, :func:`unpack_session`)
 - :mod:`~server.fourier.bench`: the simulator round trip (``svbrdf rig bench``)
 - :mod:`~server.fourier.command`: the ``svbrdf rig`` subcommands
 - :data:`SAMPLES`: non-stationary test materials (printed label, tape on paper, embossed foil, mix)
@@ -58,10 +60,11 @@ from .patterns import FREQUENCIES, binary_frames, on_counts, pattern_parts, reco
 from .rig import Emission, Rig, default_rig, sample_points
 from .simulate import capture, simulate, simulate_measurements
 from .solve import STATUS_MESSAGES, FourierResult, solve
+from .method import Session, fit, load_session
 
 __all__ = [
     "FREQUENCIES", "SAMPLES", "STATUS_MESSAGES", "Emission", "FourierResult", "Measurements", "Priors", "Rig",
-    "RigDataError", "binary_frames", "capture", "check_frequencies", "check_saturation", "default_rig",
-    "on_counts", "pattern_parts", "recombine", "sample_points", "simulate", "simulate_measurements", "solve",
+    "RigDataError", "Session", "binary_frames", "capture", "check_frequencies", "check_saturation", "default_rig",
+    "fit", "load_session", "on_counts", "pattern_parts", "recombine", "sample_points", "simulate", "simulate_measurements", "solve",
     "window_sigma",
 ]

@@ -1,4 +1,4 @@
-"""Rig session folders (what the desktop app records and the server accepts) and result export.
+"""Rig session folders: what the desktop app records and the server accepts, and their zip archives.
 
 A session is one folder::
 
@@ -433,24 +433,3 @@ def _session_members(infos, max_bytes, max_members):
         raise RigDataError("archive_too_large", f"the session unpacks to {total / 2**20:.1f} MB, more than the "
                                                 f"{max_bytes / 2**20:g} MB accepted")
     return members
-
-
-def export(result, folder, *, rig=None, manifest_extra=None, formats=("png16", "exr", "gltf")):
-    """Write a :class:`~server.fourier.solve.FourierResult` with :func:`server.export.export_result`.
-
-    The confidence map becomes ``confidence.png`` / ``.exr`` (``extra_images``);
-    the solver's settings, timings and status go to the manifest.
-    """
-    from server.export import export_result
-
-    extra = {"method": {"name": "fourier", "status": result.status, "message": result.message,
-                        "settings": result.info.get("settings", {})},
-             "timings": {"solve_s": result.info.get("time_s")},
-             "quality": {"confidence_mean": float(result.confidence.mean())}}
-    if rig is not None:
-        extra["capture"] = {"rig": rig.to_dict()}
-    extra.update(manifest_extra or {})
-    images = {"confidence": result.confidence}
-    if np.any(result.kurtosis != 1):
-        images["kurtosis"] = np.clip(result.kurtosis / 2, 0, 1)
-    return export_result(result.svbrdf, folder, manifest_extra=extra, formats=formats, extra_images=images)

@@ -12,12 +12,15 @@
 With ``Settings(redis_url=...)`` the records and the queue live in Redis and
 ``svbrdf worker`` processes (:func:`run_worker`) do the work. See
 :mod:`server.jobs.service` for the life of a job and the data layout,
-:mod:`server.jobs.store` for the records.
+:mod:`server.jobs.settings`, :mod:`~server.jobs.submit`, :mod:`~server.jobs.run` and
+:mod:`~server.jobs.janitor` for its parts, :mod:`server.jobs.store` for the records.
 """
 
 from .queue import EmbeddedConsumer, make_huey, start_embedded_consumer
-from .service import (ID_PATTERN, PHOTO_ROLES, TEXTURE_MAPS, JobCancelled, Jobs, Settings, SubmitError, default_method,
-                      method_catalogue)
+from .run import JobCancelled
+from .service import ID_PATTERN, TEXTURE_MAPS, Jobs
+from .settings import Settings
+from .submit import PHOTO_ROLES, SubmitError, default_method, method_catalogue
 from .store import FIELDS, FINAL_STATES, STATES, JobStore, RedisJobStore, SqliteJobStore, open_store
 from .worker import run_worker
 

@@ -6,7 +6,8 @@ import logging
 import signal
 import threading
 
-from .service import Jobs, Settings
+from .service import Jobs
+from .settings import Settings
 
 log = logging.getLogger(__name__)
 

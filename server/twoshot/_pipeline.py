@@ -9,11 +9,11 @@ import numpy as np
 
 from server.capture import Photo, align_pair, validate_capture
 from server.material import Camera, flash_light
-from server.reconstruct import FitResult
+from server.methods import METHODS, FitResult
 
 from . import _lm
 from .final_fit import final_fit
-from .initial_fit import TileFit, check_model, initial_fit, render_stack
+from .initial_fit import TileFit, initial_fit, render_stack
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from .tiling import check_highlight, estimate_vignetting, plan_tiles, stationarity_issue, working_scale
@@ -22,13 +22,8 @@ from .transport import (brief_descriptors, default_patch_size, forward_transport
 
 __all__ = ["fit", "bench_run", "DEFAULTS"]
 
-DEFAULTS = {
-    "tile_px": 192, "working_side": 1024, "master": None, "model": "ggx", "anisotropic": True,
-    "model_a_exponent": 2.0, "refine": True, "priors": 1.0, "initial_iterations": 10, "final_iterations": 6,
-    "initial_binning": 2, "match_iterations": 4, "refine_iterations": 4, "screen": 0.05, "clip_level": 0.98,
-    "rng": 0,
-}
-"""Default options of :func:`fit` (see its docstring)."""
+DEFAULTS = METHODS["twoshot"].defaults()
+"""Default options of :func:`fit` (the schema: :data:`server.methods.TWOSHOT_OPTIONS`)."""
 
 _STAGES = (("align", 0.03), ("transport", 0.1), ("initial_fit", 0.25), ("refine", 0.12), ("final_fit", 0.35),
            ("reverse", 0.1), ("output", 0.05))
@@ -48,27 +43,6 @@ class _Progress:
         if self.report is not None:
             start, weight = self.starts[stage]
             self.report(stage, min(1.0, start + weight * float(fraction)))
-
-
-def _options(options):
-    unknown = sorted(set(options) - set(DEFAULTS))
-    if unknown:
-        raise ValueError(f"unknown two-shot options {unknown}; known: {sorted(DEFAULTS)}")
-    opts = dict(DEFAULTS, **options)
-    check_model(opts["model"])
-    for name in ("tile_px", "working_side", "initial_iterations", "final_iterations", "initial_binning",
-                 "match_iterations", "refine_iterations"):
-        value = opts[name]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (1 if name in (
-                "tile_px", "working_side", "initial_binning") else 0):
-            raise ValueError(f"{name} must be a non-negative integer (positive for sizes), got {value!r}")
-    if not (isinstance(opts["priors"], (int, float)) and opts["priors"] >= 0):
-        raise ValueError(f"priors must be a non-negative prior weight scale (0 = no priors), got {opts['priors']!r}")
-    if not opts["screen"] > 0:
-        raise ValueError(f"screen must be positive, got {opts['screen']!r}")
-    if not (isinstance(opts["model_a_exponent"], (int, float)) and opts["model_a_exponent"] > 0):
-        raise ValueError(f"model_a_exponent must be positive, got {opts['model_a_exponent']!r}")
-    return opts
 
 
 def _resize(image, size, interpolation=cv2.INTER_AREA):
@@ -168,7 +142,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
             raise ValueError(f"{name} must be a server.capture.Photo, got {type(photo).__name__}")
     if not isinstance(camera, Camera) or (camera.width, camera.height) != (flash.width, flash.height):
         raise ValueError(f"camera must be a Camera of the flash photo's size {flash.width} x {flash.height}")
-    opts = _options(options)
+    opts = METHODS["twoshot"].resolve(options)
     step = _Progress(progress)
     timings, started = {}, time.perf_counter()
 

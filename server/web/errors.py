@@ -71,7 +71,7 @@ def init_app(app):
 
     @app.errorhandler(SubmitError)
     def _submit(error):
-        return error_response(400, error.code, error.message, field=error.field)
+        return error_response(400, **error.as_dict())
 
     @app.errorhandler(CaptureError)
     def _capture(error):

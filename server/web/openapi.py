@@ -87,11 +87,16 @@ _SCHEMAS = {
         },
     },
     "Method": {
-        "type": "object", "required": ["name", "description", "needs_noflash", "kind", "options"],
+        "type": "object", "required": ["name", "description", "inputs", "needs_noflash", "kind", "options"],
         "properties": {"name": {"type": "string"}, "description": {"type": "string"},
+                       "inputs": {"type": "string", "enum": ["photos", "session"],
+                                  "description": "`photos`: POST /jobs; `session`: POST /rig-sessions."},
                        "needs_noflash": {"type": "boolean"}, "kind": {"type": "string", "enum": ["pixel", "tile"]},
                        "options": {"type": "object", "additionalProperties": True,
-                                   "description": "Option name -> default value."},
+                                   "description": "JSON Schema (draft 2020-12) of the method's options: "
+                                                  "`properties` gives each option's type, range, `default` "
+                                                  "and `description`; other names are refused (400 "
+                                                  "`bad_options`)."},
                        "unavailable": {"type": "string"}},
     },
     "FileList": {
@@ -174,7 +179,8 @@ def _paths(max_bytes, session_bytes, session_texels):
                     "noflash": {"type": "string", "format": "binary",
                                 "description": "The same view without the flash (two-shot)."},
                     "method": {"type": "string", "description": "A name from /methods; default: its `default`."},
-                    "options": {"type": "string", "description": "JSON object of method options."},
+                    "options": {"type": "string", "description": "JSON object of the method's options (their "
+                                                              "schema: /methods)."},
                     "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"},
                     "focal_35mm": {"type": "number", "description": "35 mm-equivalent focal length, "
                                                                     "overriding EXIF."}}}}}},
@@ -207,10 +213,8 @@ def _paths(max_bytes, session_bytes, session_texels):
                     "session": {"type": "string", "format": "binary",
                                 "description": "The zipped session folder (stored or deflated members)."},
                     "options": {"type": "string",
-                                "description": "JSON object of solver options (server.fourier.solve): "
-                                               "`coarse_size`, `stages`, `fine_stages`, `final_stages` "
-                                               "(lists of [max frequency or null, iterations]), "
-                                               "`fit_kurtosis`, `model_error`, `max_saturated`, `chunk`."}}}}}},
+                                "description": "JSON object of the `fourier` method's options (their "
+                                               "schema: /methods)."}}}}}},
             "responses": {
                 "202": {"description": "Accepted; the job is queued.",
                         "headers": {"Location": {"schema": {"type": "string"}, "description": "The job's URL."}},

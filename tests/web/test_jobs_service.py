@@ -12,9 +12,10 @@ from server.jobs.store import new_record
 
 @pytest.fixture
 def methods(monkeypatch):
-    from server import reconstruct
+    from server.methods import METHODS
 
-    monkeypatch.setattr(reconstruct, "METHODS", {**reconstruct.METHODS, **web_launch.TEST_METHODS})
+    for name, spec in web_launch.TEST_METHODS.items():
+        monkeypatch.setitem(METHODS, name, spec)
 
 
 @pytest.fixture
@@ -54,10 +55,17 @@ def test_store_updates_are_compare_and_set(tmp_path):
     store.close()
 
 
-def test_catalogue_lists_options_with_defaults(methods):
-    entry = next(m for m in method_catalogue() if m["name"] == "fake_flash")
-    assert entry["options"] == {"steps": 4, "delay": 0.0, "fail": None, "roughness": 0.4}
-    assert entry["needs_noflash"] is False
+def test_catalogue_lists_every_method_with_a_json_schema_of_its_options(methods):
+    catalogue = {m["name"]: m for m in method_catalogue()}
+    assert {"twoshot", "oneshot", "fourier", "fake_flash"} <= set(catalogue)
+    entry = catalogue["fake_flash"]
+    assert entry["options"]["additionalProperties"] is False
+    assert {k: v["default"] for k, v in entry["options"]["properties"].items()} == {
+        "steps": 4, "delay": 0.0, "fail": None, "roughness": 0.4}
+    assert entry["needs_noflash"] is False and entry["inputs"] == "photos"
+    assert catalogue["fourier"]["inputs"] == "session"
+    iterations = catalogue["oneshot"]["options"]["properties"]["iterations"]
+    assert iterations["default"] == [120, 100] and iterations["description"]
 
 
 def test_submit_and_run_in_process(jobs, capture_pair):
@@ -81,12 +89,31 @@ def test_submit_and_run_in_process(jobs, capture_pair):
 def test_submit_errors(jobs, capture_pair):
     with pytest.raises(SubmitError) as info:
         jobs.submit(flash=capture_pair["flash"], method="fake_pair", options={"nope": 1})
-    assert info.value.code == "bad_options" and info.value.field == "options"
-    with pytest.raises(SubmitError, match="Unknown option"):
+    assert info.value.code == "bad_options" and info.value.field == "options" and info.value.option == "nope"
+    assert "steps, delay, fail, roughness" in info.value.message
+    with pytest.raises(SubmitError, match="unknown option 'nope'"):
         jobs.submit(flash=capture_pair["flash"], noflash=capture_pair["noflash"], method="fake_pair",
                     options={"nope": 1})
     with pytest.raises(SubmitError, match="Unknown method"):
         jobs.submit(flash=capture_pair["flash"], method="nope")
+    with pytest.raises(SubmitError, match="Unknown method 'fourier' for photos"):
+        jobs.submit(flash=capture_pair["flash"], method="fourier")
+    assert not any(jobs.jobs_dir.iterdir())
+
+
+@pytest.mark.parametrize("method, options, words", [
+    ("oneshot", {"threads": 64}, "unknown option 'threads'"),
+    ("oneshot", {"model_dir": "/tmp/nonexistent"}, "unknown option 'model_dir'"),
+    ("oneshot", {"tile": 8}, "allowed: an integer from 16 to 1024"),
+    ("oneshot", {"specular": "gold"}, "one of 'grey', 'rgb'"),
+    ("twoshot", {"tile_px": "big"}, "'big' is not of type 'integer'"),
+])
+def test_operator_settings_and_bad_values_are_refused_before_queueing(jobs, capture_pair, method, options, words):
+    with pytest.raises(SubmitError) as info:
+        jobs.submit(flash=capture_pair["flash"], noflash=capture_pair["noflash"], method=method, options=options)
+    assert info.value.code == "bad_options" and words in info.value.message
+    assert "/tmp/nonexistent" not in info.value.message
+    assert jobs.huey.pending_count() == 0 and not any(jobs.jobs_dir.iterdir())
 
 
 def test_reap_requeues_a_silent_job_then_fails_it(jobs, capture_pair):

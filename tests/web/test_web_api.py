@@ -64,15 +64,29 @@ def test_a_relative_data_dir_is_taken_from_the_working_directory(tmp_path, monke
 
 
 def test_methods_lists_every_registered_method(api):
-    from server.reconstruct import METHODS
+    from server.methods import METHODS
 
     answer = api.get("/methods").json()
     names = [m["name"] for m in answer["methods"]]
     assert {"fake_pair", "fake_flash"} <= set(names)
-    assert set(METHODS) <= set(names)  # the real methods registered in this checkout
+    assert set(METHODS) <= set(names) and {"twoshot", "oneshot", "fourier"} <= set(names)
     fake = next(m for m in answer["methods"] if m["name"] == "fake_pair")
-    assert fake["needs_noflash"] is True and fake["options"]["steps"] == 4
-    assert answer["default"] == ("twoshot" if "twoshot" in METHODS else names[0])
+    assert fake["needs_noflash"] is True and fake["options"]["properties"]["steps"]["default"] == 4
+    assert answer["default"] == "twoshot"
+
+
+@pytest.mark.parametrize("options, field, words", [
+    ({"stpes": 3}, "stpes", "unknown option 'stpes'"),
+    ({"steps": -1}, "steps", "less than the minimum of 0"),
+    ({"fail": "sometimes"}, "fail", "is not one of"),
+])
+def test_a_misspelt_option_or_a_bad_value_is_a_400_naming_it(api, capture_pair, options, field, words):
+    response = api.post_job(capture_pair["flash"], capture_pair["noflash"], method="fake_pair",
+                            options=json.dumps(options))
+    assert response.status_code == 400
+    error = response.json()["error"]
+    assert error["code"] == "bad_options" and error["field"] == "options" and error["option"] == field
+    assert words in error["message"]
 
 
 # ---------------------------------------------------------------- the life of a job

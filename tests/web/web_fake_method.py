@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from server.material import SVBRDF
-from server.reconstruct import FitResult
+from server.methods import FitResult
 
 
 def fit(flash, noflash, *, camera, progress, steps=4, delay=0.0, fail=None, roughness=0.4):

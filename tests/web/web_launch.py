@@ -8,11 +8,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from server.reconstruct import METHODS, Method  # noqa: E402
+from server.methods import METHODS, Method, Option  # noqa: E402
+
+FAKE_OPTIONS = (
+    Option("steps", {"type": "integer", "minimum": 0, "maximum": 1000}, 4, "progress reports before the result"),
+    Option("delay", {"type": "number", "minimum": 0, "maximum": 60}, 0.0, "seconds between reports"),
+    Option("fail", {"enum": [None, "value", "crash"]}, None, "fail with a ValueError or a RuntimeError"),
+    Option("roughness", {"type": "number"}, 0.4, "roughness of the maps (the method refuses values outside [0, 1])"),
+)
+"""The fake method's options (roughness unbounded in the schema, so the method's own check is exercised)."""
 
 TEST_METHODS = {
-    "fake_pair": Method("web_fake_method", True, "pixel", "test only: constant maps from a flash/no-flash pair"),
-    "fake_flash": Method("web_fake_method", False, "pixel", "test only: constant maps from a flash photo"),
+    "fake_pair": Method("fake_pair", "web_fake_method", inputs="photos", needs_noflash=True, kind="pixel",
+                        description="test only: constant maps from a flash/no-flash pair", options=FAKE_OPTIONS),
+    "fake_flash": Method("fake_flash", "web_fake_method", inputs="photos", needs_noflash=False, kind="pixel",
+                         description="test only: constant maps from a flash photo", options=FAKE_OPTIONS),
 }
 
 

@@ -1,0 +1,166 @@
+"""The worker side of jobs: claim a queued job, reconstruct it with progress and a heartbeat, publish the result.
+
+Every method takes the same road (:func:`server.reconstruct.reconstruct`):
+the job's inputs are the stored photos or the unpacked session folder.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import threading
+import time
+
+from server.capture import CaptureError
+from server.fourier import RigDataError
+from server.methods import METHODS
+from server.reconstruct import reconstruct
+
+from .submit import PHOTO_ROLES
+
+__all__ = ["JobCancelled", "run_job"]
+
+log = logging.getLogger(__name__)
+
+PROGRESS_EVERY_S = 0.2
+"""Least seconds between two progress writes of the same stage."""
+
+
+class JobCancelled(BaseException):
+    """Raised inside a running job whose record was deleted or handed to another worker.
+
+    A BaseException, like :class:`asyncio.CancelledError`, so that a method's
+    broad ``except Exception`` does not swallow it.
+    """
+
+
+def run_job(jobs, job_id, attempt):
+    """Run one attempt of a job (the Huey task's work, :meth:`server.jobs.Jobs.run`).
+
+    Does nothing if the job was deleted, or requeued under a newer attempt.
+    Never raises for a failed reconstruction: the reason goes to the record.
+    """
+    store = jobs.store
+    now = time.time()
+    claimed = store.update(job_id, {"state": "running", "stage": "starting", "started_at": now,
+                                    "heartbeat_at": now, "worker": jobs.worker_id, "detail": None},
+                           attempt=attempt, states=("queued",))
+    if claimed is None:
+        return
+    folder = jobs.jobs_dir / job_id
+    scratch = folder / f"result.attempt{attempt}"
+    shutil.rmtree(scratch, ignore_errors=True)
+    beat = _Heartbeat(store, job_id, attempt, jobs.settings.heartbeat_s)
+    beat.start()
+    try:
+        outcome = _reconstruct(jobs, claimed, folder, scratch, beat)
+    except JobCancelled:
+        outcome = None
+    finally:
+        beat.stop()
+    if outcome is not None:
+        if outcome["state"] == "succeeded":
+            final = folder / "result"
+            shutil.rmtree(final, ignore_errors=True)
+            os.replace(scratch, final)
+        outcome["finished_at"] = time.time()
+        if store.update(job_id, outcome, attempt=attempt, states=("running",)) is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+            return
+    # deleted meanwhile, or handed to another worker
+    shutil.rmtree(scratch, ignore_errors=True)
+    if store.get(job_id) is None:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _reconstruct(jobs, record, folder, scratch, beat):
+    inputs = record["inputs"]
+    job_id, attempt = record["id"], record["attempt"]
+    settings = jobs.settings
+    last = {"stage": None, "at": 0.0}
+
+    def progress(stage, fraction, **details):
+        if beat.lost.is_set():
+            raise JobCancelled
+        now = time.monotonic()
+        if stage == last["stage"] and now - last["at"] < PROGRESS_EVERY_S and fraction < 1:
+            return
+        last.update(stage=stage, at=now)
+        detail = {k: v for k, v in details.items() if _json_scalar(v)} or None
+        iteration = details.get("iteration")
+        fields = {"stage": str(stage), "progress": round(min(max(float(fraction), 0.0), 1.0), 4),
+                  "iteration": iteration if isinstance(iteration, int) else None, "detail": detail}
+        if jobs.store.update(job_id, fields, attempt=attempt, states=("running",)) is None:
+            beat.lost.set()
+            raise JobCancelled
+
+    spec = METHODS.get(record["method"])
+    session = spec is not None and spec.inputs == "session"
+    if session:
+        capture, noflash, photo_options = folder / "session", None, {}
+    else:
+        capture, noflash = (folder / inputs[role]["file"] if role in inputs else None for role in PHOTO_ROLES)
+        photo_options = {"colorspace": inputs["colorspace"], "focal_35mm": inputs["focal_35mm"]}
+    try:
+        result, written = reconstruct(record["method"], capture, noflash, scratch, options=record["options"],
+                                      max_pixels=settings.max_pixels, max_texels=settings.max_session_texels,
+                                      progress=progress, **photo_options)
+    except (CaptureError, RigDataError) as error:
+        return _failed(error.as_dict())
+    except ValueError as error:  # a method's own input check
+        return _failed({"code": "method_rejected",
+                        "message": f"The reconstruction stopped: {error}. If you set options, change them "
+                                   f"and submit again; otherwise report job {job_id}."})
+    except MemoryError:
+        return _failed({"code": "out_of_memory",
+                        "message": "The server ran out of memory solving this rig session. Record a smaller "
+                                   "texel grid." if session else
+                        "The server ran out of memory reconstructing these photos. Upload smaller photos "
+                        "(about 12 megapixels or less)."})
+    except Exception as error:  # a bug in a method must not take the worker down
+        log.exception("job %s failed", job_id)
+        return _failed({"code": "internal_error",
+                        "message": f"The reconstruction failed unexpectedly ({type(error).__name__}: "
+                                   f"{error}). Try again; if it fails again, report job {job_id}."})
+    info = result.info
+    return {"state": "succeeded", "stage": "done", "progress": 1.0, "files": sorted(written),
+            "warnings": info.get("warnings", record["warnings"]), "timings": info.get("timings", {}),
+            "detail": None}
+
+
+def _json_scalar(value):
+    return value is None or isinstance(value, (bool, int, float, str))
+
+
+def _failed(error):
+    return {"state": "failed", "stage": "failed", "error": error, "detail": None}
+
+
+class _Heartbeat:
+    """Writes ``heartbeat_at`` every ``interval`` seconds; sets ``lost`` when the record is gone or handed on."""
+
+    def __init__(self, store, job_id, attempt, interval):
+        self._store, self._job_id, self._attempt, self._interval = store, job_id, attempt, interval
+        self.lost = threading.Event()
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=f"heartbeat-{job_id[:6]}", daemon=True)
+
+    def start(self):
+        self._thread.start()
+
+    def stop(self):
+        self._done.set()
+        self._thread.join()
+
+    def _loop(self):
+        while not self._done.wait(self._interval):
+            try:
+                alive = self._store.update(self._job_id, {"heartbeat_at": time.time()}, attempt=self._attempt,
+                                           states=("running",))
+            except Exception:  # the store is briefly unreachable: try again next beat
+                log.exception("heartbeat of job %s failed", self._job_id)
+                continue
+            if alive is None:
+                self.lost.set()
+                return

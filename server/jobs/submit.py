@@ -1,0 +1,180 @@
+"""The submitting side of jobs: requests checked against the method contract, inputs stored, the job queued.
+
+Bad input is refused here, before anything is queued, with a :class:`SubmitError`
+(unknown method, missing photo, options the method's schema does not allow) or
+the :class:`server.capture.CaptureError` / :class:`server.fourier.RigDataError`
+of the photos or the session, and leaves nothing in the data directory.
+"""
+
+from __future__ import annotations
+
+import secrets
+import shutil
+
+from server.capture import CaptureError, load_photo, validate_capture
+from server.fourier.session import unpack_session
+from server.methods import METHODS, OptionError
+
+from .store import new_record
+
+__all__ = ["SubmitError", "PHOTO_ROLES", "method_catalogue", "default_method", "submit_photos", "submit_session"]
+
+PHOTO_ROLES = {"flash": "Flash photo", "noflash": "No-flash photo"}
+"""Upload roles and the names used for them in messages."""
+
+_EXTENSIONS = {"JPEG": "jpg", "PNG": "png", "HEIF": "heic"}
+
+
+class SubmitError(ValueError):
+    """A job request that cannot be accepted (not a photo problem).
+
+    Attributes
+    ----------
+    code : str
+        ``unknown_method``, ``missing_photo``, ``missing_session`` or ``bad_options``.
+    message : str
+        What to change, in words for the user.
+    field : str or None
+        The request field at fault.
+    option : str or None
+        For ``bad_options`` in ``options``: the option at fault.
+    """
+
+    def __init__(self, code, message, *, field=None, option=None):
+        super().__init__(message)
+        self.code, self.message, self.field, self.option = code, message, field, option
+
+    def as_dict(self):
+        """``{"code", "message", "field"}``, and ``"option"`` where there is one."""
+        out = {"code": self.code, "message": self.message, "field": self.field}
+        return dict(out, option=self.option) if self.option else out
+
+
+def method_catalogue():
+    """The registered reconstruction methods as JSON-ready dicts.
+
+    Returns
+    -------
+    list of dict
+        ``name``, ``description``, ``inputs`` ("photos" or "session"),
+        ``needs_noflash``, ``kind`` and ``options`` (a JSON Schema object
+        of the method's options, :meth:`server.methods.Method.json_schema`);
+        ``unavailable`` with the reason where the method cannot load here.
+    """
+    out = []
+    for name, spec in METHODS.items():
+        entry = {"name": name, "description": spec.description, "inputs": spec.inputs,
+                 "needs_noflash": spec.needs_noflash, "kind": spec.kind, "options": spec.json_schema()}
+        try:
+            spec.load()
+        except ImportError as error:
+            entry["unavailable"] = f"cannot be loaded on this server: {error}"
+        out.append(entry)
+    return out
+
+
+def default_method():
+    """The photo method used when a request names none: ``twoshot``."""
+    return "twoshot"
+
+
+def _method(name, inputs):
+    """The :class:`server.methods.Method` called ``name`` that takes ``inputs``, else a SubmitError."""
+    usable = [m for m, spec in METHODS.items() if spec.inputs == inputs]
+    if name not in usable:
+        raise SubmitError("unknown_method", f"Unknown method {name!r} for {inputs}; choose one of: "
+                                            f"{', '.join(usable)}.", field="method")
+    spec = METHODS[name]
+    try:
+        spec.load()
+    except ImportError as error:
+        raise SubmitError("unknown_method", f"Method {name!r} cannot be loaded on this server ({error}).",
+                          field="method") from None
+    return spec
+
+
+def _options(spec, options):
+    try:
+        return spec.check_options(options)
+    except OptionError as error:
+        raise SubmitError("bad_options", f"{error}.", field="options", option=error.option) from None
+
+
+def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, colorspace="srgb", focal_35mm=None):
+    """Check a photo capture and queue its reconstruction (:meth:`server.jobs.Jobs.submit`)."""
+    spec = _method(default_method() if method is None else method, "photos")
+    options = _options(spec, options)
+    if focal_35mm is not None and not (isinstance(focal_35mm, (int, float)) and 4 <= focal_35mm <= 1000):
+        raise SubmitError("bad_options", f"focal_35mm must be a focal length between 4 and 1000 mm, "
+                                         f"got {focal_35mm!r}.", field="focal_35mm")
+    if colorspace not in ("srgb", "linear"):
+        raise SubmitError("bad_options", f"colorspace must be 'srgb' or 'linear', got {colorspace!r}.",
+                          field="colorspace")
+    if not flash:
+        raise SubmitError("missing_photo", "The flash photo is missing: take a photo with the flash on "
+                                           "and upload it as 'flash'.", field="flash")
+    warnings = []
+    if spec.needs_noflash and not noflash:
+        raise SubmitError("missing_photo", f"Method {spec.name!r} needs the no-flash photo too: without moving, "
+                                           "take a second photo with the flash off and upload it as 'noflash'.",
+                          field="noflash")
+    if noflash and not spec.needs_noflash:
+        warnings.append({"code": "noflash_ignored", "severity": "warning",
+                         "message": f"Method {spec.name!r} uses the flash photo only; the no-flash photo was "
+                                    "not used."})
+        noflash = None
+    files = {"flash": flash, "noflash": noflash} if noflash else {"flash": flash}
+    with jobs.check_slots:
+        photos = {role: decode_photo(data, role, colorspace, jobs.settings.max_pixels) for role, data in files.items()}
+        issues = validate_capture(photos["flash"], photos.get("noflash"), strict=True)
+    warnings += [issue.as_dict() for issue in issues]
+    job_id = secrets.token_urlsafe(18)
+    folder = jobs.jobs_dir / job_id
+    folder.mkdir()
+    inputs = {"colorspace": colorspace, "focal_35mm": focal_35mm}
+    for role, data in files.items():
+        photo = photos[role]
+        name = f"{role}.{_EXTENSIONS.get(photo.format, 'img')}"
+        (folder / name).write_bytes(data)
+        inputs[role] = {"file": name, "format": photo.format, "size": list(photo.size), "bytes": len(data)}
+    record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
+    jobs.store.create(record)
+    jobs.tasks.run_job(job_id, 1)
+    return record
+
+
+def submit_session(jobs, archive, *, method="fourier", options=None):
+    """Check a zipped rig session and queue its solve (:meth:`server.jobs.Jobs.submit_session`)."""
+    spec = _method(method, "session")
+    if not archive:
+        raise SubmitError("missing_session", "The session archive is missing: upload a zip of the session "
+                                             "folder as 'session'.", field="session")
+    options = _options(spec, options)
+    job_id = secrets.token_urlsafe(18)
+    folder = jobs.jobs_dir / job_id
+    settings = jobs.settings
+    try:
+        with jobs.check_slots:
+            unpacked = unpack_session(archive, folder / "session", max_bytes=settings.max_session_bytes)
+            session, warnings = spec.load().load_session(folder / "session", max_saturated=options.get("max_saturated"),
+                                                         max_texels=settings.max_session_texels,
+                                                         max_pixels=settings.max_pixels)
+        meas = session.measurements
+        inputs = {"session": {"bytes": len(archive), **unpacked, "texels": list(meas.shape),
+                              "frequencies": len(meas.frequencies)}}
+        record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
+        jobs.store.create(record)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    jobs.tasks.run_job(job_id, 1)
+    return record
+
+
+def decode_photo(data, role, colorspace, max_pixels):
+    """Decode an uploaded photo; a :class:`CaptureError` names the upload field (``role``)."""
+    try:
+        return load_photo(data, colorspace=colorspace, max_pixels=max_pixels, name=PHOTO_ROLES[role])
+    except CaptureError as error:
+        error.field = role
+        raise
