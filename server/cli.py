@@ -90,29 +90,139 @@ def run_command(run, args, *, name, errors=BAD_INPUT_ERRORS):
     return 0
 
 
-def add_reconstruction_arguments(parser):
-    """Add the options :func:`run_reconstruction` reads (``--focal35``, ``--linear``, ``--no-progress``)."""
-    parser.add_argument("--focal35", type=float, default=None, metavar="MM",
-                        help="35 mm-equivalent focal length, overriding EXIF (default: EXIF, else 28)")
-    parser.add_argument("--linear", action="store_true", help="the photo files are already linear (no sRGB curve)")
+def add_reconstruction_arguments(parser, method):
+    """Add a method's options, generated from its schema, and those :func:`run_reconstruction` reads.
+
+    Every :class:`server.methods.Option` becomes a flag (its ``flag``, else
+    ``--name-with-dashes``) whose value is checked against the schema before
+    anything is computed; an unset flag leaves the method's default. Photo
+    methods also get ``--focal35`` and ``--linear``; every method gets
+    ``--no-progress``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    method : str
+        Key of :data:`server.methods.METHODS`.
+    """
+    from server.methods import METHODS
+
+    spec = METHODS[method]
+    group = parser.add_argument_group(f"{method} options (also the API's options)")
+    for option in spec.options:
+        group.add_argument(*_option_flags(option), dest=_option_dest(option), default=None,
+                           **_option_argparse(option))
+    if spec.inputs == "photos":
+        parser.add_argument("--focal35", type=float, default=None, metavar="MM",
+                            help="35 mm-equivalent focal length, overriding EXIF (default: EXIF, else 28)")
+        parser.add_argument("--linear", action="store_true",
+                            help="the photo files are already linear (no sRGB curve)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def run_reconstruction(method, args, *, noflash=None, options, stage_text, summary):
+def method_options(method, args):
+    """The options set on the command line (parsed by :func:`add_reconstruction_arguments`), checked.
+
+    Returns
+    -------
+    dict
+        Option name -> value for the flags given.
+
+    Raises
+    ------
+    server.methods.OptionError
+        A value the method's schema does not allow.
+    """
+    from server.methods import METHODS
+
+    spec = METHODS[method]
+    given = {o.name: getattr(args, _option_dest(o)) for o in spec.options}
+    for option in spec.options:
+        if option.syntax == "integers" and given[option.name] is not None and len(given[option.name]) == 1:
+            given[option.name] = given[option.name][0]
+    return spec.check_options({name: value for name, value in given.items() if value is not None})
+
+
+def _option_dest(option):
+    return f"option_{option.name}"
+
+
+def _option_flags(option):
+    if option.flag is not None:
+        return (option.flag,)
+    dashed = option.name.replace("_", "-")
+    if option.schema.get("type") == "boolean" and option.default is True:
+        return (f"--no-{dashed}",)
+    return (f"--{dashed}",)
+
+
+def _option_argparse(option):
+    """argparse keywords of an option: action, type, nargs, choices, metavar and help."""
+    schema, default = option.schema, option.default
+    shown = json.dumps(list(default) if isinstance(default, tuple) else default)
+    text = f"{option.help} (default {shown})"
+    kind = schema.get("type")
+    if kind == "boolean":
+        return {"action": "store_const", "const": not default, "help": option.help}
+    if option.syntax == "size":
+        return {"type": _size_rows_cols, "metavar": "WxH", "help": text}
+    if option.syntax == "pixel":
+        return {"type": _pixel_or_name, "metavar": "ROW,COL", "help": text}
+    if option.syntax == "integers":
+        return {"type": int, "nargs": "+", "metavar": "N", "help": text}
+    if option.syntax == "json":
+        return {"type": _json_value, "metavar": "JSON", "help": text}
+    if "enum" in schema:
+        return {"choices": schema["enum"], "help": text}
+    kinds = kind if isinstance(kind, list) else [kind]
+    if "integer" in kinds:
+        return {"type": int, "metavar": "N", "help": text}
+    if "number" in kinds:
+        return {"type": float, "metavar": "X", "help": text}
+    return {"type": str, "help": text}
+
+
+def _size_rows_cols(text):
+    width, height = parse_size(text, minimum=1)
+    return height, width
+
+
+def _pixel_or_name(text):
+    if text.replace(".", "").replace(",", "").replace("-", "").isdigit():
+        try:
+            row, col = (float(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected ROW,COL pixel coordinates like 120,160 (got {text!r})") \
+                from None
+        return row, col
+    return text
+
+
+def _json_value(text):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"expected a JSON value such as [10, 6] ({error}; got {text!r})") from None
+
+
+def run_reconstruction(method, args, *, capture, noflash=None, stage_text, summary):
     """Run a reconstruction method for a subcommand, with a progress bar on stderr, and print its summary.
+
+    The options are checked (:func:`method_options`) before anything is read
+    or computed.
 
     Parameters
     ----------
     method : str
-        Key of :data:`server.reconstruct.METHODS`; also the bar's label and
+        Key of :data:`server.methods.METHODS`; also the bar's label and
         the summary's prefix.
     args : argparse.Namespace
-        Parsed arguments with ``flash`` and ``output`` (paths) and those of
+        Parsed arguments with ``output`` (a path) and those of
         :func:`add_reconstruction_arguments`.
+    capture : Path or object
+        The flash photo, or the session (folder) of a session method.
     noflash : Path, optional
         The no-flash photo, for methods that need one.
-    options : dict
-        Options of the method's ``fit``.
     stage_text : callable
         ``stage_text(stage, details)``: the bar's text for a progress report
         (``details`` the report's keyword arguments).
@@ -124,6 +234,9 @@ def run_reconstruction(method, args, *, noflash=None, options, stage_text, summa
 
     from server.reconstruct import reconstruct
 
+    options = method_options(method, args)
+    photo_arguments = ({"colorspace": "linear" if args.linear else "srgb", "focal_35mm": args.focal35}
+                       if hasattr(args, "linear") else {})
     bar = tqdm(total=100, desc=method, unit="%", file=sys.stderr, disable=args.no_progress,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
 
@@ -132,9 +245,8 @@ def run_reconstruction(method, args, *, noflash=None, options, stage_text, summa
         bar.set_postfix_str(stage_text(stage, details))
 
     try:
-        result, written = reconstruct(method, args.flash, noflash, args.output, options=options,
-                                      colorspace="linear" if args.linear else "srgb", focal_35mm=args.focal35,
-                                      progress=progress)
+        result, written = reconstruct(method, capture, noflash, args.output, options=options, progress=progress,
+                                      **photo_arguments)
     finally:
         bar.close()
     print(f"{method}: {summary(result, written)}")

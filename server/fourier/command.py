@@ -22,7 +22,7 @@ import sys
 import urllib.error
 import urllib.request
 
-from server.cli import check_output_file, check_output_folder
+from server.cli import add_reconstruction_arguments, check_output_file, check_output_folder, run_reconstruction
 
 UPLOAD_TIMEOUT_S = 600
 """Seconds the upload may take (the server reads and checks the session before it answers)."""
@@ -53,7 +53,7 @@ def register(subparsers):
     p.add_argument("measurements", help="a .npz written by 'svbrdf rig simulate', or a rig session folder")
     p.add_argument("-o", "--output", required=True, help="result folder")
     p.add_argument("--rig", help="rig.json (default: the one beside the measurements, else the default rig)")
-    p.add_argument("--fit-kurtosis", action="store_true", help="fit the lobe kurtosis per texel")
+    add_reconstruction_arguments(p, "fourier")
     p.set_defaults(run=_solve)
 
     p = sub.add_parser("bench", help="round trip on the simulator: errors, relighting, timings, error maps")
@@ -132,27 +132,24 @@ def _simulate(args):
 
 def _solve(args):
     from .data import Measurements
-    from .session import export
-    from .solve import solve
+    from .method import Session
 
-    def progress(frac, text):
-        print(f"[{100 * frac:5.1f}%] {text}", flush=True)
-
-    if pathlib.Path(args.measurements).is_dir():
-        from server.reconstruct import reconstruct_session
-
+    source = pathlib.Path(args.measurements)
+    if source.is_dir():
         if args.rig:
             raise ValueError("--rig does not apply to a session folder: its session.json holds the rig")
-        result, _ = reconstruct_session(args.measurements, args.output, options={"fit_kurtosis": args.fit_kurtosis},
-                                        progress=lambda stage, frac, message="": progress(frac, message or stage))
-        for warning in result.info["warnings"]:
-            print(f"warning: {warning['message']}")
+        session = source
     else:
-        meas = Measurements.load(args.measurements)
-        rig = _rig_for(args.measurements, args.rig)
-        result = solve(meas, rig, fit_kurtosis=args.fit_kurtosis, progress=progress)
-        export(result, args.output, rig=rig)
-    print(f"{result.message}; solved in {result.info['time_s']:.1f} s; wrote {args.output}")
+        if not source.is_file():
+            raise FileNotFoundError(f"the measurement file {source} does not exist")
+        session = Session(Measurements.load(source), _rig_for(source, args.rig), source.name)
+
+    def summary(result, written):
+        return (f"{result.info['message']}; solved in {result.info['time_s']:.1f} s; wrote {args.output} "
+                f"({len(written)} files); mean confidence {result.info['confidence']['mean']:.2f}")
+
+    run_reconstruction("fourier", args, capture=session, stage_text=lambda stage, details: details.get("message", stage),
+                       summary=summary)
 
 
 def _bench(args):

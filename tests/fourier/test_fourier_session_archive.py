@@ -12,7 +12,8 @@ import pytest
 from server import cli
 from server.fourier import FREQUENCIES, RigDataError, default_rig
 from server.fourier.session import pack_session, read_session, unpack_session, write_session
-from server.reconstruct import reconstruct_session
+from server.methods import OptionError
+from server.reconstruct import reconstruct
 
 FREQ = FREQUENCIES[:3]
 
@@ -127,9 +128,12 @@ def test_solve_a_session_folder_locally(tmp_path, capsys):
     assert cli.main(["rig", "solve", str(session), "-o", str(tmp_path / "r2"), "--rig", "rig.json"]) == 2
     assert "--rig does not apply" in capsys.readouterr().err
     stages = []
-    result, written = reconstruct_session(session, progress=lambda stage, fraction, **d: stages.append(stage),
-                                          options={"coarse_size": 4, "stages": [[None, 1]]})
+    result, written = reconstruct("fourier", session, progress=lambda stage, fraction, **d: stages.append(stage),
+                                  options={"coarse_size": 4, "stages": [[None, 1]]})
     assert written == {} and result.svbrdf.shape == (8, 8) and set(result.info["timings"]) >= {"checks_s", "fit_s"}
     assert stages[0] == "checks" and "solve" in stages and stages[-1] == "done"
-    with pytest.raises(ValueError, match="unknown session option"):
-        reconstruct_session(session, options={"priors": {}})
+    assert set(result.extra_images) == {"confidence"} and result.info["status"] in (0, 1, 2)
+    with pytest.raises(OptionError, match="unknown option 'priors'"):
+        reconstruct("fourier", session, options={"priors": {}})
+    with pytest.raises(OptionError, match="'stages'"):
+        reconstruct("fourier", session, options={"stages": [[None]]})

@@ -9,7 +9,9 @@ from server.fourier import (FREQUENCIES, Measurements, Priors, RigDataError, SAM
                             simulate, simulate_measurements, solve)
 from server.fourier import _samples
 from server.fourier.bench import round_trip
-from server.fourier.session import export, read_session, write_session
+from server.fourier import Session
+from server.fourier.session import read_session, write_session
+from server.reconstruct import reconstruct
 from server.fourier.simulate import capture
 from server.fourier.solve import _albedo_fit
 from server.material import SVBRDF
@@ -112,13 +114,15 @@ def test_round_trip_on_a_small_mix(tmp_path):
     assert json.loads((tmp_path / "bench.json").read_text())["size"] == 16
 
 
-def test_export_writes_the_confidence_map(rig, glossy_grid, tmp_path):
+def test_the_pipeline_exports_the_confidence_map(rig, glossy_grid, tmp_path):
     _, meas = glossy_grid
-    res = solve(meas, rig, coarse_size=8, stages=((4, 2), (None, 2)), final_stages=((None, 1),))
-    written = export(res, tmp_path / "out", rig=rig, formats=("png16",))
-    assert "confidence.png" in written and "svbrdf.json" in written
+    options = {"coarse_size": 8, "stages": [[4, 2], [None, 2]], "final_stages": [[None, 1]]}
+    result, written = reconstruct("fourier", Session(meas, rig), tmp_path / "out", options=options)
+    assert "confidence.png" in written and "svbrdf.json" in written and "kurtosis.png" not in written
     manifest = json.loads((tmp_path / "out" / "svbrdf.json").read_text())
     assert manifest["method"]["name"] == "fourier" and "confidence" in json.dumps(manifest["extras"])
+    assert manifest["method"]["message"] == result.info["message"]
+    assert manifest["capture"]["rig"] == rig.to_dict() and manifest["capture"]["session"]["texels"] == list(meas.shape)
 
 
 def test_missing_dc_is_rejected(rig, glossy_grid):

@@ -8,7 +8,8 @@ import numpy as np
 from server.capture import Photo
 from server.cli import main
 from server.export import read_maps
-from server.reconstruct import METHODS, reconstruct
+from server.methods import METHODS
+from server.reconstruct import reconstruct
 
 FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 3, "working_side": 96}
 
@@ -24,11 +25,13 @@ def test_registered_as_a_tile_method():
     assert spec.module == "server.oneshot" and spec.kind == "tile" and not spec.needs_noflash
 
 
-def test_reconstruct_writes_the_tile_the_expansion_and_the_overlay(synthetic_capture, tiny_models, tmp_path):
+def test_reconstruct_writes_the_tile_the_expansion_and_the_overlay(synthetic_capture, tiny_models, tmp_path,
+                                                                   monkeypatch):
+    monkeypatch.setenv("SVBRDF_ONNX_MODELS", str(tiny_models))
     photo, camera, _ = synthetic_capture
     stages = []
     result, written = reconstruct("oneshot", Photo.from_array(photo), output=tmp_path / "out", focal_35mm=36.0,
-                                  options=dict(FAST, model_dir=tiny_models, expand=(64, 64)),
+                                  options=dict(FAST, expand=(64, 64)),
                                   progress=lambda stage, fraction, **d: stages.append(stage))
     assert {"overlay.png", "svbrdf.json", "result.zip", "expanded/diffuse.png", "material.gltf"} <= set(written)
     manifest = json.loads((tmp_path / "out" / "svbrdf.json").read_text())
@@ -65,8 +68,8 @@ def test_command_line_bad_input_is_one_line(tiny_models, tmp_path, monkeypatch, 
     assert "no flash highlight" in capsys.readouterr().err
     assert main(["oneshot", str(tmp_path / "missing.png"), "-o", str(tmp_path / "out")]) == 2
     assert "does not exist" in capsys.readouterr().err
-    assert main(["oneshot", str(path), "-o", str(tmp_path / "out"), "--no-prior", "--prior", "1"]) == 2
-    assert "contradict" in capsys.readouterr().err
+    assert main(["oneshot", str(path), "-o", str(tmp_path / "out"), "--prior", "-1"]) == 2
+    assert "option 'prior_weight': -1.0 is less than the minimum of 0" in capsys.readouterr().err
 
 
 def test_short_fit_with_the_real_network(real_photo, real_models):

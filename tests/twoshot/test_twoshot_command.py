@@ -10,7 +10,7 @@ from server.export import read_maps
 from server.material import Camera
 from server.synth import MATERIALS, synth_capture, write_capture
 
-QUICK = ["--tile", "64", "--iterations", "3", "2", "--no-progress"]
+QUICK = ["--tile", "64", "--initial-iterations", "3", "--final-iterations", "2", "--no-progress"]
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ Steps (:class:`Workflow`): camera intrinsics (ChArUco views), sample plane
 the monitor), emission falloff (white reference card under monitor spots),
 capture (37 frequencies x 4 parts into a session folder,
 :class:`server.fourier.session.SessionWriter`), solve
-(:func:`server.fourier.solve`) and export (:func:`server.fourier.session.export`).
+and export through the one reconstruction pipeline (:func:`server.reconstruct.reconstruct`, method ``fourier``).
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ import time
 import numpy as np
 
 from server.cli import CommandError
-from server.fourier import FREQUENCIES, RigDataError, on_counts, pattern_parts, solve
-from server.fourier.session import SessionWriter, export, read_session
+from server.fourier import FREQUENCIES, RigDataError, Session, on_counts, pattern_parts
+from server.fourier.session import SessionWriter, read_session
+from server.reconstruct import reconstruct
 
 from . import calibration
 from .calibration import Board, CalibrationError
@@ -197,11 +198,11 @@ class Workflow:
     def solve(self):
         meas, rig = read_session(self.out / "session", required=self.settings.frequencies)
 
-        def progress(frac, text):
-            self.display.guide("solve", "Solving", [text], progress=frac)
+        def progress(stage, frac, message=""):
+            self.display.guide("solve", "Solving", [message or stage], progress=frac)
 
-        result = solve(meas, rig, progress=progress)
-        files = export(result, self.out / "result", rig=rig)
+        result, files = reconstruct("fourier", Session(meas, rig, "session"), output=self.out / "result",
+                                    progress=progress)
         self.state["result"] = result
         return files
 
@@ -335,8 +336,8 @@ def run(camera, settings, out, *, display):
                                              f"{time.perf_counter() - t0:.0f} s", "Solving next."])
     flow.solve()
     res = flow.state["result"]
-    display.wait("done", "Done", [res.message, f"Maps and material.gltf in {out / 'result'}",
-                                  f"Mean confidence {res.confidence.mean():.2f}"])
+    display.wait("done", "Done", [res.info["message"], f"Maps and material.gltf in {out / 'result'}",
+                                  f"Mean confidence {res.info['confidence']['mean']:.2f}"])
     return flow
 
 
@@ -404,7 +405,7 @@ def main_args(args):
     finally:
         display.close()
     res = flow.state["result"]
-    print(json.dumps({"status": res.status, "message": res.message, "result": str(pathlib.Path(args.output) / "result"),
+    print(json.dumps({"status": res.info["status"], "message": res.info["message"], "result": str(pathlib.Path(args.output) / "result"),
                       "calibration": {k: flow.state[k] for k in ("intrinsics_rms_px", "sample_rms_px",
                                                                  "monitor_rms_px", "radiance")}}, indent=1))
     return 0
