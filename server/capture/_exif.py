@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from server.material.geometry import DEFAULT_FOCAL_35MM
+
 __all__ = ["read_exif", "focal_px", "exposure_scale", "FocalLength", "EXIF_KEYS"]
 
 EXIF_KEYS = (
@@ -165,7 +167,7 @@ def focal_px(photo, *, default_35mm=None):
     its focal length is then underestimated.
     """
     if default_35mm is None:
-        from server.material.geometry import DEFAULT_FOCAL_35MM as default_35mm  # here: material may import capture
+        default_35mm = DEFAULT_FOCAL_35MM
     if not (isinstance(default_35mm, (int, float)) and math.isfinite(default_35mm) and default_35mm > 0):
         raise ValueError(f"default_35mm must be a positive number of millimetres, got {default_35mm!r}")
     f35 = photo.exif.get("focal_length_35mm")

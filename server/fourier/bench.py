@@ -4,12 +4,12 @@
 
 - ``bench.json``: settings, timings (simulation, solve by level and stage) and the figures;
 - ``bench.md``: the same as a table;
-- ``maps/*.png``: colour-coded error maps (:func:`server.eval.error_image`, fixed scales
+- ``maps/*.png``: colour-coded error maps (:func:`server.metrics.error_image`, fixed scales
   :data:`ERROR_MAP_VMAX`) and the true / estimated maps side by side.
 
-Figures: :func:`server.eval.map_errors` over all texels; roughness MAE where the
+Figures: :func:`server.metrics.map_errors` over all texels; roughness MAE where the
 specular is not negligible (:data:`SPECULAR_VISIBLE`: the true specular share of
-the texel's DC measurement is at least 10%); and :func:`server.eval.relighting_errors`
+the texel's DC measurement is at least 10%); and :func:`server.metrics.relighting_errors`
 under :func:`unseen_lights`, point lights and views the rig never showed.
 """
 

@@ -30,7 +30,7 @@ Modules, in the order of the pipeline:
   :func:`server.material.render_with_vjp`: one shading pass per evaluation), L-BFGS with early stop, the result.
 
 Public API: :func:`fit` (a :mod:`server.reconstruct` method), :func:`bench_run`
-(the ``tools/bench.py`` adapter), :data:`DEFAULTS`, :data:`PRESETS`,
+(the ``tools.bench`` adapter), :data:`DEFAULTS`, :data:`PRESETS`,
 :class:`NoHighlight`.
 
 Examples

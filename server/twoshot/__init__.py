@@ -34,7 +34,7 @@ Public API
 - :func:`fit` -- the method's front door for :func:`server.reconstruct.reconstruct`
   (``"twoshot"``), also usable directly;
 - :data:`DEFAULTS` -- its options;
-- :func:`bench_run` -- the adapter for ``tools/bench.py``;
+- :func:`bench_run` -- the adapter for ``tools.bench``;
 - :class:`NoHighlight`, :class:`TooFewTiles` -- its own capture errors.
 
 Examples

@@ -261,6 +261,6 @@ def fit(flash, noflash, *, camera, progress=None, **options):
 
 
 def bench_run(inputs, **options):
-    """:func:`fit` on a ``tools/bench.py`` ``Inputs`` (its camera and photos); returns ``(svbrdf, info)``."""
+    """:func:`fit` on a ``tools.bench`` ``Inputs`` (its camera and photos); returns ``(svbrdf, info)``."""
     result = fit(inputs.flash, inputs.noflash, camera=inputs.camera, **options)
     return result.svbrdf, result.info

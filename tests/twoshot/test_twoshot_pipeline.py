@@ -110,8 +110,8 @@ def test_too_small_for_the_tiles(photos, capture):
         fit(*photos, camera=capture.camera, tile_px=64, working_side=128)
 
 
-@pytest.mark.parametrize("options, word", [({"tile": 64}, "unknown two-shot options"), ({"tile_px": 0}, "tile_px"),
-                                           ({"priors": -1.0}, "priors"), ({"model": "phong"}, "model"),
+@pytest.mark.parametrize("options, word", [({"tile": 64}, "unknown option .tile."), ({"tile_px": 8}, "tile_px"),
+                                           ({"tile_px": 0}, "tile_px"), ({"priors": -1.0}, "priors"), ({"model": "phong"}, "model"),
                                            ({"screen": 0.0}, "screen")])
 def test_bad_options(photos, capture, options, word):
     with pytest.raises(ValueError, match=word) as info:
