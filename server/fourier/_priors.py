@@ -1,10 +1,9 @@
 """Priors of the rig solver (the thesis, 5.3): pointwise, data-weighted smoothness, normal curl.
 
 All three are quadratic in the parameters (as :mod:`server.fourier.model`
-parametrises them), so they enter Levenberg-Marquardt exactly: a constant
-Hessian operator ``apply`` (matrix-free, on (H, W, P) arrays), its diagonal
-``diagonal`` for the preconditioner, and per-texel cost shares ``local_cost``
-for step acceptance.
+parametrises them), so they enter Levenberg-Marquardt exactly, as the sparse
+prior rows of :mod:`server.lm` (:func:`prior_system`): residuals linear in
+the parameters, whose squares sum to the prior cost.
 
 - Pointwise: :math:`\\sum_c ((u_c - \\mu_c) / s_c)^2` per texel, over the parameters that have one.
 - Smoothness: :math:`\\sum_{(i, j)} w_{ij} \\sum_c ((u_{i,c} - u_{j,c}) / t_c)^2`
@@ -31,8 +30,8 @@ simulator (docs/fourier.md, "Where the diffuse error came from"):
   correlation is -0.86 per texel for paper, F0 0.03 at roughness 0.7) and
   with the normal's tilt toward the monitor (correlation 0.99 for a
   Lambertian texel). A pointwise albedo prior therefore pulls the albedos
-  of such texels by a large fraction of its offset from the truth: the old
-  ``diffuse=(0.3, 1.0)`` and ``specular=(0.04, 0.5)`` moved the diffuse
+  of such texels by a large fraction of its offset from the truth:
+  ``diffuse=(0.3, 1.0)`` with ``specular=(0.04, 0.5)`` moves the diffuse
   albedo of flat paper (0.8) by -0.07 under the benchmark's noise and that
   of gold foil (0.02) by +0.03 without noise. The bounds [0, 1] already keep albedos physical, so the
   albedos have no pointwise term by default (``None``).
@@ -52,6 +51,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import scipy.sparse as sp
+
+from server import lm
 
 from .model import DIFFUSE, KURTOSIS, PARAMS, ROUGHNESS, SLOPES, SPECULAR
 
@@ -172,91 +174,62 @@ def edge_weights(z, *, edge_scale):
     return wh, wv
 
 
-class PriorOperator:
-    """The quadratic prior terms on an (H, W, P) parameter grid."""
+def prior_system(priors, shape, wh, wv, *, free):
+    """The quadratic prior terms on an (H, W, P) parameter grid as sparse rows of :mod:`server.lm`.
 
-    def __init__(self, priors, shape, wh, wv, *, free):
-        self.mean, precision = priors.pointwise()
-        self.point = np.where(free, precision, 0.0)
-        self.smooth = np.where(free, priors.smooth_weights(), 0.0)
-        self.curl = priors.smoothness / priors.curl_sigma ** 2 if free[7] and free[8] else 0.0
-        self.wh, self.wv = wh, wv
-        rows, cols = shape
-        deg = np.zeros(shape)
-        deg[:, 1:] += wh
-        deg[:, :-1] += wh
-        deg[1:] += wv
-        deg[:-1] += wv
-        cells = np.zeros(shape)
-        cells[1:, 1:] += 1
-        cells[:-1, :-1] += 1
-        cells[1:, :-1] += 1
-        cells[:-1, 1:] += 1
-        diag = self.point[None, None] + deg[..., None] * self.smooth[None, None]
-        diag = np.broadcast_to(diag, (rows, cols, len(self.point))).copy()
-        diag[..., 7] += 0.25 * self.curl * cells
-        diag[..., 8] += 0.25 * self.curl * cells
-        self._diag = diag
+    Parameters
+    ----------
+    priors : Priors
+    shape : (int, int)
+        (H, W) texels.
+    wh, wv : ndarray
+        Smoothness weights of horizontal (H, W-1) and vertical (H-1, W) pairs (:func:`edge_weights`).
+    free : (P,) bool array_like
+        Parameters that are fitted (the others get no prior rows).
 
-    def diagonal(self):
-        """(H, W, P) diagonal of the prior Hessian (half of the second derivative of the cost)."""
-        return self._diag
+    Returns
+    -------
+    server.lm.PriorSystem
+        Rows ``R`` and targets ``b`` with :math:`\\lVert R u - b \\rVert^2` the prior
+        cost of the module docstring (texel-major parameters, index ``i * P + c``);
+        its ``diagonal`` (H * W, P) is the diagonal of the prior Hessian.
+    """
+    free = np.asarray(free, bool)
+    rows, cols = shape
+    npar = len(PARAMS)
+    idx = np.arange(rows * cols).reshape(rows, cols) * npar
+    mean, precision = priors.pointwise()
+    point = np.where(free, precision, 0.0)
+    smooth = np.where(free, priors.smooth_weights(), 0.0)
+    curl = priors.smoothness / priors.curl_sigma ** 2 if free[7] and free[8] else 0.0
+    entries, targets = [], []
 
-    def apply(self, v):
-        """Hessian-vector product (H, W, P) of the quadratic prior (without the pointwise offsets)."""
-        out = v * self.point
-        dh = (v[:, 1:] - v[:, :-1]) * self.wh[..., None] * self.smooth
-        dv = (v[1:] - v[:-1]) * self.wv[..., None] * self.smooth
-        out[:, 1:] += dh
-        out[:, :-1] -= dh
-        out[1:] += dv
-        out[:-1] -= dv
-        if self.curl:
-            c = self.curl * _curl(v[..., 7], v[..., 8])
-            g1, g2 = _curl_adjoint(c, v.shape[:2])
-            out[..., 7] += g1
-            out[..., 8] += g2
-        return out
+    def add(terms, target):
+        """One row per element of the terms' index arrays: sum of coefficient x parameter."""
+        m = terms[0][0].size
+        start = sum(len(t) for t in targets)
+        r = np.arange(start, start + m)
+        for col, val in terms:
+            entries.append((r, col.ravel(), np.broadcast_to(val, np.shape(col)).ravel()))
+        targets.append(np.broadcast_to(target, (m,)).astype(np.float64))
 
-    def gradient(self, u):
-        """Half the gradient of the prior cost at u: ``apply(u)`` with the pointwise means."""
-        return self.apply(u) - self.point * self.mean
-
-    def local_cost(self, u):
-        """(H, W) per-texel share of the prior cost (edges and cells split between their texels)."""
-        cost = np.sum(self.point * (u - self.mean) ** 2, axis=-1)
-        eh = np.sum((u[:, 1:] - u[:, :-1]) ** 2 * self.smooth, axis=-1) * self.wh
-        ev = np.sum((u[1:] - u[:-1]) ** 2 * self.smooth, axis=-1) * self.wv
-        cost[:, 1:] += 0.5 * eh
-        cost[:, :-1] += 0.5 * eh
-        cost[1:] += 0.5 * ev
-        cost[:-1] += 0.5 * ev
-        if self.curl:
-            c2 = 0.25 * self.curl * _curl(u[..., 7], u[..., 8]) ** 2
-            cost[1:, 1:] += c2
-            cost[:-1, :-1] += c2
-            cost[1:, :-1] += c2
-            cost[:-1, 1:] += c2
-        return cost
-
-
-def _curl(q1, q2):
-    """Curl dq2/dx - dq1/dy = dq2/dcol + dq1/drow on the (H-1, W-1) cell grid."""
-    d2 = 0.5 * ((q2[:-1, 1:] - q2[:-1, :-1]) + (q2[1:, 1:] - q2[1:, :-1]))
-    d1 = 0.5 * ((q1[1:, :-1] - q1[:-1, :-1]) + (q1[1:, 1:] - q1[:-1, 1:]))
-    return d2 + d1
-
-
-def _curl_adjoint(c, shape):
-    """Adjoint of :func:`_curl`: cell values (H-1, W-1) to texel gradients for q1 and q2."""
-    g1, g2 = np.zeros(shape), np.zeros(shape)
-    h = 0.5 * c
-    g2[:-1, 1:] += h
-    g2[:-1, :-1] -= h
-    g2[1:, 1:] += h
-    g2[1:, :-1] -= h
-    g1[1:, :-1] += h
-    g1[:-1, :-1] -= h
-    g1[1:, 1:] += h
-    g1[:-1, 1:] -= h
-    return g1, g2
+    for c in np.flatnonzero(point):
+        g = np.sqrt(point[c])
+        add([(idx + c, g)], g * mean[c])
+    for c in np.flatnonzero(smooth):
+        gh, gv = np.sqrt(wh * smooth[c]), np.sqrt(wv * smooth[c])
+        add([(idx[:, 1:] + c, gh), (idx[:, :-1] + c, -gh)], 0.0)
+        add([(idx[1:] + c, gv), (idx[:-1] + c, -gv)], 0.0)
+    if curl and rows > 1 and cols > 1:
+        # dq2/dcol + dq1/drow (the module docstring's curl) over the cell: top-left a, top-right b, bottom-left c, bottom-right d
+        h = 0.5 * np.sqrt(curl)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        add([(b + 8, h), (a + 8, -h), (d + 8, h), (c + 8, -h), (c + 7, h), (a + 7, -h), (d + 7, h), (b + 7, -h)], 0.0)
+    size = rows * cols * npar
+    if not targets:
+        return lm.PriorSystem(None, None, (rows * cols, npar))
+    r, col, val = (np.concatenate(v) for v in zip(*entries))
+    target = np.concatenate(targets)
+    matrix = sp.csr_matrix((val, (r, col)), shape=(len(target), size))
+    matrix.eliminate_zeros()
+    return lm.PriorSystem(matrix, target, (rows * cols, npar))

@@ -26,9 +26,11 @@ Pipeline (the thesis, 5.2 and 5.3):
    interpolation and its 3 x 3 coarse neighbours (albedos re-fitted, held
    to the candidate's by the texel's prior precisions), then 4 again.
 6. **Output**: an isotropic GGX :class:`~server.material.SVBRDF` and a
-   confidence map in [0, 1] from the normal equations (the posterior
-   standard deviations of the albedos, slopes and, where the specular albedo
-   is not negligible, roughness, scaled by the texel's residual),
+   confidence map in [0, 1] from the per-texel Laplace covariance of
+   :func:`server.lm.block_covariance` (the texel's own data and pointwise
+   priors, scaled by its reduced chi-square where that exceeds 1): the
+   posterior standard deviations of the albedos, slopes and, where the
+   specular albedo is not negligible, roughness,
    ``1 / sqrt(1 + sum_c (std_c / tol_c)^2)``.
 """
 
@@ -43,7 +45,7 @@ import numpy as np
 from server.material import SVBRDF
 
 from . import _lm, model
-from ._priors import PriorOperator, Priors, edge_weights
+from ._priors import Priors, edge_weights, prior_system
 from .data import Measurements, RigDataError, check_frequencies, check_saturation
 from .model import DIFFUSE, KURTOSIS, PARAMS, ROUGHNESS, SLOPES, SPECULAR
 from .rig import Rig
@@ -181,7 +183,7 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
         prep_all = model.prepare(rig, meas.points, meas.frequencies)
         weight_all = _weights(meas, model_error)
         wh, wv = edge_weights(meas.z[:, :, _dc_first(meas.frequencies, 10)], edge_scale=priors.edge_scale)
-        prior = PriorOperator(priors, meas.shape, wh, wv, free=free)
+        prior = prior_system(priors, meas.shape, wh, wv, free=free)
         level_info = {"shape": list(meas.shape), "stages": []}
         if u is None:
             t_init = time.perf_counter()
@@ -189,7 +191,7 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
             level_info["init_s"] = time.perf_counter() - t_init
         else:
             t_init = time.perf_counter()
-            u = _guided_upsample(u, prep_all, meas, weight_all, prior.diagonal())
+            u = _guided_upsample(u, prep_all, meas, weight_all, prior.diagonal.reshape(meas.shape + (len(PARAMS),)))
             level_info["init_s"] = time.perf_counter() - t_init
         for cap, iters in plan[depth]:
             idx = _frequency_subset(meas.frequencies, cap)
@@ -197,9 +199,9 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
 
             def callback(it, cost, accepted, cap=cap, iters=iters):
                 if progress is not None:
-                    frac = (done[0] + (it + 1) / iters) / n_total
+                    frac = (done[0] + it / iters) / n_total
                     progress(min(frac, 1.0), f"level {meas.shape[0]}x{meas.shape[1]}, frequencies <= "
-                                             f"{'all' if cap is None else cap}: iteration {it + 1}, "
+                                             f"{'all' if cap is None else cap}: iteration {it}, "
                                              f"cost {cost:.4g}, {100 * accepted:.0f}% steps accepted")
 
             ts = time.perf_counter()
@@ -213,8 +215,8 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
         info["levels"].append(level_info)
 
     t_conf = time.perf_counter()
-    cov, data_cost = _lm.covariance_blocks(prep_all, u, meas.z, weight_all, prior, free=free, chunk=chunk)
-    confidence = _confidence(u, cov, data_cost, meas, free)
+    cov = _lm.covariance_blocks(prep_all, u, meas.z, weight_all, prior, free=free, chunk=chunk)
+    confidence = _confidence(u, cov, meas)
     info["confidence_s"] = time.perf_counter() - t_conf
     info["time_s"] = time.perf_counter() - start
     svbrdf = to_svbrdf(u)
@@ -440,11 +442,9 @@ def _albedo_fit(d, a, b, z, w, *, anchor=None):
     return x, y, cost.sum(axis=1)
 
 
-def _confidence(u, cov, data_cost, meas, free):
-    """Confidence in [0, 1] from posterior standard deviations scaled by the residual."""
-    n_resid = 2 * meas.z.shape[2] * 3
-    scale = np.maximum(1.0, data_cost / n_resid)
-    var = np.diagonal(cov, axis1=-2, axis2=-1) * scale[..., None]
+def _confidence(u, cov, meas):
+    """Confidence in [0, 1] from the posterior standard deviations of :func:`server.lm.block_covariance`."""
+    var = np.diagonal(cov, axis1=-2, axis2=-1)
     tol = CONFIDENCE_TOLERANCES
     ratio = (var[..., DIFFUSE].sum(-1) / tol["diffuse"] ** 2 + var[..., SPECULAR].sum(-1) / tol["specular"] ** 2
              + var[..., SLOPES].sum(-1) / tol["slope"] ** 2)

@@ -48,21 +48,15 @@ sigma_k`` between 4-neighbours, and the curl of the slope field over every
 2 x 2 cell (``dq/dcol + dp/drow = 0`` for ``n ~ (-dh/dx, -dh/dy, 1)`` with
 y up the image).
 
-Every data residual depends on one pixel's parameters only, so its
-Gauss-Newton matrix is block diagonal (P x P per pixel, held as a
-:class:`scipy.sparse.bsr_matrix`, with IRLS weights ``1 / (1 + e**2 / c**2)``);
-the priors add the constant sparse ``R^T R``. The damped step
-``(J^T W J + R^T R + mu diag) delta = -grad`` (the thesis, eq. 3.37) is
-solved by conjugate gradients preconditioned with the inverted per-pixel
-blocks; a step is kept if it lowers E (then mu /= 3), else mu *= 4. Every
-iterate is projected onto the valid ranges and onto zero mean slope
-(:func:`flatten_slopes`: the sample is flat).
+Every data residual depends on one pixel's parameters only, so this is the
+block-sparse problem of :mod:`server.lm` (blocks = pixels, Cauchy loss,
+prior rows ``R``), solved there with its global damping rule (the thesis,
+eq. 3.37). Every iterate is projected onto the valid ranges and onto zero
+mean slope (:func:`flatten_slopes`: the sample is flat).
 
-Uncertainty (the thesis, 7.1): near the optimum ``exp(-E)`` is approximately
-Gaussian with precision ``H = J^T W J + R^T R``. :func:`laplace_blocks`
-returns, per pixel, the P x P block of the data term plus the pointwise
-priors; its inverse is the covariance of the pixel's parameters given its own
-observations (the smoothness coupling left out, see there).
+Uncertainty (the thesis, 7.1): :func:`covariance` is the per-pixel Laplace
+covariance of :func:`server.lm.block_covariance` (the pixel's own data and
+pointwise priors; the smoothness coupling left out).
 """
 
 from __future__ import annotations
@@ -74,10 +68,11 @@ import cv2
 import numpy as np
 import scipy.sparse as sp
 
+from server import lm
 from server.material import SVBRDF, render, render_jacobian
+from server.material.microfacet import MIN_ROUGHNESS as R_MIN
+from server.material.microfacet import roughness_from_logit, roughness_logit
 
-R_MIN = 0.05
-"""Smallest roughness the fit can reach (GGX alpha 0.0025)."""
 S_MAX = 0.97
 """Largest anisotropy strength the fit can reach."""
 W_FLOOR = 1e-6
@@ -103,12 +98,11 @@ def sigmoid(z):
 
 
 def roughness_of(z):
-    return R_MIN + (1.0 - R_MIN) * sigmoid(z)
+    return roughness_from_logit(z)
 
 
 def z_of(roughness):
-    u = np.clip((np.asarray(roughness, np.float64) - R_MIN) / (1.0 - R_MIN), 1e-3, 1 - 1e-3)
-    return np.log(u / (1.0 - u))
+    return roughness_logit(roughness, eps=1e-3)
 
 
 def encode(diffuse, specular, roughness, normal=None, anisotropy=None, rotation=None, *, anisotropic=True):
@@ -362,105 +356,38 @@ class Report:
 
 
 class _Problem:
-    """Data, geometry and priors of one fit."""
+    """The data term of one fit as residual blocks for :func:`server.lm.levenberg_marquardt`."""
 
-    def __init__(self, stack, eye, light, model, metadata, priors, noise):
+    def __init__(self, stack, eye, light, model, metadata, noise, shape):
         self.stack, self.eye, self.light = stack, np.asarray(eye, np.float64), light
-        self.model, self.metadata, self.noise = model, dict(metadata or {}), noise
-        self.values = stack.values.astype(np.float64)
-        self.scale = np.sqrt(stack.weights.astype(np.float64))[..., None] / (noise.sigma0 + noise.kappa * np.maximum(self.values, 0.0))
-        self.priors = priors
+        self.model, self.metadata, self.shape = model, dict(metadata or {}), tuple(shape)
+        values = stack.values.astype(np.float64)
+        self.values = values
+        self.scale = np.sqrt(stack.weights.astype(np.float64))[..., None] / (noise.sigma0 + noise.kappa * np.maximum(values, 0.0))
 
-    def setup_priors(self, shape, n):
-        self.R, self.b = prior_system(shape, n, self.priors)
-        self.RtR = (self.R.T @ self.R).tocsr()
-        self.RtR_diag = self.RtR.diagonal().reshape(-1, n)
-
-    def _rho(self, e):
-        c = self.noise.cauchy
-        if c is None:
-            return 0.5 * e * e, np.ones_like(e)
-        u = (e / c) ** 2
-        return 0.5 * c * c * np.log1p(u), 1.0 / (1.0 + u)
-
-    def data_cost(self, theta):
+    def residuals(self, x, jacobian):
+        """Pieces ``(index, e, J)``: all pixels, 3 residuals per tile, tiles batched in groups."""
+        h, w = self.shape
+        n = x.shape[1]
+        theta = x.reshape(h, w, n)
         svbrdf = decode(theta, model=self.model, metadata=self.metadata)
-        total = 0.0
-        for t in range(self.stack.n_tiles):
-            rad = render(svbrdf, self.stack.points[t], self.eye, self.light, dtype=np.float64)
-            e = (rad - self.values[t]) * self.scale[t]
-            total += float(self._rho(e)[0].sum())
-        return total
-
-    def prior_residual(self, theta):
-        return self.R @ theta.ravel() - self.b
-
-    def cost(self, theta):
-        r = self.prior_residual(theta)
-        return self.data_cost(theta) + 0.5 * float(r @ r)
-
-    def normal_equations(self, theta):
-        """Data cost, per-pixel Gauss-Newton blocks (N, P, P) and data gradient (N, P)."""
-        h, w, n = theta.shape
-        svbrdf = decode(theta, model=self.model, metadata=self.metadata)
-        blocks = np.zeros((h * w, n, n))
-        grad = np.zeros((h * w, n))
-        total = 0.0
-        for start in range(0, self.stack.n_tiles, _TILES_PER_PRODUCT):
-            group = range(start, min(start + _TILES_PER_PRODUCT, self.stack.n_tiles))
-            js, jws = [], []
-            for t in group:
-                rad, jac = render_jacobian(svbrdf, self.stack.points[t], self.eye, self.light, dtype=np.float64)
-                s = self.scale[t]
-                e = (rad - self.values[t]) * s
-                rho, weight = self._rho(e)
-                total += float(rho.sum())
-                j = (chain(theta, jac) * s[..., None]).reshape(h * w, 3, n)
-                jw = j * weight.reshape(h * w, 3, 1)
-                grad += np.einsum("nkp,nk->np", jw, e.reshape(h * w, 3))
-                js.append(j)
-                jws.append(jw)
+        step = _TILES_PER_PRODUCT if jacobian else 1
+        for start in range(0, self.stack.n_tiles, step):
+            es, js = [], []
+            for t in range(start, min(start + step, self.stack.n_tiles)):
+                points, s = self.stack.points[t], self.scale[t]
+                if jacobian:
+                    rad, jac = render_jacobian(svbrdf, points, self.eye, self.light, dtype=np.float64)
+                    js.append((chain(theta, jac) * s[..., None]).reshape(h * w, 3, n))
+                else:
+                    rad = render(svbrdf, points, self.eye, self.light, dtype=np.float64)
+                es.append(((rad - self.values[t]) * s).reshape(h * w, 3))
             # one batched product per group of tiles: (N, P, 3G) @ (N, 3G, P)
-            blocks += np.matmul(np.concatenate(jws, axis=1).transpose(0, 2, 1), np.concatenate(js, axis=1))
-        return total, blocks, grad
+            yield slice(None), np.concatenate(es, axis=1), np.concatenate(js, axis=1) if jacobian else None
 
 
-def _solve(blocks, grad_total, problem, mu, n, *, maxiter=30, rtol=1e-2):
-    """The damped Gauss-Newton step by block-preconditioned CG; returns (step (N, P), CG iterations)."""
-    count = blocks.shape[0]
-    diag = np.einsum("npp->np", blocks) + problem.RtR_diag
-    damping = mu * np.maximum(diag, 1e-9)
-    data = sp.bsr_matrix((blocks, np.arange(count), np.arange(count + 1)), shape=(count * n, count * n))
-    damp_flat = damping.ravel()
-    pre_inv = np.linalg.inv(blocks + (problem.RtR_diag + damping)[:, :, None] * np.eye(n))
-    pre = sp.bsr_matrix((pre_inv, np.arange(count), np.arange(count + 1)), shape=(count * n, count * n))
-
-    def apply(x):
-        return data @ x + problem.RtR @ x + damp_flat * x
-
-    def precondition(x):
-        return pre @ x
-
-    rhs = -grad_total.ravel()
-    x = np.zeros_like(rhs)
-    r = rhs.copy()
-    z = precondition(r)
-    p = z.copy()
-    rz = float(np.sum(r * z))
-    stop = rtol * float(np.sqrt(np.sum(rhs * rhs)))
-    done = 0
-    for done in range(1, maxiter + 1):
-        ap = apply(p)
-        alpha = rz / max(float(np.sum(p * ap)), 1e-300)
-        x += alpha * p
-        r -= alpha * ap
-        if float(np.sqrt(np.sum(r * r))) <= stop:
-            break
-        z = precondition(r)
-        rz_new = float(np.sum(r * z))
-        p = z + (rz_new / max(rz, 1e-300)) * p
-        rz = rz_new
-    return x.reshape(count, n), done
+def _loss(noise):
+    return ("linear", 1.0) if noise.cauchy is None else ("cauchy", noise.cauchy)
 
 
 def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None,
@@ -498,76 +425,50 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
     started = time.perf_counter()
     priors = Priors() if priors is None else priors
     noise = Noise() if noise is None else noise
-    theta = flatten_slopes(project(np.array(theta, np.float64)))
-    h, w, n = theta.shape
-    problem = _Problem(stack, eye, light, model, metadata, priors, noise)
-    problem.setup_priors((h, w), n)
-    mu = 1e-2
-    data_cost, blocks, grad = problem.normal_equations(theta)
-    r = problem.prior_residual(theta)
-    cost = data_cost + 0.5 * float(r @ r)
-    history, cg_counts, accepted = [cost], [], 0
-    done = 0
-    for done in range(1, int(iterations) + 1):
-        grad_total = grad + (problem.R.T @ r).reshape(-1, n)
-        improved = False
-        for _ in range(6):
-            step, its = _solve(blocks, grad_total, problem, mu, n)
-            cg_counts.append(its)
-            trial = flatten_slopes(project(theta + step.reshape(h, w, n)))
-            trial_cost = problem.cost(trial)
-            if trial_cost < cost:
-                improved = True
-                mu = max(mu / 3.0, 1e-7)
-                break
-            mu *= 4.0
+    h, w, n = np.shape(theta)
+    problem = _Problem(stack, eye, light, model, metadata, noise, (h, w))
+    matrix, target = prior_system((h, w), n, priors)
+    loss, loss_scale = _loss(noise)
+
+    def feasible(x):
+        return flatten_slopes(project(x.reshape(h, w, n))).reshape(h * w, n)
+
+    def callback(done, cost, accepted):
         if progress is not None:
             progress(done / iterations)
-        if not improved:
-            break
-        accepted += 1
-        gain = (cost - trial_cost) / max(cost, 1e-300)
-        theta, cost = trial, trial_cost
-        history.append(cost)
-        if gain < tolerance or done == iterations:
-            break
-        data_cost, blocks, grad = problem.normal_equations(theta)
-        r = problem.prior_residual(theta)
-    return theta, Report(done, accepted, history, mu, time.perf_counter() - started, cg_counts)
+
+    result = lm.levenberg_marquardt(problem.residuals, np.reshape(theta, (h * w, n)), prior=matrix,
+                                    prior_target=target, loss=loss, loss_scale=loss_scale, damping="global",
+                                    project=feasible, max_iter=int(iterations), tol=tolerance, cg_maxiter=30,
+                                    cg_rtol=1e-2, callback=callback)
+    report = Report(result.iterations, result.accepted, result.cost, result.damping,
+                    time.perf_counter() - started, result.cg_iterations)
+    return result.x.reshape(h, w, n), report
 
 
-def laplace_blocks(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
-    """Per-pixel precision blocks (N, P, P) of each pixel's own data and pointwise priors at ``theta``.
+def covariance(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
+    """Per-pixel Laplace covariances of the parameters at ``theta`` (:func:`server.lm.block_covariance`).
 
-    The smoothness and curl priors are left out: conditioned on its
-    neighbours a pixel would look certain wherever the smoothness prior is
-    strong, which says nothing about the data. What remains is the Laplace
-    approximation of the posterior of the pixel given its own observations
-    (and the pointwise priors), i.e. how well the photo alone pins it down.
+    Each pixel's precision is its own data term plus its pointwise and
+    specular-chroma priors (the prior rows touching it alone); the
+    smoothness and curl priors are left out (see :mod:`server.lm`), so the
+    covariance says how well the photo alone pins the pixel down.
 
     Returns
     -------
-    blocks : (h*w, P, P) ndarray
+    covariance : (h, w, P, P) ndarray
+        Scaled by the pixel's reduced chi-square where it exceeds 1.
     chi2 : float
-        Twice the data cost over the degrees of freedom (about 1 when the
-        noise model is right); scale the covariances by it.
+        Twice the data cost over the degrees of freedom of the whole tile
+        (about 1 when the noise model is right).
     """
     priors = Priors() if priors is None else priors
     noise = Noise() if noise is None else noise
-    own = dataclasses.replace(priors, smoothness={}, curl=None)
     h, w, n = theta.shape
-    problem = _Problem(stack, eye, light, model, metadata, own, noise)
-    problem.setup_priors((h, w), n)
-    data_cost, blocks, _ = problem.normal_equations(theta)
-    diag_blocks = _diagonal_blocks(problem.RtR, h * w, n)
+    problem = _Problem(stack, eye, light, model, metadata, noise, (h, w))
+    matrix, _ = prior_system((h, w), n, priors)
+    loss, loss_scale = _loss(noise)
+    cov, _, data_cost = lm.block_covariance(problem.residuals, np.reshape(theta, (h * w, n)), prior=matrix,
+                                            loss=loss, loss_scale=loss_scale)
     used = max(float(np.count_nonzero(stack.weights)) * 3.0 - h * w * n, 1.0)
-    return blocks + diag_blocks, 2.0 * data_cost / used
-
-
-def _diagonal_blocks(matrix, count, n):
-    """The (count, n, n) diagonal blocks of a sparse (count*n)^2 matrix."""
-    coo = matrix.tocoo()
-    same = (coo.row // n) == (coo.col // n)
-    out = np.zeros((count, n, n))
-    np.add.at(out, (coo.row[same] // n, coo.row[same] % n, coo.col[same] % n), coo.data[same])
-    return out
+    return cov.reshape(h, w, n, n), 2.0 * float(data_cost.sum()) / used

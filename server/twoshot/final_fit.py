@@ -7,15 +7,14 @@ detail the initial fit smoothed away.
 
 Confidence (the thesis, 7.1): the objective is a negative log posterior, and
 its Gauss-Newton matrix at the optimum is the precision of a Laplace
-(Gaussian) approximation. Per pixel we take the block of its own data term
-and pointwise priors (:func:`server.twoshot._lm.laplace_blocks`; the
-smoothness priors, which would make every pixel look certain given its
-neighbours, are left out) and, for each quantity, the inverse of its
-sub-block times the reduced chi-square of the fit (the noise model's scale
-error): the spread the pixel's own observations leave that quantity when the
-others are held (the diffuse-specular-roughness trade-off of a single
-pixel is settled by the tile as a whole, not per pixel). Propagated to the
-quantities a user sees:
+(Gaussian) approximation. Per pixel we take the covariance of
+:func:`server.twoshot._lm.covariance`, i.e. :func:`server.lm.block_covariance`:
+the inverse of the block of the pixel's own data term and pointwise priors
+(the smoothness priors, which would make every pixel look certain given its
+neighbours, are left out), scaled by the pixel's reduced chi-square where
+that exceeds 1. Its diagonal sub-blocks are the marginal covariances of each
+quantity (their trade-offs with the pixel's other parameters included),
+propagated to the quantities a user sees:
 
 - normal angle standard deviation (degrees), through ``n = (p, q, 1) / |.|``;
 - diffuse albedo standard deviation relative to the pixel's whole albedo,
@@ -83,19 +82,9 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     -------
     Confidence
     """
-    h, w, n = theta.shape
-    blocks, chi2 = _lm.laplace_blocks(stack, theta, eye=eye, light=light, model=model, metadata=metadata,
-                                      priors=priors, noise=noise)
-    blocks = blocks.reshape(h, w, n, n)
-
-    def covariance(group):
-        """Covariance of one parameter group given the pixel's other parameters: (A_gg)^-1 chi2."""
-        sub = blocks[..., group, group]
-        size = sub.shape[-1]
-        floor = 1e-9 * np.maximum(np.einsum("...ii->...i", sub).max(axis=-1), 1e-12)
-        return np.linalg.inv(sub + floor[..., None, None] * np.eye(size)) * max(chi2, 1e-12)
-
-    cov_slope, cov_diffuse, cov_z = (covariance(_lm.GROUPS[g]) for g in ("slope", "diffuse", "roughness"))
+    cov, chi2 = _lm.covariance(stack, theta, eye=eye, light=light, model=model, metadata=metadata, priors=priors,
+                               noise=noise)
+    cov_slope, cov_diffuse, cov_z = (cov[..., _lm.GROUPS[g], _lm.GROUPS[g]] for g in ("slope", "diffuse", "roughness"))
     p, q = theta[..., 7], theta[..., 8]
     m = np.stack([p, q, np.ones_like(p)], axis=-1)
     norm = np.linalg.norm(m, axis=-1, keepdims=True)
