@@ -52,7 +52,7 @@ and is judged by one of two damping rules (``damping``):
   keeps its value. Easy blocks converge without waiting for hard ones.
 
 Factors stay in [1e-7, 1e7]. The loop stops when the relative change of E
-over an iteration is at most ``tol``, or when no retry of the global rule
+over an iteration that accepted a step is at most ``tol``, or when no retry of the global rule
 lowers E and its least damped step changes E by at most ``tol`` (status
 0); after ``max_iter`` iterations (1); or when no step lowers E otherwise
 (2: every retry failed, or no block improved with every factor at 1e7); see
@@ -437,7 +437,7 @@ def levenberg_marquardt(residuals, x0, *, prior=None, prior_target=None, loss="l
             callback(it, new, fraction)
         if status == 2 or not (per_block or fraction):
             break
-        if abs(energy - new) <= tol * max(abs(energy), 1e-300):
+        if fraction and abs(energy - new) <= tol * max(abs(energy), 1e-300):
             status = 0
             break
         energy = new
