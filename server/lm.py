@@ -282,7 +282,7 @@ def block_covariance(residuals, x, *, prior=None, prior_target=None, loss="linea
     prior : sparse matrix or PriorSystem, optional
         The prior rows (only those touching one block enter).
     prior_target : array_like, optional
-        Unused by the covariance; accepted with a sparse ``prior`` for symmetry.
+        Targets of a sparse ``prior`` (checked; they do not enter the covariance).
 
     Returns
     -------

@@ -139,6 +139,8 @@ def test_covariance_is_the_inverse_of_own_data_and_pointwise_priors():
         assert chi2[i] == pytest.approx(expected)
         assert np.allclose(cov[i, :2, :2], expected * np.linalg.inv(a), rtol=1e-6)
         assert np.all(cov[i, 2] == 0) and np.all(cov[i, :, 2] == 0)
+    res = lm.levenberg_marquardt(residuals, x, prior=prior, max_iter=1, covariance=True)
+    assert np.allclose(res.covariance, lm.block_covariance(residuals, res.x, prior=prior)[0])
 
 
 def test_prior_shares_add_up_to_the_prior_cost():
