@@ -74,7 +74,8 @@ def _bad_output_cases():
         cases.append((argv + ["{blocker}"], "is a file, not a folder"))
         cases.append((argv + ["{blocker}/sub"], "is a file, not a folder"))
     file_commands = [(["render", "{maps}", "-o"], ".png"), (["texture-synth", "{exemplar}", "-o"], ".png"),
-                     (["rig", "simulate"], ".npz"), (["rig", "upload", "{session}", "--server", "http://x", "-o"], ".zip")]
+                     (["rig", "simulate"], ".npz"),
+                     (["rig", "upload", "{session}", "--server", "http://x", "-o"], ".zip")]
     for argv, suffix in file_commands:
         cases.append((argv + ["{tmp}/out"], "unknown file extension ''"))
         cases.append((argv + ["{tmp}/out.txt"], f"expected {suffix}"))
@@ -152,7 +153,8 @@ def test_check_output_folder_accepts_new_and_existing_folders(tmp_path):
 
 
 def test_check_messages_name_the_argument(tmp_path):
-    with pytest.raises(CommandError, match=r"^--report .*: unknown file extension '\.txt' \(expected \.png or \.jpg\)$"):
+    expected = r"^--report .*: unknown file extension '\.txt' \(expected \.png or \.jpg\)$"
+    with pytest.raises(CommandError, match=expected):
         check_output_file(tmp_path / "x.txt", (".png", ".jpg"), name="--report")
     with pytest.raises(CommandError, match="^--weights .* is a folder, not a file$"):
         check_input_file(tmp_path, name="--weights")

@@ -82,7 +82,7 @@ import typing
 import numpy as np
 from scipy import optimize
 
-from server.material.microfacet import ALPHA_MIN
+from server.material.microfacet import ALPHA_MIN, MIN_ROUGHNESS, smith_lambda_isotropic
 
 from .rig import Rig
 
@@ -104,7 +104,7 @@ KURTOSIS_EXPONENTS = KURTOSIS_EXPONENTS / KURTOSIS_EXPONENTS[-1]
 """Kurtosis kappa scales component c's width by kappa ** KURTOSIS_EXPONENTS[c]: 0 for the
 narrowest, 1 for the widest (log-linear in between), so kappa > 1 fattens the tails."""
 
-BOUNDS = np.array([(0.0, 1.0)] * 6 + [(0.03, 1.0), (-2.0, 2.0), (-2.0, 2.0), (-1.0, 1.0)])
+BOUNDS = np.array([(0.0, 1.0)] * 6 + [(MIN_ROUGHNESS, 1.0), (-2.0, 2.0), (-2.0, 2.0), (-1.0, 1.0)])
 """(P, 2) lower and upper bounds of the parameters."""
 
 
@@ -313,11 +313,6 @@ def _cis(log_mag, angle):
     return out
 
 
-def _smith_lambda(cos, alpha):
-    c = np.clip(cos, 1e-6, 1.0)
-    return 0.5 * (np.sqrt(1 + alpha * alpha * (1 - c * c) / (c * c)) - 1)
-
-
 def _lobe_factor(n, t, b, wo, cos_o, sd, alpha):
     """Mean of :math:`G_2\\, (h\\cdot\\omega_o) / (\\cos_o \\cos\\theta_h)` over a slope Gaussian.
 
@@ -328,7 +323,7 @@ def _lobe_factor(n, t, b, wo, cos_o, sd, alpha):
     reflected direction falls below the horizon or the tangent plane counts zero.
     """
     total = 0.0
-    lam_o = _smith_lambda(cos_o, alpha)
+    lam_o = smith_lambda_isotropic(cos_o, alpha)
     for axis in (t, -t, b, -b):
         h = n + sd[..., None] * axis
         h = h / np.linalg.norm(h, axis=-1, keepdims=True)
@@ -336,7 +331,7 @@ def _lobe_factor(n, t, b, wo, cos_o, sd, alpha):
         wi = 2 * hw[..., None] * h - wo
         cos_i = np.sum(wi * n, axis=-1)
         cos_h = np.sum(h * n, axis=-1)
-        g2 = 1.0 / (1 + _smith_lambda(cos_i, alpha) + lam_o)
+        g2 = 1.0 / (1 + smith_lambda_isotropic(cos_i, alpha) + lam_o)
         up = (cos_i > 1e-6) & (wi[..., 2] > 1e-6) & (hw > 0)
         total = total + np.where(up, g2 * hw / (cos_o * cos_h), 0.0)
     return 0.25 * total

@@ -2,7 +2,8 @@
 
 Public API
 ----------
-- :class:`SVBRDF`, :data:`MAP_NAMES` -- the maps container (``svbrdf.py``)
+- :class:`SVBRDF`, :data:`MAP_NAMES` -- the maps container, and
+  :func:`plausible_albedo`, albedo estimates brought to a plausible scale (``svbrdf.py``)
 - :class:`Camera`, :class:`PointLight`, :func:`flash_light`,
   :data:`DEFAULT_FOCAL_35MM` -- capture geometry (``geometry.py``)
 - :func:`render`, :func:`render_jacobian`, :func:`render_vjp`, :func:`render_with_vjp`,
@@ -18,7 +19,7 @@ from . import blinn_phong, ggx, model_a
 from .convert import to_ggx
 from .geometry import DEFAULT_FOCAL_35MM, Camera, PointLight, flash_light
 from .render import brdf, render, render_flash, render_jacobian, render_vjp, render_with_vjp
-from .svbrdf import MAP_NAMES, SVBRDF
+from .svbrdf import MAP_NAMES, SVBRDF, plausible_albedo
 
 BRDF_MODELS = {
     "ggx": ggx,
@@ -31,5 +32,6 @@ alpha_b, *, params, grad=False)``."""
 
 __all__ = [
     "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight",
-    "brdf", "flash_light", "render", "render_flash", "render_jacobian", "render_vjp", "render_with_vjp", "to_ggx",
+    "brdf", "flash_light", "plausible_albedo", "render", "render_flash", "render_jacobian", "render_vjp",
+    "render_with_vjp", "to_ggx",
 ]

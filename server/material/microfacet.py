@@ -60,6 +60,13 @@ ALPHA_MIN = 1e-3
 """Smallest alpha used (alpha_t and alpha_b are clamped to it; the derivative
 is zero below). D peaks at 1 / (pi ALPHA_MIN**2) ~ 3e5, finite in float32."""
 
+MIN_ROUGHNESS = 0.03
+"""Smallest perceptual roughness, of the procedural materials and of every
+fit (the fits reach it through :func:`roughness_from_logit`). Its alpha,
+9e-4, is just under :data:`ALPHA_MIN`, so a fit can reach the sharpest lobe
+the renderer draws (roughness 0.0316 and below). The benchmark materials
+stay above roughness 0.09."""
+
 COS_EPS = 1e-8
 """Directions with a cosine (geometric or shading) at or below this count as
 back-facing: zero radiance and zero gradient."""
@@ -131,6 +138,52 @@ def roughness_to_alpha(roughness, anisotropy=None):
                  np.where(free_t, 2.0 * (1.0 - alpha) * s, 0.0), dalpha)
 
 
+def roughness_from_logit(z):
+    """Perceptual roughness of an unconstrained fit variable, in (:data:`MIN_ROUGHNESS`, 1).
+
+    Parameters
+    ----------
+    z : ndarray
+        The fit variable (any shape, any real value).
+
+    Returns
+    -------
+    ndarray
+        ``r = r_min + (1 - r_min) sigmoid(z)``, float64; its derivative is
+        ``dr/dz = (1 - r_min) q (1 - q)`` with ``q = sigmoid(z)``.
+
+    Examples
+    --------
+    >>> round(float(roughness_from_logit(roughness_logit(0.4))), 12)
+    0.4
+    >>> float(roughness_from_logit(-np.inf))
+    0.03
+    """
+    q = 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, np.float64)))
+    return MIN_ROUGHNESS + (1.0 - MIN_ROUGHNESS) * q
+
+
+def roughness_logit(roughness, *, eps=1e-6):
+    """The fit variable of a perceptual roughness: the inverse of :func:`roughness_from_logit`.
+
+    Parameters
+    ----------
+    roughness : array_like
+        Perceptual roughness (any shape).
+    eps : float, optional
+        ``q = (r - r_min) / (1 - r_min)`` is clipped to ``[eps, 1 - eps]``
+        first, so roughness at or outside the ends maps to a finite variable
+        (``|z| <= log((1 - eps) / eps)``).
+
+    Returns
+    -------
+    ndarray
+        ``z = log(q / (1 - q))``, float64.
+    """
+    q = np.clip((np.asarray(roughness, np.float64) - MIN_ROUGHNESS) / (1.0 - MIN_ROUGHNESS), eps, 1.0 - eps)
+    return np.log(q / (1.0 - q))
+
+
 def ggx_d(m, alpha_t, alpha_b, *, grad=False):
     """Anisotropic GGX (Trowbridge-Reitz) normal distribution D(m).
 
@@ -190,6 +243,25 @@ def smith_lambda(w, alpha_t, alpha_b, *, grad=False):
     k = 1.0 / (4.0 * root)
     dw = np.stack([k * 2.0 * alpha_t * ax / z2, k * 2.0 * alpha_b * ay / z2, -k * 2.0 * tau / z], axis=-1)
     return lam, dw, k * 2.0 * ax * x / z2, k * 2.0 * ay * y / z2
+
+
+def smith_lambda_isotropic(cos_theta, alpha):
+    """GGX Smith Lambda of an isotropic lobe for a direction given by its cosine to the normal.
+
+    :func:`smith_lambda` with ``alpha_t = alpha_b = alpha``, for callers that
+    hold ``cos_theta = w.n`` rather than local coordinates: ``tau = alpha**2
+    tan**2 theta``. ``cos_theta`` is clipped to [1e-6, 1] (directions at or
+    below the horizon get the grazing value; callers mask them).
+
+    Examples
+    --------
+    >>> w = np.array([0.6, 0.0, 0.8])
+    >>> bool(np.isclose(smith_lambda_isotropic(0.8, 0.3), smith_lambda(w, 0.3, 0.3)))
+    True
+    """
+    c = np.clip(cos_theta, 1e-6, 1.0)
+    tau = alpha * alpha * (1.0 - c * c) / (c * c)
+    return tau / (2.0 * (np.sqrt(1.0 + tau) + 1.0))
 
 
 def smith_g2(wi, wo, alpha_t, alpha_b):

@@ -47,6 +47,48 @@ MAP_CHANNELS = {
 }
 """Number of channels of each map (scalar maps are stored as (H, W))."""
 
+ALBEDO_PERCENTILE = 99.5
+"""Percentile of the albedo maps that :func:`plausible_albedo` brings to at most 1."""
+
+
+def plausible_albedo(albedo, *more, percentile=ALBEDO_PERCENTILE):
+    """Albedo maps scaled down by one common factor to a plausible range, then clipped to [0, 1].
+
+    For estimates known only up to a scale (a fit's light intensity, a
+    baseline's exposure): the factor brings the largest of the maps'
+    ``percentile``-th percentiles down to 1, so that the few brightest texels
+    are clipped instead of the whole map being dimmed for them. Maps already
+    in range are only clipped (the factor is never above 1).
+
+    Parameters
+    ----------
+    albedo, *more : ndarray
+        Non-negative albedo maps of any shapes (e.g. diffuse, then specular),
+        scaled together.
+    percentile : float, optional
+        The percentile (0-100) brought to at most 1.
+
+    Returns
+    -------
+    scaled... : ndarray
+        Each map times the factor, clipped to [0, 1], in the order given (one
+        array per map, dtype kept).
+    factor : float
+        ``min(1, 1 / max_k P_k)`` with ``P_k`` the ``percentile``-th percentile
+        of map k (1 for all-zero maps).
+
+    Examples
+    --------
+    >>> diffuse, specular, factor = plausible_albedo(np.array([1.0, 2.0, 8.0]), np.array([0.2, 0.2, 0.2]),
+    ...                                              percentile=50)
+    >>> diffuse, specular, factor
+    (array([0.5, 1. , 1. ]), array([0.1, 0.1, 0.1]), 0.5)
+    """
+    maps = (albedo, *more)
+    top = max(max(float(np.percentile(a, percentile)) for a in maps), 1e-12)
+    factor = min(1.0, 1.0 / top)
+    return (*(np.clip(a * factor, 0.0, 1.0) for a in maps), factor)
+
 
 @dataclasses.dataclass
 class SVBRDF:

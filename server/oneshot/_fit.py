@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from server.material import BRDF_MODELS, Camera, render, render_with_vjp, to_ggx
+from server.material import BRDF_MODELS, Camera, plausible_albedo, render, render_with_vjp, to_ggx
 from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
@@ -321,12 +321,10 @@ def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report)
 
 
 def _finish(svbrdf):
-    """Unit normals, albedos scaled down so their 99.5th percentile is at most 1; returns (svbrdf, factor)."""
+    """Unit normals, albedos at a plausible scale (:func:`server.material.plausible_albedo`); returns (maps, factor)."""
     normal = svbrdf.normal / np.linalg.norm(svbrdf.normal, axis=-1, keepdims=True)
-    top = max(float(np.percentile(svbrdf.diffuse, 99.5)), float(np.percentile(svbrdf.specular, 99.5)), 1e-12)
-    factor = min(1.0, 1.0 / top)
-    return svbrdf.replace(diffuse=np.clip(svbrdf.diffuse * factor, 0.0, 1.0),
-                          specular=np.clip(svbrdf.specular * factor, 0.0, 1.0), normal=normal), factor
+    diffuse, specular, factor = plausible_albedo(svbrdf.diffuse, svbrdf.specular)
+    return svbrdf.replace(diffuse=diffuse, specular=specular, normal=normal), factor
 
 
 def _overlay(problem, renderings):

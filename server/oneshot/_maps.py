@@ -27,21 +27,10 @@ from __future__ import annotations
 import numpy as np
 
 from server.material import SVBRDF
-
-R_MIN = 0.03
-"""Smallest roughness of the fit."""
+from server.material.microfacet import MIN_ROUGHNESS as R_MIN
+from server.material.microfacet import roughness_from_logit, roughness_logit
 
 GROUPS = ("diffuse", "specular", "roughness", "height")
-
-
-def _sigmoid(v):
-    return 0.5 * (1.0 + np.tanh(0.5 * v))
-
-
-def roughness_variable(roughness):
-    """The channel value of a roughness."""
-    q = np.clip((np.asarray(roughness, np.float64) - R_MIN) / (1.0 - R_MIN), 1e-6, 1 - 1e-6)
-    return np.log(q / (1.0 - q))
 
 
 class Layout:
@@ -81,7 +70,7 @@ class Layout:
         specular = np.exp(u[3:3 + k]).transpose(1, 2, 0)
         if k == 1:
             specular = np.repeat(specular, 3, axis=2)
-        roughness = R_MIN + (1.0 - R_MIN) * _sigmoid(u[3 + k])
+        roughness = roughness_from_logit(u[3 + k])
         s_col, s_row = self.slopes(u[4 + k])
         normal = np.stack([-s_col, s_row, np.ones_like(s_col)], axis=-1)
         maps = SVBRDF(diffuse=diffuse, specular=specular, roughness=roughness, normal=normal, model=model)
@@ -113,7 +102,7 @@ class Layout:
         u[0:3] = np.log(np.maximum(diffuse, 1e-6)).transpose(2, 0, 1)
         spec = np.log(np.maximum(specular, 1e-6)).transpose(2, 0, 1)
         u[3:3 + k] = spec if k == 3 else spec.mean(axis=0, keepdims=True)
-        u[3 + k] = roughness_variable(np.broadcast_to(svbrdf.roughness, shape))
+        u[3 + k] = roughness_logit(np.broadcast_to(svbrdf.roughness, shape))
         if height is not None:
             u[4 + k] = height
         return u

@@ -68,6 +68,7 @@ import numpy as np
 
 from server.capture import CaptureError, ImageTooSmall, Issue, OverExposed, luminance
 from server.material import SVBRDF, Camera, PointLight, render
+from server.material.microfacet import roughness_from_logit, roughness_logit
 from server.oneshot._data import TileTransform, tone
 
 MIN_TILES = 4
@@ -185,16 +186,6 @@ def highlight_contrast(photo):
     return float(np.log(max(float(blurred.max()), 1e-12) / max(median, 1e-12)))
 
 
-def _sigmoid(v):
-    return 1.0 / (1.0 + np.exp(-v))
-
-
-def _logit(roughness):
-    """The homogeneous fit's roughness variable: roughness = 0.03 + 0.97 sigmoid(v)."""
-    q = (roughness - 0.03) / 0.97
-    return float(np.log(q / (1.0 - q)))
-
-
 def homogeneous_fit(photo, camera, *, model, fit_offset=True):
     """Fit one constant material and the mirror-point offset under the flash to a small copy of the photo.
 
@@ -228,7 +219,7 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True):
 
     def material(p):
         return SVBRDF.constant(shape, diffuse=np.exp(p[:3]), specular=float(np.exp(p[3])),
-                               roughness=0.03 + 0.97 * float(_sigmoid(p[4])), model=model)
+                               roughness=float(roughness_from_logit(p[4])), model=model)
 
     def radiance(p):
         eye = np.array([p[5], p[6], cam.distance])
@@ -240,12 +231,13 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True):
         return np.concatenate([r, PULL * np.sqrt(r.size) * (p[3:5] - p_prior)])
 
     level = np.median(small.reshape(-1, 3), axis=0) * np.pi
-    p_prior = np.array([np.log(0.04), _logit(0.4)])
+    p_prior = np.array([np.log(0.04), roughness_logit(0.4)])
     best = None
     for roughness in (0.15, 0.45):
-        p0 = np.concatenate([np.log(np.clip(level, 2e-3, 1e3)), [np.log(0.04)], [_logit(roughness)], [0.0, 0.0]])
-        lower = np.concatenate([np.full(3, np.log(1e-3)), [np.log(1e-3), _logit(0.06)], -bound])
-        upper = np.concatenate([np.full(3, np.log(1e3)), [np.log(1e3), _logit(0.7)], bound])
+        p0 = np.concatenate([np.log(np.clip(level, 2e-3, 1e3)), [np.log(0.04)], [roughness_logit(roughness)],
+                             [0.0, 0.0]])
+        lower = np.concatenate([np.full(3, np.log(1e-3)), [np.log(1e-3), roughness_logit(0.06)], -bound])
+        upper = np.concatenate([np.full(3, np.log(1e3)), [np.log(1e3), roughness_logit(0.7)], bound])
         fit = least_squares(residual, p0, bounds=(lower, upper), loss="soft_l1", f_scale=0.05,
                             diff_step=1e-4, max_nfev=30, tr_solver="lsmr",
                             x_scale=np.array([1, 1, 1, 1, 1, 0.05, 0.05]))

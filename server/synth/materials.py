@@ -41,12 +41,10 @@ import inspect
 
 import numpy as np
 
+from server.material.microfacet import MIN_ROUGHNESS
 from server.material.svbrdf import SVBRDF
 from server.synth._noise import (as_generator, disk_kernel, fbm_noise, gaussian_noise, height_to_normal,
                                  impulses, line_kernel, periodic_convolve, periodic_warp, smoothstep, voronoi)
-
-MIN_ROUGHNESS = 0.03
-"""Roughness floor of all families (GGX alpha >= 9e-4)."""
 
 
 def _family(func):

@@ -5,7 +5,7 @@ Every baseline has constant specular F0 :data:`BASELINE_SPECULAR`, roughness
 :class:`~tools.bench.inputs.Inputs`; it returns ``(SVBRDF, info)``. The flash
 intensity is nominal and the photos auto-exposed, so a raw albedo estimate has
 an arbitrary scale: it is brought down to a plausible one
-(:func:`plausible_albedo`) rather than clipped.
+(:func:`server.material.plausible_albedo`) rather than clipped.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from server.capture import AlignmentError, align_pair
-from server.material import SVBRDF, render
+from server.material import SVBRDF, plausible_albedo, render
 
 from tools.bench.inputs import CLIPPED
 
@@ -44,26 +44,6 @@ def flash_shading(inputs):
     specular = render(base, points, eye, inputs.flash_light)
     unit_diffuse = render(base.replace(diffuse=np.ones_like(base.diffuse)), points, eye, inputs.flash_light) - specular
     return base, specular, unit_diffuse
-
-
-def plausible_albedo(diffuse):
-    """Scale a diffuse estimate down so that its 99.5th percentile is at most 1, then clip to [0, 1].
-
-    Parameters
-    ----------
-    diffuse : (H, W, 3) ndarray
-        Non-negative albedo estimate at an arbitrary scale.
-
-    Returns
-    -------
-    albedo : (H, W, 3) ndarray
-        The scaled albedo, in [0, 1].
-    factor : float
-        The factor applied (1 where the 99.5th percentile is already at most 1).
-    """
-    top = float(np.percentile(diffuse, 99.5))
-    factor = 1.0 / top if top > 1.0 else 1.0
-    return np.clip(diffuse * factor, 0.0, 1.0), factor
 
 
 def photo_as_albedo(inputs):
