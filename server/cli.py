@@ -208,8 +208,9 @@ def _json_value(text):
 def run_reconstruction(method, args, *, capture, noflash=None, stage_text, summary):
     """Run a reconstruction method for a subcommand, with a progress bar on stderr, and print its summary.
 
-    The options are checked (:func:`method_options`) before anything is read
-    or computed.
+    The options (:func:`method_options`) and the output folder
+    (:func:`check_output_folder`) are checked before anything is read or
+    computed.
 
     Parameters
     ----------
@@ -235,6 +236,7 @@ def run_reconstruction(method, args, *, capture, noflash=None, stage_text, summa
     from server.reconstruct import reconstruct
 
     options = method_options(method, args)
+    check_output_folder(args.output, name="-o/--output")
     photo_arguments = ({"colorspace": "linear" if args.linear else "srgb", "focal_35mm": args.focal35}
                        if hasattr(args, "linear") else {})
     bar = tqdm(total=100, desc=method, unit="%", file=sys.stderr, disable=args.no_progress,

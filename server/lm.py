@@ -118,7 +118,7 @@ DAMPING = ("global", "per_block")
 STATUS_MESSAGES = {
     0: "converged: the objective's relative change fell below the tolerance",
     1: "iteration limit reached",
-    2: "no step lowered the objective (every step rejected at the largest damping)",
+    2: "no step lowered the objective (every retry rejected, or every block rejected at the largest damping)",
 }
 """Meaning of :attr:`LMResult.status`."""
 
@@ -137,7 +137,7 @@ class LMResult:
         A key of :data:`STATUS_MESSAGES`.
     message : str
     cost : list of float
-        E at the start and after every iteration that changed ``x``.
+        E at the start, then after every accepted step (global rule) or every iteration (per-block rule).
     iterations : int
         Steps solved for (retries of the global rule not counted).
     accepted : int

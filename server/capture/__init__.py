@@ -9,7 +9,7 @@ The front door of every reconstruction method::
     alignment = align_pair(flash, noflash)       # AlignmentError if they do not match
     warnings = validate_capture(flash, noflash, alignment=alignment)   # raises on errors
 
-Conventions (DESIGN.md section 3): images are float32 linear RGB, shape
+Conventions (docs/conventions.md): images are float32 linear RGB, shape
 (H, W, 3), upright (EXIF orientation applied). The sRGB curve lives here
 (:func:`srgb_to_linear`, :func:`linear_to_srgb`) and nowhere else. Focal
 length in pixels is ``f35 / 36 * long side`` (:func:`focal_px`). Problems with

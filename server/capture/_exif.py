@@ -16,7 +16,7 @@ key                     type       EXIF tag
 ``orientation``         int        Orientation (0x0112), 1..8: the rotation that was applied
 ======================  =========  ===================================================
 
-Focal length in pixels follows DESIGN.md section 3: the 36 mm side of the
+Focal length in pixels follows docs/conventions.md: the 36 mm side of the
 35 mm frame spans the image's long side, ``f_px = f35 / 36 * max(W, H)``.
 """
 
@@ -161,7 +161,7 @@ def focal_px(photo, *, default_35mm=None):
 
     Notes
     -----
-    ``f_px = f35 / 36 * max(width, height)`` (DESIGN.md section 3). The real
+    ``f_px = f35 / 36 * max(width, height)`` (docs/conventions.md). The real
     FocalLength tag alone is not used: without the sensor size it does not
     give a field of view. A photo cropped after capture keeps its EXIF, so
     its focal length is then underestimated.

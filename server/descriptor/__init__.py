@@ -3,7 +3,7 @@
 Gatys et al. (2015) describe a texture by the Gram matrices of a pretrained
 VGG's activations (the thesis, 6.3.1); Publication III compares renderings
 with photo tiles through them.  onnxruntime runs graphs forward only, so the
-gradient is a graph of its own, written by hand (DESIGN.md section 5).  The
+gradient is a graph of its own, written by hand (docs/descriptor.md).  The
 graphs are built by :func:`export_models` (``svbrdf export-models``) into
 ``onnx_models/``; this package runs them on numpy arrays.
 

@@ -1,7 +1,7 @@
 """Export of SVBRDF results: PNG, EXR, glTF, manifest, previews and zip.
 
 The front door is :func:`export_result`, which writes the result folder of
-DESIGN.md section 3; :func:`read_maps` reads one back. One module per format:
+docs/conventions.md; :func:`read_maps` reads one back. One module per format:
 
 - :mod:`.png` -- 8/16-bit map PNGs (colour maps sRGB, the rest linear)
 - :mod:`.exr` -- float32 EXR maps, linear

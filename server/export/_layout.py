@@ -1,6 +1,6 @@
 """Texture layouts: how each SVBRDF map becomes image channels, and back.
 
-Conventions (DESIGN.md section 3), stated once here and shared by the PNG, EXR
+Conventions (docs/conventions.md), stated once here and shared by the PNG, EXR
 and glTF writers:
 
 - **Colour maps** (``diffuse``, ``specular``): RGB. Integer images are

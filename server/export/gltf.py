@@ -3,7 +3,7 @@
 Geometry
 --------
 One quad, centred at the origin in the glTF XY plane, front face +Z, so the
-glTF frame *is* the capture world frame (DESIGN.md section 3: x along image
+glTF frame *is* the capture world frame (docs/conventions.md: x along image
 columns, y up the image, z toward the camera). Its long side is 1 and its
 aspect ratio is the maps' (W / H). glTF's UV origin is the image's top-left,
 so image row 0 is v = 0 (the quad's top edge, +y) and column 0 is u = 0 (its

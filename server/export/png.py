@@ -1,6 +1,6 @@
 """PNG map files: 8- or 16-bit, in the layouts of :mod:`server.export._layout`.
 
-Files written by :func:`write_map_pngs` (DESIGN.md section 3, "Result files"):
+Files written by :func:`write_map_pngs` (docs/conventions.md, "Result files"):
 
 =========================  ========  ===========================================
 file                       channels  encoding

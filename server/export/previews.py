@@ -13,7 +13,7 @@ name          position (x, y, z)   what it shows
 ``grazing``   (0, 2, 0.35)         from the top edge at 10 deg elevation
 ============  ===================  =========================================
 
-Positions are in camera heights (world frame of DESIGN.md section 3: x to the
+Positions are in camera heights (world frame of docs/conventions.md: x to the
 image's right, y up the image, z toward the camera). Each new light's
 intensity is ``|position|**2`` (times the camera distance squared), so it
 delivers the same ``I / r**2`` at the sample centre as the unit flash at the

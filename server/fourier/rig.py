@@ -1,6 +1,6 @@
 """Geometry of the monitor rig: sample plane, camera, monitor pose and emission.
 
-Conventions, stated once here (DESIGN.md section 3, the thesis figure 5.1):
+Conventions, stated once here (docs/conventions.md, the thesis figure 5.1):
 
 - World frame: the sample is the plane z = 0, x along the texel columns, y up
   the texel rows (toward row 0), z out of the sample. Lengths are metres.

@@ -1,6 +1,6 @@
 """Conversion of paper-model SVBRDFs (Blinn-Phong, Model A) to GGX maps for export.
 
-Every export uses GGX (DESIGN.md section 3). A ``blinn_phong`` or ``model_a``
+Every export uses GGX (docs/conventions.md). A ``blinn_phong`` or ``model_a``
 SVBRDF is converted per texel by matching its specular lobe, as the flash
 camera sees it, with a GGX lobe:
 

@@ -1,6 +1,6 @@
 """Capture geometry: the sample plane, the camera and point lights.
 
-World frame (DESIGN.md section 3): the sample is the plane z = 0; world x runs
+World frame (docs/conventions.md): the sample is the plane z = 0; world x runs
 along image columns (left to right), world y runs up the image (toward row 0),
 z points to the camera. The reference camera looks straight down from
 (0, 0, d) with d = 1, so lengths are in units of the camera height. Pixel

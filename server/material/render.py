@@ -1,6 +1,6 @@
 """The renderer: radiance of SVBRDF maps under point lights, and its exact derivatives.
 
-This is the single source of truth for appearance (DESIGN.md section 2):
+This is the single source of truth for appearance (docs/conventions.md):
 synthetic data, every fitting loss, previews and the benchmark call it.
 
 Radiance of texel p toward the eye e under a point light at l with intensity I

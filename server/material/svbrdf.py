@@ -1,6 +1,6 @@
 """The SVBRDF container: named parameter maps of one material sample.
 
-Conventions (DESIGN.md section 3), stated once here:
+Conventions (docs/conventions.md), stated once here:
 
 - Maps are float32 arrays indexed ``[row, col]``; row 0 is the top of the
   image (world +y), col 0 the left (world -x).

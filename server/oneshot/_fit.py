@@ -7,21 +7,16 @@ import time
 
 import numpy as np
 
-from server.material import BRDF_MODELS, Camera, plausible_albedo, render, render_with_vjp, to_ggx
+from server.material import Camera, plausible_albedo, render, render_with_vjp, to_ggx
+from server.methods import METHODS, FitResult
 from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
 from server.oneshot._priors import PRIOR_TERMS, StationarityPrior
 from server.oneshot._setup import _warning, build_problem
 
-DEFAULTS = {
-    "n_tiles": 15, "tile": 64, "working_side": 256, "spacing": 0.75, "levels": 2, "iterations": (120, 100),
-    "model": "ggx", "specular": "grey", "highlight": "fit", "preconditioner": "fourier", "descriptor": "gram",
-    "prior_weight": 0.05, "prior_terms": None, "prior_cutoff": 2.0, "low_cut": 2.0, "spectrum_power": 1.0,
-    "step_scales": None, "init_noise": 0.5, "patience": 15, "rel_tol": 1e-3, "max_seconds": None,
-    "expand": None, "rng": 0,
-}
-"""Default options of :func:`fit` (see its docstring)."""
+DEFAULTS = METHODS["oneshot"].defaults()
+"""Default options of :func:`fit` (the schema: :data:`server.methods.ONESHOT_OPTIONS`)."""
 
 PRESETS = {
     "default": {},
@@ -174,27 +169,11 @@ def _upsample(u, factor, layout):
 
 
 def _check_options(options):
-    unknown = set(options) - set(DEFAULTS) - {"preset", "model_dir", "threads", "provider", "layer_weights"}
-    if unknown:
-        raise ValueError(f"unknown oneshot options {sorted(unknown)}; known: {sorted(DEFAULTS)} and preset")
-    preset = options.get("preset", "default")
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)} (got {preset!r})")
-    merged = dict(DEFAULTS, **PRESETS[preset])
-    merged.update({k: v for k, v in options.items() if k in DEFAULTS})
-    extra = {k: options[k] for k in ("model_dir", "threads", "provider", "layer_weights") if k in options}
+    """The preset's and the given options over the defaults, checked (schema, then what it cannot say)."""
+    given = METHODS["oneshot"].check_options(options)
+    preset = given.get("preset", "default")
+    merged = dict(DEFAULTS, **PRESETS[preset], **given)
 
-    def positive_int(name, low=1):
-        value = merged[name]
-        if isinstance(value, bool) or int(value) != value or value < low:
-            raise ValueError(f"{name} must be an integer >= {low} (got {value!r})")
-        merged[name] = int(value)
-
-    positive_int("n_tiles")
-    positive_int("tile", 16)
-    positive_int("working_side", 16)
-    positive_int("levels")
-    positive_int("patience")
     levels = merged["levels"]
     if merged["tile"] % (16 * 2 ** (levels - 1)):
         raise ValueError(f"tile must be a multiple of {16 * 2 ** (levels - 1)} for {levels} level(s) "
@@ -205,38 +184,12 @@ def _check_options(options):
         raise ValueError(f"iterations must be a non-negative integer or one per level, coarse to fine "
                          f"({levels} values; got {merged['iterations']!r})")
     merged["iterations"] = tuple(int(i) for i in iterations)
-    for name, allowed in (("model", tuple(BRDF_MODELS)), ("specular", tuple(SPECULAR)),
-                          ("preconditioner", PRECONDITIONERS), ("descriptor", DESCRIPTORS)):
-        if merged[name] not in allowed:
-            raise ValueError(f"{name} must be one of {allowed} (got {merged[name]!r})")
-    if merged["model"] == "model_a":
-        raise ValueError("model must be 'ggx' or 'blinn_phong' (the one-shot fit is isotropic)")
-    for name in ("spacing", "prior_cutoff", "low_cut", "init_noise", "rel_tol"):
-        if not (np.isfinite(merged[name]) and merged[name] > 0):
-            raise ValueError(f"{name} must be a positive number (got {merged[name]!r})")
-    for name in ("prior_weight", "spectrum_power"):
-        if not (np.isfinite(merged[name]) and merged[name] >= 0):
-            raise ValueError(f"{name} must be a non-negative number (got {merged[name]!r})")
-    if merged["max_seconds"] is not None and not merged["max_seconds"] > 0:
-        raise ValueError(f"max_seconds must be positive or None (got {merged['max_seconds']!r})")
-    terms = merged["prior_terms"]
-    if terms is not None and (not isinstance(terms, dict) or set(terms) - set(PRIOR_TERMS)):
-        raise ValueError(f"prior_terms must be a dict with keys from {PRIOR_TERMS} (got {terms!r})")
-    scales = dict(STEP_SCALES, **(merged["step_scales"] or {}))
-    if set(scales) != set(STEP_SCALES) or not all(v > 0 for v in scales.values()):
-        raise ValueError(f"step_scales must map {tuple(STEP_SCALES)} to positive numbers "
-                         f"(got {merged['step_scales']!r})")
-    merged["step_scales"] = scales
-    highlight = merged["highlight"]
-    if not (highlight in ("fit", "centre") or (not isinstance(highlight, str) and np.shape(highlight) == (2,))):
-        raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
+    merged["step_scales"] = dict(STEP_SCALES, **(merged["step_scales"] or {}))
     if merged["expand"] is not None:
-        expand = tuple(int(v) for v in np.broadcast_to(merged["expand"], (2,)))
-        if min(expand) < 1:
-            raise ValueError(f"expand must be a positive (rows, cols) size (got {merged['expand']!r})")
-        merged["expand"] = expand
-    merged["preset"] = preset
-    return merged, extra
+        merged["expand"] = tuple(int(v) for v in merged["expand"])
+    if not isinstance(merged["highlight"], str):
+        merged["highlight"] = tuple(float(v) for v in merged["highlight"])
+    return merged
 
 
 def _photo_array(flash):
@@ -347,7 +300,8 @@ def _overlay(problem, renderings):
     return np.concatenate([photo, gap, pasted], axis=1).astype(np.float32)
 
 
-def fit(flash, noflash=None, *, camera, progress=None, **options):
+def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=None, provider=None,
+        layer_weights=None, **options):
     """Reconstruct a stationary SVBRDF tile from one flash photo (Publication III).
 
     Parameters
@@ -388,13 +342,18 @@ def fit(flash, noflash=None, *, camera, progress=None, **options):
           tile), ``spectrum_power`` (1; 0 = no photo spectrum weighting),
           ``step_scales`` (:data:`STEP_SCALES`), ``init_noise`` (0.5);
         - ``expand``: (rows, cols) of the tiled maps in ``extra_results``
-          (default: the working photo's size); ``rng``: seed or Generator of
-          the starting noise; ``model_dir``, ``threads``, ``provider``,
-          ``layer_weights``: passed to :mod:`server.descriptor`.
+          (default: the working photo's size); ``rng``: seed of the
+          starting noise.
+
+        The schema with ranges and help: :data:`server.methods.ONESHOT_OPTIONS`.
+    model_dir, threads, provider, layer_weights : optional
+        Operator settings passed to :mod:`server.descriptor` (ONNX model
+        folder, onnxruntime threads and execution provider, Gram layer
+        weights); not options, so never set through the API.
 
     Returns
     -------
-    server.reconstruct.FitResult
+    server.methods.FitResult
         ``svbrdf``: the S x S tile (``metadata["tileable"] = True``, albedos
         relative); ``extra_results["expanded"]``: the tile repeated to
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
@@ -410,11 +369,11 @@ def fit(flash, noflash=None, *, camera, progress=None, **options):
         ``NoHighlight``, ``OverExposed`` (the highlight is clipped),
         ``ImageTooSmall`` (too few tiles fit).
     """
-    from server.reconstruct import FitResult
-
     started = time.perf_counter()
     del noflash
-    settings, extra = _check_options(options)
+    settings = _check_options(options)
+    extra = {k: v for k, v in dict(model_dir=model_dir, threads=threads, provider=provider,
+                                   layer_weights=layer_weights).items() if v is not None}
     if not isinstance(camera, Camera):
         raise ValueError(f"camera must be a Camera (got {type(camera).__name__})")
     image = _photo_array(flash)

@@ -11,8 +11,8 @@ channels    group     map
 1           height    h in texels; ``normal ~ (-dh/dx, -dh/dy, 1)`` (integrable)
 ==========  ========  =============================================================
 
-Tangent-space x runs along columns and y up the rows (OpenGL, DESIGN.md
-section 3), so ``dh/dy = -dh/drow``. The slopes are spectral derivatives of
+Tangent-space x runs along columns and y up the rows (OpenGL,
+docs/conventions.md), so ``dh/dy = -dh/drow``. The slopes are spectral derivatives of
 the periodic height (multiplication by ``i omega`` in the DFT, zero at the
 Nyquist frequency), so the normal map tiles seamlessly and has no curl. The
 renderer normalises the raw normal itself and returns gradients for the raw

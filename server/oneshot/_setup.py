@@ -1,6 +1,6 @@
 """From a flash photo to the fitting problem: working image, lighting, highlight, tiles, input checks.
 
-Geometry (DESIGN.md section 3): the camera looks straight down from
+Geometry (docs/conventions.md): the camera looks straight down from
 ``(0, 0, 1)``; a pixel's surface point is ``camera.surface_points()``. A
 hand-held phone is never exactly head-on, and the flash sits beside the lens,
 so the highlight (the mirror point of the co-located flash and eye) is seldom

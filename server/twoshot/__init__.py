@@ -3,7 +3,7 @@
 The method assumes a *stationary* material: every tile of the photo shows the
 same kind of texture, under a different flash light direction. It summarises
 all tiles in one master tile and copies the answer back (the thesis, 6.2;
-DESIGN.md section 4). Five steps, one module each:
+docs/twoshot.md). Five steps, one module each:
 
 1. :mod:`~server.twoshot.tiling` and :mod:`~server.twoshot.transport` --
    working resolution, tile grid and master tile; BRIEF descriptors of the

@@ -8,7 +8,7 @@ luminance minus its local mean, which cancels the smooth room-light
 gradient and vignetting), packed into four ``uint64`` words; descriptors are
 compared by Hamming distance (``np.bitwise_count`` of the XOR).
 
-Matching is the hot loop: DESIGN.md section 4 measures brute force at about
+Matching is the hot loop: docs/twoshot.md measures brute force at about
 6 minutes for a 2 MP photo. :func:`match_windows` is a vectorised
 PatchMatch (Barnes et al. 2009): every query keeps its best match so far in
 its target window; each iteration proposes, for all queries at once, the

@@ -43,7 +43,7 @@ def test_ggx_specular_albedo_at_most_one(roughness, anisotropy, theta_o):
     """F0 = 1: the single-scattering GGX lobe never reflects more than it receives.
 
     (With diffuse albedo 1 as well the sum exceeds 1: f_r = rho_d / pi + lobe has
-    no energy coupling between the two terms, as glTF's and DESIGN.md's model.)
+    no energy coupling between the two terms, as glTF's and docs/conventions.md's model.)
     """
     albedo = _albedo("ggx", _direction(theta_o), diffuse=0.0, specular=1.0, roughness=roughness,
                      anisotropy=anisotropy, anisotropy_rotation=0.4)
