@@ -84,6 +84,8 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
     options = spec.check_options(options)
     if spec.needs_noflash and noflash is None:
         raise ValueError(f"method {method!r} needs a no-flash photo as well as the flash photo")
+    if spec.inputs == "session" and noflash is not None:
+        raise ValueError(f"method {method!r} reconstructs a rig session; it takes no no-flash photo")
     report = progress or (lambda stage, fraction, **details: None)
     timings = {}
     started = time.perf_counter()

@@ -132,7 +132,9 @@ def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None
         from server.export import export_result
 
         export_result(result.svbrdf, pathlib.Path(out) / "result", formats=("png16",),
-                      extra_images={"confidence": result.confidence}, manifest_extra={"capture": {"rig": rig.to_dict()}})
+                      extra_images={"confidence": result.confidence},
+                      manifest_extra={"method": {"name": "fourier", "status": result.status, "message": result.message},
+                                      "capture": {"rig": rig.to_dict()}})
     return report
 
 

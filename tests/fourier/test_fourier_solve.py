@@ -117,7 +117,7 @@ def test_round_trip_on_a_small_mix(tmp_path):
 def test_the_pipeline_exports_the_confidence_map(rig, glossy_grid, tmp_path):
     _, meas = glossy_grid
     options = {"coarse_size": 8, "stages": [[4, 2], [None, 2]], "final_stages": [[None, 1]]}
-    result, written = reconstruct("fourier", Session(meas, rig), tmp_path / "out", options=options)
+    result, written = reconstruct("fourier", Session(meas, rig), output=tmp_path / "out", options=options)
     assert "confidence.png" in written and "svbrdf.json" in written and "kurtosis.png" not in written
     manifest = json.loads((tmp_path / "out" / "svbrdf.json").read_text())
     assert manifest["method"]["name"] == "fourier" and "confidence" in json.dumps(manifest["extras"])
