@@ -1,0 +1,94 @@
+"""server.methods: the method contract, its option schemas and the registry."""
+
+import inspect
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+from server.methods import INPUTS, KINDS, METHODS, FitResult, Method, Option, OptionError
+
+
+def test_every_method_is_registered_under_its_name_and_loads():
+    assert set(METHODS) == {"twoshot", "oneshot", "fourier"}
+    for name, spec in METHODS.items():
+        assert spec.name == name and spec.inputs in INPUTS and spec.kind in KINDS
+        module = spec.load()
+        assert callable(module.fit)
+        if spec.inputs == "session":
+            assert callable(module.load_session)
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_defaults_satisfy_their_own_schema_and_the_schema_is_valid(name):
+    spec = METHODS[name]
+    schema = spec.json_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    defaults = spec.defaults()
+    assert spec.check_options(defaults) == defaults
+    jsonschema.validate(json.loads(json.dumps({k: list(v) if isinstance(v, tuple) else v
+                                               for k, v in defaults.items()})), schema)
+    assert all(o.help and o.json_schema()["description"] == o.help for o in spec.options)
+    assert len(set(spec.option_names)) == len(spec.options)
+
+
+@pytest.mark.parametrize("name", ["twoshot", "oneshot"])
+def test_photo_methods_take_the_contracts_arguments(name):
+    parameters = inspect.signature(METHODS[name].load().fit).parameters
+    assert list(parameters)[:2] == ["flash", "noflash"]
+    assert parameters["camera"].kind is inspect.Parameter.KEYWORD_ONLY and "progress" in parameters
+
+
+def test_check_options_returns_the_given_options_and_resolve_fills_defaults():
+    spec = METHODS["oneshot"]
+    assert spec.check_options(None) == {}
+    assert spec.check_options({"iterations": (3, 2), "rng": np.int64(4)}) == {"iterations": (3, 2), "rng": 4}
+    resolved = spec.resolve({"tile": 128})
+    assert resolved["tile"] == 128 and resolved["n_tiles"] == spec.option("n_tiles").default
+
+
+@pytest.mark.parametrize("options, option, words", [
+    ({"threads": 64}, "threads", "unknown option 'threads' for method 'oneshot'; it accepts: preset, n_tiles"),
+    ({"tile": 8}, "tile", "option 'tile': 8 is less than the minimum of 16 (allowed: an integer from 16 to 1024)"),
+    ({"tile": True}, "tile", "True is not of type 'integer'"),
+    ({"specular": "gold"}, "specular", "allowed: one of 'grey', 'rgb'"),
+    ({"iterations": [1, "a"]}, "iterations", "option 'iterations'[1]"),
+    ({"expand": [0, 4]}, "expand", "allowed: a list of 2 items, each an integer from 1 to 16384 or null"),
+    ({"prior_terms": {"colour": 1}}, "prior_terms", "'colour' is not one of"),
+    ([("tile", 64)], "options", "options must be an object"),
+])
+def test_a_bad_option_names_itself_and_what_is_allowed(options, option, words):
+    with pytest.raises(OptionError) as info:
+        METHODS["oneshot"].check_options(options)
+    assert info.value.option == option and words in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_option_json_schema_carries_default_and_description():
+    option = Option("steps", {"type": "integer", "minimum": 0}, (1, 2), "how many")
+    assert option.json_schema() == {"type": "integer", "minimum": 0, "default": [1, 2], "description": "how many"}
+    assert option.allowed() == "an integer of at least 0"
+    assert Option("x", {"type": "number", "exclusiveMinimum": 0}, 1.0, "h").allowed() == "a number above 0"
+    assert Option("x", {"type": "boolean"}, True, "h").allowed() == "true or false"
+
+
+def test_method_rejects_unknown_inputs_and_kinds():
+    with pytest.raises(ValueError, match="inputs"):
+        Method("m", "mod", inputs="video", needs_noflash=False, kind="pixel", description="d")
+    with pytest.raises(ValueError, match="kind"):
+        Method("m", "mod", inputs="photos", needs_noflash=False, kind="voxel", description="d")
+
+
+def test_fit_result_defaults_are_independent():
+    a, b = FitResult(None), FitResult(None)
+    a.info["x"] = 1
+    assert b.info == {} and a.extra_images == {} and a.extra_results == {}
+
+
+def test_the_module_examples_hold():
+    import doctest
+
+    import server.methods
+
+    assert doctest.testmod(server.methods).failed == 0
