@@ -25,8 +25,9 @@ run: setup
 demo: setup
 	$(BIN)/svbrdf demo -o $(OUT)
 
-## test: the whole test suite
+## test: the import contracts of pyproject.toml (import-linter), then the whole test suite
 test: setup
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest
 
 bench: setup
