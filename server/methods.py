@@ -378,7 +378,7 @@ ONESHOT_OPTIONS = (
            "per-group optimiser step scales", syntax="json"),
     Option("init_noise", _number(above=0, high=10), 0.5, "amplitude of the starting noise"),
     Option("patience", _int(1, 1000), 15, "iterations over which the loss must fall by rel_tol to go on"),
-    Option("rel_tol", _number(above=0, high=1), 1e-3, "early stop: least relative loss decrease per iteration"),
+    Option("rel_tol", _number(above=0, high=100), 1e-3, "early stop: least relative loss decrease per iteration"),
     Option("max_seconds", _number(above=0, high=86400, nullable=True), None, "time limit of the optimisation (s)"),
     Option("expand", _pair(_int(1, 16384), nullable=True), None, "(rows, cols) of the tiled maps in expanded/ "
            "(default: the working photo's size)", syntax="size"),

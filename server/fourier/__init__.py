@@ -42,7 +42,7 @@ Public API
 - :mod:`~server.fourier.data`: :class:`Measurements`, :class:`RigDataError`
 - :mod:`~server.fourier.simulate`: :func:`simulate`, :func:`capture`, :func:`simulate_measurements`
 - :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
-- :mod:`~server.fourier.solve`: :func:`solve` -> :class:`FourierResult`, :class:`Priors`
+- :mod:`~server.fourier.solve`: :func:`solve` -> :class:`server.methods.FitResult`, :class:`Priors`
 - :mod:`~server.fourier.method`: the rig as a method of :mod:`server.methods`: :func:`load_session`
   -> :class:`Session`, :func:`fit` -> :class:`server.methods.FitResult`
 - :mod:`~server.fourier.session`: session folders (manifest, photos) -> measurements
@@ -59,11 +59,11 @@ from .data import Measurements, RigDataError, check_frequencies, check_saturatio
 from .patterns import FREQUENCIES, binary_frames, on_counts, pattern_parts, recombine, window_sigma
 from .rig import Emission, Rig, default_rig, sample_points
 from .simulate import capture, simulate, simulate_measurements
-from .solve import STATUS_MESSAGES, FourierResult, solve
+from .solve import STATUS_MESSAGES, solve
 from .method import Session, fit, load_session
 
 __all__ = [
-    "FREQUENCIES", "SAMPLES", "STATUS_MESSAGES", "Emission", "FourierResult", "Measurements", "Priors", "Rig",
+    "FREQUENCIES", "SAMPLES", "STATUS_MESSAGES", "Emission", "Measurements", "Priors", "Rig",
     "RigDataError", "Session", "binary_frames", "capture", "check_frequencies", "check_saturation", "default_rig",
     "fit", "load_session", "on_counts", "pattern_parts", "recombine", "sample_points", "simulate", "simulate_measurements", "solve",
     "window_sigma",

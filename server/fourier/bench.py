@@ -122,18 +122,20 @@ def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None
                                         "roughness_mae": errs["roughness_mae"],
                                         "normal_angle_mean_deg": errs["normal_angle_mean_deg"],
                                         "relighting_rmse": rel["rmse"], "relighting_relative_rmse": rel["relative_rmse"]}
-    figures["confidence_mean"] = float(result.confidence.mean())
+    confidence = result.extra_images["confidence"]
+    figures["confidence_mean"] = float(confidence.mean())
     report = {"sample": sample, "size": size, "seed": seed, "noise": noise, "rig": rig.to_dict(),
               "simulation_s": None if cached else sim_s, "solve_s": result.info["time_s"],
-              "status": result.status, "message": result.message, "figures": figures,
+              "status": result.info["status"], "message": result.info["message"], "figures": figures,
               "solve": result.info, "machine": {"python": platform.python_version(), "cpu": platform.processor()}}
     if out is not None:
         write_report(report, result, truth, points, geometries, out)
         from server.export import export_result
 
         export_result(result.svbrdf, pathlib.Path(out) / "result", formats=("png16",),
-                      extra_images={"confidence": result.confidence},
-                      manifest_extra={"method": {"name": "fourier", "status": result.status, "message": result.message},
+                      extra_images=result.extra_images,
+                      manifest_extra={"method": {"name": "fourier", "status": result.info["status"],
+                                                 "message": result.info["message"]},
                                       "capture": {"rig": rig.to_dict()}})
     return report
 
@@ -156,7 +158,7 @@ def write_report(report, result, truth, points, geometries, out):
     maps = error_maps(result.svbrdf, truth, points=points, geometries=geometries)
     for name, err in maps.items():
         Image.fromarray(error_image(err, vmax=ERROR_MAP_VMAX.get(name))).save(out / "maps" / f"error_{name}.png")
-    Image.fromarray(np.clip(result.confidence * 255, 0, 255).astype(np.uint8)).save(out / "maps" / "confidence.png")
+    Image.fromarray(np.clip(result.extra_images["confidence"] * 255, 0, 255).astype(np.uint8)).save(out / "maps" / "confidence.png")
     for name in ("diffuse", "specular", "roughness", "normal"):
         pair = [_visual(getattr(m, name), name) for m in (truth, result.svbrdf)]
         Image.fromarray(np.concatenate(pair, axis=1)).save(out / "maps" / f"{name}_truth_vs_estimate.png")

@@ -1,10 +1,11 @@
 """The monitor rig as a reconstruction method of :mod:`server.methods`.
 
 :func:`load_session` reads and checks a session (a session folder, or
-measurements with their rig) the way the solver will; :func:`fit` solves it
-(:func:`server.fourier.solve`) and returns a :class:`server.methods.FitResult`
-like every other method: the maps, the confidence map (and the kurtosis map
-when it was fitted) as extra images, and the solver's report as ``info``.
+measurements with their rig) the way the solver will; :func:`fit` checks the
+options against the method's schema and solves it (:func:`server.fourier.solve`),
+which returns a :class:`server.methods.FitResult` like every other method: the
+maps, the confidence map (and the kurtosis map when it was fitted) as extra
+images, and the solver's report as ``info``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
-
-from server.methods import METHODS, FitResult
+from server.methods import METHODS
 
 from .data import Measurements, check_saturation
 from .rig import Rig
@@ -107,12 +106,8 @@ def fit(session, *, progress=None, priors=None, chunk=4096, **options):
 
     Returns
     -------
-    FitResult
-        ``svbrdf``: isotropic GGX maps of the texel grid;
-        ``extra_images``: ``confidence`` (H, W) in [0, 1] and, when it was
-        fitted, ``kurtosis`` (the width ratio halved, so 0.5 = GGX tails);
-        ``info``: the solver's report with ``status``, ``message`` and the
-        mean confidence.
+    server.methods.FitResult
+        What :func:`server.fourier.solve` returns.
 
     Raises
     ------
@@ -125,12 +120,5 @@ def fit(session, *, progress=None, priors=None, chunk=4096, **options):
         raise ValueError(f"session must be a server.fourier.Session, got {type(session).__name__}")
     settings = METHODS["fourier"].resolve(options)
     report = progress or (lambda stage, fraction, **details: None)
-    solved = solve(session.measurements, session.rig, priors=priors, chunk=chunk,
-                   progress=lambda fraction, text: report("solve", fraction, message=text), **settings)
-    images = {"confidence": solved.confidence}
-    if settings["fit_kurtosis"]:
-        images["kurtosis"] = np.clip(solved.kurtosis / 2, 0, 1)
-    info = dict(solved.info, status=solved.status, message=solved.message,
-                confidence={"mean": float(solved.confidence.mean()),
-                            "median": float(np.median(solved.confidence))})
-    return FitResult(solved.svbrdf, extra_images=images, info=info)
+    return solve(session.measurements, session.rig, priors=priors, chunk=chunk,
+                 progress=lambda fraction, text: report("solve", fraction, message=text), **settings)

@@ -43,6 +43,7 @@ import cv2
 import numpy as np
 
 from server.material import SVBRDF
+from server.methods import FitResult
 
 from . import _lm, model
 from ._priors import Priors, edge_weights, prior_system
@@ -55,7 +56,7 @@ STATUS_MESSAGES = {
     1: "iteration limit reached at the finest level",
     2: "no texel could improve further (every step rejected at maximal damping)",
 }
-"""Meaning of :attr:`FourierResult.status`."""
+"""Meaning of the solve's ``info["status"]``."""
 
 DEFAULT_STAGES = ((4, 6), (10, 6), (None, 10))
 """(max frequency in infinity norm or None for all, LM iterations) per stage at the coarsest level."""
@@ -71,36 +72,6 @@ CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "rou
 
 _INIT_ROUGHNESS = (0.06, 0.1, 0.15, 0.22, 0.32, 0.45, 0.65, 0.9)
 _INIT_SLOPES = np.linspace(-0.24, 0.24, 7)
-
-
-@dataclasses.dataclass
-class FourierResult:
-    """What :func:`solve` returns.
-
-    Attributes
-    ----------
-    svbrdf : SVBRDF
-        Isotropic GGX maps (diffuse, specular F0, roughness, normal).
-    confidence : (H, W) float32 ndarray
-        In [0, 1]; see the module notes.
-    kurtosis : (H, W) float32 ndarray
-        Fitted width ratio of the wide slope Gaussian relative to GGX's (1 = GGX tails).
-    params : (H, W, P) float32 ndarray
-        The raw parameter vectors (:data:`server.fourier.model.PARAMS`).
-    status : int
-        A key of :data:`STATUS_MESSAGES`.
-    message : str
-    info : dict
-        Timings, iterations and costs per level and stage, settings, warnings.
-    """
-
-    svbrdf: SVBRDF
-    confidence: np.ndarray
-    kurtosis: np.ndarray
-    params: np.ndarray
-    status: int
-    message: str
-    info: dict
 
 
 def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAGES, fine_stages=DEFAULT_FINE_STAGES,
@@ -134,7 +105,15 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
 
     Returns
     -------
-    FourierResult
+    server.methods.FitResult
+        ``svbrdf``: isotropic GGX maps (diffuse, specular F0, roughness,
+        normal) of the texel grid; ``extra_images``: ``confidence`` (H, W) in
+        [0, 1] (see the module notes) and, with ``fit_kurtosis``,
+        ``kurtosis``: the fitted width ratio of the wide slope Gaussian to
+        GGX's, halved (0.5 = GGX tails); ``info``: timings, iterations and
+        costs per level and stage, settings, ``status`` (a key of
+        :data:`STATUS_MESSAGES`), ``message``, the confidence's mean and
+        median, warnings.
 
     Raises
     ------
@@ -222,8 +201,12 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
     svbrdf = to_svbrdf(u)
     svbrdf.metadata.update(method="fourier", scale=("albedos are absolute when rig.radiance is the calibrated "
                                                     "white radiance; relative otherwise"))
-    return FourierResult(svbrdf, confidence, np.exp(u[..., KURTOSIS]).astype(np.float32), u.astype(np.float32),
-                         status, STATUS_MESSAGES[status], info)
+    images = {"confidence": confidence}
+    if fit_kurtosis:
+        images["kurtosis"] = np.clip(np.exp(u[..., KURTOSIS]) / 2, 0, 1).astype(np.float32)
+    info.update(status=status, message=STATUS_MESSAGES[status],
+                confidence={"mean": float(confidence.mean()), "median": float(np.median(confidence))})
+    return FitResult(svbrdf, extra_images=images, info=info)
 
 
 def to_svbrdf(params):

@@ -45,11 +45,13 @@ def _angles(a, b):
 def test_recovers_glossy_texels(rig, glossy_grid):
     truth, meas = glossy_grid
     res = solve(meas, rig, priors=Priors(smoothness=0.0), coarse_size=8)
-    assert res.status in (0, 1, 2) and res.message
+    assert res.info["status"] in (0, 1, 2) and res.info["message"]
     assert np.median(_angles(res.svbrdf.normal, truth.normal)) < 1.0
     assert np.median(np.abs(res.svbrdf.roughness - truth.roughness)) < 0.03
     assert np.median(np.abs(res.svbrdf.specular - truth.specular)) < 0.05
-    assert res.confidence.shape == truth.shape and 0 <= res.confidence.min() <= res.confidence.max() <= 1
+    confidence = res.extra_images["confidence"]
+    assert confidence.shape == truth.shape and 0 <= confidence.min() <= confidence.max() <= 1
+    assert set(res.extra_images) == {"confidence"}
 
 
 def test_albedos_are_unbiased_where_the_data_barely_separates_them(rig):

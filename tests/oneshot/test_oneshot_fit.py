@@ -21,8 +21,8 @@ def small(tiny_models):
                                                         ("fourier", "spectrum")])
 def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_models, preconditioner, descriptor):
     photo, camera, _ = synthetic_capture
-    settings, extra = _fit._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor,
-                                               prior_weight=0.5, model_dir=tiny_models))
+    settings = _fit._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor, prior_weight=0.5))
+    extra = {"model_dir": tiny_models}
     problem = build_problem(photo, camera, tile=32, n_tiles=4, spacing=0.75, working_side=96, model="ggx",
                             highlight="fit", descriptor_options={"model_dir": tiny_models})
     level = _fit._make_level(problem, 1, settings, extra)
@@ -141,7 +141,7 @@ def test_bench_run_takes_options_from_the_environment(synthetic_capture, small, 
 @pytest.mark.parametrize("options, match", [
     ({"n_tiles": 0}, "n_tiles"), ({"tile": 40, "levels": 1}, "multiple of 16"),
     ({"tile": 48, "levels": 2}, "multiple of 32"), ({"iterations": (3,), "levels": 2}, "iterations"),
-    ({"model": "phong"}, "model"), ({"model": "model_a"}, "isotropic"),
+    ({"model": "phong"}, "model"), ({"model": "model_a"}, "one of .ggx., .blinn_phong."),
     ({"preconditioner": "wavelet"}, "preconditioner"), ({"descriptor": "lpips"}, "descriptor"),
     ({"prior_weight": -1}, "prior_weight"), ({"highlight": "left"}, "highlight"), ({"expand": (0, 4)}, "expand"),
     ({"preset": "slow"}, "preset"), ({"colour": 1}, "unknown"), ({"step_scales": {"diffuse": -1}}, "step_scales"),
