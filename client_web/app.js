@@ -64,7 +64,8 @@ async function loadMethods() {
     fail(e, { retake: false });
     return;
   }
-  state.methods = answer.methods.filter((m) => !m.unavailable);
+  // the phone takes photos; session methods (the monitor rig) come from the rig app
+  state.methods = answer.methods.filter((m) => !m.unavailable && (m.inputs || "photos") === "photos");
   const box = $("methods");
   box.textContent = "";
   const ordered = [...state.methods].sort((a, b) => (b.name === RECOMMENDED) - (a.name === RECOMMENDED));

@@ -92,3 +92,23 @@ def test_the_module_examples_hold():
     import server.methods
 
     assert doctest.testmod(server.methods).failed == 0
+
+
+def test_the_schemas_choices_are_the_methods_own():
+    """The leaf contract cannot import the methods, so their tables and the schema's choices must agree."""
+    from server.material import BRDF_MODELS
+    from server.oneshot import PRESETS, STEP_SCALES
+    from server.oneshot._data import DESCRIPTORS
+    from server.oneshot._fit import SPECULAR
+    from server.oneshot._precondition import PRECONDITIONERS
+    from server.oneshot._priors import PRIOR_TERMS
+
+    one = {o.name: o.schema for o in METHODS["oneshot"].options}
+    assert set(one["preset"]["enum"]) == set(PRESETS)
+    assert set(one["specular"]["enum"]) == set(SPECULAR)
+    assert set(one["preconditioner"]["enum"]) == set(PRECONDITIONERS)
+    assert set(one["descriptor"]["enum"]) == set(DESCRIPTORS)
+    assert set(one["prior_terms"]["propertyNames"]["enum"]) == set(PRIOR_TERMS)
+    assert set(one["step_scales"]["propertyNames"]["enum"]) == set(STEP_SCALES)
+    assert set(one["model"]["enum"]) <= set(BRDF_MODELS)
+    assert set(METHODS["twoshot"].option("model").schema["enum"]) == set(BRDF_MODELS)

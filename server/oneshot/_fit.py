@@ -9,10 +9,10 @@ import numpy as np
 
 from server.material import Camera, plausible_albedo, render, render_with_vjp, to_ggx
 from server.methods import METHODS, FitResult
-from server.oneshot._data import DESCRIPTORS, TileTransform, make_descriptor
+from server.oneshot._data import TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
-from server.oneshot._precondition import PRECONDITIONERS, make_preconditioner
-from server.oneshot._priors import PRIOR_TERMS, StationarityPrior
+from server.oneshot._precondition import make_preconditioner
+from server.oneshot._priors import StationarityPrior
 from server.oneshot._setup import _warning, build_problem
 
 DEFAULTS = METHODS["oneshot"].defaults()

@@ -10,7 +10,6 @@ import json
 import secrets
 import socket
 import stat
-import time
 import zipfile
 
 import numpy as np
@@ -231,20 +230,15 @@ def test_upload_solves_end_to_end(rig_server, archive):
     assert texture.status_code == 200 and texture.headers["Content-Type"] == "image/png"
 
 
-def test_solver_refusal_is_a_failed_job(rig_server, archive):
+def test_a_solver_option_out_of_range_is_refused_at_upload(rig_server, archive):
+    auth = {"Authorization": f"Bearer {TOKEN}"}
+    before = requests.get(rig_server.url + "/api/v1/health", headers=auth, timeout=60).status_code
     response = requests.post(rig_server.url + "/api/v1/rig-sessions", files={"session": ("s.zip", archive)},
-                             data={"options": json.dumps({"coarse_size": 2})},
-                             headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
-    assert response.status_code == 202
-    job_id = response.json()["id"]
-    for _ in range(600):
-        job = requests.get(rig_server.url + f"/api/v1/jobs/{job_id}", headers={"Authorization": f"Bearer {TOKEN}"},
-                           timeout=60).json()
-        if job["state"] in ("succeeded", "failed"):
-            break
-        time.sleep(0.1)
-    assert job["state"] == "failed" and job["error"]["code"] == "method_rejected"
-    assert "coarse_size must be at least 4" in job["error"]["message"]
+                             data={"options": json.dumps({"coarse_size": 2})}, headers=auth, timeout=60)
+    assert before == 200 and response.status_code == 400
+    error = response.json()["error"]
+    assert error["code"] == "bad_options" and error["option"] == "coarse_size"
+    assert "less than the minimum of 4" in error["message"]
 
 
 # ---------------------------------------------------------------- svbrdf rig upload

@@ -79,6 +79,7 @@ def visible_step(page):
 def choose_pair_method(page):
     page.goto("/")
     page.wait_for_selector(".choice[data-method='fake_pair']")
+    assert page.query_selector(".choice[data-method='fourier']") is None  # rig sessions come from the rig app
     page.click(".choice[data-method='fake_pair']")
 
 
