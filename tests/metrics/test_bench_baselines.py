@@ -1,7 +1,5 @@
 """tools.bench.baselines on tiny renderings whose answer is known: the baseline's own material."""
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,17 +7,6 @@ from numpy.testing import assert_allclose
 
 from server.capture import Photo
 from server.material import SVBRDF, Camera, flash_light, render
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def bench():
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))
-    from tools import bench
-    return bench
-
 
 @pytest.fixture(scope="module")
 def albedo():

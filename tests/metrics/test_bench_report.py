@@ -5,18 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 from PIL import Image
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def bench():
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))
-    from tools import bench
-    return bench
 
 
 def _report(runs):

@@ -1,25 +1,12 @@
 """tools/contact_sheet.py on result folders written by server.export (tiny maps)."""
 
 import re
-import sys
-from pathlib import Path
 
 import numpy as np
-import pytest
 from PIL import Image
 
 from server.export import export_result
 from server.material import SVBRDF
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def contact_sheet():
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))
-    from tools import contact_sheet
-    return contact_sheet
 
 
 def _result(folder, *, overlay):

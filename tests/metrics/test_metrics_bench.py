@@ -1,21 +1,12 @@
 """Smoke tests of the benchmark runner tools.bench (tiny sizes; the real benchmark is not a test)."""
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def bench():
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))      # the child processes inherit it
-    from tools import bench
-    return bench
 
 
 def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):

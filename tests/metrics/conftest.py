@@ -1,0 +1,28 @@
+"""The developer tools under test (tools.bench, tools.contact_sheet) import from the source tree's root."""
+
+import importlib
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+"""The repository root (tools/ is a folder of it, not an installed package)."""
+
+
+def _tool(name):
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))  # child processes of the benchmark inherit it
+    return importlib.import_module(f"tools.{name}")
+
+
+@pytest.fixture(scope="session")
+def bench():
+    """The :mod:`tools.bench` package."""
+    return _tool("bench")
+
+
+@pytest.fixture(scope="session")
+def contact_sheet():
+    """The :mod:`tools.contact_sheet` module."""
+    return _tool("contact_sheet")
