@@ -191,10 +191,12 @@ class PriorSystem:
         self.hessian = (matrix.T @ matrix).tocsr()
         self.diagonal = self.hessian.diagonal().reshape(count, p)
         coo = matrix.tocoo()
-        rows, blocks = np.unique(np.stack([coo.row, coo.col // p]), axis=1) if coo.nnz else np.zeros((2, 0), int)
-        touched = np.bincount(rows, minlength=matrix.shape[0])
+        touches = sp.csr_matrix((np.ones(coo.nnz), (coo.row, coo.col // p)), shape=(matrix.shape[0], count))
+        touches.sum_duplicates()
+        touches.data[:] = 1.0                        # row k touches block i
+        touched = np.diff(touches.indptr)             # blocks per row
         # share[i, k] = 1 / (blocks row k touches) when row k touches block i
-        self.share = sp.csr_matrix((1.0 / touched[rows], (blocks, rows)), shape=(count, matrix.shape[0]))
+        self.share = (sp.diags(1.0 / np.maximum(touched, 1)) @ touches).T.tocsr()
         unary = matrix[touched == 1]
         self.unary_blocks = _diagonal_blocks((unary.T @ unary).tocoo(), count, p)
 
@@ -457,14 +459,17 @@ def _solve(hess, system, damp, grad, maxiter, rtol, counts):
     count, p = grad.shape
     size = count * p
     damp_flat = damp.ravel()
-    inv = np.linalg.inv(hess + (system.diagonal + damp)[:, :, None] * np.eye(p))
+    diagonal = np.arange(count), np.arange(count + 1)
+    data = sp.bsr_matrix((hess, *diagonal), shape=(size, size))
+    inv = sp.bsr_matrix((np.linalg.inv(hess + (system.diagonal + damp)[:, :, None] * np.eye(p)), *diagonal),
+                        shape=(size, size))
 
     def apply(v):
         v = v.ravel()
-        return np.einsum("npq,nq->np", hess, v.reshape(count, p)).ravel() + system.hessian @ v + damp_flat * v
+        return data @ v + system.hessian @ v + damp_flat * v
 
     def precondition(v):
-        return np.einsum("npq,nq->np", inv, v.reshape(count, p)).ravel()
+        return inv @ v.ravel()
 
     done = [0]
 
