@@ -188,14 +188,14 @@ def _size_rows_cols(text):
 
 
 def _pixel_or_name(text):
-    if text.replace(".", "").replace(",", "").replace("-", "").isdigit():
-        try:
-            row, col = (float(v) for v in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected ROW,COL pixel coordinates like 120,160 (got {text!r})") \
-                from None
-        return row, col
-    return text
+    """``ROW,COL`` as a pair of floats; any other text (a name such as ``fit``) as it is."""
+    if "," not in text:
+        return text
+    try:
+        row, col = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ROW,COL pixel coordinates like 120,160 (got {text!r})") from None
+    return row, col
 
 
 def _json_value(text):

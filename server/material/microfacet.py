@@ -163,6 +163,16 @@ def roughness_from_logit(z):
     return MIN_ROUGHNESS + (1.0 - MIN_ROUGHNESS) * q
 
 
+def roughness_logit_slope(z):
+    """``dr/dz`` of :func:`roughness_from_logit`: ``(1 - r_min) q (1 - q)`` with ``q = sigmoid(z)``, float64.
+
+    >>> round(float(roughness_logit_slope(0.0)), 4)
+    0.2425
+    """
+    q = 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, np.float64)))
+    return (1.0 - MIN_ROUGHNESS) * q * (1.0 - q)
+
+
 def roughness_logit(roughness, *, eps=1e-6):
     """The fit variable of a perceptual roughness: the inverse of :func:`roughness_from_logit`.
 

@@ -10,7 +10,7 @@ k      parameter                 map
 =====  ========================  ==========================================
 0-2    ``a`` log diffuse         ``diffuse = exp(a)``
 3-5    ``b`` log specular        ``specular = exp(b)``, b <= 0
-6      ``z`` roughness logit     ``roughness = R_MIN + (1 - R_MIN) sigmoid(z)``
+6      ``z`` roughness logit     ``roughness = roughness_from_logit(z)``
 7-8    ``(p, q)`` slopes         raw normal ``(p, q, 1)`` (normalised by the renderer)
 9-10   ``w`` anisotropy vector   elongation ``e = |w| = alpha_t / alpha_b - 1``,
                                  rotation ``phi = atan2(w_1, w_0) / 2``; strength
@@ -70,8 +70,7 @@ import scipy.sparse as sp
 
 from server import lm
 from server.material import SVBRDF, render, render_jacobian
-from server.material.microfacet import MIN_ROUGHNESS as R_MIN
-from server.material.microfacet import roughness_from_logit, roughness_logit
+from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
 
 S_MAX = 0.97
 """Largest anisotropy strength the fit can reach."""
@@ -93,25 +92,13 @@ def n_params(anisotropic):
     return 11 if anisotropic else 9
 
 
-def sigmoid(z):
-    return 1.0 / (1.0 + np.exp(-z))
-
-
-def roughness_of(z):
-    return roughness_from_logit(z)
-
-
-def z_of(roughness):
-    return roughness_logit(roughness, eps=1e-3)
-
-
 def encode(diffuse, specular, roughness, normal=None, anisotropy=None, rotation=None, *, anisotropic=True):
     """Parameters (h, w, P) of maps (see the module table)."""
     h, w = np.shape(roughness)
     theta = np.zeros((h, w, n_params(anisotropic)))
     theta[..., 0:3] = np.log(np.clip(diffuse, np.exp(LOG_DIFFUSE_RANGE[0]), np.exp(LOG_DIFFUSE_RANGE[1])))
     theta[..., 3:6] = np.log(np.clip(specular, np.exp(LOG_SPECULAR_RANGE[0]), 1.0))
-    theta[..., 6] = z_of(roughness)
+    theta[..., 6] = roughness_logit(roughness, eps=1e-3)
     if normal is not None:
         n = np.asarray(normal, np.float64)
         nz = np.maximum(n[..., 2], 1.0 / SLOPE_MAX)
@@ -120,7 +107,7 @@ def encode(diffuse, specular, roughness, normal=None, anisotropy=None, rotation=
     if anisotropic:
         s = np.zeros((h, w)) if anisotropy is None else np.minimum(np.asarray(anisotropy, np.float64), S_MAX)
         phi = np.zeros((h, w)) if rotation is None else np.asarray(rotation, np.float64)
-        alpha = roughness_of(theta[..., 6]) ** 2
+        alpha = roughness_from_logit(theta[..., 6]) ** 2
         mag = np.maximum(s * s * (1.0 - alpha) / alpha, W_FLOOR)
         theta[..., 9] = mag * np.cos(2 * phi)
         theta[..., 10] = mag * np.sin(2 * phi)
@@ -139,7 +126,7 @@ def project(theta):
     theta[..., 6] = np.clip(theta[..., 6], *Z_RANGE)
     theta[..., 7:9] = np.clip(theta[..., 7:9], -SLOPE_MAX, SLOPE_MAX)
     if theta.shape[-1] == 11:
-        alpha = roughness_of(theta[..., 6]) ** 2
+        alpha = roughness_from_logit(theta[..., 6]) ** 2
         w = theta[..., 9:11]
         mag = np.sqrt(np.sum(w * w, axis=-1))
         largest = S_MAX ** 2 * (1.0 - alpha) / alpha
@@ -169,7 +156,7 @@ def decode(theta, *, model="ggx", metadata=None):
     """The SVBRDF of parameters (h, w, P)."""
     diffuse = np.exp(theta[..., 0:3])
     specular = np.exp(theta[..., 3:6])
-    roughness = roughness_of(theta[..., 6])
+    roughness = roughness_from_logit(theta[..., 6])
     normal = np.concatenate([theta[..., 7:9], np.ones(theta.shape[:2] + (1,))], axis=-1)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
     aniso = rotation = None
@@ -189,8 +176,7 @@ def chain(theta, jac):
     out = np.empty((h, w, 3, n), np.float64)
     out[..., 0:3] = jac["diffuse"] * np.exp(theta[..., None, 0:3])
     out[..., 3:6] = jac["specular"] * np.exp(theta[..., None, 3:6])
-    sg = sigmoid(theta[..., 6])
-    dr_dz = ((1.0 - R_MIN) * sg * (1.0 - sg))[..., None]
+    dr_dz = roughness_logit_slope(theta[..., 6])[..., None]
     jr = jac["roughness"][..., 0]
     # the maps hold n = m / |m| for m = (p, q, 1); the renderer's derivative at a unit input
     # already projects out the radial part, so dL/dm = J_n / |m|
@@ -199,7 +185,7 @@ def chain(theta, jac):
     if n == 11:
         u, v = theta[..., 9], theta[..., 10]
         e = np.maximum(np.hypot(u, v), W_FLOOR)
-        r = roughness_of(theta[..., 6])
+        r = roughness_from_logit(theta[..., 6])
         alpha = r * r
         s = np.maximum(np.sqrt(alpha * e / (1.0 - alpha)), 1e-12)
         js, jp = jac["anisotropy"][..., 0], jac["anisotropy_rotation"][..., 0]
@@ -271,7 +257,7 @@ class Priors:
         if specular is not None and "specular" in table:
             table["specular"] = (float(np.log(specular)), table["specular"][1])
         if roughness is not None and "roughness" in table:
-            table["roughness"] = (float(z_of(roughness)), table["roughness"][1])
+            table["roughness"] = (float(roughness_logit(roughness, eps=1e-3)), table["roughness"][1])
         return dataclasses.replace(self, pointwise=table)
 
     def as_dict(self):

@@ -40,6 +40,8 @@ import typing
 
 import numpy as np
 
+from server.material.microfacet import roughness_logit_slope
+
 from . import _lm
 from .initial_fit import TileFit
 
@@ -95,8 +97,7 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     rho_d, f0 = np.exp(theta[..., 0:3]), np.exp(theta[..., 3:6])
     var_diffuse = np.maximum(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), 0.0) * rho_d**2
     diffuse_std = np.sqrt(np.mean(var_diffuse, axis=-1)) / (rho_d.mean(axis=-1) + f0.mean(axis=-1))
-    sg = _lm.sigmoid(theta[..., 6])
-    rough_std = (1.0 - _lm.R_MIN) * sg * (1.0 - sg) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
+    rough_std = roughness_logit_slope(theta[..., 6]) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
     score = ((normal_std / TOLERANCES["normal_deg"]) ** 2 + (diffuse_std / TOLERANCES["diffuse_rel"]) ** 2
              + (rough_std / TOLERANCES["roughness"]) ** 2)
     as32 = lambda a: np.asarray(a, np.float32)

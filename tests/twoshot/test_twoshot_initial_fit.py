@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from server.material import SVBRDF, Camera, flash_light, render, render_jacobian
+from server.material.microfacet import MIN_ROUGHNESS, roughness_from_logit
 from server.synth import MATERIALS
 from server.twoshot import _lm
 from server.twoshot.initial_fit import ROUGHNESS_GRID, initial_fit, initial_guess
@@ -39,7 +40,7 @@ def test_encode_decode_round_trip():
     rng = np.random.default_rng(0)
     theta = _lm.project(random_theta((5, 6), rng))
     maps = _lm.decode(theta)
-    assert maps.is_anisotropic and maps.roughness.min() >= _lm.R_MIN
+    assert maps.is_anisotropic and maps.roughness.min() >= MIN_ROUGHNESS
     assert np.allclose(_lm.encode_svbrdf(maps), theta, atol=2e-5)
     iso = _lm.decode(random_theta((5, 6), rng, anisotropic=False))
     assert not iso.is_anisotropic and _lm.encode_svbrdf(iso, anisotropic=False).shape == (5, 6, 9)
@@ -92,7 +93,7 @@ def test_priors_validation_and_centring():
         _lm.Priors(scale=-1)
     centred = _lm.Priors().centred(specular=0.1, roughness=0.3)
     assert centred.pointwise["specular"][0] == pytest.approx(np.log(0.1))
-    assert _lm.roughness_of(centred.pointwise["roughness"][0]) == pytest.approx(0.3, abs=1e-6)
+    assert roughness_from_logit(centred.pointwise["roughness"][0]) == pytest.approx(0.3, abs=1e-6)
 
 
 def test_start_finds_the_tile_roughness():
