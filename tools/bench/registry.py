@@ -14,15 +14,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+from server.methods import KINDS
 from server.oneshot import bench_run as oneshot_run
 from server.twoshot import bench_run as twoshot_run
 
 from tools.bench.baselines import flash_as_albedo, flash_crop_tile, photo_as_albedo
 from tools.bench.inputs import PHOTOS
-
-KINDS = ("pixel", "tile")
-"""Method kinds: maps aligned with the flash photo, or a stationary tile."""
-
 
 @dataclasses.dataclass(frozen=True)
 class Method:
@@ -31,7 +28,7 @@ class Method:
     Raises
     ------
     ValueError
-        If ``kind`` is not in :data:`KINDS` or ``needs`` is not a non-empty
+        If ``kind`` is not in :data:`server.methods.KINDS` or ``needs`` is not a non-empty
         subset of :data:`~tools.bench.inputs.PHOTOS`.
     """
 
