@@ -20,6 +20,16 @@ The two-shot method needs what :mod:`server.capture` cannot judge alone:
   it much worse than the others, are reported by :func:`stationarity_issue`
   as a warning; the result still arrives, with low confidence there.
 
+Scale-aware tiling (issue #12): :func:`texture_scale` measures the guide's
+repeat along rows and cols and its correlation length (pixels) from the
+autocorrelation of :func:`scale_structure`; :func:`choose_tile` turns that
+into a tile side holding two repeats (a ``pattern_too_large`` warning when
+``MIN_TILES`` of those do not fit); :func:`choose_master` picks the tile whose
+colour, luminance and structure histograms are closest to the whole guide's
+(ties to the centre); :func:`working_side_for` suggests a larger working
+side for textures finer than 4 pixels. :func:`plan_tiles` itself is
+unchanged: pass it the chosen ``tile`` and ``master``.
+
 Examples
 --------
 >>> t = plan_tiles((768, 1024), tile=192)
@@ -39,7 +49,8 @@ from server.capture import CaptureError, Issue, luminance
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
            "check_highlight", "tile_statistics", "stationarity_issue", "MIN_TILES", "MIN_HIGHLIGHT_CONTRAST",
-           "STATIONARITY_LIMITS"]
+           "STATIONARITY_LIMITS", "TextureScale", "TileChoice", "PATTERN_TOO_LARGE", "scale_structure",
+           "texture_scale", "choose_tile", "master_distances", "choose_master", "working_side_for"]
 
 MIN_TILES = 4
 """Fewest tiles (observations per master-tile pixel) the fit accepts."""
@@ -341,3 +352,449 @@ def stationarity_issue(guide, structure, tile_costs, tiling, *, limits=STATIONAR
                  "same material everywhere). The result is still computed; the confidence map shows where it "
                  "is a guess. For a better result, frame a uniform patch of the material.",
                  fraction, None, "pair")
+
+
+# --- Scale-aware tiling: how large the pattern is, which tile to fit -------------------------------------------
+
+PATTERN_TOO_LARGE = "The pattern repeats too slowly for this framing: step back or crop less."
+"""Message of the ``pattern_too_large`` warning of :func:`choose_tile`."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TextureScale:
+    """How large the guide's texture is (see :func:`texture_scale`); all lengths in pixels of the image measured.
+
+    Attributes
+    ----------
+    period_px : float or None
+        The dominant repeat: the larger of ``period_rows_px`` and
+        ``period_cols_px``; None when neither axis shows a clear repeat.
+    period_rows_px, period_cols_px : float or None
+        Repeat along the rows axis (a vertical shift, row lag) and along the
+        cols axis (a horizontal shift, col lag); None where there is none.
+    correlation_px : float
+        Correlation length: the lag at which the radially averaged
+        autocorrelation first drops below 1/e (at most the longest lag
+        measured, half the short side, for textures smoother than that).
+    strength : float
+        How clearly periodic, in [0, 1]: the normalised autocorrelation at the
+        reported repeat(s) (the larger over the two axes; 0 when aperiodic).
+    """
+
+    period_px: float | None
+    period_rows_px: float | None
+    period_cols_px: float | None
+    correlation_px: float
+    strength: float
+
+    def as_dict(self):
+        """JSON-ready description."""
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class TileChoice:
+    """The tile side :func:`choose_tile` picked.
+
+    Attributes
+    ----------
+    tile : int
+        Tile side, pixels (a multiple of 8).
+    needed : int
+        The side the texture asked for (``periods`` repeats, ``correlations``
+        correlation lengths, at least the default), pixels, rounded up to 8.
+    reason : str
+        One sentence saying why this side.
+    warning : Issue or None
+        ``pattern_too_large`` (severity warning) when ``needed`` does not fit
+        the frame ``min_tiles`` times.
+    """
+
+    tile: int
+    needed: int
+    reason: str
+    warning: Issue | None = None
+
+    def as_dict(self):
+        """JSON-ready description (the warning as a dict or None)."""
+        return {"tile_px": self.tile, "needed_px": self.needed, "reason": self.reason,
+                "warning": None if self.warning is None else self.warning.as_dict()}
+
+
+def scale_structure(guide):
+    """The guide's structure image for :func:`texture_scale`: slow repeats kept.
+
+    :func:`server.twoshot.transport.guide_structure` with a flattening sigma
+    of an eighth of the long side (pixels), so repeats up to about a third of
+    the frame survive the removal of the local mean.
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        Linear no-flash photo at the working resolution.
+
+    Returns
+    -------
+    (H, W) ndarray of float32
+    """
+    from server.twoshot.transport import guide_structure
+
+    return guide_structure(guide, flatten_sigma=max(np.shape(guide)[:2]) / 8.0)
+
+
+def _autocorrelation(structure, valid):
+    """Hann-windowed, overlap-normalised autocorrelation, 1 at lag 0.
+
+    Returns ``(rho, overlap)``: (R2, C2) arrays over wrapped lags (index i is
+    lag i, or i - R2 past the middle), and the window's own autocorrelation
+    relative to lag 0 (how much data each lag rests on).
+    """
+    from scipy import fft
+
+    rows, cols = structure.shape
+    window = np.outer(np.hanning(rows + 2)[1:-1], np.hanning(cols + 2)[1:-1])
+    window = window * valid
+    values = structure - np.sum(structure * window) / np.sum(window)
+    size = (fft.next_fast_len(2 * rows, real=True), fft.next_fast_len(2 * cols, real=True))
+    power = [np.abs(fft.rfft2(a, size, workers=-1)) ** 2 for a in (values * window, window)]
+    signal, overlap = (fft.irfft2(p, size, workers=-1) for p in power)
+    overlap = overlap / overlap[0, 0]
+    rho = signal / np.maximum(overlap, 1e-6)
+    return rho / max(rho[0, 0], 1e-30), overlap
+
+
+def _axis_period(profile, *, min_strength, prominence):
+    """Dominant repeat (pixels, sub-pixel) and its height of a 1-D autocorrelation profile (lag 0 first).
+
+    The repeat is the first peak reaching 80 % of the highest prominent peak
+    (so a multiple of the period never wins over the period itself).
+    """
+    from scipy.signal import find_peaks
+
+    peaks, _ = find_peaks(profile, prominence=prominence, height=min_strength)
+    if len(peaks) == 0:
+        return None, 0.0
+    heights = profile[peaks]
+    k = int(peaks[np.argmax(heights >= 0.8 * heights.max())])
+    left, mid, right = profile[k - 1], profile[k], profile[k + 1]
+    curvature = left - 2.0 * mid + right
+    shift = 0.5 * (left - right) / curvature if curvature < 0 else 0.0
+    return float(k + np.clip(shift, -0.5, 0.5)), float(np.clip(mid, 0.0, 1.0))
+
+
+def _correlation_length(rho, max_lag):
+    """First lag (pixels, linearly interpolated) where the radial mean of ``rho`` drops below 1/e."""
+    lag_r = np.r_[0:max_lag + 1, -max_lag:0]
+    lag_c = np.r_[0:max_lag + 1, -max_lag:0]
+    block = rho[np.ix_(lag_r % rho.shape[0], lag_c % rho.shape[1])]
+    radius = np.rint(np.hypot(lag_r[:, None], lag_c[None, :])).astype(np.int64).ravel()
+    keep = radius <= max_lag
+    radial = (np.bincount(radius[keep], block.ravel()[keep], max_lag + 1)
+              / np.maximum(np.bincount(radius[keep], minlength=max_lag + 1), 1))
+    below = np.flatnonzero(radial < np.exp(-1.0))
+    if len(below) == 0:
+        return float(max_lag)
+    k = int(below[0])
+    return float(k - 1 + (radial[k - 1] - np.exp(-1.0)) / (radial[k - 1] - radial[k]))
+
+
+def texture_scale(structure, valid=None, *, min_strength=0.2, prominence=0.1):
+    """The texture's repeat and correlation length, from the autocorrelation of its structure image.
+
+    Parameters
+    ----------
+    structure : (H, W) ndarray
+        Grey structure image (log luminance minus a wide local mean:
+        :func:`scale_structure`), at least 16 x 16 pixels.
+    valid : (H, W) ndarray of bool, optional
+        Pixels with data; the others are left out (weight 0).
+    min_strength : float
+        Lowest autocorrelation (in [0, 1]) at a peak that counts as a repeat.
+    prominence : float
+        Lowest prominence of such a peak over its surrounding dips.
+
+    Returns
+    -------
+    TextureScale
+        Lengths in pixels of ``structure``.
+
+    Raises
+    ------
+    ValueError
+        For a ``structure`` that is not 2-D of at least 16 x 16, a ``valid`` of
+        another shape, or one with fewer than 64 valid pixels.
+
+    Notes
+    -----
+    The structure image, less its weighted mean, is multiplied by a Hann
+    window :math:`w` (times ``valid``) and zero padded to twice its size; its
+    autocorrelation is taken by FFT and divided by that of the window,
+
+    .. math:: \\rho(\\Delta) = \\frac{(s w \\star s w)(\\Delta)}{(w \\star w)(\\Delta)}
+              \\Big/ \\frac{(s w \\star s w)(0)}{(w \\star w)(0)},
+
+    which removes the window's taper and leaves no wrap-around. Along each
+    axis (lags up to half the side) the repeat is the first peak of
+    :math:`\\rho` of at least ``min_strength`` and ``prominence`` that reaches
+    80 % of the highest such peak, refined by a parabola through its
+    neighbours. The correlation length comes from :math:`\\rho` averaged
+    over rings of radius up to half the short side.
+
+    Examples
+    --------
+    >>> cols = np.arange(256)
+    >>> stripes = np.tile(np.sin(2 * np.pi * cols / 40.0), (128, 1))
+    >>> s = texture_scale(stripes)
+    >>> round(s.period_cols_px), s.period_rows_px, s.period_px == s.period_cols_px
+    (40, None, True)
+    """
+    structure = np.asarray(structure, np.float64)
+    if structure.ndim != 2 or min(structure.shape) < 16:
+        raise ValueError(f"structure must be a 2-D image of at least 16 x 16 pixels, got shape {structure.shape}")
+    if valid is None:
+        valid = np.ones(structure.shape)
+    else:
+        valid = np.asarray(valid, bool)
+        if valid.shape != structure.shape:
+            raise ValueError(f"valid must have the structure's shape {structure.shape}, got {valid.shape}")
+        if valid.sum() < 64:
+            raise ValueError("valid must mark at least 64 pixels")
+    structure = np.where(valid, structure, 0.0)
+    rho, overlap = _autocorrelation(structure, valid.astype(np.float64))
+    rows, cols = structure.shape
+    options = {"min_strength": min_strength, "prominence": prominence}
+    period_rows, height_rows = _axis_period(np.where(overlap[:rows // 2, 0] > 0.05, rho[:rows // 2, 0], 0.0), **options)
+    period_cols, height_cols = _axis_period(np.where(overlap[0, :cols // 2] > 0.05, rho[0, :cols // 2], 0.0), **options)
+    found = [p for p in (period_rows, period_cols) if p is not None]
+    return TextureScale(period_px=max(found) if found else None, period_rows_px=period_rows,
+                        period_cols_px=period_cols, correlation_px=_correlation_length(rho, min(rows, cols) // 2),
+                        strength=max(height_rows, height_cols))
+
+
+def _largest_tile(shape, min_tiles, max_fraction):
+    """Largest multiple of 8 (>= 16, <= max_fraction of the short side) of which min_tiles fit a grid; None if none."""
+    rows, cols = shape
+    sides = np.arange(16, int(max_fraction * min(rows, cols)) + 1, 8)
+    fits = sides[(rows // sides) * (cols // sides) >= min_tiles] if len(sides) else sides
+    return int(fits.max()) if len(fits) else None
+
+
+def choose_tile(shape, scale, *, default_tile=192, min_tiles=MIN_TILES, periods=2.0, correlations=4.0,
+                max_fraction=0.5):
+    """Tile side for the texture: a few repeats of it, yet enough tiles in the frame.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the working image.
+    scale : TextureScale or None
+        The texture's size (:func:`texture_scale` of the working image); None
+        gives the default tile.
+    default_tile : int
+        Smallest tile side, pixels (>= 16); the answer is never smaller
+        unless the frame cannot hold ``min_tiles`` of it.
+    min_tiles : int
+        Tiles (observations) that must fit the frame on a grid (>= 1).
+    periods : float
+        Repeats of the pattern a tile must hold along each axis (> 0).
+    correlations : float
+        Correlation lengths a tile must hold (>= 0).
+    max_fraction : float
+        Largest tile side as a fraction of the frame's short side, in (0, 1].
+
+    Returns
+    -------
+    TileChoice
+        ``tile`` a multiple of 8. When the texture needs more than fits
+        ``min_tiles`` times, the largest side that does, with a
+        ``pattern_too_large`` warning; it never raises for that.
+
+    Raises
+    ------
+    ValueError
+        For an argument outside the ranges above.
+
+    Examples
+    --------
+    >>> fine = TextureScale(None, None, None, correlation_px=3.0, strength=0.0)
+    >>> choose_tile((768, 1024), fine).tile
+    192
+    >>> coarse = TextureScale(120.0, 110.0, 120.0, correlation_px=30.0, strength=0.6)
+    >>> choose_tile((768, 1024), coarse).tile
+    240
+    """
+    if isinstance(default_tile, bool) or not isinstance(default_tile, (int, np.integer)) or default_tile < 16:
+        raise ValueError(f"default_tile must be an integer of at least 16 pixels, got {default_tile!r}")
+    if isinstance(min_tiles, bool) or not isinstance(min_tiles, (int, np.integer)) or min_tiles < 1:
+        raise ValueError(f"min_tiles must be a positive integer, got {min_tiles!r}")
+    if not periods > 0:
+        raise ValueError(f"periods must be positive, got {periods!r}")
+    if not correlations >= 0:
+        raise ValueError(f"correlations must be non-negative, got {correlations!r}")
+    if not 0 < max_fraction <= 1:
+        raise ValueError(f"max_fraction must be in (0, 1], got {max_fraction!r}")
+    lengths = [] if scale is None else [periods * p for p in (scale.period_rows_px, scale.period_cols_px)
+                                        if p is not None] + [correlations * scale.correlation_px]
+    needed = int(8 * np.ceil(max([float(default_tile), *lengths]) / 8.0))
+    largest = _largest_tile(tuple(int(v) for v in shape), int(min_tiles), float(max_fraction))
+    if largest is not None and needed <= largest:
+        reason = ("the default tile holds the texture" if needed <= 8 * np.ceil(default_tile / 8.0) else
+                  f"enlarged to hold {periods:g} repeats and {correlations:g} correlation lengths of the texture")
+        return TileChoice(needed, needed, reason)
+    tile = 16 if largest is None else largest
+    if needed <= 8 * np.ceil(default_tile / 8.0):
+        return TileChoice(tile, needed, f"the frame holds fewer than {min_tiles} tiles of {default_tile} px")
+    issue = Issue("pattern_too_large", "warning", PATTERN_TOO_LARGE, float(needed), float(tile), "pair")
+    return TileChoice(tile, needed, f"the texture needs {needed} px tiles but only {tile} px tiles fit "
+                      f"{min_tiles} times", issue)
+
+
+def _quantise(values, bins, keep):
+    """Bin index (0 .. bins - 1) of each value over the 0.5 .. 99.5 percentile range of ``values[keep]``."""
+    low, high = np.percentile(values[keep], [0.5, 99.5])
+    if high - low < 1e-3:
+        low, high = low - 0.05, high + 0.05
+    return np.clip(((values - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
+
+
+def _tile_labels(tiling):
+    """(H, W) tile index of each pixel of the working image, -1 outside the grid."""
+    (n_r, n_c), tile = tiling.grid, tiling.tile
+    r0, c0 = tiling.origins[0]
+    ri = (np.arange(tiling.shape[0]) - r0) // tile
+    ci = (np.arange(tiling.shape[1]) - c0) // tile
+    labels = ri[:, None] * n_c + ci[None, :]
+    inside = ((ri >= 0) & (ri < n_r))[:, None] & ((ci >= 0) & (ci < n_c))[None, :]
+    return np.where(inside, labels, -1)
+
+
+def master_distances(guide, structure, tiling, valid=None, *, chroma_bins=8, bins=16):
+    """How far each tile's appearance is from the whole guide's: Hellinger distances in [0, 1].
+
+    Three histograms of the guide's pixels are compared, tile against whole
+    image: the 2-D log chromaticity ``(log R/G, log B/G)`` (``chroma_bins``
+    squared bins), the log luminance and the structure magnitude ``|s|``
+    (``bins`` bins each), every range the 0.5 .. 99.5 percentiles over the
+    valid pixels. The distance is the mean of the three Hellinger distances
+    :math:`\\sqrt{1 - \\sum_k \\sqrt{p_k q_k}}`.
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        Linear no-flash photo at the working resolution.
+    structure : (H, W) ndarray
+        Its structure image (:func:`server.twoshot.transport.guide_structure`).
+    tiling : Tiling
+    valid : (H, W) ndarray of bool, optional
+        Pixels with data (the others are left out).
+    chroma_bins, bins : int
+        Bins per chromaticity axis, and for luminance and structure.
+
+    Returns
+    -------
+    distance : (T,) ndarray
+        Per tile, 0 for a tile distributed exactly like the image.
+    invalid : (T,) ndarray
+        Fraction of each tile's pixels that are not valid.
+    """
+    guide = np.asarray(guide, np.float64) + 1e-4
+    keep = np.ones(tiling.shape, bool) if valid is None else np.asarray(valid, bool)
+    features = [(_quantise(np.log(guide[..., 0] / guide[..., 1]), chroma_bins, keep) * chroma_bins
+                 + _quantise(np.log(guide[..., 2] / guide[..., 1]), chroma_bins, keep), chroma_bins ** 2),
+                (_quantise(np.log(luminance(guide)), bins, keep), bins),
+                (_quantise(np.abs(np.asarray(structure, np.float64)), bins, keep), bins)]
+    labels = _tile_labels(tiling)
+    n = tiling.n_tiles
+    inside = labels >= 0
+    invalid = np.bincount(labels[inside & ~keep], minlength=n) / float(tiling.tile ** 2)
+    used = inside & keep
+    distance = np.zeros(n)
+    for index, n_bins in features:
+        whole = np.bincount(index[keep], minlength=n_bins) / max(int(keep.sum()), 1)
+        per_tile = np.bincount(labels[used] * n_bins + index[used], minlength=n * n_bins).reshape(n, n_bins)
+        per_tile = per_tile / np.maximum(per_tile.sum(axis=1, keepdims=True), 1)
+        distance += np.sqrt(np.clip(1.0 - np.sqrt(per_tile * whole).sum(axis=1), 0.0, 1.0))
+    return distance / len(features), invalid
+
+
+def choose_master(guide, structure, tiling, valid=None, *, max_invalid=0.1, tolerance=0.02):
+    """The grid (row, col) of the tile whose content best covers the whole guide's.
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        Linear no-flash photo at the working resolution.
+    structure : (H, W) ndarray
+        Its structure image.
+    tiling : Tiling
+        The grid (its own master is ignored).
+    valid : (H, W) ndarray of bool, optional
+        Pixels with data.
+    max_invalid : float
+        Tiles with a larger fraction of invalid pixels are not candidates
+        (unless no tile qualifies: then the tiles with the fewest).
+    tolerance : float
+        Tiles within this much of the smallest distance (Hellinger units,
+        see :func:`master_distances`) count as tied; the tie goes to the tile
+        nearest the image centre.
+
+    Returns
+    -------
+    (int, int)
+        Grid (row, col), as :func:`plan_tiles` takes it as ``master``.
+
+    Notes
+    -----
+    A tile holding a colour found nowhere else, or missing a material found
+    everywhere else, has a histogram unlike the image's and loses to one that
+    samples the whole distribution.
+    """
+    distance, invalid = master_distances(guide, structure, tiling, valid)
+    candidates = invalid <= max_invalid
+    if not candidates.any():
+        candidates = invalid <= invalid.min()
+    best = distance[candidates].min()
+    tied = candidates & (distance <= best + tolerance)
+    centres = tiling.origins + (tiling.tile - 1) / 2.0
+    off_centre = np.hypot(centres[:, 0] - (tiling.shape[0] - 1) / 2.0, centres[:, 1] - (tiling.shape[1] - 1) / 2.0)
+    index = int(np.argmin(np.where(tied, off_centre, np.inf)))
+    return divmod(index, tiling.grid[1])
+
+
+def working_side_for(photo_shape, scale, *, working_side=1024, min_px=4.0, noise_px=1.0):
+    """A working side large enough to resolve the texture: at least ``min_px`` pixels per repeat.
+
+    Parameters
+    ----------
+    photo_shape : (int, int)
+        (rows, cols) of the photo.
+    scale : TextureScale
+        Measured on the working image of side ``working_side`` (long side
+        ``min(working_side, max(photo_shape))``), in its pixels.
+    working_side : int
+        The working side the scale was measured at.
+    min_px : float
+        Finest repeat or correlation length (pixels) worth fitting.
+    noise_px : float
+        Lengths below this (pixels) are taken for pixel noise, not texture,
+        and ignored.
+
+    Returns
+    -------
+    int
+        ``working_side`` when the texture's finest length (the repeats, else
+        the correlation length) is at least ``min_px``; else the side that
+        brings it to ``min_px``, at most the photo's long side.
+
+    Examples
+    --------
+    >>> working_side_for((3000, 4000), TextureScale(2.0, 2.0, 2.0, 1.5, 0.5))
+    2048
+    """
+    long_side = max(int(v) for v in photo_shape)
+    measured_at = min(int(working_side), long_side)
+    periods = [p for p in (scale.period_rows_px, scale.period_cols_px) if p is not None]
+    lengths = [v for v in (periods or [scale.correlation_px]) if v >= noise_px]
+    if not lengths or min(lengths) >= min_px:
+        return int(working_side)
+    return int(min(long_side, max(int(working_side), np.ceil(measured_at * min_px / min(lengths)))))
