@@ -4,7 +4,8 @@ Public API
 ----------
 - :data:`MATERIALS` -- the procedural families, name -> ``fn(shape, *, rng, **params) -> SVBRDF``
   (``materials.py``): :func:`bumpy_plastic`, :func:`leather`, :func:`woven_fabric`,
-  :func:`brushed_metal`, :func:`ceramic_tiles`, :func:`wood_grain`, :func:`paint`;
+  :func:`brushed_metal`, :func:`ceramic_tiles`, :func:`wood_grain`, :func:`paint`,
+  :func:`periodic_mosaic`, :func:`fine_bumps`;
   :func:`scale_params` rescales a family's pixel lengths
 - :func:`synth_capture` -> :class:`SynthCapture`, with :class:`Degradations`,
   :class:`DomeLight` (the no-flash guide light), :class:`HeldOut` and
@@ -26,13 +27,13 @@ from typing import Callable, NamedTuple
 
 from .capture import (DomeLight, Degradations, HeldOut, SynthCapture, heldout_geometry, read_capture,
                       synth_capture, write_capture)
-from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint, scale_params,
-                        wood_grain, woven_fabric)
+from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, fine_bumps, leather, paint,
+                        periodic_mosaic, scale_params, wood_grain, woven_fabric)
 
 __all__ = [
     "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "HeldOut", "SynthCapture",
-    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "heldout_geometry", "leather", "paint",
-    "read_capture", "scale_params", "standard_benchmark_set", "synth_capture", "wood_grain", "woven_fabric",
+    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "fine_bumps", "heldout_geometry", "leather", "paint",
+    "periodic_mosaic", "read_capture", "scale_params", "standard_benchmark_set", "synth_capture", "wood_grain", "woven_fabric",
     "write_capture",
 ]
 
@@ -69,11 +70,20 @@ _BENCHMARK = (
     ("paint_blue", "paint", {}, 701),
     ("paint_ochre_speckled", "paint", {"color": (0.55, 0.35, 0.08), "stroke_deg": -20.0,
                                        "speckle_density": 4e-3, "speckle_color": (0.05, 0.05, 0.05)}, 702),
+    # A period of 1/4 (1/5) of the short side, comparable to a 192 px two-shot tile, with a brushed gold foil.
+    ("mosaic_gold_scales", "periodic_mosaic", {"pattern": "scales", "period_px": 192.0, "relief": 3.0,
+                                               "bevel_px": 6.0, "anisotropy": (0.0, 0.4, 0.0)}, 801),
+    ("mosaic_glass_squares", "periodic_mosaic", {
+        "pattern": "squares", "period_px": 150.0, "grout_px": 6.0, "relief": 3.0, "bevel_px": 4.0,
+        "diffuse": ((0.02, 0.02, 0.02), (0.35, 0.35, 0.34), (0.40, 0.17, 0.02), (0.010, 0.0071, 0.0029)),
+        "specular": (0.04, 0.04, 0.045, (1.0, 0.71, 0.29)), "roughness": (0.15, 0.3, 0.2, 0.2)}, 802),
+    # Bumps 8 px across at 768 rows (2 px at 192) on a rough, nearly uniform plaster.
+    ("plaster_fine_bumps", "fine_bumps", {"feature_px": 8.0, "bump_height": 1.0}, 901),
 )
 
 
 def standard_benchmark_set(size=(768, 1024)):
-    """The benchmark's fixed, seeded materials: two variants of every family.
+    """The benchmark's fixed, seeded materials: two variants of most families, one of :func:`fine_bumps`.
 
     Parameters
     ----------
