@@ -47,3 +47,34 @@ def test_flash_crop_tile_is_the_centred_half_of_the_short_side(bench, albedo):
     tile, _ = bench.baselines.flash_crop_tile(_inputs(bench, albedo))
     assert tile.shape == (12, 12)
     assert_allclose(tile.diffuse, albedo[6:18, 10:22], atol=1e-4)
+
+
+@pytest.mark.parametrize("diffuse, specular, roughness, kind", [
+    ((0.30, 0.20, 0.10), 0.04, 0.35, None),                          # a dielectric (grey or RGB F0 fit alike)
+    ((0.010, 0.0071, 0.0029), (1.0, 0.71, 0.29), 0.3, "rgb"),        # gold: only an RGB F0 explains it
+])
+def test_best_homogeneous_recovers_a_constant_material(bench, diffuse, specular, roughness, kind):
+    camera = Camera.from_fov(96, 72, 50.0)
+    light = flash_light(camera)
+    truth = SVBRDF.constant((72, 96), diffuse=diffuse, specular=specular, roughness=roughness)
+    flash = render(truth, camera.surface_points(), camera.position, light)
+    inputs = bench.Inputs("constant", camera, light, Photo.from_array(np.clip(flash, 0.0, 1.0)))
+    maps, info = bench.baselines.best_homogeneous(inputs)
+    assert maps.shape == (72, 96) and maps.metadata["method"] == "best-homogeneous" and not maps.is_anisotropic
+    assert_allclose(maps.normal[..., 2], 1.0)
+    assert_allclose(maps.diffuse[0, 0], diffuse, rtol=0.03, atol=1e-3)
+    assert_allclose(maps.specular[0, 0], np.broadcast_to(specular, 3), rtol=0.03)
+    assert maps.roughness[0, 0] == pytest.approx(roughness, rel=0.03)
+    assert np.ptp(maps.diffuse, axis=(0, 1)).max() == 0 and np.ptp(maps.roughness) == 0
+    assert info["fit_size"] == [48, 64] and info["relative_rms_residual"] < 0.02
+    assert info["albedo_normalisation"] == 1.0
+    if kind is not None:
+        assert info["specular_kind"] == kind and info["cost_rgb"] < 0.01 * info["cost_grey"]
+    if np.max(flash) >= bench.CLIPPED:                               # the gold highlight clips
+        assert info["fit_pixels"] < 48 * 64
+
+
+def test_best_homogeneous_is_registered_as_a_pixel_baseline(bench):
+    method = bench.METHODS["best-homogeneous"]
+    assert method.kind == "pixel" and method.needs == ("flash",)
+    assert method.run is bench.baselines.best_homogeneous

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
 
@@ -71,3 +72,42 @@ def test_measured_call_returns_the_output_and_its_cost(bench):
     if sys.platform.startswith("linux"):
         assert bench.measure.status_mib("VmRSS") > 0
     assert bench.measure.status_mib("NoSuchField") is None
+
+
+def _pixel_run(method, relit, normal, name="mosaic_gold_scales"):
+    return {"method": method, "kind": "pixel", "input": name, "source": "synthetic", "size": [96, 128],
+            "status": "ok", "wall_time_s": 1.0, "peak_rss_mib": 100.0, "peak_rss_increase_mib": 20.0,
+            "metrics": {"relighting": {"relative_rmse": 2 * relit, "relative_rmse_scaled": relit},
+                        "maps": {"normal_angle_mean_deg": normal}}}
+
+
+def test_baseline_ratios_and_their_columns(bench):
+    runs = [_pixel_run("photo-as-albedo", 0.5, 8.0), _pixel_run("best-homogeneous", 0.4, 8.0),
+            _pixel_run("m", 0.2, 10.0), _pixel_run("m", 0.3, 4.0, name="plaster_fine_bumps")]
+    ratios = bench.report.baseline_ratios(runs)
+    assert ratios[0] == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25, "normal_vs_flat": 1.0}
+    assert ratios[2] == pytest.approx({"relit_vs_photo_as_albedo": 0.4, "relit_vs_best_homogeneous": 0.5,
+                                       "normal_vs_flat": 1.25})
+    assert ratios[3] == {"relit_vs_photo_as_albedo": None, "relit_vs_best_homogeneous": None, "normal_vs_flat": None}
+    report = _report(runs)
+    report["methods"] = {name: {"kind": "pixel", "needs": ["flash"], "description": name}
+                         for name in ("photo-as-albedo", "best-homogeneous", "m")}
+    text = bench.markdown(report)
+    header = next(line for line in text.splitlines() if line.startswith("| input |"))
+    for column in ("relit / photo-as-albedo", "relit / best-homogeneous", "normal ° / flat",
+                   "beats photo / homog. / flat"):
+        assert f" {column} |" in header
+    own = text.split("## m\n")[1].splitlines()
+    row = next(line for line in own if line.startswith("| mosaic_gold_scales |"))
+    assert row.endswith("| 0.4 | 0.5 | 1.25 | yes / yes / no | 1 | 100 (+20) |")
+    row = next(line for line in own if line.startswith("| plaster_fine_bumps |"))
+    assert row.endswith("| n/a | n/a | n/a | n/a / n/a / n/a | 1 | 100 (+20) |")
+
+
+def test_real_tables_say_which_flash(bench):
+    real = {"method": "m", "input": "real/towel", "source": "real", "size": [96, 128], "status": "ok",
+            "wall_time_s": 1.0, "peak_rss_mib": 100.0, "peak_rss_increase_mib": 20.0,
+            "metrics": {"input_rerender": {"relative_rmse": 0.3, "relative_rmse_scaled": 0.2, "flash": "fitted"}}}
+    text = bench.markdown(_report([real, {**real, "input": "real/other"}]))
+    assert "| real/towel (128x96) | 0.3 / 0.2 | fitted | 1 | 100 (+20) |" in text
+    assert "| **mean** | 0.3 / 0.2 |  | 1 | 100 (+20) |" in text

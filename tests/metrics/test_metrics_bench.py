@@ -10,14 +10,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
-    report = bench.run_bench(tmp_path, methods=["photo-as-albedo", "flash-crop-tile"], materials=["plastic_red"],
-                             size=(96, 128), real_dir=None, progress=False)
+    report = bench.run_bench(tmp_path, methods=["photo-as-albedo", "flash-crop-tile", "best-homogeneous"],
+                             materials=["plastic_red"], size=(96, 128), real_dir=None, progress=False)
     saved = json.loads((tmp_path / "bench.json").read_text())
     assert saved == report
     assert {"format", "version", "created", "settings", "machine", "methods", "runs"} <= set(saved)
     assert saved["settings"]["materials"] == ["plastic_red"] and saved["settings"]["size"] == [96, 128]
     runs = {run["method"]: run for run in saved["runs"]}
-    assert set(runs) == {"photo-as-albedo", "flash-crop-tile"}
+    assert set(runs) == {"photo-as-albedo", "flash-crop-tile", "best-homogeneous"}
     for run in runs.values():
         assert run["status"] == "ok", run.get("traceback")
         assert run["input"] == "plastic_red" and run["source"] == "synthetic"
@@ -32,6 +32,11 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
         assert (tmp_path / entry["file"]).is_file()
     assert {"diffuse", "normal_angle_deg", "relighting", "input_rerender"} <= set(pixel["error_maps"])
     assert runs["flash-crop-tile"]["result_size"] == [48, 48]
+    assert pixel["ratios"]["relit_vs_photo_as_albedo"] == 1.0 and pixel["ratios"]["normal_vs_flat"] == 1.0
+    homogeneous = runs["best-homogeneous"]
+    assert homogeneous["ratios"]["relit_vs_best_homogeneous"] == 1.0 and homogeneous["info"]["fit_size"] == [48, 64]
+    assert "ratios" not in runs["flash-crop-tile"]
+    assert pixel["metrics"]["input_rerender"]["flash"] == "nominal"
     assert (tmp_path / "captures" / "plastic_red_96x128" / "capture.json").is_file()
     text = (tmp_path / "bench.md").read_text()
     assert "## photo-as-albedo" in text and "## flash-crop-tile" in text

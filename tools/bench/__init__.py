@@ -8,12 +8,12 @@ captures, generated once and reused (:mod:`tools.bench.cache`).
 One module per concern:
 
 - :mod:`tools.bench.registry` -- the methods it can run (:data:`METHODS`), and how to plug one in;
-- :mod:`tools.bench.baselines` -- the photos as the albedo, the figures a real method must beat;
+- :mod:`tools.bench.baselines` -- the photos as the albedo and the best homogeneous material, the figures a real method must beat;
 - :mod:`tools.bench.inputs` -- the synthetic cases and the real photos (``tests/data/real``);
 - :mod:`tools.bench.cache` -- the cache of synthetic captures;
 - :mod:`tools.bench.measure` -- time and peak memory of one call in a fresh process;
-- :mod:`tools.bench.evaluate` -- quality figures and error maps of one result;
-- :mod:`tools.bench.report` -- ``bench.json``, ``bench.md`` and the error-map images;
+- :mod:`tools.bench.evaluate` -- quality figures and error maps of one result (under a fitted flash where the method has one);
+- :mod:`tools.bench.report` -- ``bench.json``, ``bench.md`` (with the ratios to the baselines) and the error-map images;
 - :mod:`tools.bench.runner` -- :func:`run_bench`, the whole run;
 - :mod:`tools.bench.cli` -- the command line.
 
@@ -22,7 +22,7 @@ the Python API takes ``size`` as (rows, cols).
 """
 
 from tools.bench.cli import QUICK_MATERIALS, QUICK_REAL_MAX_SIDE, QUICK_SIZE, build_parser, main
-from tools.bench.evaluate import ERROR_MAP_VMAX, evaluate
+from tools.bench.evaluate import ERROR_MAP_VMAX, evaluate, input_flash
 from tools.bench.inputs import CLIPPED, DEFAULT_REAL, PHOTOS, Inputs, real_inputs, synthetic_inputs
 from tools.bench.registry import KINDS, METHODS, Method
 from tools.bench.report import markdown, write_report
@@ -44,6 +44,7 @@ __all__ = [
     "QUICK_SIZE",
     "build_parser",
     "evaluate",
+    "input_flash",
     "main",
     "markdown",
     "real_inputs",

@@ -15,6 +15,14 @@ and flash power is unknown, so albedos are relative; the ``*_scaled`` figures
 (after the least-squares global scale) are the ones to compare, the raw ones
 are kept beside them.
 
+The input flash of ``input_rerender``: real inputs have no known flash
+position, so where the method's ``info`` carries a fitted flash
+(``info["flash"]["light_position"]``, world units = camera heights, and
+optionally ``info["flash"]["eye_position"]``; :mod:`server.material.geometry`)
+the result is rendered under that light (seen from that eye), else under the
+nominal ``inputs.flash_light`` from the camera; ``input_rerender["flash"]``
+says which (``"fitted"`` or ``"nominal"``), on synthetic inputs too.
+
 Error maps (pixel methods), after the fitted albedo and radiance scales:
 ``diffuse``, ``specular``, ``roughness``, ``normal_angle_deg``, ``anisotropy``,
 ``relighting`` (held-out shots) and ``input_rerender`` (the flash photo; also
@@ -26,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from server import metrics
-from server.material import render
+from server.material import PointLight, render
 
 from tools.bench.inputs import CLIPPED
 
@@ -36,7 +44,43 @@ ERROR_MAP_VMAX = {"diffuse": 0.25, "specular": 0.25, "roughness": 0.5, "normal_a
 use the mean true (or photo) radiance, i.e. 100% relative error."""
 
 
-def evaluate(method, result, inputs, capture=None):
+def input_flash(inputs, info=None):
+    """The light and eye ``input_rerender`` uses: the method's fitted flash if its ``info`` has one (module docstring).
+
+    Parameters
+    ----------
+    inputs : Inputs
+    info : dict, optional
+        The method's own ``info``.
+
+    Returns
+    -------
+    light : PointLight
+        The fitted light (at the nominal intensity) or ``inputs.flash_light``.
+    eye : (3,) ndarray
+        The fitted eye position, else the camera's.
+    which : {"fitted", "nominal"}
+
+    Raises
+    ------
+    ValueError
+        If ``info["flash"]`` has a light or eye position that is not 3 finite numbers.
+    """
+    fitted = info.get("flash") if isinstance(info, dict) else None
+    position = fitted.get("light_position") if isinstance(fitted, dict) else None
+    if position is None:
+        return inputs.flash_light, inputs.camera.position, "nominal"
+    light = PointLight(position, inputs.flash_light.intensity)
+    eye = fitted.get("eye_position")
+    if eye is None:
+        return light, inputs.camera.position, "fitted"
+    eye = np.asarray(eye, np.float64).reshape(-1)
+    if eye.shape != (3,) or not np.all(np.isfinite(eye)):
+        raise ValueError(f"info['flash']['eye_position'] must be 3 finite numbers, got {fitted['eye_position']!r}")
+    return light, eye.astype(np.float32), "fitted"
+
+
+def evaluate(method, result, inputs, capture=None, *, info=None):
     """Quality figures and error maps of one result.
 
     Parameters
@@ -49,6 +93,9 @@ def evaluate(method, result, inputs, capture=None):
         What the method got.
     capture : SynthCapture, optional
         The synthetic capture with its ground truth; None for real inputs.
+    info : dict, optional
+        The method's own ``info``; a fitted flash in it is used for
+        ``input_rerender`` (:func:`input_flash`).
 
     Returns
     -------
@@ -64,21 +111,24 @@ def evaluate(method, result, inputs, capture=None):
         If a pixel method's maps do not have the flash photo's size.
     """
     camera = inputs.camera
-    points, eye = camera.surface_points(), camera.position
+    points = camera.surface_points()
+    light, eye, which = input_flash(inputs, info)
     photo = np.asarray(inputs.flash.linear)
     unclipped = np.all(photo < CLIPPED, axis=-1)
     figures, maps = {}, {}
     if method.kind == "pixel":
         if result.shape != photo.shape[:2]:
             raise ValueError(f"pixel method returned {result.shape} maps for a {photo.shape[:2]} photo")
-        rerendered = render(result, points, eye, inputs.flash_light)
+        rerendered = render(result, points, eye, light)
         figures["input_rerender"] = metrics.radiance_errors(rerendered, photo, mask=unclipped if unclipped.any() else None)
         scale = figures["input_rerender"]["radiance_scale"]
         maps["input_rerender"] = (np.sqrt(np.mean((scale * rerendered - photo) ** 2, axis=-1)), float(photo.mean()))
     else:
         tiled = metrics.tile_to_shape(result, photo.shape[:2])
         figures["input_rerender"] = metrics.image_statistics_errors(
-            render(tiled, points, eye, inputs.flash_light), photo, min_period=min(64, *photo.shape[:2]))
+            render(tiled, points, eye, light), photo, min_period=min(64, *photo.shape[:2]))
+    figures["input_rerender"].update(flash=which, light_position=list(light.position),
+                                     eye_position=[float(v) for v in eye])
     if capture is None:
         return figures, maps
     truth = capture.material

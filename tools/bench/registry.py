@@ -18,7 +18,7 @@ from server.methods import KINDS
 from server.oneshot import bench_run as oneshot_run
 from server.twoshot import bench_run as twoshot_run
 
-from tools.bench.baselines import flash_as_albedo, flash_crop_tile, photo_as_albedo
+from tools.bench.baselines import best_homogeneous, flash_as_albedo, flash_crop_tile, photo_as_albedo
 from tools.bench.inputs import PHOTOS
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +53,9 @@ METHODS = {
                               "specular 0.04, roughness 0.5, flat normals"),
     "flash-crop-tile": Method(flash_crop_tile, "tile", ("flash",),
                               "centre crop of flash-as-albedo as the tile"),
+    "best-homogeneous": Method(best_homogeneous, "pixel", ("flash",),
+                               "the best single homogeneous GGX material for the flash photo (constant diffuse RGB, "
+                               "F0 grey or RGB, roughness; flat normals), least squares on a 64 px copy"),
     "twoshot": Method(twoshot_run, "pixel", ("flash", "noflash"), "two-shot capture (server.twoshot), default settings"),
     "twoshot-norefine": Method(lambda inputs: twoshot_run(inputs, refine=False), "pixel", ("flash", "noflash"), "two-shot without the Heeger-Bergen refinement"),
     "twoshot-nopriors": Method(lambda inputs: twoshot_run(inputs, priors=0.0), "pixel", ("flash", "noflash"), "two-shot without priors (data term only)"),

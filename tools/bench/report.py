@@ -4,6 +4,9 @@
   (method, input) run: wall time, memory, the method's own ``info``, and the
   quality figures of :mod:`tools.bench.evaluate`;
 - ``bench.md``: one markdown table per method and input family (:func:`markdown`);
+- ``ratios`` of a pixel method's run on a synthetic input: its errors over
+  those of the trivial answers on the same input (:func:`baseline_ratios`),
+  below 1 where it beats them;
 - ``maps/<method>/<input>/*.png``: colour-coded error maps
   (:func:`server.metrics.error_image`, fixed scales in
   :data:`tools.bench.evaluate.ERROR_MAP_VMAX`), by :func:`write_error_maps`.
@@ -89,6 +92,65 @@ def write_error_maps(out, method, input_name, maps):
     return written
 
 
+PHOTO_BASELINE = "photo-as-albedo"
+"""The "just use the photo" baseline of the relighting ratio."""
+HOMOGENEOUS_BASELINE = "best-homogeneous"
+"""The "one material everywhere" baseline of the relighting ratio."""
+FLAT_BASELINES = ("photo-as-albedo", "flash-as-albedo", "best-homogeneous")
+"""Baselines with flat normals: any of them gives the flat-normal error of an input."""
+
+
+def baseline_ratios(runs):
+    """Each run's errors over the trivial answers' on the same input (pixel methods, synthetic inputs).
+
+    - ``relit_vs_photo_as_albedo``: relighting relative RMSE (after the
+      radiance scale, ``metrics.relighting.relative_rmse_scaled``) over that
+      of :data:`PHOTO_BASELINE`;
+    - ``relit_vs_best_homogeneous``: the same over :data:`HOMOGENEOUS_BASELINE`'s;
+    - ``normal_vs_flat``: mean normal angle error over that of flat normals
+      (the first of :data:`FLAT_BASELINES` run on the input; they are all flat).
+
+    A ratio is None where the baseline did not run (or failed) on that input.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Run records of :func:`tools.bench.run_bench`.
+
+    Returns
+    -------
+    list of dict or None
+        One entry per run, None for runs that are not successful pixel runs on synthetic inputs.
+    """
+    def key(run):
+        return run["input"], tuple(run.get("size") or ())
+
+    done = {}
+    for run in runs:
+        if run.get("status") == "ok" and run.get("source") == "synthetic" and run.get("kind", "pixel") == "pixel":
+            done.setdefault(key(run), {})[run["method"]] = run
+    relit = lambda run: _get(run, "metrics", "relighting", "relative_rmse_scaled")
+    normal = lambda run: _get(run, "metrics", "maps", "normal_angle_mean_deg")
+
+    def ratio(value, reference):
+        if value is None or reference is None or not math.isfinite(value) or not reference > 0:
+            return None
+        return value / reference
+
+    out = []
+    for run in runs:
+        same = done.get(key(run), {})
+        if same.get(run["method"]) is not run:
+            out.append(None)
+            continue
+        flat = next((normal(same[n]) for n in FLAT_BASELINES if n in same and normal(same[n]) is not None), None)
+        out.append({"relit_vs_photo_as_albedo": ratio(relit(run), relit(same[PHOTO_BASELINE]) if PHOTO_BASELINE in same else None),
+                    "relit_vs_best_homogeneous": ratio(relit(run), relit(same[HOMOGENEOUS_BASELINE])
+                                                       if HOMOGENEOUS_BASELINE in same else None),
+                    "normal_vs_flat": ratio(normal(run), flat)})
+    return out
+
+
 def _num(value, digits=3):
     """``digits`` significant digits (whole numbers from 1000 up); n/a for missing values."""
     if value is None or not math.isfinite(value):
@@ -124,6 +186,12 @@ COLUMNS = {
                                          ("metrics", "maps", "normal_angle_p95_deg")), "plain"),
         ("relit rel. RMSE", _raw_scaled("metrics", "relighting", "relative_rmse"), "plain"),
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
+        ("relit / photo-as-albedo", _figures(("ratios", "relit_vs_photo_as_albedo")), "plain"),
+        ("relit / best-homogeneous", _figures(("ratios", "relit_vs_best_homogeneous")), "plain"),
+        ("normal ° / flat", _figures(("ratios", "normal_vs_flat")), "plain"),
+        ("beats photo / homog. / flat", _figures(("ratios", "relit_vs_photo_as_albedo"),
+                                                 ("ratios", "relit_vs_best_homogeneous"),
+                                                 ("ratios", "normal_vs_flat")), "beats"),
         *_COST],
     ("tile", "synthetic"): [
         ("diffuse mean / std (scaled)", _figures(_STAT + ("diffuse_mean_abs_scaled",),
@@ -138,12 +206,14 @@ COLUMNS = {
         *_COST],
     ("pixel", "real"): [
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
+        ("flash", _figures(("metrics", "input_rerender", "flash")), "text"),
         *_COST],
     ("tile", "real"): [
         ("flash re-render mean / std rel. (scaled)", _figures(("metrics", "input_rerender", "mean_error_scaled"),
                                                               ("metrics", "input_rerender", "std_error_scaled")),
          "plain"),
         ("flash re-render spectrum log-RMSE", _raw_scaled("metrics", "input_rerender", "spectrum_log_rmse"), "plain"),
+        ("flash", _figures(("metrics", "input_rerender", "flash")), "text"),
         *_COST],
 }
 """Markdown table columns per (method kind, input source): (header, getter, style)."""
@@ -152,6 +222,10 @@ COLUMNS = {
 def _cell(values, style):
     if style == "memory":
         return f"{_num(values[0], 0)} (+{_num(values[1], 0)})"
+    if style == "beats":
+        return " / ".join("n/a" if v is None or not math.isfinite(v) else ("yes" if v < 1 else "no") for v in values)
+    if style == "text":
+        return " / ".join("n/a" if v is None else str(v) for v in values)
     return " / ".join(_num(v) for v in values)
 
 
@@ -166,6 +240,9 @@ def _table(columns, runs):
     if len(runs) > 1:
         means = []
         for index, (_, _, style) in enumerate(columns):
+            if style == "text":
+                means.append("")
+                continue
             column = np.array([[np.nan if v is None else v for v in row[index]] for row in values], np.float64)
             means.append(_cell(tuple(np.nanmean(column, axis=0)) if np.isfinite(column).any(axis=0).all()
                                else (None,) * column.shape[1], style))
@@ -176,6 +253,8 @@ def _table(columns, runs):
 def markdown(report):
     """The markdown report (``bench.md``) of a :func:`tools.bench.run_bench` result."""
     s = report["settings"]
+    runs_with_ratios = [run if ratios is None else {**run, "ratios": ratios}
+                        for run, ratios in zip(report["runs"], baseline_ratios(report["runs"]))]
     lines = ["# Benchmark", "",
              f"Created {report['created']} on {report['machine']['platform']} ({report['machine']['cpus']} CPUs), "
              f"Python {report['machine']['python']}, numpy {report['machine']['numpy']}.", "",
@@ -190,9 +269,13 @@ def markdown(report):
              "shots, `flash re-render` is the result under the input flash against the flash photo. Tile "
              "columns are mean absolute differences of per-map mean / standard deviation (albedos scaled) and "
              "texture statistics of relit images (`server.metrics`). Time is the method call alone in a fresh "
-             "process; memory is its peak RSS (+ the increase during the call).", ""]
+             "process; memory is its peak RSS (+ the increase during the call). Ratios (pixel methods, "
+             "synthetic): the scaled relighting error over that of photo-as-albedo and of best-homogeneous "
+             "on the same input, and the mean normal error over that of flat normals; below 1 (`yes`) the "
+             "method beats that trivial answer, n/a where the baseline was not run. `flash`: the input flash "
+             "of the re-rendering, the method's `fitted` one or the `nominal` one at the camera.", ""]
     for name, meta in report["methods"].items():
-        runs = [r for r in report["runs"] if r["method"] == name]
+        runs = [r for r in runs_with_ratios if r["method"] == name]
         lines += [f"## {name}", "", f"{meta['kind']} method, needs {' + '.join(meta['needs'])}: "
                   f"{meta['description']}.", ""]
         for source, title in (("synthetic", "Synthetic"), ("real", "Real (no ground truth)")):

@@ -15,7 +15,7 @@ from tools.bench.evaluate import evaluate
 from tools.bench.inputs import DEFAULT_REAL, real_inputs, synthetic_inputs
 from tools.bench.measure import run_isolated
 from tools.bench.registry import METHODS
-from tools.bench.report import write_error_maps, write_report
+from tools.bench.report import baseline_ratios, write_error_maps, write_report
 
 DEFAULT_OUT = Path("bench_out")
 """Output folder, relative to the working directory."""
@@ -75,6 +75,9 @@ def run_bench(out=DEFAULT_OUT, *, methods=None, materials=None, size=DEFAULT_SIZ
     runs = []
     for name, inputs, capture in tqdm(jobs, desc="bench", unit="run", disable=not progress):
         runs.append(_one_run(out, name, inputs, capture))
+    for run, ratios in zip(runs, baseline_ratios(runs)):
+        if ratios is not None:
+            run["ratios"] = ratios
     report = {
         "format": "svbrdf-capture benchmark", "version": 1,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -98,7 +101,7 @@ def _one_run(out, name, inputs, capture):
     try:
         result, info, measures = run_isolated(name, inputs)
         record.update(measures, info=info, result_size=list(result.shape))
-        figures, maps = evaluate(method, result, inputs, capture)
+        figures, maps = evaluate(method, result, inputs, capture, info=info)
         record["metrics"] = figures
         record["error_maps"] = write_error_maps(out, name, inputs.name, maps)
     except Exception as exc:  # a failing method is a benchmark result, not a crash of the runner
