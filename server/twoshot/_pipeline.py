@@ -8,12 +8,14 @@ import cv2
 import numpy as np
 
 from server.capture import Photo, align_pair, validate_capture
-from server.material import Camera, flash_light
+from server.material import Camera
 from server.methods import METHODS, FitResult
 
 from . import _lm
 from .final_fit import final_fit
+from .flash import fit_flash
 from .initial_fit import TileFit, initial_fit, render_stack
+from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from .tiling import check_highlight, estimate_vignetting, plan_tiles, stationarity_issue, working_scale
@@ -25,8 +27,8 @@ __all__ = ["fit", "bench_run", "DEFAULTS"]
 DEFAULTS = METHODS["twoshot"].defaults()
 """Default options of :func:`fit` (the schema: :data:`server.methods.TWOSHOT_OPTIONS`)."""
 
-_STAGES = (("align", 0.03), ("transport", 0.1), ("initial_fit", 0.25), ("refine", 0.12), ("final_fit", 0.35),
-           ("reverse", 0.1), ("output", 0.05))
+_STAGES = (("align", 0.03), ("transport", 0.08), ("initial_fit", 0.15), ("refine", 0.08), ("final_fit", 0.2),
+           ("reverse", 0.06), ("photometric", 0.36), ("output", 0.04))
 
 
 class _Progress:
@@ -165,6 +167,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     usable = covered & np.all(image < opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
     image = image / vignetting[..., None]
+    flash_fit = fit_flash(image, guide, cam, covered, clip_level=opts["clip_level"], fit_offset=opts["flash"] == "fit")
     lap("align")
 
     step("transport")
@@ -184,7 +187,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
 
     model = opts["model"]
     metadata = {"model_a_exponent": float(opts["model_a_exponent"])} if model == "model_a" else {}
-    eye, light = cam.position, flash_light(cam)
+    eye, light = cam.position, flash_fit.light
     priors = _lm.Priors().scaled(opts["priors"])
     common = dict(eye=eye, light=light, model=model, metadata=metadata)
     step("initial_fit")
@@ -222,9 +225,26 @@ def fit(flash, noflash, *, camera, progress=None, **options):
                   * colour_consistency(guide, back.rows, back.cols, tiling, sigma=opts["tile_px"] / 12.0))
     lap("reverse")
 
-    step("output")
+    step("photometric")
     full_shape = (flash.height, flash.width)
-    maps = _upsample(back.svbrdf, full_shape)
+    if opts["photometric"]:
+        fit_scale = working_scale(full_shape, int(np.sqrt(opts["fit_pixels"] * max(full_shape) / min(full_shape))))
+        fit_cam = camera.scaled(fit_scale) if fit_scale < 1 else camera
+        fit_size = (fit_cam.width, fit_cam.height)
+        fit_covered = _resize(alignment.mask.astype(np.float32), fit_size) > 0.999
+        fit_image = _resize(flash.linear, fit_size) / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
+        fit_usable = fit_covered & np.all(_resize(flash.linear, fit_size) < opts["clip_level"], axis=-1)
+        maps, photometric = photometric_refine(
+            fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
+            _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),
+            eye=fit_cam.position, light=light, usable=fit_usable, model=model, metadata=metadata,
+            iterations=opts["photometric_iterations"], progress=lambda f: step("photometric", f))
+    else:
+        maps, photometric = back.svbrdf, {"skipped": True}
+    lap("photometric")
+
+    step("output")
+    maps = _upsample(maps, full_shape)
     confidence = _resize(confidence, (flash.width, flash.height), cv2.INTER_LINEAR)
     provenance = {"albedo_scale": {
         "calibrated": False, "note": "relative: the flash is given intensity 1 at the camera (1 camera height above "
@@ -242,6 +262,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
                       "correlation": float(alignment.correlation), "n_inliers": int(alignment.n_inliers),
                       "overlap": float(alignment.overlap), "streak_deg": alignment.streak_deg},
         "highlight": highlight,
+        "flash": flash_fit.as_dict(),
         "vignetting_corner_loss": corner_loss,
         "tiling": tiling.as_dict(),
         "transport": {"match_quality_vs_brute_force": quality,
@@ -250,6 +271,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
                       "reverse_median_cost_bits": float(np.median(back.cost))},
         "initial_fit": coarse.report,
         "final_fit": tile_fit.report,
+        "photometric": photometric,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
         "noise_model": _lm.Noise().as_dict(),
         "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
