@@ -320,12 +320,12 @@ _STAGES = {"type": "array", "minItems": 1, "maxItems": 8,
                      "prefixItems": [_int(1, 64, nullable=True), _int(0, 100)]}}
 
 TWOSHOT_OPTIONS = (
-    Option("tile_px", _int(16, 4096), 192, "tile side at the working resolution (px); it should hold a few "
-           "repetitions of the texture", flag="--tile"),
+    Option("tile_px", _int(16, 4096, nullable=True), None, "tile side at the working resolution (px); default: "
+           "measured from the guide, at least 192 and two repeats of the texture", flag="--tile"),
     Option("working_side", _int(64, 8192), 1024, "long side the photos are processed at (px); maps come out at "
            "the photo size"),
     Option("master", _pair(_int(0), nullable=True), None, "grid (row, col) of the master tile (default: the "
-           "tile nearest the centre)", syntax="json"),
+           "tile whose colours and structure best cover the photo's)", syntax="json"),
     Option("model", {"enum": ["ggx", "model_a", "blinn_phong"]}, "ggx", "BRDF model of the fit: anisotropic GGX, "
            "the paper's Model A lobe or Blinn-Phong (both converted to GGX on export)"),
     Option("anisotropic", _BOOL, True, "fit anisotropy"),

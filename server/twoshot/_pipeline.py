@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import typing
 
 import cv2
 import numpy as np
@@ -18,7 +19,8 @@ from .initial_fit import TileFit, initial_fit, render_stack
 from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
-from .tiling import check_highlight, estimate_vignetting, plan_tiles, stationarity_issue, working_scale
+from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, choose_tile, estimate_vignetting,
+                     plan_tiles, scale_structure, stationarity_issue, texture_scale, working_scale, working_side_for)
 from .transport import (brief_descriptors, default_patch_size, forward_transport, guide_structure,
                         match_quality)
 
@@ -64,6 +66,24 @@ def _fill(image, valid):
     return np.where(valid[..., None], image, filled).astype(np.float32)
 
 
+class _Working(typing.NamedTuple):
+    """The flash photo, the aligned guide and the camera at the working resolution."""
+
+    camera: Camera
+    scale: float
+    image: np.ndarray
+    guide: np.ndarray
+    covered: np.ndarray
+
+
+def _working_images(flash, alignment, camera, working_side):
+    scale = working_scale((flash.height, flash.width), working_side)
+    cam = camera.scaled(scale) if scale < 1 else camera
+    size = (cam.width, cam.height)
+    covered = _resize(alignment.mask.astype(np.float32), size) > 0.999
+    return _Working(cam, scale, _resize(flash.linear, size), _fill(_resize(alignment.warped, size), covered), covered)
+
+
 def _upsample(svbrdf, shape):
     """Maps resized to (rows, cols) through their transported channels (bilinear)."""
     if tuple(svbrdf.shape) == tuple(shape):
@@ -84,15 +104,20 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         The flash photo's camera (its size and focal length).
     progress : callable, optional
         ``progress(stage, fraction)``: stages ``align``, ``transport``,
-        ``initial_fit``, ``refine``, ``final_fit``, ``reverse``, ``output``;
-        ``fraction`` of the whole method in [0, 1].
-    tile_px : int
-        Tile side at the working resolution (default 192).
+        ``initial_fit``, ``refine``, ``final_fit``, ``reverse``,
+        ``photometric``, ``output``; ``fraction`` of the whole method in [0, 1].
+    tile_px : int, optional
+        Tile side at the working resolution; default measured from the guide
+        (:func:`~server.twoshot.tiling.choose_tile`: at least 192 px and two
+        repeats of the texture, with a ``pattern_too_large`` warning where the
+        frame cannot hold enough such tiles).
     working_side : int
-        Long side of the working resolution (default 1024); the maps are
-        resampled to the photo's size at the end.
+        Long side of the working resolution of steps 1-5 (default 1024; when
+        not given, raised where the texture is finer than 4 px there).
     master : (int, int), optional
-        Grid (row, col) of the master tile; default the tile nearest the centre.
+        Grid (row, col) of the master tile; default the tile whose colour and
+        structure histograms are closest to the whole guide's
+        (:func:`~server.twoshot.tiling.choose_master`).
     model : {"ggx", "model_a", "blinn_phong"}
         BRDF model of the fit (default anisotropic GGX; ``model_a`` is the
         paper's lobe, converted to GGX on export).
@@ -119,6 +144,17 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         Flash values at or above this count as clipped (default 0.98).
     rng : int
         Seed of the matching and of the BRIEF pattern (default 0).
+    flash : {"fit", "lens"}
+        Where the flash was: fitted to the highlight and fall-off
+        (:mod:`~server.twoshot.flash`, default) or at the lens.
+    photometric : bool
+        Run step 6, the per-pixel photometric refinement against both photos
+        (:mod:`~server.twoshot.photometric`, default True).
+    photometric_iterations : int
+        Its Levenberg-Marquardt iterations per round (default 6).
+    fit_pixels : int
+        Most pixels step 6 fits at: the photo's own resolution up to this
+        (default 2.1 MP); larger photos get maps upsampled from it.
 
     Returns
     -------
@@ -156,13 +192,15 @@ def fit(flash, noflash, *, camera, progress=None, **options):
 
     step("align")
     alignment = align_pair(flash, noflash)
-    validate_capture(flash, noflash, alignment=alignment, min_side=2 * opts["tile_px"])
-    scale = working_scale((flash.height, flash.width), opts["working_side"])
-    cam = camera.scaled(scale) if scale < 1 else camera
-    size = (cam.width, cam.height)
-    image = _resize(flash.linear, size)
-    covered = _resize(alignment.mask.astype(np.float32), size) > 0.999
-    guide = _fill(_resize(alignment.warped, size), covered)
+    validate_capture(flash, noflash, alignment=alignment, min_side=2 * (opts["tile_px"] or DEFAULT_TILE))
+    working = _working_images(flash, alignment, camera, opts["working_side"])
+    texture = texture_scale(scale_structure(working.guide), working.covered)
+    side = working_side_for((flash.height, flash.width), texture, working_side=opts["working_side"])
+    if side > opts["working_side"] and "working_side" not in options:      # an explicit side is kept
+        working = _working_images(flash, alignment, camera, side)
+        texture = texture_scale(scale_structure(working.guide), working.covered)
+    cam, scale, guide, covered = working.camera, working.scale, working.guide, working.covered
+    image = working.image
     highlight = check_highlight(image, guide, covered)
     usable = covered & np.all(image < opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
@@ -172,9 +210,17 @@ def fit(flash, noflash, *, camera, progress=None, **options):
 
     step("transport")
     rng = np.random.default_rng(opts["rng"])
-    tiling = plan_tiles((cam.height, cam.width), tile=opts["tile_px"], master=opts["master"], scale=scale)
-    structure = guide_structure(guide, flatten_sigma=opts["tile_px"] / 8.0)
-    descriptors = brief_descriptors(structure, patch_size=default_patch_size(opts["tile_px"]), rng=int(opts["rng"]))
+    if opts["tile_px"] is None:
+        choice = choose_tile((cam.height, cam.width), texture, default_tile=DEFAULT_TILE)
+    else:
+        choice = TileChoice(opts["tile_px"], opts["tile_px"], "set by the caller")
+    tile = choice.tile
+    structure = guide_structure(guide, flatten_sigma=tile / 8.0)
+    tiling = plan_tiles((cam.height, cam.width), tile=tile, master=opts["master"], scale=scale)
+    if opts["master"] is None:
+        tiling = plan_tiles((cam.height, cam.width), tile=tile, scale=scale,
+                            master=choose_master(guide, structure, tiling, covered))
+    descriptors = brief_descriptors(structure, patch_size=default_patch_size(tile), rng=int(opts["rng"]))
     points = cam.surface_points()
     stack, matches = forward_transport(image, descriptors, tiling, points, valid=usable, clip_level=np.inf,
                                        iterations=opts["match_iterations"], rng=rng)
@@ -182,7 +228,8 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     quality = match_quality(matches, descriptors[mr, mc], descriptors, tiling.origins, (tiling.tile,) * 2,
                             n_sample=500, rng=rng)
     tile_costs = stack.cost.reshape(stack.n_tiles, -1).mean(axis=1)
-    warnings = [issue for issue in [stationarity_issue(guide, structure, tile_costs, tiling)] if issue is not None]
+    warnings = [issue for issue in [choice.warning, stationarity_issue(guide, structure, tile_costs, tiling)]
+                if issue is not None]
     lap("transport")
 
     model = opts["model"]
@@ -220,9 +267,9 @@ def fit(flash, noflash, *, camera, progress=None, **options):
 
     step("reverse")
     back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
-                             screen=opts["screen"], flatten_sigma=opts["tile_px"] / 4.0)
+                             screen=opts["screen"], flatten_sigma=tile / 4.0)
     confidence = (uncertainty.confidence[back.rows, back.cols] * back.match_confidence
-                  * colour_consistency(guide, back.rows, back.cols, tiling, sigma=opts["tile_px"] / 12.0))
+                  * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0))
     lap("reverse")
 
     step("photometric")
@@ -237,8 +284,9 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         maps, photometric = photometric_refine(
             fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
             _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),
-            eye=fit_cam.position, light=light, usable=fit_usable, model=model, metadata=metadata,
-            iterations=opts["photometric_iterations"], progress=lambda f: step("photometric", f))
+            eye=fit_cam.position, light=light, usable=fit_usable, covered=fit_covered, model=model, metadata=metadata,
+            iterations=opts["photometric_iterations"], flat_beyond_px=tile * fit_cam.width / cam.width,
+            progress=lambda f: step("photometric", f))
     else:
         maps, photometric = back.svbrdf, {"skipped": True}
     lap("photometric")
@@ -264,6 +312,9 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         "highlight": highlight,
         "flash": flash_fit.as_dict(),
         "vignetting_corner_loss": corner_loss,
+        "texture_scale": texture.as_dict(),
+        "tile_choice": choice.as_dict(),
+        "working_side": int(max(cam.width, cam.height)),
         "tiling": tiling.as_dict(),
         "transport": {"match_quality_vs_brute_force": quality,
                       "mean_cost_per_tile_bits": [round(float(c), 2) for c in tile_costs],

@@ -5,17 +5,34 @@ place it resembles; it knows nothing of that pixel's own observation. This
 step fits full-size maps to both photos, pixel by pixel, with the
 transported maps as the start and the prior.
 
-**The guide** is the diffuse albedo times a smooth ambient irradiance field,
-``g_k(x) = rho_d,k(x) E_k(x)``, so ``t = log g - log E`` is the log albedo
-the guide says. Its chromaticity pins the diffuse colour per pixel: the
-diffuse is ``rho_d,k = exp(t_k + u)`` with one unknown brightness u per
-pixel. ``log E`` is unknown but smooth: the normalised-convolution low-pass
-(:data:`AMBIENT_SIGMA` of the frame) of ``log g - log rho_d`` with the current
-diffuse (:func:`ambient_field`), alternated with the fit.
+**The guide** is lit by the room: a smooth ambient irradiance E that the
+surface reflects diffusely *and* specularly, ``g_k(x) = E_k(x) (rho_d,k(x) +
+F0_k(x))`` (the directional albedo of the specular lobe is about F0 under
+light from everywhere). So ``t = log g - log E`` is the log *total* albedo
+``a = rho_d + F0`` the guide says; its chromaticity pins the colour per
+pixel, and a gold foil, which looks gold in the room and dark under the
+flash away from its highlight, is a total albedo that is all specular.
+``log E`` is unknown but smooth: the normalised-convolution low-pass
+(:data:`AMBIENT_SIGMA` of the frame) of ``log g - log a`` with the current
+maps (:func:`ambient_field`), alternated with the fit.
 
-**Unknowns** per pixel (unconstrained): ``u``, log specular ``b`` (RGB),
-roughness logit ``z`` and slopes ``(p, q)`` (normal ``~ (p, q, 1)``), as in
-:mod:`server.twoshot._lm`; anisotropy stays the transported one.
+**Unknowns** per pixel (unconstrained), P = 5:
+
+=====  ==================  =============================================
+k      parameter           map
+=====  ==================  =============================================
+0      ``u`` brightness    total albedo ``a_k = exp(t_k + u)``
+1      ``b`` log specular  ``F0_k = exp(b) c_k`` (c: the pixel's specular
+                           colour, largest channel 1); ``rho_d = a - F0``
+2      ``z``               roughness ``roughness_from_logit(z)``
+3-4    ``(p, q)`` slopes   normal ``~ (p, q, 1)``
+=====  ==================  =============================================
+
+The specular colour c is the transported map's (grey for a dielectric); a
+metal (a pixel whose transported F0 exceeds its diffuse, or one refitted as
+a metal by :func:`_metal_retry`) takes the guide's colour, since the room
+sees a metal's F0.
+Anisotropy stays the transported one. F0 stays below the total albedo.
 
 **Objective**, per pixel x:
 
@@ -23,22 +40,24 @@ roughness logit ``z`` and slopes ``(p, q)`` (normal ``~ (p, q, 1)``), as in
 
     E_x = \\sum_k \\rho\\!\\left(\\frac{L_k(\\theta_x; x) - I_k(x)}{\\sigma_0 + \\kappa I_k(x)}\\right)
         + \\tfrac12\\Big[\\frac{u^2}{\\sigma_u(x)^2}
-        + \\sum_g \\frac{\\lVert\\theta_{x,g} - \\theta^0_{x,g}\\rVert^2}{\\sigma_g^2}\\Big]
+        + \\sum_{j \\ge 1} \\frac{(\\theta_{x,j} - \\theta^0_{x,j})^2}{\\sigma_j^2}\\Big]
 
 with the flash photo I rendered with the exact near-field geometry of the
 pixel (its own surface point, the eye, the fitted flash of
-:mod:`server.twoshot.flash`), the Cauchy loss rho, the transported
-parameters theta^0 as anchors (sigmas :class:`PixelPriors`), and the
-brightness sigma ``sigma_u`` widened where the guide is dark and noisy
-(:func:`guide_targets`). Every pixel's problem is its own (P = 7), so
-:func:`server.lm.levenberg_marquardt` with per-block damping solves each
-step exactly (the block-Jacobi preconditioner is the inverse).
+:mod:`server.twoshot.flash`), the Cauchy loss rho of
+:mod:`server.twoshot._lm`, the transported parameters theta^0 as anchors
+(sigmas :class:`PixelPriors`), and the brightness sigma ``sigma_u`` widened
+where the guide is dark and noisy (:func:`guide_targets`). Every pixel's
+problem is its own, so :func:`server.lm.levenberg_marquardt` with
+per-block damping solves each step exactly (the block-Jacobi
+preconditioner is the inverse of the block).
 
 **Normals come from a height field.** After each round the slope field is
 projected onto the nearest integrable one (:func:`integrable_slopes`, the
-Frankot-Chellappa projection of the mirrored field); the next round is
-anchored to the projection (:attr:`PixelPriors.integrable`), and the
-answer is projected once more, so the normal map is the normal of a surface.
+Frankot-Chellappa projection of the mirrored field), without the heights
+slower than a tile (the sample is flat); the next round is anchored to the
+projection (:attr:`PixelPriors.integrable`), and the answer is projected
+once more, so the normal map is the normal of a surface.
 
 The photo is processed in blocks of :data:`BLOCK_PIXELS` (memory: the
 per-pixel Gauss-Newton blocks), which the per-pixel problem allows without
@@ -57,7 +76,7 @@ import scipy.sparse as sp
 
 from server import lm
 from server.material import SVBRDF, render, render_jacobian
-from server.material.microfacet import roughness_from_logit, roughness_logit_slope
+from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
 
 from . import _lm
 
@@ -67,21 +86,33 @@ BLOCK_PIXELS = 262_144
 """Pixels solved at a time (whole rows)."""
 AMBIENT_SIGMA = 1.0 / 8.0
 """Gaussian sigma of the ambient irradiance field, as a fraction of the photo's long side."""
-N_PARAMS = 7
-"""Unknowns per pixel: u, b (3), z, p, q."""
+N_PARAMS = 5
+"""Unknowns per pixel: u, b, z, p, q."""
+MIN_DIFFUSE_SHARE = 1e-3
+"""F0 stays below ``1 - MIN_DIFFUSE_SHARE`` of the total albedo in every channel."""
+METAL_DIFFUSE_SHARE = 0.05
+"""A metal's diffuse stays below this share of its total albedo in its most specular channel."""
+RETRY_COST = 2.0
+"""Objective per flash residual above which a pixel is fitted again as a metal."""
+RETRY_GAIN = 0.5
+"""A metal refit is kept when its objective is below this share of the first fit's."""
+RETRY_LOOSEN = 0.1
+"""Factor on the specular and roughness prior weights of a metal."""
+METAL_START = {"share": 0.9, "roughness": 0.25}
+"""The metal start: F0 as this share of the guide's albedo, this roughness."""
 
 
 @dataclasses.dataclass(frozen=True)
 class PixelPriors:
-    """Prior standard deviations of the refinement, in parameter units.
+    """Prior standard deviations of the refinement, in parameter units (module table).
 
     Attributes
     ----------
     brightness : float
-        Of u, the diffuse brightness about the guide's (log units).
+        Of u, the total albedo's brightness about the guide's (log units).
     specular, roughness, slope : float
-        Of the pull of log specular, the roughness logit and the slopes
-        toward the transported maps.
+        Of the pull of log F0, the roughness logit and the slopes toward the
+        transported maps.
     integrable : float
         Of the slopes about their integrable projection, in the rounds after the first.
     """
@@ -96,15 +127,15 @@ class PixelPriors:
         return dataclasses.asdict(self)
 
 
-def ambient_field(guide, log_diffuse, weight, *, sigma_fraction=AMBIENT_SIGMA):
-    """Log ambient irradiance ``log E`` (H, W, 3): the smooth part of ``log g - log rho_d``.
+def ambient_field(guide, log_albedo, weight, *, sigma_fraction=AMBIENT_SIGMA):
+    """Log ambient irradiance ``log E`` (H, W, 3): the smooth part of ``log g - log(rho_d + F0)``.
 
     Parameters
     ----------
     guide : (H, W, 3) ndarray
         The aligned no-flash photo (linear).
-    log_diffuse : (H, W, 3) ndarray
-        Current log diffuse albedo.
+    log_albedo : (H, W, 3) ndarray
+        Current log total albedo ``log(rho_d + F0)``.
     weight : (H, W) ndarray
         Trust of each pixel (0 = unused).
     sigma_fraction : float
@@ -119,7 +150,7 @@ def ambient_field(guide, log_diffuse, weight, *, sigma_fraction=AMBIENT_SIGMA):
     rows, cols = guide.shape[:2]
     factor = min(1.0, 64.0 / max(rows, cols))
     size = (max(2, round(cols * factor)), max(2, round(rows * factor)))
-    ratio = np.log(np.maximum(guide, 1e-6)) - log_diffuse
+    ratio = np.log(np.maximum(guide, 1e-6)) - log_albedo
     w = np.asarray(weight, np.float64) * np.all(guide > 1e-6, axis=-1)
     small_w = cv2.resize(w, size, interpolation=cv2.INTER_AREA)
     small = cv2.resize(ratio * w[..., None], size, interpolation=cv2.INTER_AREA)
@@ -150,7 +181,7 @@ def guide_targets(guide, log_ambient, *, luminance_sigma):
     return target, sigma
 
 
-def integrable_slopes(p, q):
+def integrable_slopes(p, q, *, flat_beyond_px=None):
     """The integrable slope field nearest ``(p, q)`` (least squares), via a height field.
 
     Slopes are those of :mod:`server.twoshot._lm`: the normal is ``~ (p, q, 1)``
@@ -158,7 +189,16 @@ def integrable_slopes(p, q):
     in pixel units. The field is mirrored to twice its size (even extension of
     h, so no seam at the borders), and in the Fourier domain the gradient is
     projected onto its curl-free part ``k (k . G) / |k|**2`` (Frankot and
-    Chellappa 1988); the mean slope is kept.
+    Chellappa 1988).
+
+    Parameters
+    ----------
+    p, q : (H, W) array_like
+    flat_beyond_px : float, optional
+        The sample is flat: height variations slower than this wavelength
+        (pixels) are removed, by the high-pass ``1 - exp(-(f L)**2)`` at
+        frequency f (cycles per pixel), and the mean slope with them. Default:
+        keep every wavelength and the mean slope.
 
     Returns
     -------
@@ -170,40 +210,76 @@ def integrable_slopes(p, q):
     ex = np.block([[gx, -gx[:, ::-1]], [gx[::-1], -gx[::-1, ::-1]]])
     ey = np.block([[gy, gy[:, ::-1]], [-gy[::-1], -gy[::-1, ::-1]]])
     fx, fy = scipy.fft.fft2(ex), scipy.fft.fft2(ey)
-    kx = 2j * np.pi * scipy.fft.fftfreq(2 * cols)[None, :]
-    ky = 2j * np.pi * scipy.fft.fftfreq(2 * rows)[:, None]
+    fcol, frow = scipy.fft.fftfreq(2 * cols)[None, :], scipy.fft.fftfreq(2 * rows)[:, None]
+    kx, ky = 2j * np.pi * fcol, 2j * np.pi * frow
     k2 = np.abs(kx) ** 2 + np.abs(ky) ** 2
     k2[0, 0] = 1.0
     h = (np.conj(kx) * fx + np.conj(ky) * fy) / k2
     h[0, 0] = 0.0
-    hx = np.real(scipy.fft.ifft2(kx * h))[:rows, :cols] + gx.mean()
-    hy = np.real(scipy.fft.ifft2(ky * h))[:rows, :cols] + gy.mean()
+    mean = (gx.mean(), gy.mean())
+    if flat_beyond_px is not None:
+        h *= 1.0 - np.exp(-(fcol**2 + frow**2) * float(flat_beyond_px) ** 2)
+        mean = (0.0, 0.0)
+    hx = np.real(scipy.fft.ifft2(kx * h))[:rows, :cols] + mean[0]
+    hy = np.real(scipy.fft.ifft2(ky * h))[:rows, :cols] + mean[1]
     return -hx, hy
 
 
-
 class _PixelProblem:
-    """The data term of one block of pixels as residual blocks for :func:`server.lm.levenberg_marquardt`."""
+    """The flash data of a set of pixels as residual blocks for :func:`server.lm.levenberg_marquardt`."""
 
-    def __init__(self, image, usable, points, target, fixed, eye, light, model, metadata, noise):
+    def __init__(self, image, usable, points, target, colour, metal, fixed, eye, light, model, metadata, noise):
         self.image = np.asarray(image, np.float64)
-        self.points, self.target, self.fixed = points, target, fixed
+        self.usable, self.points, self.target, self.colour, self.fixed = usable, points, target, colour, fixed
+        self.metal = metal
         self.eye, self.light, self.model, self.metadata = np.asarray(eye, np.float64), light, model, metadata
+        self.noise = noise
         self.scale = usable[:, None] / (noise.sigma0 + noise.kappa * np.maximum(self.image, 0.0))
 
+    def subset(self, index, colour=None, metal=None):
+        """The same problem for the pixels ``index`` only (with another specular colour and metal mask)."""
+        fixed = None if self.fixed is None else (self.fixed[0][index], self.fixed[1][index])
+        return _PixelProblem(self.image[index], self.usable[index], self.points[index], self.target[index],
+                             self.colour[index] if colour is None else colour,
+                             self.metal[index] if metal is None else metal, fixed, self.eye, self.light,
+                             self.model, self.metadata, self.noise)
+
+    @property
+    def loss(self):
+        return "cauchy" if self.noise.cauchy else "linear"
+
+    def albedos(self, x):
+        """Total albedo ``a`` and F0 (N, 3) at parameters ``x``; the diffuse is ``a - F0``."""
+        return np.exp(self.target + x[:, :1]), np.exp(x[:, 1:2]) * self.colour
+
+    def project(self, x):
+        """Parameters clipped into their ranges, F0 below the total albedo (in place)."""
+        x[:, 0] = np.clip(x[:, 0], -8.0, 8.0)
+        log_ratio = self.target + x[:, :1] - np.log(self.colour)
+        top = np.min(log_ratio, axis=1) + np.log1p(-MIN_DIFFUSE_SHARE)
+        low, high = _lm.LOG_SPECULAR_RANGE
+        top = np.clip(top, low, high)
+        bottom = np.where(self.metal, np.min(log_ratio, axis=1) + np.log1p(-METAL_DIFFUSE_SHARE), low)
+        x[:, 1] = np.clip(x[:, 1], np.minimum(bottom, top), top)
+        x[:, 2] = np.clip(x[:, 2], *_lm.Z_RANGE)
+        x[:, 3:5] = np.clip(x[:, 3:5], -_lm.SLOPE_MAX, _lm.SLOPE_MAX)
+        return x
+
     def svbrdf(self, x):
-        """The block's maps (as an N x 1 image) at parameters ``x`` (N, 7)."""
+        """The pixels' maps (as an N x 1 image) at parameters ``x`` (N, 5)."""
         n = x.shape[0]
-        normal = np.concatenate([x[:, 5:7], np.ones((n, 1))], axis=1)
+        total, f0 = self.albedos(x)
+        normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         shaped = lambda a: a.reshape((n, 1) + a.shape[1:])
-        return SVBRDF(diffuse=shaped(np.exp(self.target + x[:, :1])), specular=shaped(np.exp(x[:, 1:4])),
-                      roughness=shaped(roughness_from_logit(x[:, 4])), normal=shaped(normal),
+        return SVBRDF(diffuse=shaped(np.maximum(total - f0, 0.0)), specular=shaped(np.minimum(f0, 1.0)),
+                      roughness=shaped(roughness_from_logit(x[:, 2])), normal=shaped(normal),
                       anisotropy=None if self.fixed is None else shaped(self.fixed[0]),
                       anisotropy_rotation=None if self.fixed is None else shaped(self.fixed[1]),
                       model=self.model, metadata=self.metadata)
 
     def residuals(self, x, jacobian):
+        """``(index, e, J)`` of :func:`server.lm.normal_equations`: 3 residuals per pixel."""
         maps = self.svbrdf(x)
         points = self.points[:, None]
         if not jacobian:
@@ -212,41 +288,90 @@ class _PixelProblem:
             return
         rad, jac = render_jacobian(maps, points, self.eye, self.light, dtype=np.float64)
         rad, jac = rad[:, 0], {k: v[:, 0] for k, v in jac.items()}
+        total, f0 = self.albedos(x)
+        jd = np.einsum("nkk->nk", jac["diffuse"])              # the renderer's Jacobians are diagonal in colour
+        js = np.einsum("nkk->nk", jac["specular"])
         j = np.empty((x.shape[0], 3, N_PARAMS))
-        diffuse, specular = maps.diffuse[:, 0].astype(np.float64), maps.specular[:, 0].astype(np.float64)
-        j[:, :, 0] = np.einsum("nkc,nc->nk", jac["diffuse"], diffuse)
-        j[:, :, 1:4] = jac["specular"] * specular[:, None, :]
-        j[:, :, 4] = jac["roughness"][..., 0] * roughness_logit_slope(x[:, 4])[:, None]
-        norm = np.sqrt(1.0 + x[:, 5] ** 2 + x[:, 6] ** 2)
-        j[:, :, 5:7] = jac["normal"][..., 0:2] / norm[:, None, None]
+        j[:, :, 0] = jd * total                                 # d(a - F0)/du = a
+        j[:, :, 1] = (js - jd) * f0                             # F0 moves albedo from diffuse to specular
+        j[:, :, 2] = jac["roughness"][..., 0] * roughness_logit_slope(x[:, 2])[:, None]
+        norm = np.sqrt(1.0 + x[:, 3] ** 2 + x[:, 4] ** 2)
+        j[:, :, 3:5] = jac["normal"][..., 0:2] / norm[:, None, None]
         yield slice(None), (rad - self.image) * self.scale, j * self.scale[..., None]
 
+    def solve(self, start, weight, anchor, iterations):
+        """Levenberg-Marquardt from ``start`` (N, 5) with the unary prior ``weight * (x - anchor)``."""
+        prior = sp.diags(weight.ravel(), format="csr")
+        return lm.levenberg_marquardt(self.residuals, start, prior=prior, prior_target=(weight * anchor).ravel(),
+                                      loss=self.loss, loss_scale=self.noise.cauchy or 1.0, damping="per_block",
+                                      project=self.project, max_iter=int(iterations), tol=1e-4, cg_maxiter=2,
+                                      cg_rtol=1e-6).x
 
-def _anchor_prior(x0, brightness_sigma, priors, slope_sigma):
-    """Unary prior rows ``(R, b)``: u toward 0, the rest toward the anchors ``x0`` (N, 7)."""
-    n = x0.shape[0]
-    sigma = np.empty((n, N_PARAMS))
+    def cost(self, x, weight, anchor):
+        """Objective of every pixel (N,): its data cost and its prior."""
+        data, _, _ = lm.normal_equations(self.residuals, x, loss=self.loss, loss_scale=self.noise.cauchy or 1.0,
+                                         jacobian=False)
+        return data + 0.5 * np.sum((weight * (x - anchor)) ** 2, axis=1)
+
+
+def _prior(anchors, brightness_sigma, priors, slope_sigma, metal):
+    """Per-pixel prior weights (1 / sigma) and anchors (N, 5): u toward 0, the rest toward ``anchors``."""
+    sigma = np.empty(anchors.shape)
     sigma[:, 0] = brightness_sigma
-    sigma[:, 1:4] = priors.specular
-    sigma[:, 4] = priors.roughness
-    sigma[:, 5:7] = slope_sigma
-    weight = (1.0 / sigma).ravel()
-    size = n * N_PARAMS
-    target = x0.copy()
-    target[:, 0] = 0.0
-    return sp.diags(weight, format="csr", shape=(size, size)), weight * target.ravel()
+    sigma[:, 1] = priors.specular
+    sigma[:, 2] = priors.roughness
+    sigma[:, 3:5] = slope_sigma
+    weight = 1.0 / sigma
+    weight[metal, 1:3] *= RETRY_LOOSEN
+    anchor = anchors.copy()
+    anchor[:, 0] = 0.0
+    return weight, anchor
 
 
-def _project(x):
-    x[:, 1:4] = np.clip(x[:, 1:4], *_lm.LOG_SPECULAR_RANGE)
-    x[:, 4] = np.clip(x[:, 4], *_lm.Z_RANGE)
-    x[:, 5:7] = np.clip(x[:, 5:7], -_lm.SLOPE_MAX, _lm.SLOPE_MAX)
-    x[:, 0] = np.clip(x[:, 0], -8.0, 8.0)
-    return x
+def _metal_retry(problem, x, weight, anchor, iterations):
+    """Pixels fitted badly from the transported start, fitted again as a metal.
+
+    A metal (gold foil) reads bright in the guide (it mirrors the room) and
+    dark in the flash photo away from its highlight; from a dielectric start
+    the fit darkens it by tilting its normal. Pixels whose objective exceeds
+    :data:`RETRY_COST` per flash residual are fitted again with the guide's
+    colour as their specular colour, F0 at :data:`METAL_START` of the total
+    albedo, and the pull of specular and roughness toward the transported
+    maps (what failed there) loosened by :data:`RETRY_LOOSEN`. The metal is
+    kept where its objective is below :data:`RETRY_GAIN` of the first fit's
+    (both judged with the loosened prior).
+
+    Returns
+    -------
+    x : (N, 5) ndarray
+    colour : (N, 3) ndarray
+        Specular colours (the guide's for the new metals).
+    chosen : (M,) ndarray of int
+        Indices of the pixels that became metals.
+    """
+    cost = problem.cost(x, weight, anchor)
+    retry = np.flatnonzero(cost > RETRY_COST * 3)
+    if retry.size == 0:
+        return x, problem.colour, retry
+    total = np.exp(problem.target[retry] + x[retry, :1])
+    colour = total / total.max(axis=1, keepdims=True)
+    sub = problem.subset(retry, colour, np.ones(retry.size, bool))
+    loose = weight[retry].copy()
+    loose[:, 1:3] *= RETRY_LOOSEN
+    start = x[retry].copy()
+    start[:, 1] = np.log(METAL_START["share"] * total.max(axis=1))
+    start[:, 2] = roughness_logit(METAL_START["roughness"])
+    metal = sub.solve(start, loose, anchor[retry], iterations)
+    first = problem.subset(retry).cost(x[retry], loose, anchor[retry])
+    better = sub.cost(metal, loose, anchor[retry]) < RETRY_GAIN * first
+    x, colours = x.copy(), problem.colour.copy()
+    x[retry[better]] = metal[better]
+    colours[retry[better]] = colour[better]
+    return x, colours, retry[better]
 
 
-def photometric_refine(flash, guide, start, *, points, eye, light, usable, model="ggx", metadata=None,
-                       priors=None, noise=None, iterations=6, rounds=2, progress=None):
+def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, model="ggx", metadata=None,
+                       priors=None, noise=None, iterations=6, rounds=2, flat_beyond_px=None, progress=None):
     """Fit full-size maps to the flash photo and the guide, from the transported maps (module docstring).
 
     Parameters
@@ -265,6 +390,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, model
         The flash.
     usable : (H, W) bool ndarray
         Pixels whose flash value is usable (unclipped, covered by the guide).
+    covered : (H, W) bool ndarray, optional
+        Pixels the aligned guide covers (default: all); elsewhere the
+        transported total albedo stands in for the guide's.
     model, metadata
         BRDF model of the fit.
     priors : PixelPriors, optional
@@ -273,6 +401,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, model
         Levenberg-Marquardt iterations per round.
     rounds : int
         Alternations of the ambient field, the fit and the height projection (>= 1).
+    flat_beyond_px : float, optional
+        Heights slower than this wavelength (pixels; the tile) are removed
+        (:func:`integrable_slopes`): the sample is flat.
     progress : callable, optional
         ``progress(fraction)``.
 
@@ -281,59 +412,78 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, model
     svbrdf : SVBRDF
         The refined maps (H, W), integrable normals; anisotropy as ``start``.
     report : dict
-        Settings, cost per round, the ambient field's range, time.
+        Settings, objective per round, the metals' share, the ambient field's range, time.
     """
     priors = PixelPriors() if priors is None else priors
     noise = _lm.Noise() if noise is None else noise
     started = time.perf_counter()
     rows, cols = start.shape
-    theta0 = _lm.encode_svbrdf(start, anisotropic=False)
-    anchors = np.concatenate([np.zeros((rows, cols, 1)), theta0[..., 3:9]], axis=-1).reshape(-1, N_PARAMS)
+    n = rows * cols
+    f0 = np.asarray(start.specular, np.float64).reshape(n, 3)
+    colour = np.maximum(f0, 1e-6) / np.maximum(f0.max(axis=1, keepdims=True), 1e-6)
+    normal = np.asarray(start.normal, np.float64).reshape(n, 3)
+    nz = np.maximum(normal[:, 2], 1.0 / _lm.SLOPE_MAX)
+    anchors = np.stack([np.zeros(n), np.log(np.clip(f0.max(axis=1), 1e-4, 1.0)),
+                        np.asarray(_lm.encode(start.diffuse, start.specular, start.roughness)[..., 6]).ravel(),
+                        np.clip(normal[:, 0] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX),
+                        np.clip(normal[:, 1] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX)], axis=1)
     x = anchors.copy()
     fixed = None if not start.is_anisotropic else (np.asarray(start.anisotropy, np.float64).ravel(),
                                                    np.asarray(start.anisotropy_rotation, np.float64).ravel())
-    log_diffuse = theta0[..., 0:3]
-    image = np.asarray(flash, np.float64).reshape(-1, 3)
-    flat_points = np.asarray(points, np.float64).reshape(-1, 3)
-    weight = np.asarray(usable, np.float64).ravel()
+    log_total = np.log(np.maximum(np.asarray(start.diffuse, np.float64) + np.asarray(start.specular), 1e-6))
+    outside = np.zeros(n, bool) if covered is None else ~np.asarray(covered, bool).ravel()
+    transported_total = log_total.reshape(n, 3)[outside]
+    image = np.asarray(flash, np.float64).reshape(n, 3)
+    flat_points = np.asarray(points, np.float64).reshape(n, 3)
+    observed = np.asarray(usable, np.float64).ravel()
     step = max(cols, (BLOCK_PIXELS // cols) * cols)
-    blocks = [slice(i, min(i + step, rows * cols)) for i in range(0, rows * cols, step)]
+    blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
     costs, done = [], 0
+    metal = f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1)
     for round_ in range(int(rounds)):
-        log_ambient = ambient_field(guide, log_diffuse, usable)
+        log_ambient = ambient_field(guide, log_total, usable if covered is None else usable & covered)
         target, brightness_sigma = guide_targets(guide, log_ambient, luminance_sigma=priors.brightness)
-        target, brightness_sigma = target.reshape(-1, 3), brightness_sigma.ravel()
-        slope_anchor = anchors if round_ == 0 else x
+        target, brightness_sigma = target.reshape(n, 3), brightness_sigma.ravel()
+        target[outside] = transported_total
+        if round_ == 0:           # a transported metal takes the guide's colour, the colour of its F0
+            colour[metal] = np.exp(target[metal] - target[metal].max(axis=1, keepdims=True))
+        slope_anchor = anchors if round_ == 0 else x.copy()
         cost = 0.0
         for block in blocks:
             fixed_block = None if fixed is None else (fixed[0][block], fixed[1][block])
-            problem = _PixelProblem(image[block], weight[block], flat_points[block], target[block], fixed_block,
-                                    eye, light, model, metadata, noise)
-            x0 = np.concatenate([anchors[block, :5], slope_anchor[block, 5:7]], axis=1)
-            prior, prior_target = _anchor_prior(x0, brightness_sigma[block], priors,
-                                                priors.slope if round_ == 0 else priors.integrable)
-            result = lm.levenberg_marquardt(problem.residuals, x[block], prior=prior, prior_target=prior_target,
-                                            loss="cauchy" if noise.cauchy else "linear",
-                                            loss_scale=noise.cauchy or 1.0, damping="per_block", project=_project,
-                                            max_iter=int(iterations), tol=1e-4, cg_maxiter=2, cg_rtol=1e-6)
-            x[block] = result.x
-            cost += result.cost[-1]
+            problem = _PixelProblem(image[block], observed[block], flat_points[block], target[block], colour[block],
+                                    metal[block], fixed_block, eye, light, model, metadata, noise)
+            weight, anchor = _prior(np.concatenate([anchors[block, :3], slope_anchor[block, 3:5]], axis=1),
+                                    brightness_sigma[block], priors,
+                                    priors.slope if round_ == 0 else priors.integrable, metal[block])
+            fitted = problem.solve(x[block], weight, anchor, iterations)
+            if round_ == 0:
+                fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations)
+                metal[np.arange(n)[block][chosen]] = True
+                problem = problem.subset(slice(None), colour[block], metal[block])
+                weight[chosen, 1:3] *= RETRY_LOOSEN
+            x[block] = fitted
+            cost += float(problem.cost(fitted, weight, anchor).sum())
             done += 1
             if progress is not None:
                 progress(done / (len(blocks) * rounds))
-        p, q = integrable_slopes(x[:, 5].reshape(rows, cols), x[:, 6].reshape(rows, cols))
-        x[:, 5], x[:, 6] = p.ravel(), q.ravel()
-        log_diffuse = (target + x[:, :1]).reshape(rows, cols, 3)
+        p, q = integrable_slopes(x[:, 3].reshape(rows, cols), x[:, 4].reshape(rows, cols),
+                                 flat_beyond_px=flat_beyond_px)
+        x[:, 3], x[:, 4] = p.ravel(), q.ravel()
+        log_total = (target + x[:, :1]).reshape(rows, cols, 3)
         costs.append(round(float(cost), 2))
-    normal = np.concatenate([x[:, 5:7], np.ones((rows * cols, 1))], axis=1)
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     shaped = lambda a: a.reshape((rows, cols) + a.shape[1:])
-    svbrdf = SVBRDF(diffuse=np.exp(np.clip(log_diffuse, *_lm.LOG_DIFFUSE_RANGE)),
-                    specular=shaped(np.exp(x[:, 1:4])), roughness=shaped(roughness_from_logit(x[:, 4])),
-                    normal=shaped(normal), anisotropy=start.anisotropy, anisotropy_rotation=start.anisotropy_rotation,
+    total, specular = np.exp(log_total), shaped(np.minimum(np.exp(x[:, 1:2]) * colour, 1.0))
+    normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    svbrdf = SVBRDF(diffuse=np.maximum(total - specular, 0.0), specular=specular,
+                    roughness=shaped(roughness_from_logit(x[:, 2])), normal=shaped(normal),
+                    anisotropy=start.anisotropy, anisotropy_rotation=start.anisotropy_rotation,
                     model=model, metadata=dict(metadata or {}))
     report = {"resolution": [rows, cols], "blocks": len(blocks), "rounds": int(rounds),
-              "iterations": int(iterations), "cost_per_round": costs, "priors": priors.as_dict(),
+              "iterations": int(iterations), "objective_per_round": costs,
+              "metal_fraction": round(float(metal.mean()), 4),
+              "priors": priors.as_dict(),
               "ambient_log_range": [round(float(log_ambient.min()), 3), round(float(log_ambient.max()), 3)],
               "seconds": round(time.perf_counter() - started, 3)}
     return svbrdf, report

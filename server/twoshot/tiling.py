@@ -49,11 +49,14 @@ from server.capture import CaptureError, Issue, luminance
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
            "check_highlight", "tile_statistics", "stationarity_issue", "MIN_TILES", "MIN_HIGHLIGHT_CONTRAST",
-           "STATIONARITY_LIMITS", "TextureScale", "TileChoice", "PATTERN_TOO_LARGE", "scale_structure",
+           "STATIONARITY_LIMITS", "DEFAULT_TILE", "TextureScale", "TileChoice", "PATTERN_TOO_LARGE", "scale_structure",
            "texture_scale", "choose_tile", "master_distances", "choose_master", "working_side_for"]
 
 MIN_TILES = 4
 """Fewest tiles (observations per master-tile pixel) the fit accepts."""
+
+DEFAULT_TILE = 192
+"""Smallest automatic tile side at the working resolution (px)."""
 
 MIN_HIGHLIGHT_CONTRAST = 0.25
 """Smallest log contrast of the blurred flash / no-flash ratio (see :func:`highlight_contrast`)."""
@@ -129,7 +132,7 @@ def working_scale(shape, working_side):
     return min(1.0, float(working_side) / max(shape))
 
 
-def plan_tiles(shape, *, tile=192, master=None, scale=1.0):
+def plan_tiles(shape, *, tile=DEFAULT_TILE, master=None, scale=1.0):
     """The tile grid of a working image.
 
     Parameters
@@ -579,7 +582,7 @@ def _largest_tile(shape, min_tiles, max_fraction):
     return int(fits.max()) if len(fits) else None
 
 
-def choose_tile(shape, scale, *, default_tile=192, min_tiles=MIN_TILES, periods=2.0, correlations=4.0,
+def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES, periods=2.0, correlations=4.0,
                 max_fraction=0.5):
     """Tile side for the texture: a few repeats of it, yet enough tiles in the frame.
 

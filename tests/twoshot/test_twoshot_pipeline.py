@@ -36,12 +36,14 @@ def test_extras_and_report(run):
     info = result.info
     json.dumps(info)                                        # goes into the manifest as is
     assert set(info["timings"]) == {f"{s}_s" for s in ("align", "transport", "initial_fit", "refine",
-                                                       "final_fit", "reverse", "output")}
+                                                       "final_fit", "reverse", "photometric", "output")}
     assert info["alignment"]["residual_px"] < 2 and info["tiling"]["n_tiles"] == 12
     assert info["alignment"]["streak_deg"] is None
     assert info["initial_fit"]["iterations"] >= 1 and info["final_fit"]["cost_end"] > 0
     assert 0 < info["transport"]["match_quality_vs_brute_force"]["exact_fraction"] <= 1
     assert info["settings"]["tile_px"] == TILE and info["warnings"] == []
+    assert info["tile_choice"]["tile_px"] == TILE and info["photometric"]["resolution"] == list(SHAPE)
+    assert set(info["flash"]) >= {"light_position", "offset"}
     fractions = [f for _, f in stages]
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
     assert [s for s, _ in stages][0] == "align"
@@ -124,7 +126,7 @@ def test_bad_arguments(photos, capture):
         fit(capture.flash, photos[1], camera=capture.camera)
     with pytest.raises(ValueError, match="camera"):
         fit(*photos, camera=Camera.from_focal_35mm(100, 100))
-    assert DEFAULTS["tile_px"] == 192 and DEFAULTS["model"] == "ggx" and DEFAULTS["anisotropic"]
+    assert DEFAULTS["tile_px"] is None and DEFAULTS["model"] == "ggx" and DEFAULTS["anisotropic"]
 
 
 def test_model_a_is_selectable(photos, capture):
