@@ -33,7 +33,7 @@ paths) are never options; they are keyword parameters of the method's own
 ...     METHODS["twoshot"].check_options({"tile_px": 8})
 ... except OptionError as error:
 ...     print(error)
-option 'tile_px': 8 is less than the minimum of 16 (allowed: an integer from 16 to 4096)
+option 'tile_px': 8 is less than the minimum of 16 (allowed: an integer from 16 to 4096 or null)
 """
 
 from __future__ import annotations
