@@ -31,6 +31,45 @@ shading (fall-off, vignetting, exposure) and keeps the texture.
 4. **Quality**: the median reprojection error of the correspondences, and
    the zero-mean normalised correlation of the aligned structure images.
    Unrelated photos give a correlation near 0.
+5. **Motion prior** (``strategy='auto'``, not after the across-streak retry
+   below): a hand-held re-take from the same spot moves a few pixels, so a
+   near-identity candidate is made and preferred. It is ECC from the
+   identity (frame onto frame), coarse to fine over long sides 128, 256,
+   ... ``ecc_side``, each level within the trust region of stage 3, on
+   *edge structure*: the gradient magnitude of the log luminance with its
+   local mean removed and its local contrast normalised, which shows a
+   material outline alike at either contrast polarity. The estimate of
+   stages 1 to 3 is kept when its corners lie within that trust region of
+   the candidate (the same solution), or when its edge correlation beats
+   the candidate's by more than ``_PRIOR_MARGIN`` (a genuinely large
+   motion); otherwise the candidate replaces it (method ``'prior+ecc'``,
+   correlation and correspondences from the edge structure: blocks within
+   ``ransac_px / 2`` of it). When stages 1 to 3 fail, the candidate is
+   used if its edge correlation reaches ``min_correlation``; unrelated
+   textures give -0.02 to 0.05 on it, unrelated benchmark materials -0.02
+   to 0.02.
+
+   Why: periodic multi-material patterns whose materials swap polarity
+   between the lightings (issue #12; ``mosaic_gold_scales``: teal card,
+   grey and gold foil scales, period a quarter of the frame; the foil
+   mirrors the room in the guide and is dark under the flash away from the
+   highlight) match a dark-gold keypoint to a dark-teal one, and every
+   lattice shift aligns the outlines equally well. At 384 x 512 (capture
+   seed 1) stages 1 to 3 returned a sheared homography 43 px (mean corner
+   distance) from the truth, with ordinary structure correlation 0.26
+   against -0.13 at the truth; the edge correlation is 0.16 there, 0.67
+   at the truth and 0.55 at the identity. Mean corner error against the
+   true homography, seeds 1 and 2, before -> after: ``mosaic_gold_scales``
+   43.5 / 42.8 -> 1.5 / 1.5 px at 384 x 512 and 67.4 / 67.4 -> 3.4 / 3.4 px
+   at 768 x 1024 (the identity is off by 2.8 / 3.1 and 2.8 / 5.6 px; the
+   remaining error is a 1% scale, the same for both seeds: the bevels'
+   shading moves the outlines between the lightings); ``plastic_red``,
+   ``leather_brown``, ``fabric_denim_twill``, ``metal_aluminium``,
+   ``tiles_white_grid`` and ``mosaic_glass_squares`` unchanged (stages 1 to
+   3 already near the identity). Limitation: a periodic pattern moved by
+   more than the trust region (about 2% of the frame per level) *and* near
+   a lattice shift is snapped to the nearer lattice position; that motion
+   cannot be told from the pattern itself.
 
 Brushed metal and other strongly anisotropic materials defeat those structure
 images: under the flash their fine grooves turn into bright and dark
@@ -105,6 +144,14 @@ brushed metals 0.92 and 0.88 (their guides 0.15 and 0.13), paint strokes
 """
 _STREAK_SIGMA_PX = 1.0
 """Gaussian pre-smoothing (grid pixels) of the second derivative along the streaks."""
+_PRIOR_MARGIN = 0.1
+"""Edge correlation by which an estimate far from the identity must beat the near-identity one (stage 5).
+
+On ``mosaic_gold_scales`` (384 x 512) the lattice-shifted estimate scores
+0.16 against the candidate's 0.69; on a 10% shift of a non-periodic texture
+(192 x 256, tests/capture/test_align_periodic.py) the far estimate scores
+0.94 against 0.01 (the candidate does not converge there).
+"""
 _ADVICE = "Hold the phone still between the two shots, keep the same spot in view, and take both photos again."
 
 
@@ -132,12 +179,14 @@ class Alignment:
         homography, in flash-photo pixels.
     correlation : float
         Zero-mean normalised correlation, in [-1, 1], of the two structure
-        images after alignment, at the ECC scale. About 0 for unrelated
-        photos; 0.3 and up for a good real pair.
+        images after alignment, at the ECC scale (the edge structure for
+        ``'prior+ecc'``, the across-streak structure when ``streak_deg`` is
+        set). About 0 for unrelated photos; 0.3 and up for a good real pair.
     overlap : float
         Fraction of the flash photo covered by the no-flash photo.
     method : str
-        ``'features'`` or ``'blocks'``, with ``'+ecc'`` when ECC refined it.
+        ``'features'`` or ``'blocks'``, with ``'+ecc'`` when ECC refined it;
+        ``'prior+ecc'`` for the near-identity estimate of stage 5.
     streak_deg : float or None
         When the pair was aligned on across-streak structure (the flash
         photo streaked, as brushed metal is): the streaks' direction in
@@ -193,7 +242,7 @@ def _log_luminance(grey, grid):
     return np.log(small + (1e-3 + 0.01 * float(small.mean())))
 
 
-def _structure(grey, grid, *, blur, streaks=None):
+def _structure(grey, grid, *, blur, streaks=None, edges=False):
     """Locally normalised log luminance on ``grid``, float32.
 
     Local mean and contrast use a Gaussian of sigma = 1/50 of the long side,
@@ -201,11 +250,18 @@ def _structure(grey, grid, *, blur, streaks=None):
     ``streaks`` (unit direction ``(x, y)`` in grid pixels, rows down), the
     detail normalised is the across-streak structure: the magnitude of the
     second derivative of the log luminance along the streaks, after a
-    Gaussian of ``_STREAK_SIGMA_PX``, minus its local mean.
+    Gaussian of ``_STREAK_SIGMA_PX``, minus its local mean. With ``edges``,
+    it is the *edge structure*: the gradient magnitude of the log luminance
+    (Sobel, after a Gaussian of ``_STREAK_SIGMA_PX``) minus its local mean,
+    which is the same for an outline at either contrast polarity.
     """
     log = _log_luminance(grey, grid)
     sigma = max(grid) / 50.0
-    if streaks is None:
+    if edges:
+        smooth = cv2.GaussianBlur(log, (0, 0), _STREAK_SIGMA_PX)
+        magnitude = np.hypot(cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3))
+        detail = magnitude - cv2.GaussianBlur(magnitude, (0, 0), sigma)
+    elif streaks is None:
         detail = log - cv2.GaussianBlur(log, (0, 0), sigma)
     else:
         smooth = cv2.GaussianBlur(log, (0, 0), _STREAK_SIGMA_PX)
@@ -483,6 +539,81 @@ def _estimate(grey_f, grey_n, streaks, *, detector, feature_side, ecc_side, max_
     return h_full, src_full, dst_full, n_matches, method, correlation
 
 
+def _edge_images(grey_f, grey_n, grid):
+    return _structure(grey_f, grid, blur=1, edges=True), _structure(grey_n, grid, blur=1, edges=True)
+
+
+def _near_identity(grey_f, grey_n, ecc_side, ecc_iterations, ransac_px):
+    """Stage 5's candidate: ECC from the identity on edge structure, coarse to fine.
+
+    Levels have long sides 128, 256, ... up to ``ecc_side``; each is a
+    homography ECC (:func:`_refine_ecc`, so at most ``max(3, 0.02 * side)``
+    grid pixels of corner motion per level) started from the previous level,
+    the first from the identity (frame onto frame). Returns (full-resolution
+    homography, src, dst of the block correspondences within ``ransac_px /
+    2`` grid pixels of it, candidate blocks, edge correlation) on the
+    ``ecc_side`` grid.
+    """
+    shape_f, shape_n = grey_f.shape, grey_n.shape
+    sides = [side for side in (128, 256, 512, 1024, 2048) if side < ecc_side] + [ecc_side]
+    h_full = _normalise(np.linalg.inv(_to_grid(shape_f, _grid(shape_f, sides[0])))
+                        @ _to_grid(shape_n, _grid(shape_f, sides[0])))
+    for side in sides:
+        grid = _grid(shape_f, side)
+        to_f, to_n = _to_grid(shape_f, grid), _to_grid(shape_n, grid)
+        a, b = _edge_images(grey_f, grey_n, grid)
+        h = _normalise(to_f @ h_full @ np.linalg.inv(to_n))
+        refined = _refine_ecc(a, b, h, ecc_iterations, "homography")
+        if refined is not None:
+            h_full = _normalise(np.linalg.inv(to_f) @ refined @ to_n)
+    h = _normalise(to_f @ h_full @ np.linalg.inv(to_n))
+    src, dst = _block_matches(a, b, h)
+    mapped = cv2.perspectiveTransform(src.reshape(-1, 1, 2).astype(np.float64), h).reshape(-1, 2)
+    close = np.linalg.norm(mapped - dst, axis=-1) < ransac_px / 2 if len(src) else np.zeros(0, bool)
+    correlation = _zncc(a, _warp(b, h, grid), _valid(h, grid, grid))
+    return h_full, _from_grid(src[close], to_n), _from_grid(dst[close], to_f), len(src), correlation
+
+
+def _edge_correlation(grey_f, grey_n, h_full, ecc_side):
+    """Zero-mean normalised correlation of the edge structure images under ``h_full`` on the ``ecc_side`` grid."""
+    grid = _grid(grey_f.shape, ecc_side)
+    a, b = _edge_images(grey_f, grey_n, grid)
+    h = _normalise(_to_grid(grey_f.shape, grid) @ h_full @ np.linalg.inv(_to_grid(grey_n.shape, grid)))
+    return _zncc(a, _warp(b, h, grid), _valid(h, grid, grid))
+
+
+def _corner_motion(h_full, shape_n, shape_f, ecc_side):
+    """Largest corner displacement (``ecc_side`` grid pixels) of ``h_full`` against the frame-onto-frame map."""
+    grid = _grid(shape_f, ecc_side)
+    h = _normalise(_to_grid(shape_f, grid) @ h_full @ np.linalg.inv(_to_grid(shape_n, grid)))
+    return float(np.abs(cv2.perspectiveTransform(_corners(grid), h) - _corners(grid)).max())
+
+
+def _prefer_near(grey_f, grey_n, found, *, ecc_side, ecc_iterations, ransac_px, min_correlation, min_overlap):
+    """Stage 5: the estimate ``found`` (an :func:`_estimate` tuple, or None) or the near-identity one.
+
+    Returns an :func:`_estimate` tuple, or None when neither is acceptable.
+    """
+    shape_f, shape_n = grey_f.shape, grey_n.shape
+    h_near, src, dst, n_blocks, near = _near_identity(grey_f, grey_n, ecc_side, ecc_iterations, ransac_px)
+    grid = _grid(shape_f, ecc_side)
+    h_grid = _normalise(_to_grid(shape_f, grid) @ h_near @ np.linalg.inv(_to_grid(shape_n, grid)))
+    acceptable = near >= min_correlation and _overlap(h_grid, grid) >= min_overlap and len(src) >= 4
+    if found is not None:
+        h_far = found[0]
+        grid_far = _normalise(_to_grid(shape_f, grid) @ h_far @ np.linalg.inv(_to_grid(shape_n, grid)))
+        moved = np.abs(cv2.perspectiveTransform(_corners(grid), grid_far)
+                       - cv2.perspectiveTransform(_corners(grid), h_grid)).max()
+        if not acceptable or moved <= max(3.0, 0.02 * max(grid)):
+            return found  # the same solution, or no near one
+        far = _edge_correlation(grey_f, grey_n, h_far, ecc_side)
+        if far > near + _PRIOR_MARGIN:
+            return found
+    elif not acceptable:
+        return None
+    return h_near, src, dst, n_blocks, "prior+ecc", near
+
+
 def align_pair(
     flash,
     noflash,
@@ -534,7 +665,9 @@ def align_pair(
     ecc_iterations : int, optional
         Iteration cap of the ECC refinement.
     strategy : {'auto', 'features', 'blocks'}, optional
-        ``'auto'`` tries features, then blocks; the others use one stage only.
+        ``'auto'`` tries features, then blocks, and applies the motion prior
+        (stage 5 of :mod:`server.capture._align`); the others use one stage
+        only.
 
     Returns
     -------
@@ -577,17 +710,21 @@ def align_pair(
                     ratio=ratio, ransac_px=ransac_px, min_inliers=min_inliers, min_blocks=min_blocks,
                     min_correlation=min_correlation, min_overlap=min_overlap, refine=refine,
                     ecc_iterations=ecc_iterations, strategy=strategy)
-    streaks = None
+    streaks, found, first = None, None, None
     try:
         found = _estimate(grey_f, grey_n, None, **settings)
-    except AlignmentError as first:  # retry on across-streak structure if the flash photo is streaked
-        streaks = _streaks(grey_f, ecc_side)
-        if streaks is None:
-            raise
-        try:
-            found = _estimate(grey_f, grey_n, streaks, **settings)
-        except AlignmentError:
-            raise first from None
+    except AlignmentError as error:  # retry on across-streak structure if the flash photo is streaked
+        first, streaks = error, _streaks(grey_f, ecc_side)
+        if streaks is not None:
+            try:
+                found = _estimate(grey_f, grey_n, streaks, **settings)
+            except AlignmentError:
+                streaks = None
+    if strategy == "auto" and streaks is None:  # stage 5, the motion prior
+        found = _prefer_near(grey_f, grey_n, found, ecc_side=ecc_side, ecc_iterations=ecc_iterations,
+                             ransac_px=ransac_px, min_correlation=min_correlation, min_overlap=min_overlap)
+    if found is None:
+        raise first
     h_full, src_full, dst_full, n_matches, method, correlation = found
     streak_deg = None if streaks is None else float(np.degrees(np.arctan2(-streaks[1], streaks[0])) % 180.0)
 
