@@ -268,8 +268,8 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     step("reverse")
     back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
                              screen=opts["screen"], flatten_sigma=tile / 4.0)
-    confidence = (uncertainty.confidence[back.rows, back.cols] * back.match_confidence
-                  * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0))
+    # how far each pixel's transported answer can be trusted to describe it at all
+    likeness = back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
     lap("reverse")
 
     step("photometric")
@@ -281,14 +281,16 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         fit_covered = _resize(alignment.mask.astype(np.float32), fit_size) > 0.999
         fit_image = _resize(flash.linear, fit_size) / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
         fit_usable = fit_covered & np.all(_resize(flash.linear, fit_size) < opts["clip_level"], axis=-1)
-        maps, photometric = photometric_refine(
+        maps, pixel_confidence, photometric = photometric_refine(
             fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
             _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),
             eye=fit_cam.position, light=light, usable=fit_usable, covered=fit_covered, model=model, metadata=metadata,
             iterations=opts["photometric_iterations"], flat_beyond_px=tile * fit_cam.width / cam.width,
             progress=lambda f: step("photometric", f))
+        confidence = pixel_confidence * _resize(likeness, fit_size, cv2.INTER_LINEAR)
     else:
         maps, photometric = back.svbrdf, {"skipped": True}
+        confidence = uncertainty.confidence[back.rows, back.cols] * likeness
     lap("photometric")
 
     step("output")

@@ -79,6 +79,7 @@ from server.material import SVBRDF, render, render_jacobian
 from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
 
 from . import _lm
+from .final_fit import TOLERANCES
 
 __all__ = ["PixelPriors", "ambient_field", "guide_targets", "integrable_slopes", "photometric_refine"]
 
@@ -307,6 +308,37 @@ class _PixelProblem:
                                       project=self.project, max_iter=int(iterations), tol=1e-4, cg_maxiter=2,
                                       cg_rtol=1e-6).x
 
+    def confidence(self, x, weight):
+        """Laplace confidence (N,) of :mod:`server.twoshot.final_fit` from the pixel's own 5 x 5 covariance.
+
+        The covariance is :func:`server.lm.block_covariance` (the pixel's data
+        and its prior, scaled by its reduced chi-square where that exceeds 1);
+        the normal angle (degrees, through ``n = (p, q, 1) / |.|``), the
+        relative diffuse (``u`` moves the whole albedo: its standard deviation
+        relative to the pixel's albedo) and the roughness standard deviations
+        are summarised as ``exp(-1/2 sum (sigma_k / tau_k)**2)`` with
+        :data:`~server.twoshot.final_fit.TOLERANCES`. A pixel the flash photo
+        does not see (clipped, or outside the guide) is pinned by its prior
+        alone, which says it is a guess. ``weight`` is the nominal prior (a
+        metal's loosened specular and roughness pull is not counted as
+        ignorance).
+        """
+        cov, _, _ = lm.block_covariance(self.residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
+                                        prior_target=np.zeros(weight.size), loss=self.loss,
+                                        loss_scale=self.noise.cauchy or 1.0)
+        m = np.column_stack([x[:, 3:5], np.ones(x.shape[0])])
+        norm = np.linalg.norm(m, axis=1, keepdims=True)
+        unit = m / norm
+        dn = (np.eye(3) - unit[:, :, None] * unit[:, None, :])[:, :, :2] / norm[:, :, None]
+        cov_n = dn @ cov[:, 3:5, 3:5] @ np.swapaxes(dn, 1, 2)
+        normal_deg = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=1, axis2=2), 0.0)))
+        diffuse_rel = np.sqrt(np.maximum(cov[:, 0, 0], 0.0))
+        rough = roughness_logit_slope(x[:, 2]) * np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
+        score = ((normal_deg / TOLERANCES["normal_deg"]) ** 2 + (diffuse_rel / TOLERANCES["diffuse_rel"]) ** 2
+                 + (rough / TOLERANCES["roughness"]) ** 2)
+        seen = self.usable > 0
+        return np.where(seen, np.exp(-0.5 * score), 0.0)
+
     def cost(self, x, weight, anchor):
         """Objective of every pixel (N,): its data cost and its prior."""
         data, _, _ = lm.normal_equations(self.residuals, x, loss=self.loss, loss_scale=self.noise.cauchy or 1.0,
@@ -398,7 +430,8 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     priors : PixelPriors, optional
     noise : server.twoshot._lm.Noise, optional
     iterations : int
-        Levenberg-Marquardt iterations per round.
+        Levenberg-Marquardt iterations of the first round (later rounds, which
+        start from it, take half as many, at least 2).
     rounds : int
         Alternations of the ambient field, the fit and the height projection (>= 1).
     flat_beyond_px : float, optional
@@ -411,6 +444,8 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     -------
     svbrdf : SVBRDF
         The refined maps (H, W), integrable normals; anisotropy as ``start``.
+    confidence : (H, W) ndarray of float32
+        Per-pixel Laplace confidence in [0, 1] (:meth:`_PixelProblem.confidence`).
     report : dict
         Settings, objective per round, the metals' share, the ambient field's range, time.
     """
@@ -439,6 +474,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     step = max(cols, (BLOCK_PIXELS // cols) * cols)
     blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
     costs, done = [], 0
+    confidence = np.zeros(n)
     metal = f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1)
     for round_ in range(int(rounds)):
         log_ambient = ambient_field(guide, log_total, usable if covered is None else usable & covered)
@@ -453,10 +489,10 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
             fixed_block = None if fixed is None else (fixed[0][block], fixed[1][block])
             problem = _PixelProblem(image[block], observed[block], flat_points[block], target[block], colour[block],
                                     metal[block], fixed_block, eye, light, model, metadata, noise)
-            weight, anchor = _prior(np.concatenate([anchors[block, :3], slope_anchor[block, 3:5]], axis=1),
-                                    brightness_sigma[block], priors,
-                                    priors.slope if round_ == 0 else priors.integrable, metal[block])
-            fitted = problem.solve(x[block], weight, anchor, iterations)
+            anchors_block = np.concatenate([anchors[block, :3], slope_anchor[block, 3:5]], axis=1)
+            slope_sigma = priors.slope if round_ == 0 else priors.integrable
+            weight, anchor = _prior(anchors_block, brightness_sigma[block], priors, slope_sigma, metal[block])
+            fitted = problem.solve(x[block], weight, anchor, iterations if round_ == 0 else max(2, iterations // 2))
             if round_ == 0:
                 fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations)
                 metal[np.arange(n)[block][chosen]] = True
@@ -464,6 +500,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
                 weight[chosen, 1:3] *= RETRY_LOOSEN
             x[block] = fitted
             cost += float(problem.cost(fitted, weight, anchor).sum())
+            if round_ == int(rounds) - 1:
+                nominal, _ = _prior(anchors_block, brightness_sigma[block], priors, slope_sigma, False)
+                confidence[block] = problem.confidence(fitted, nominal)
             done += 1
             if progress is not None:
                 progress(done / (len(blocks) * rounds))
@@ -486,4 +525,4 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
               "priors": priors.as_dict(),
               "ambient_log_range": [round(float(log_ambient.min()), 3), round(float(log_ambient.max()), 3)],
               "seconds": round(time.perf_counter() - started, 3)}
-    return svbrdf, report
+    return svbrdf, confidence.reshape(rows, cols).astype(np.float32), report

@@ -112,8 +112,9 @@ def test_a_gold_foil_is_found_and_keeps_its_colour():
     guide = DomeLight().render(truth, points, camera.position)
     start = SVBRDF(diffuse=guide / guide.max() * 0.8, specular=np.full(SHAPE + (3,), 0.04),
                    roughness=np.full(SHAPE, 0.5), normal=_flat(SHAPE))   # every pixel a dielectric
-    refined, report = photometric_refine(flash, guide, start, points=points, eye=camera.position,
-                                         light=flash_light(camera), usable=np.ones(SHAPE, bool))
+    refined, confidence, report = photometric_refine(flash, guide, start, points=points, eye=camera.position,
+                                                     light=flash_light(camera), usable=np.ones(SHAPE, bool))
+    assert confidence.shape == SHAPE and 0 <= confidence.min() and confidence.max() <= 1
     assert 0.4 < report["metal_fraction"] < 0.6
     f0 = refined.specular[gold].mean(axis=0)
     assert f0.mean() > 10 * np.median(refined.diffuse[gold])
