@@ -340,8 +340,8 @@ TWOSHOT_OPTIONS = (
     Option("screen", _number(above=0, high=100), 0.05, "screened Poisson weight of the reverse transport"),
     Option("clip_level", _number(above=0, high=1), 0.98, "flash values at or above this (linear) count as clipped"),
     Option("rng", _SEED, 0, "random seed of the matching and of the BRIEF pattern", flag="--seed"),
-    Option("flash", {"enum": ["fit", "lens"]}, "fit", "where the flash was: 'fit' (its offset from the lens fitted "
-           "to the highlight and fall-off) or 'lens' (at the camera)"),
+    Option("flash_position", {"enum": ["fit", "lens"]}, "fit", "where the flash was: 'fit' (its offset from the "
+           "lens fitted to the highlight and fall-off) or 'lens' (at the camera)"),
     Option("photometric", _BOOL, True, "refine the maps per pixel against both photos at the photo's resolution"),
     Option("photometric_iterations", _int(1, 100), 6, "Levenberg-Marquardt iterations of the photometric "
            "refinement per block and round"),

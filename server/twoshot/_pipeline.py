@@ -144,7 +144,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         Flash values at or above this count as clipped (default 0.98).
     rng : int
         Seed of the matching and of the BRIEF pattern (default 0).
-    flash : {"fit", "lens"}
+    flash_position : {"fit", "lens"}
         Where the flash was: fitted to the highlight and fall-off
         (:mod:`~server.twoshot.flash`, default) or at the lens.
     photometric : bool
@@ -205,7 +205,8 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     usable = covered & np.all(image < opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
     image = image / vignetting[..., None]
-    flash_fit = fit_flash(image, guide, cam, covered, clip_level=opts["clip_level"], fit_offset=opts["flash"] == "fit")
+    flash_fit = fit_flash(image, guide, cam, covered, clip_level=opts["clip_level"],
+                          fit_offset=opts["flash_position"] == "fit")
     lap("align")
 
     step("transport")
@@ -284,7 +285,8 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         maps, pixel_confidence, photometric = photometric_refine(
             fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
             _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),
-            eye=fit_cam.position, light=light, usable=fit_usable, covered=fit_covered, model=model, metadata=metadata,
+            eye=fit_cam.position, light=light, usable=fit_usable, covered=fit_covered, model=model,
+            metadata=metadata,
             iterations=opts["photometric_iterations"], flat_beyond_px=tile * fit_cam.width / cam.width,
             progress=lambda f: step("photometric", f))
         confidence = pixel_confidence * _resize(likeness, fit_size, cv2.INTER_LINEAR)
@@ -297,8 +299,9 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     maps = _upsample(maps, full_shape)
     confidence = _resize(confidence, (flash.width, flash.height), cv2.INTER_LINEAR)
     provenance = {"albedo_scale": {
-        "calibrated": False, "note": "relative: the flash is given intensity 1 at the camera (1 camera height above "
-        "the sample) and the photo values are used as decoded; flash power and exposure are unknown"}}
+        "calibrated": False, "note": "relative: the flash is given intensity 1 at its fitted place (1 camera height "
+        "above the sample, offset from the lens as in the manifest's method.flash) and the photo values are used as "
+        "decoded; flash power and exposure are unknown"}}
     maps = maps.replace(metadata={**maps.metadata, **provenance})
     master_tile = tile_fit.svbrdf.replace(metadata={
         **tile_fit.svbrdf.metadata, **provenance, "tileable": False,

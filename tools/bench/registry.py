@@ -61,7 +61,7 @@ METHODS = {
     "twoshot-nopriors": Method(lambda inputs: twoshot_run(inputs, priors=0.0), "pixel", ("flash", "noflash"), "two-shot without priors (data term only)"),
     "twoshot-nophotometric": Method(lambda inputs: twoshot_run(inputs, photometric=False), "pixel",
                                     ("flash", "noflash"), "two-shot without the per-pixel photometric refinement"),
-    "twoshot-lensflash": Method(lambda inputs: twoshot_run(inputs, flash="lens"), "pixel", ("flash", "noflash"),
+    "twoshot-lensflash": Method(lambda inputs: twoshot_run(inputs, flash_position="lens"), "pixel", ("flash", "noflash"),
                                 "two-shot with the flash at the lens (no fitted offset)"),
     "twoshot-tile192": Method(lambda inputs: twoshot_run(inputs, tile_px=192), "pixel", ("flash", "noflash"),
                               "two-shot with the fixed 192 px tile (no scale-aware tile size)"),
