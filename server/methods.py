@@ -343,10 +343,10 @@ TWOSHOT_OPTIONS = (
     Option("flash_position", {"enum": ["fit", "lens"]}, "fit", "where the flash was: 'fit' (its offset from the "
            "lens fitted to the highlight and fall-off) or 'lens' (at the camera)"),
     Option("photometric", _BOOL, True, "refine the maps per pixel against both photos at the photo's resolution"),
-    Option("photometric_iterations", _int(1, 100), 6, "Levenberg-Marquardt iterations of the photometric "
-           "refinement per block and round"),
-    Option("fit_pixels", _int(4096, 40_000_000), 2_100_000, "most pixels the photometric refinement fits at (the "
-           "photo's own resolution up to this; larger maps are upsampled)"),
+    Option("photometric_iterations", _int(1, 100), 4, "Levenberg-Marquardt iterations of the photometric "
+           "refinement's first round (later rounds take half)"),
+    Option("fit_pixels", _int(4096, 40_000_000), 1_050_000, "most pixels the photometric refinement fits at (the "
+           "photo's own resolution up to this; larger maps are upsampled from it)"),
 )
 """Options of :func:`server.twoshot.fit`."""
 

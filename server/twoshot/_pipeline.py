@@ -151,10 +151,12 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         Run step 6, the per-pixel photometric refinement against both photos
         (:mod:`~server.twoshot.photometric`, default True).
     photometric_iterations : int
-        Its Levenberg-Marquardt iterations per round (default 6).
+        Its Levenberg-Marquardt iterations of the first round (default 4;
+        the second round takes half).
     fit_pixels : int
         Most pixels step 6 fits at: the photo's own resolution up to this
-        (default 2.1 MP); larger photos get maps upsampled from it.
+        (default 1.05 MP, for the 2-minute budget of a 2 MP photo on 2 cores);
+        larger photos get maps upsampled from it.
 
     Returns
     -------

@@ -83,7 +83,7 @@ from .final_fit import TOLERANCES
 
 __all__ = ["PixelPriors", "ambient_field", "guide_targets", "integrable_slopes", "photometric_refine"]
 
-BLOCK_PIXELS = 262_144
+BLOCK_PIXELS = 131_072
 """Pixels solved at a time (whole rows)."""
 AMBIENT_SIGMA = 1.0 / 8.0
 """Gaussian sigma of the ambient irradiance field, as a fraction of the photo's long side."""
@@ -403,7 +403,7 @@ def _metal_retry(problem, x, weight, anchor, iterations):
 
 
 def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, model="ggx", metadata=None,
-                       priors=None, noise=None, iterations=6, rounds=2, flat_beyond_px=None, progress=None):
+                       priors=None, noise=None, iterations=4, rounds=2, flat_beyond_px=None, progress=None):
     """Fit full-size maps to the flash photo and the guide, from the transported maps (module docstring).
 
     Parameters
