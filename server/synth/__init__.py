@@ -5,7 +5,7 @@ Public API
 - :data:`MATERIALS` -- the procedural families, name -> ``fn(shape, *, rng, **params) -> SVBRDF``
   (``materials.py``): :func:`bumpy_plastic`, :func:`leather`, :func:`woven_fabric`,
   :func:`brushed_metal`, :func:`ceramic_tiles`, :func:`wood_grain`, :func:`paint`,
-  :func:`periodic_mosaic`, :func:`fine_bumps`;
+  :func:`periodic_mosaic`;
   :func:`scale_params` rescales a family's pixel lengths
 - :func:`synth_capture` -> :class:`SynthCapture`, with :class:`Degradations`,
   :class:`DomeLight` (the no-flash guide light), :class:`HeldOut` and
@@ -27,12 +27,12 @@ from typing import Callable, NamedTuple
 
 from .capture import (DomeLight, Degradations, HeldOut, SynthCapture, heldout_geometry, read_capture,
                       synth_capture, write_capture)
-from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, fine_bumps, leather, paint,
+from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 
 __all__ = [
     "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "HeldOut", "SynthCapture",
-    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "fine_bumps", "heldout_geometry", "leather", "paint",
+    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "heldout_geometry", "leather", "paint",
     "periodic_mosaic", "read_capture", "scale_params", "standard_benchmark_set", "synth_capture", "wood_grain", "woven_fabric",
     "write_capture",
 ]
@@ -78,12 +78,15 @@ _BENCHMARK = (
         "diffuse": ((0.02, 0.02, 0.02), (0.35, 0.35, 0.34), (0.40, 0.17, 0.02), (0.010, 0.0071, 0.0029)),
         "specular": (0.04, 0.04, 0.045, (1.0, 0.71, 0.29)), "roughness": (0.15, 0.3, 0.2, 0.2)}, 802),
     # Bumps 8 px across at 768 rows (2 px at 192) on a rough, nearly uniform plaster.
-    ("plaster_fine_bumps", "fine_bumps", {"feature_px": 8.0, "bump_height": 1.0}, 901),
+    ("plaster_fine_bumps", "bumpy_plastic", {"feature_px": 8.0, "bump_height": 1.0, "octaves": 2,
+                                             "color": (0.62, 0.60, 0.56), "color_variation": 0.04,
+                                             "roughness": 0.65, "roughness_variation": 0.03, "mottle_scale": 2.0,
+                                             "roughness_scale": 1.0}, 901),
 )
 
 
 def standard_benchmark_set(size=(768, 1024)):
-    """The benchmark's fixed, seeded materials: two variants of most families, one of :func:`fine_bumps`.
+    """The benchmark's fixed, seeded materials: two variants of most families, and a rough plaster with fine bumps.
 
     Parameters
     ----------

@@ -130,8 +130,12 @@ def _build(height, diffuse, specular, roughness, anisotropy=None, rotation=None)
 @_family
 def bumpy_plastic(shape, *, rng=None, feature_px=24.0, bump_height=0.6, octaves=3,
                   color=(0.55, 0.06, 0.04), color_variation=0.12, roughness=0.4,
-                  roughness_variation=0.05, specular=0.04):
-    """Coloured dielectric with a fractal bump field (moulded or textured plastic).
+                  roughness_variation=0.05, specular=0.04, mottle_scale=1.0 / 3.0, roughness_scale=0.5):
+    """Coloured dielectric with a fractal bump field (moulded or textured plastic, or rough plaster).
+
+    With a rough, pale, nearly uniform albedo and bumps of a few pixels
+    (the benchmark's ``plaster_fine_bumps``) the relief shows under the flash
+    and little under the diffuse guide light: it must come from the shading.
 
     Parameters
     ----------
@@ -152,6 +156,9 @@ def bumpy_plastic(shape, *, rng=None, feature_px=24.0, bump_height=0.6, octaves=
         Mean and standard deviation of the perceptual roughness.
     specular : float
         F0 (grey); 0.04 is typical of plastics (IOR 1.5).
+    mottle_scale, roughness_scale : float
+        Feature sizes of the albedo mottling and of the roughness variation,
+        in units of ``feature_px``.
 
     Returns
     -------
@@ -162,9 +169,10 @@ def bumpy_plastic(shape, *, rng=None, feature_px=24.0, bump_height=0.6, octaves=
         raise ValueError(f"octaves must be >= 1, got {octaves!r}")
     color = _rgb("color", color)
     height = _non_negative("bump_height", bump_height) * fbm_noise(shape, feature, rng, octaves=int(octaves))
-    mottle = gaussian_noise(shape, feature / 3.0, rng)
-    diffuse = color * (1.0 + color_variation * mottle)[..., None]
-    rough = _unit("roughness", roughness) + roughness_variation * gaussian_noise(shape, feature / 2.0, rng)
+    mottle = gaussian_noise(shape, _positive("mottle_scale", mottle_scale) * feature, rng)
+    diffuse = color * (1.0 + _non_negative("color_variation", color_variation) * mottle)[..., None]
+    rough = _unit("roughness", roughness) + roughness_variation * gaussian_noise(
+        shape, _positive("roughness_scale", roughness_scale) * feature, rng)
     return _build(height, diffuse, _unit("specular", specular), rough)
 
 
@@ -800,49 +808,6 @@ def periodic_mosaic(shape, *, rng=None, pattern="scales", period_px=48.0, layout
 
 
 
-@_family
-def fine_bumps(shape, *, rng=None, feature_px=3.0, bump_height=0.4, octaves=2, color=(0.62, 0.60, 0.56),
-               color_variation=0.04, roughness=0.65, roughness_variation=0.03, specular=0.04):
-    """Rough matte dielectric (plaster, matte card) with fine bumps a few pixels across.
-
-    The relief shows under the flash, little under the diffuse guide light,
-    and the albedo is nearly uniform: the bumps must come from the shading.
-
-    Parameters
-    ----------
-    shape : (int, int)
-    rng : Generator or int, optional
-    feature_px : float
-        Size of the bumps (pixels); a second octave is half as large.
-    bump_height : float
-        Standard deviation of the height field (pixels).
-    octaves : int
-        Number of fBm octaves.
-    color : (3,) float
-        Mean linear diffuse albedo.
-    color_variation : float
-        Relative standard deviation of a smooth albedo variation, about 8
-        bumps across (mild mottling).
-    roughness, roughness_variation : float
-        Mean and standard deviation of the perceptual roughness.
-    specular : float
-        F0 (grey).
-
-    Returns
-    -------
-    SVBRDF
-    """
-    feature = _positive("feature_px", feature_px)
-    if int(octaves) < 1:
-        raise ValueError(f"octaves must be >= 1, got {octaves!r}")
-    color = _rgb("color", color)
-    height = _non_negative("bump_height", bump_height) * fbm_noise(shape, feature, rng, octaves=int(octaves))
-    mottle = gaussian_noise(shape, 2.0 * feature, rng)
-    diffuse = color * (1.0 + _non_negative("color_variation", color_variation) * mottle)[..., None]
-    rough = _unit("roughness", roughness) + roughness_variation * gaussian_noise(shape, feature, rng)
-    return _build(height, diffuse, _unit("specular", specular), rough)
-
-
 MATERIALS = {
     "bumpy_plastic": bumpy_plastic,
     "leather": leather,
@@ -852,7 +817,6 @@ MATERIALS = {
     "wood_grain": wood_grain,
     "paint": paint,
     "periodic_mosaic": periodic_mosaic,
-    "fine_bumps": fine_bumps,
 }
 """The procedural families, by name."""
 
@@ -865,7 +829,6 @@ _LENGTHS = {
     "wood_grain": ("feature_px", "relief", "fibre_depth"),
     "paint": ("feature_px", "ridge_height", "bristle_depth", "speckle_px"),
     "periodic_mosaic": ("period_px", "grout_px", "relief", "bevel_px"),
-    "fine_bumps": ("feature_px", "bump_height"),
 }
 _DENSITIES = {"brushed_metal": ("scratch_density",), "wood_grain": ("pore_density",),
               "paint": ("speckle_density",)}

@@ -18,7 +18,7 @@ def family(request):
 
 def test_registry_lists_the_nine_families():
     assert set(MATERIALS) == {"bumpy_plastic", "leather", "woven_fabric", "brushed_metal", "ceramic_tiles",
-                              "wood_grain", "paint", "periodic_mosaic", "fine_bumps"}
+                              "wood_grain", "paint", "periodic_mosaic"}
 
 
 def test_maps_are_valid(family):
@@ -235,7 +235,8 @@ def test_periodic_mosaic_anisotropic_foil():
 
 
 def test_fine_bumps_is_a_rough_uniform_dielectric_with_fine_relief():
-    m = MATERIALS["fine_bumps"]((128, 128), rng=0)
+    case = {c.name: c for c in standard_benchmark_set((128, 128))}["plaster_fine_bumps"]
+    m = case.material_fn((128, 128), rng=0, **dict(case.params, feature_px=3.0, bump_height=0.4))
     assert m.specular.max() == pytest.approx(0.04) and 0.55 < m.roughness.mean() < 0.75
     assert m.diffuse.std(axis=(0, 1)).max() < 0.05 * m.diffuse.mean()
     spectrum = np.abs(np.fft.fft2(1.0 - m.normal[..., 2])) ** 2
@@ -247,7 +248,7 @@ def test_fine_bumps_is_a_rough_uniform_dielectric_with_fine_relief():
 
 @pytest.mark.parametrize("name, params", [
     ("periodic_mosaic", {"period_px": 64.0, "pattern": "squares"}),
-    ("fine_bumps", {"feature_px": 8.0}),
+    ("bumpy_plastic", {"feature_px": 8.0, "bump_height": 0.4, "mottle_scale": 2.0}),
 ])
 def test_scale_params_for_the_new_families(name, params):
     half = scale_params(name, params, 0.5)
@@ -257,7 +258,7 @@ def test_scale_params_for_the_new_families(name, params):
         assert half["grout_px"] == 1.5 and half["relief"] == 0.5 and half["bevel_px"] == 1.0
         assert half["pattern"] == "squares"
     else:
-        assert half["bump_height"] == pytest.approx(0.2)   # the default 0.4, halved
+        assert half["bump_height"] == pytest.approx(0.2) and half["mottle_scale"] == 2.0   # lengths halve
     big, small = MATERIALS[name]((96, 128), rng=0, **params), MATERIALS[name]((48, 64), rng=0, **half)
     mean_slope = lambda m: np.mean(np.degrees(np.arccos(m.normal[..., 2])))
     assert mean_slope(small) == pytest.approx(mean_slope(big), rel=0.35)   # same slopes at half the size
