@@ -13,6 +13,11 @@ REPO = Path(__file__).resolve().parents[2]
 def _tool(name):
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))  # child processes of the benchmark inherit it
+    package = sys.modules.get("tools")
+    if package is not None and getattr(package, "__file__", None) is None:
+        # the installed wheel holds tools.rig only, so an earlier `import tools.rig` made `tools` a namespace
+        # package without the source tree's other tools: import it again from the tree
+        del sys.modules["tools"]
     return importlib.import_module(f"tools.{name}")
 
 
