@@ -119,8 +119,8 @@ class PixelPriors:
     """
 
     brightness: float = 0.15
-    specular: float = 0.3
-    roughness: float = 0.4
+    specular: float = 0.15
+    roughness: float = 0.15
     slope: float = 0.3
     integrable: float = 0.05
 
