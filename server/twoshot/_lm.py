@@ -377,7 +377,7 @@ def _loss(noise):
 
 
 def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None,
-                        iterations=10, tolerance=1e-4, extra_prior=None, flatten=True, progress=None):
+                        iterations=10, tolerance=1e-4, progress=None):
     """Minimise the objective of the module docstring from ``theta`` (h, w, P).
 
     Parameters
@@ -400,11 +400,6 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
         Most Jacobian evaluations.
     tolerance : float
         Stop when an accepted step lowers the cost by less than this fraction.
-    extra_prior : (sparse matrix, ndarray), optional
-        More prior rows ``(R', b')`` over the same unknowns, stacked under
-        those of ``priors`` (per-pixel targets: :mod:`server.twoshot.photometric`).
-    flatten : bool
-        Project every iterate onto zero mean slope (:func:`flatten_slopes`).
     progress : callable, optional
         ``progress(fraction)`` after each iteration.
 
@@ -418,12 +413,11 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
     noise = Noise() if noise is None else noise
     h, w, n = np.shape(theta)
     problem = _Problem(stack, eye, light, model, metadata, noise, (h, w))
-    matrix, target = _stacked(prior_system((h, w), n, priors), extra_prior)
+    matrix, target = prior_system((h, w), n, priors)
     loss, loss_scale = _loss(noise)
 
     def feasible(x):
-        theta = project(x.reshape(h, w, n))
-        return (flatten_slopes(theta) if flatten else theta).reshape(h * w, n)
+        return flatten_slopes(project(x.reshape(h, w, n))).reshape(h * w, n)
 
     def callback(done, cost, accepted):
         if progress is not None:
@@ -438,22 +432,13 @@ def levenberg_marquardt(stack, theta, *, eye, light, model="ggx", metadata=None,
     return result.x.reshape(h, w, n), report
 
 
-def _stacked(system, extra):
-    """Prior rows ``(R, b)`` with the rows of ``extra`` (or None) below them."""
-    if extra is None:
-        return system
-    return sp.vstack([system[0], extra[0]], format="csr"), np.concatenate([system[1], extra[1]])
-
-
-def covariance(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None, extra_prior=None):
+def covariance(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
     """Per-pixel Laplace covariances of the parameters at ``theta`` (:func:`server.lm.block_covariance`).
 
     Each pixel's precision is its own data term plus its pointwise and
     specular-chroma priors (the prior rows touching it alone); the
     smoothness and curl priors are left out (see :mod:`server.lm`), so the
-    covariance says how well the photo alone pins the pixel down. Parameters
-    as for :func:`levenberg_marquardt` (``extra_prior``'s pointwise rows count
-    too).
+    covariance says how well the photo alone pins the pixel down.
 
     Returns
     -------
@@ -467,7 +452,7 @@ def covariance(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     noise = Noise() if noise is None else noise
     h, w, n = theta.shape
     problem = _Problem(stack, eye, light, model, metadata, noise, (h, w))
-    matrix, _ = _stacked(prior_system((h, w), n, priors), extra_prior)
+    matrix, _ = prior_system((h, w), n, priors)
     loss, loss_scale = _loss(noise)
     cov, _, data_cost = lm.block_covariance(problem.residuals, np.reshape(theta, (h * w, n)), prior=matrix,
                                             loss=loss, loss_scale=loss_scale)

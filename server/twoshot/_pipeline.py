@@ -282,8 +282,9 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         fit_cam = camera.scaled(fit_scale) if fit_scale < 1 else camera
         fit_size = (fit_cam.width, fit_cam.height)
         fit_covered = _resize(alignment.mask.astype(np.float32), fit_size) > 0.999
-        fit_image = _resize(flash.linear, fit_size) / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
-        fit_usable = fit_covered & np.all(_resize(flash.linear, fit_size) < opts["clip_level"], axis=-1)
+        fit_flash_photo = _resize(flash.linear, fit_size)
+        fit_usable = fit_covered & np.all(fit_flash_photo < opts["clip_level"], axis=-1)
+        fit_image = fit_flash_photo / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
         maps, pixel_confidence, photometric = photometric_refine(
             fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
             _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),

@@ -45,7 +45,7 @@ from server.material.microfacet import roughness_logit_slope
 from . import _lm
 from .initial_fit import TileFit
 
-__all__ = ["TOLERANCES", "Confidence", "final_fit", "confidence"]
+__all__ = ["TOLERANCES", "Confidence", "final_fit", "confidence", "normal_angle_std_deg", "summary_confidence"]
 
 TOLERANCES = {"normal_deg": 10.0, "diffuse_rel": 0.2, "roughness": 0.2}
 """Standard deviations at which each quantity counts one unit against the confidence."""
@@ -68,6 +68,23 @@ class Confidence(typing.NamedTuple):
                 "median_roughness_std": float(np.median(self.roughness_std))}
 
 
+def normal_angle_std_deg(p, q, cov_slope):
+    """Standard deviation (degrees) of the normal ``(p, q, 1) / |.|`` for slope covariances (..., 2, 2)."""
+    m = np.stack([p, q, np.ones_like(p)], axis=-1)
+    norm = np.linalg.norm(m, axis=-1, keepdims=True)
+    unit = m / norm
+    jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
+    cov_n = jac @ cov_slope @ np.swapaxes(jac, -1, -2)
+    return np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
+
+
+def summary_confidence(normal_std_deg, diffuse_rel_std, roughness_std):
+    """``exp(-1/2 sum (sigma_k / tau_k)**2)`` with :data:`TOLERANCES` (the module docstring)."""
+    return np.exp(-0.5 * ((normal_std_deg / TOLERANCES["normal_deg"]) ** 2
+                          + (diffuse_rel_std / TOLERANCES["diffuse_rel"]) ** 2
+                          + (roughness_std / TOLERANCES["roughness"]) ** 2))
+
+
 def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
     """The Laplace-approximation uncertainty of a fitted tile (see the module docstring).
 
@@ -87,21 +104,14 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     cov, chi2 = _lm.covariance(stack, theta, eye=eye, light=light, model=model, metadata=metadata, priors=priors,
                                noise=noise)
     cov_slope, cov_diffuse, cov_z = (cov[..., _lm.GROUPS[g], _lm.GROUPS[g]] for g in ("slope", "diffuse", "roughness"))
-    p, q = theta[..., 7], theta[..., 8]
-    m = np.stack([p, q, np.ones_like(p)], axis=-1)
-    norm = np.linalg.norm(m, axis=-1, keepdims=True)
-    unit = m / norm
-    jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
-    cov_n = jac @ cov_slope @ np.swapaxes(jac, -1, -2)
-    normal_std = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
+    normal_std = normal_angle_std_deg(theta[..., 7], theta[..., 8], cov_slope)
     rho_d, f0 = np.exp(theta[..., 0:3]), np.exp(theta[..., 3:6])
     var_diffuse = np.maximum(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), 0.0) * rho_d**2
     diffuse_std = np.sqrt(np.mean(var_diffuse, axis=-1)) / (rho_d.mean(axis=-1) + f0.mean(axis=-1))
     rough_std = roughness_logit_slope(theta[..., 6]) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
-    score = ((normal_std / TOLERANCES["normal_deg"]) ** 2 + (diffuse_std / TOLERANCES["diffuse_rel"]) ** 2
-             + (rough_std / TOLERANCES["roughness"]) ** 2)
+    score = summary_confidence(normal_std, diffuse_std, rough_std)
     as32 = lambda a: np.asarray(a, np.float32)
-    return Confidence(as32(np.exp(-0.5 * score)), as32(normal_std), as32(diffuse_std), as32(rough_std), float(chi2))
+    return Confidence(as32(score), as32(normal_std), as32(diffuse_std), as32(rough_std), float(chi2))
 
 
 def final_fit(stack, initial, *, eye, light, model="ggx", metadata=None, priors=None, noise=None, iterations=6,

@@ -79,7 +79,7 @@ from server.material import SVBRDF, render, render_jacobian
 from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
 
 from . import _lm
-from .final_fit import TOLERANCES
+from .final_fit import normal_angle_std_deg, summary_confidence
 
 __all__ = ["PixelPriors", "ambient_field", "guide_targets", "integrable_slopes", "photometric_refine"]
 
@@ -326,24 +326,25 @@ class _PixelProblem:
         cov, _, _ = lm.block_covariance(self.residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
                                         prior_target=np.zeros(weight.size), loss=self.loss,
                                         loss_scale=self.noise.cauchy or 1.0)
-        m = np.column_stack([x[:, 3:5], np.ones(x.shape[0])])
-        norm = np.linalg.norm(m, axis=1, keepdims=True)
-        unit = m / norm
-        dn = (np.eye(3) - unit[:, :, None] * unit[:, None, :])[:, :, :2] / norm[:, :, None]
-        cov_n = dn @ cov[:, 3:5, 3:5] @ np.swapaxes(dn, 1, 2)
-        normal_deg = np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=1, axis2=2), 0.0)))
+        normal_deg = normal_angle_std_deg(x[:, 3], x[:, 4], cov[:, 3:5, 3:5])
         diffuse_rel = np.sqrt(np.maximum(cov[:, 0, 0], 0.0))
         rough = roughness_logit_slope(x[:, 2]) * np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
-        score = ((normal_deg / TOLERANCES["normal_deg"]) ** 2 + (diffuse_rel / TOLERANCES["diffuse_rel"]) ** 2
-                 + (rough / TOLERANCES["roughness"]) ** 2)
-        seen = self.usable > 0
-        return np.where(seen, np.exp(-0.5 * score), 0.0)
+        return np.where(self.usable > 0, summary_confidence(normal_deg, diffuse_rel, rough), 0.0)
+
+    def data_cost(self, x):
+        """Data cost of every pixel (N,)."""
+        data, _, _ = lm.normal_equations(self.residuals, x, loss=self.loss, loss_scale=self.noise.cauchy or 1.0,
+                                         jacobian=False)
+        return data
 
     def cost(self, x, weight, anchor):
         """Objective of every pixel (N,): its data cost and its prior."""
-        data, _, _ = lm.normal_equations(self.residuals, x, loss=self.loss, loss_scale=self.noise.cauchy or 1.0,
-                                         jacobian=False)
-        return data + 0.5 * np.sum((weight * (x - anchor)) ** 2, axis=1)
+        return self.data_cost(x) + _prior_cost(x, weight, anchor)
+
+
+def _prior_cost(x, weight, anchor):
+    """Prior cost of every pixel (N,) of the unary prior ``weight * (x - anchor)``."""
+    return 0.5 * np.sum((weight * (x - anchor)) ** 2, axis=1)
 
 
 def _prior(anchors, brightness_sigma, priors, slope_sigma, metal):
@@ -381,8 +382,8 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     chosen : (M,) ndarray of int
         Indices of the pixels that became metals.
     """
-    cost = problem.cost(x, weight, anchor)
-    retry = np.flatnonzero(cost > RETRY_COST * 3)
+    data = problem.data_cost(x)
+    retry = np.flatnonzero(data + _prior_cost(x, weight, anchor) > RETRY_COST * 3)
     if retry.size == 0:
         return x, problem.colour, retry
     total = np.exp(problem.target[retry] + x[retry, :1])
@@ -394,7 +395,7 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     start[:, 1] = np.log(METAL_START["share"] * total.max(axis=1))
     start[:, 2] = roughness_logit(METAL_START["roughness"])
     metal = sub.solve(start, loose, anchor[retry], iterations)
-    first = problem.subset(retry).cost(x[retry], loose, anchor[retry])
+    first = data[retry] + _prior_cost(x[retry], loose, anchor[retry])
     better = sub.cost(metal, loose, anchor[retry]) < RETRY_GAIN * first
     x, colours = x.copy(), problem.colour.copy()
     x[retry[better]] = metal[better]
@@ -459,7 +460,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     normal = np.asarray(start.normal, np.float64).reshape(n, 3)
     nz = np.maximum(normal[:, 2], 1.0 / _lm.SLOPE_MAX)
     anchors = np.stack([np.zeros(n), np.log(np.clip(f0.max(axis=1), 1e-4, 1.0)),
-                        np.asarray(_lm.encode(start.diffuse, start.specular, start.roughness)[..., 6]).ravel(),
+                        roughness_logit(np.asarray(start.roughness, np.float64), eps=1e-3).ravel(),
                         np.clip(normal[:, 0] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX),
                         np.clip(normal[:, 1] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX)], axis=1)
     x = anchors.copy()
