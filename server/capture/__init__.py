@@ -25,6 +25,7 @@ from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once 
 from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
 from ._photo import COLORSPACES, Photo
+from ._scale import TextureScale, structure_image, texture_scale
 
 __all__ = [
     # decoding
@@ -47,6 +48,10 @@ __all__ = [
     "align_pair",
     "DETECTORS",
     "STRATEGIES",
+    # texture scale
+    "TextureScale",
+    "structure_image",
+    "texture_scale",
     # checks
     "Issue",
     "CheckLimits",

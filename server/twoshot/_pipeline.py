@@ -8,7 +8,7 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import Photo, align_pair, validate_capture
+from server.capture import Photo, align_pair, structure_image, validate_capture
 from server.material import Camera
 from server.methods import METHODS, FitResult
 
@@ -21,7 +21,7 @@ from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, choose_tile, estimate_vignetting,
                      plan_tiles, scale_structure, stationarity_issue, texture_scale, working_scale, working_side_for)
-from .transport import (brief_descriptors, default_patch_size, forward_transport, guide_structure,
+from .transport import (brief_descriptors, default_patch_size, forward_transport,
                         match_quality)
 
 __all__ = ["fit", "bench_run", "DEFAULTS"]
@@ -218,7 +218,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     else:
         choice = TileChoice(opts["tile_px"], opts["tile_px"], "set by the caller")
     tile = choice.tile
-    structure = guide_structure(guide, flatten_sigma=tile / 8.0)
+    structure = structure_image(guide, flatten_sigma=tile / 8.0)
     tiling = plan_tiles((cam.height, cam.width), tile=tile, master=opts["master"], scale=scale)
     if opts["master"] is None:
         tiling = plan_tiles((cam.height, cam.width), tile=tile, scale=scale,

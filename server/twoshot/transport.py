@@ -49,7 +49,7 @@ from skimage.feature import BRIEF
 
 from server.capture import luminance
 
-__all__ = ["DESCRIPTOR_BITS", "Matches", "Stack", "guide_structure", "brief_descriptors", "match_windows",
+__all__ = ["DESCRIPTOR_BITS", "Matches", "Stack", "brief_descriptors", "match_windows",
            "brute_force_match", "match_quality", "forward_transport", "default_patch_size"]
 
 DESCRIPTOR_BITS = 256
@@ -133,32 +133,13 @@ def default_patch_size(tile):
     return int(np.clip(tile // 4, 9, 49)) | 1
 
 
-def guide_structure(guide, *, flatten_sigma=24.0):
-    """The guide's structure image: log luminance minus its Gaussian local mean.
-
-    Parameters
-    ----------
-    guide : (H, W, 3) ndarray
-        Linear no-flash photo.
-    flatten_sigma : float
-        Sigma (pixels) of the local mean removed; larger than the texture.
-
-    Returns
-    -------
-    (H, W) ndarray of float32
-    """
-    lum = luminance(np.asarray(guide, np.float32))
-    log = np.log(lum + (1e-3 + 0.01 * float(lum.mean())))
-    return (log - cv2.GaussianBlur(log, (0, 0), float(flatten_sigma), borderType=cv2.BORDER_REFLECT)).astype(np.float32)
-
-
 def brief_descriptors(image, *, patch_size=49, sigma=1.0, rng=0):
     """Dense BRIEF descriptors: one 256-bit descriptor for every pixel.
 
     Parameters
     ----------
     image : (H, W) ndarray
-        Grey image (e.g. :func:`guide_structure`); reflected at the borders.
+        Grey image (e.g. :func:`server.capture.structure_image`); reflected at the borders.
     patch_size : int
         Side of the square the test pairs are drawn from (odd, >= 5).
     sigma : float

@@ -12,10 +12,11 @@ import pytest
 from conftest import periodic_image
 from scipy.ndimage import gaussian_filter
 
+from server.capture import _scale as scale_module
 from server.twoshot import tiling as tiling_module
-from server.twoshot.tiling import (MIN_TILES, PATTERN_TOO_LARGE, TextureScale, choose_master, choose_tile,
-                                   master_distances, plan_tiles, scale_structure, texture_scale, working_side_for)
-from server.twoshot.transport import guide_structure
+from server.capture import TextureScale, structure_image, texture_scale
+from server.twoshot.tiling import (MIN_TILES, PATTERN_TOO_LARGE, choose_master, choose_tile, master_distances,
+                                   plan_tiles, scale_structure, working_side_for)
 
 SHAPE = (768, 1024)
 COLOURS = np.array([(0.55, 0.30, 0.15), (0.08, 0.15, 0.30), (0.35, 0.55, 0.15)])
@@ -68,6 +69,7 @@ def random_texture(shape=SHAPE, *, sigma=1.5, seed=0):
 
 def test_doctests():
     assert doctest.testmod(tiling_module).failed == 0
+    assert doctest.testmod(scale_module).failed == 0
 
 
 @pytest.mark.parametrize("period", [(120, 120), (96, 160), (64, 200)])
@@ -182,7 +184,7 @@ def centre_of_one_colour():
 
 def test_master_covers_every_colour_rather_than_the_centre():
     guide, t = centre_of_one_colour()
-    structure = guide_structure(guide, flatten_sigma=24.0)
+    structure = structure_image(guide, flatten_sigma=24.0)
     central = divmod(t.master, t.grid[1])
     row, col = choose_master(guide, structure, t)
     assert (row, col) != central
@@ -197,7 +199,7 @@ def test_master_covers_every_colour_rather_than_the_centre():
 def test_master_is_central_on_a_stationary_texture():
     guide = random_texture()
     t = plan_tiles(SHAPE, tile=192)
-    assert choose_master(guide, guide_structure(guide), t) == divmod(t.master, t.grid[1])
+    assert choose_master(guide, structure_image(guide), t) == divmod(t.master, t.grid[1])
 
 
 def test_master_avoids_a_tile_with_an_odd_colour_or_missing_data():
@@ -207,10 +209,10 @@ def test_master_avoids_a_tile_with_an_odd_colour_or_missing_data():
     spotted = guide.copy()
     rows, cols = t.window(t.master)
     spotted[rows.start + 40:rows.start + 120, cols.start + 40:cols.start + 120] = (0.1, 0.4, 0.1)
-    assert choose_master(spotted, guide_structure(spotted), t) != central
+    assert choose_master(spotted, structure_image(spotted), t) != central
     valid = np.ones(SHAPE, bool)
     valid[rows.start:rows.start + 40, cols] = False                    # 21 % of the central tile
-    assert choose_master(guide, guide_structure(guide), t, valid) != central
+    assert choose_master(guide, structure_image(guide), t, valid) != central
 
 
 def test_working_side_for():

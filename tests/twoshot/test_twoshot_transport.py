@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from conftest import TILE, periodic_image
-from server.capture import Photo, align_pair
+from server.capture import Photo, align_pair, structure_image
 from server.twoshot.tiling import plan_tiles
 from server.twoshot.transport import (Stack, brief_descriptors, brute_force_match, default_patch_size,
-                                      forward_transport, guide_structure, match_quality, match_windows)
+                                      forward_transport, match_quality, match_windows)
 
 
 @pytest.fixture(scope="module")
 def guide_descriptors(capture):
     alignment = align_pair(Photo.from_array(capture.flash), Photo.from_array(capture.noflash))
-    structure = guide_structure(alignment.warped, flatten_sigma=TILE / 8)
+    structure = structure_image(alignment.warped, flatten_sigma=TILE / 8)
     return brief_descriptors(structure, patch_size=default_patch_size(TILE)), alignment
 
 
