@@ -43,11 +43,8 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-import cv2
 import numpy as np
 from skimage.feature import BRIEF
-
-from server.capture import luminance
 
 __all__ = ["DESCRIPTOR_BITS", "Matches", "Stack", "brief_descriptors", "match_windows",
            "brute_force_match", "match_quality", "forward_transport", "default_patch_size"]
