@@ -44,7 +44,7 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import CaptureError, Issue, luminance, structure_image
+from server.capture import CaptureError, Issue, TextureScale, luminance, structure_image
 
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
