@@ -16,7 +16,10 @@ import numpy as np
 
 from ._colour import luminance
 
-__all__ = ["TextureScale", "structure_image", "texture_scale"]
+__all__ = ["PATTERN_TOO_LARGE", "TextureScale", "structure_image", "texture_scale"]
+
+PATTERN_TOO_LARGE = "The pattern repeats too slowly for this framing: step back or crop less."
+"""Message of the ``pattern_too_large`` warning: a tile of the methods cannot hold two repeats in this frame."""
 
 
 def structure_image(image, *, flatten_sigma=24.0):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from server.material import PointLight, SVBRDF
@@ -69,6 +71,22 @@ def check_geometries(geometries):
             raise ValueError(f"geometries[{i}] light must be a PointLight, got {type(pair[1]).__name__}")
         out.append((eye, pair[1]))
     return out
+
+
+def check_sigma(sigma_px, shape, *, fraction=16):
+    """Validate a low-pass width in pixels: a positive finite number; None gives ``max(shape) / fraction``.
+
+    Returns the width as a float.
+    """
+    if sigma_px is None:
+        return max(int(v) for v in shape) / fraction
+    try:
+        sigma = float(sigma_px)
+    except (TypeError, ValueError):
+        raise ValueError(f"sigma_px must be a positive number of pixels or None, got {sigma_px!r}") from None
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma_px must be a positive number of pixels or None, got {sigma_px!r}")
+    return sigma
 
 
 def select(array, mask):

@@ -54,8 +54,8 @@ import cv2
 import numpy as np
 
 from server.material import SVBRDF, render
-from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points, check_svbrdf,
-                                    least_squares_scale, rmse)
+from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points, check_sigma,
+                                    check_svbrdf, least_squares_scale, rmse)
 from server.metrics._stats import tile_to_shape
 
 LOWPASS_FRACTION = 16
@@ -201,7 +201,7 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
 
     Examples
     --------
-    A diffuse material at half the true albedo: half the radiance, exact after the scale.
+    A uniform diffuse tile at half the true albedo gives half the radiance; the scale removes it.
 
     >>> from server.material import Camera, PointLight
     >>> camera = Camera.from_fov(32, 32, 60.0)
@@ -219,7 +219,7 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     points = check_points(points, truth.shape)
     pairs = check_geometries(geometries)
     mask = check_mask(mask, truth.shape)
-    sigma = check_sigma(sigma_px, truth.shape)
+    sigma = check_sigma(sigma_px, truth.shape, fraction=LOWPASS_FRACTION)
     tiled = estimate.shape != truth.shape
     if tiled:
         estimate = tile_to_shape(estimate, truth.shape)

@@ -44,12 +44,12 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import CaptureError, Issue, TextureScale, luminance, structure_image
+from server.capture import PATTERN_TOO_LARGE, CaptureError, Issue, TextureScale, luminance, structure_image
 
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
            "check_highlight", "tile_statistics", "stationarity_issue", "MIN_TILES", "MIN_HIGHLIGHT_CONTRAST",
-           "STATIONARITY_LIMITS", "DEFAULT_TILE", "TileChoice", "PATTERN_TOO_LARGE", "scale_structure",
+           "STATIONARITY_LIMITS", "DEFAULT_TILE", "TileChoice", "scale_structure",
            "choose_tile", "master_distances", "choose_master", "working_side_for"]
 
 MIN_TILES = 4
@@ -358,10 +358,6 @@ def stationarity_issue(guide, structure, tile_costs, tiling, *, limits=STATIONAR
 
 
 # --- Scale-aware tiling: how large the pattern is, which tile to fit -------------------------------------------
-
-PATTERN_TOO_LARGE = "The pattern repeats too slowly for this framing: step back or crop less."
-"""Message of the ``pattern_too_large`` warning of :func:`choose_tile`."""
-
 
 @dataclasses.dataclass(frozen=True)
 class TileChoice:

@@ -12,10 +12,10 @@ import pytest
 from conftest import periodic_image
 from scipy.ndimage import gaussian_filter
 
+from server.capture import PATTERN_TOO_LARGE, TextureScale, structure_image, texture_scale
 from server.capture import _scale as scale_module
 from server.twoshot import tiling as tiling_module
-from server.capture import TextureScale, structure_image, texture_scale
-from server.twoshot.tiling import (MIN_TILES, PATTERN_TOO_LARGE, choose_master, choose_tile, master_distances,
+from server.twoshot.tiling import (MIN_TILES, choose_master, choose_tile, master_distances,
                                    plan_tiles, scale_structure, working_side_for)
 
 SHAPE = (768, 1024)
