@@ -199,6 +199,13 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     borders (``BORDER_REFLECT``, edge texels repeated) and a kernel of
     :math:`\\pm 4 \\sigma`.
 
+    The low pass keeps a fraction :math:`\\exp(-2 \\pi^2 \\sigma^2 / P^2)` of
+    a pattern of period P texels: 0.7% at :math:`P = 2 \\sigma`, but 29% at
+    :math:`P = 4 \\sigma`, which with the default sigma is a tile a quarter of
+    the long side. Texture repeated inside the tile is gone; whatever varies
+    at the tile's own period still depends a little on the phase, so pass
+    ``sigma_px`` of at least half the tile's side where that matters.
+
     Examples
     --------
     A uniform diffuse tile at half the true albedo gives half the radiance; the scale removes it.

@@ -111,3 +111,38 @@ def test_real_tables_say_which_flash(bench):
     text = bench.markdown(_report([real, {**real, "input": "real/other"}]))
     assert "| real/towel (128x96) | 0.3 / 0.2 | fitted | 1 | 100 (+20) |" in text
     assert "| **mean** | 0.3 / 0.2 |  | 1 | 100 (+20) |" in text
+
+
+def _tile_run(method, lowpass, name="mosaic_gold_scales"):
+    return {"method": method, "kind": "tile", "input": name, "source": "synthetic", "size": [96, 128],
+            "status": "ok", "wall_time_s": 1.0, "peak_rss_mib": 100.0, "peak_rss_increase_mib": 20.0,
+            "metrics": {"lowpass_relighting": {"lowpass_rel_rmse": 2 * lowpass, "lowpass_rel_rmse_scaled": lowpass},
+                        "statistics": {}}}
+
+
+def test_tile_methods_get_low_pass_ratios_and_columns(bench):
+    photo, homogeneous = _pixel_run("photo-as-albedo", 0.5, 8.0), _pixel_run("best-homogeneous", 0.4, 8.0)
+    photo["metrics"]["lowpass_relighting"] = {"lowpass_rel_rmse": 0.6, "lowpass_rel_rmse_scaled": 0.3}
+    homogeneous["metrics"]["lowpass_relighting"] = {"lowpass_rel_rmse": 0.4, "lowpass_rel_rmse_scaled": 0.2}
+    runs = [photo, homogeneous, _tile_run("t", 0.1), _tile_run("t", 0.1, name="plaster_fine_bumps"),
+            {**_tile_run("t", 0.1, name="real/towel"), "source": "real"}]
+    ratios = bench.report.baseline_ratios(runs)
+    assert ratios[2] == pytest.approx({"lowpass_vs_photo_as_albedo": 1 / 3, "lowpass_vs_best_homogeneous": 0.5})
+    assert ratios[3] == {"lowpass_vs_photo_as_albedo": None, "lowpass_vs_best_homogeneous": None}
+    assert ratios[4] is None
+    assert ratios[0] == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25, "normal_vs_flat": 1.0}
+    report = _report(runs[:4])
+    report["methods"] = {"photo-as-albedo": {"kind": "pixel", "needs": ["flash"], "description": "photo"},
+                         "best-homogeneous": {"kind": "pixel", "needs": ["flash"], "description": "homog"},
+                         "t": {"kind": "tile", "needs": ["flash"], "description": "a tile method"}}
+    text = bench.markdown(report)
+    own = text.split("## t\n")[1].splitlines()
+    header = next(line for line in own if line.startswith("| input |"))
+    assert header.endswith("| low-pass relit rel. RMSE | low-pass / photo-as-albedo | low-pass / homog. "
+                           "| beats photo / homog. | time s | peak RSS MiB (+call) |")
+    row = next(line for line in own if line.startswith("| mosaic_gold_scales |"))
+    assert row.endswith("| 0.2 / 0.1 | 0.333 | 0.5 | yes / yes | 1 | 100 (+20) |")
+    row = next(line for line in own if line.startswith("| plaster_fine_bumps |"))
+    assert row.endswith("| 0.2 / 0.1 | n/a | n/a | n/a / n/a | 1 | 100 (+20) |")
+    pixel = text.split("## best-homogeneous\n")[1].split("## t\n")[0]
+    assert "| low-pass relit rel. RMSE |" in pixel and "| 0.4 / 0.2 |" in pixel

@@ -35,12 +35,23 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
     assert pixel["ratios"]["relit_vs_photo_as_albedo"] == 1.0 and pixel["ratios"]["normal_vs_flat"] == 1.0
     homogeneous = runs["best-homogeneous"]
     assert homogeneous["ratios"]["relit_vs_best_homogeneous"] == 1.0 and homogeneous["info"]["fit_size"] == [48, 64]
-    assert "ratios" not in runs["flash-crop-tile"]
+    tile = runs["flash-crop-tile"]
+    for run in runs.values():   # pixel and tile methods alike
+        lowpass = run["metrics"]["lowpass_relighting"]
+        assert lowpass["sigma_px"] == 8.0 and lowpass["tiled"] == (run is tile) and len(lowpass["per_light"]) == 4
+        assert 0 <= lowpass["lowpass_rel_rmse_scaled"] <= lowpass["lowpass_rel_rmse"] + 1e-12   # s is least squares
+    assert set(tile["ratios"]) == {"lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous"}
+    assert tile["ratios"]["lowpass_vs_best_homogeneous"] == pytest.approx(
+        tile["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"]
+        / homogeneous["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"])
+    assert set(pixel["ratios"]) == {"relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat"}
     assert pixel["metrics"]["input_rerender"]["flash"] == "nominal"
     assert (tmp_path / "captures" / "plastic_red_96x128" / "capture.json").is_file()
     text = (tmp_path / "bench.md").read_text()
     assert "## photo-as-albedo" in text and "## flash-crop-tile" in text
     assert "| plastic_red |" in text and "diffuse RMSE" in text and "relit spectrum log-RMSE" in text
+    assert "low-pass relit rel. RMSE" in text.split("## flash-crop-tile")[1] and "low-pass / homog." in text
+    assert "low-pass relit rel. RMSE" in text.split("## photo-as-albedo")[1].split("## flash-crop-tile")[0]
     assert "at 128x96 (width x height)" in text
 
 

@@ -9,8 +9,13 @@ flash against the flash photo, over the pixels no channel of which is clipped
 (:data:`~tools.bench.inputs.CLIPPED`). Tile methods:
 :func:`server.metrics.statistics_errors`, and ``input_rerender`` as
 :func:`server.metrics.image_statistics_errors` of the tile repeated over the
-photo and rendered under the flash, against the photo. Real inputs have no
-ground truth, so only ``input_rerender`` is reported. Photos are auto-exposed
+photo and rendered under the flash, against the photo. Both kinds, on
+synthetic inputs: ``lowpass_relighting``,
+:func:`server.metrics.lowpass_relighting_errors` under the same held-out
+shots (a tile repeated over the truth's extent; both renderings low-passed
+with the default sigma, long side / 16, so a tile's arbitrary phase drops
+out and pixel and tile methods get one comparable figure). Real inputs have
+no ground truth, so only ``input_rerender`` is reported. Photos are auto-exposed
 and flash power is unknown, so albedos are relative; the ``*_scaled`` figures
 (after the least-squares global scale) are the ones to compare, the raw ones
 are kept beside them.
@@ -101,7 +106,8 @@ def evaluate(method, result, inputs, capture=None, *, info=None):
     -------
     figures : dict
         Figure groups: ``input_rerender``, and on synthetic inputs
-        ``statistics`` (and, for pixel methods, ``maps`` and ``relighting``).
+        ``statistics`` and ``lowpass_relighting`` (and, for pixel methods,
+        ``maps`` and ``relighting``).
     maps : dict
         ``name -> ((H, W) error map, colour-scale top)``.
 
@@ -135,6 +141,7 @@ def evaluate(method, result, inputs, capture=None, *, info=None):
     geometries = [(np.asarray(shot.eye, np.float32), shot.light) for shot in capture.heldout]
     figures["statistics"] = metrics.statistics_errors(result, truth, points, geometries,
                                                       min_period=min(64, *truth.shape))
+    figures["lowpass_relighting"] = metrics.lowpass_relighting_errors(result, truth, points, geometries)
     if method.kind == "pixel":
         figures["maps"] = metrics.map_errors(result, truth)
         figures["relighting"] = metrics.relighting_errors(result, truth, points, geometries)

@@ -70,5 +70,8 @@ METHODS = {
     "oneshot-noprecond": Method(lambda inputs: oneshot_run(inputs, preconditioner="none"), "tile", ("flash",), "one-shot with pixel variables (no preconditioner)"),
     "oneshot-pyramid": Method(lambda inputs: oneshot_run(inputs, preconditioner="pyramid"), "tile", ("flash",), "one-shot with a Laplacian-pyramid preconditioner"),
     "oneshot-spectrum": Method(lambda inputs: oneshot_run(inputs, descriptor="spectrum"), "tile", ("flash",), "one-shot with a power-spectrum descriptor in place of VGG"),
+    "oneshot-greyspec": Method(lambda inputs: oneshot_run(inputs, specular="grey"), "tile", ("flash",), "one-shot with a grey specular (no metal decision)"),
+    "oneshot-tile64": Method(lambda inputs: oneshot_run(inputs, tile=64), "tile", ("flash",), "one-shot with the fixed 64 px tile (no scale from the photo)"),
+    "oneshot-nocolour": Method(lambda inputs: oneshot_run(inputs, colour_weight=0.0), "tile", ("flash",), "one-shot without the colour-distribution and low-frequency terms"),
 }
 """The registry: method name -> :class:`Method`. Later methods add one line each."""

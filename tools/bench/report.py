@@ -4,9 +4,9 @@
   (method, input) run: wall time, memory, the method's own ``info``, and the
   quality figures of :mod:`tools.bench.evaluate`;
 - ``bench.md``: one markdown table per method and input family (:func:`markdown`);
-- ``ratios`` of a pixel method's run on a synthetic input: its errors over
-  those of the trivial answers on the same input (:func:`baseline_ratios`),
-  below 1 where it beats them;
+- ``ratios`` of a run on a synthetic input: its errors over those of the
+  trivial answers on the same input (:func:`baseline_ratios`; for tile
+  methods, of the low-passed relighting), below 1 where it beats them;
 - ``maps/<method>/<input>/*.png``: colour-coded error maps
   (:func:`server.metrics.error_image`, fixed scales in
   :data:`tools.bench.evaluate.ERROR_MAP_VMAX`), by :func:`write_error_maps`.
@@ -101,7 +101,9 @@ FLAT_BASELINES = ("photo-as-albedo", "flash-as-albedo", "best-homogeneous")
 
 
 def baseline_ratios(runs):
-    """Each run's errors over the trivial answers' on the same input (pixel methods, synthetic inputs).
+    """Each run's errors over the trivial answers' on the same input (synthetic inputs).
+
+    Pixel methods:
 
     - ``relit_vs_photo_as_albedo``: relighting relative RMSE (after the
       radiance scale, ``metrics.relighting.relative_rmse_scaled``) over that
@@ -109,6 +111,14 @@ def baseline_ratios(runs):
     - ``relit_vs_best_homogeneous``: the same over :data:`HOMOGENEOUS_BASELINE`'s;
     - ``normal_vs_flat``: mean normal angle error over that of flat normals
       (the first of :data:`FLAT_BASELINES` run on the input; they are all flat).
+
+    Tile methods, whose maps are not aligned with the truth (the baselines
+    are pixel methods; the low-passed figure compares either kind):
+
+    - ``lowpass_vs_photo_as_albedo``: low-pass relighting error (after the
+      radiance scale, ``metrics.lowpass_relighting.lowpass_rel_rmse_scaled``)
+      over that of :data:`PHOTO_BASELINE`;
+    - ``lowpass_vs_best_homogeneous``: the same over :data:`HOMOGENEOUS_BASELINE`'s.
 
     A ratio is None where the baseline did not run (or failed) on that input.
 
@@ -120,16 +130,17 @@ def baseline_ratios(runs):
     Returns
     -------
     list of dict or None
-        One entry per run, None for runs that are not successful pixel runs on synthetic inputs.
+        One entry per run, None for runs that are not successful runs on synthetic inputs.
     """
     def key(run):
         return run["input"], tuple(run.get("size") or ())
 
     done = {}
     for run in runs:
-        if run.get("status") == "ok" and run.get("source") == "synthetic" and run.get("kind", "pixel") == "pixel":
+        if run.get("status") == "ok" and run.get("source") == "synthetic":
             done.setdefault(key(run), {})[run["method"]] = run
     relit = lambda run: _get(run, "metrics", "relighting", "relative_rmse_scaled")
+    lowpass = lambda run: _get(run, "metrics", "lowpass_relighting", "lowpass_rel_rmse_scaled")
     normal = lambda run: _get(run, "metrics", "maps", "normal_angle_mean_deg")
 
     def ratio(value, reference):
@@ -137,17 +148,22 @@ def baseline_ratios(runs):
             return None
         return value / reference
 
+    def over(figure, run, same, baseline):
+        return ratio(figure(run), figure(same[baseline]) if baseline in same else None)
+
     out = []
     for run in runs:
         same = done.get(key(run), {})
         if same.get(run["method"]) is not run:
             out.append(None)
-            continue
-        flat = next((normal(same[n]) for n in FLAT_BASELINES if n in same and normal(same[n]) is not None), None)
-        out.append({"relit_vs_photo_as_albedo": ratio(relit(run), relit(same[PHOTO_BASELINE]) if PHOTO_BASELINE in same else None),
-                    "relit_vs_best_homogeneous": ratio(relit(run), relit(same[HOMOGENEOUS_BASELINE])
-                                                       if HOMOGENEOUS_BASELINE in same else None),
-                    "normal_vs_flat": ratio(normal(run), flat)})
+        elif run.get("kind", "pixel") == "pixel":
+            flat = next((normal(same[n]) for n in FLAT_BASELINES if n in same and normal(same[n]) is not None), None)
+            out.append({"relit_vs_photo_as_albedo": over(relit, run, same, PHOTO_BASELINE),
+                        "relit_vs_best_homogeneous": over(relit, run, same, HOMOGENEOUS_BASELINE),
+                        "normal_vs_flat": ratio(normal(run), flat)})
+        else:
+            out.append({"lowpass_vs_photo_as_albedo": over(lowpass, run, same, PHOTO_BASELINE),
+                        "lowpass_vs_best_homogeneous": over(lowpass, run, same, HOMOGENEOUS_BASELINE)})
     return out
 
 
@@ -177,6 +193,7 @@ def _figures(*paths):
 _COST = [("time s", _figures(("wall_time_s",)), "plain"),
          ("peak RSS MiB (+call)", _figures(("peak_rss_mib",), ("peak_rss_increase_mib",)), "memory")]
 _STAT = ("metrics", "statistics")
+_LOWPASS = _raw_scaled("metrics", "lowpass_relighting", "lowpass_rel_rmse")
 COLUMNS = {
     ("pixel", "synthetic"): [
         ("diffuse RMSE", _raw_scaled("metrics", "maps", "diffuse_rmse"), "plain"),
@@ -185,6 +202,7 @@ COLUMNS = {
         ("normal ° mean / p95", _figures(("metrics", "maps", "normal_angle_mean_deg"),
                                          ("metrics", "maps", "normal_angle_p95_deg")), "plain"),
         ("relit rel. RMSE", _raw_scaled("metrics", "relighting", "relative_rmse"), "plain"),
+        ("low-pass relit rel. RMSE", _LOWPASS, "plain"),
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
         ("relit / photo-as-albedo", _figures(("ratios", "relit_vs_photo_as_albedo")), "plain"),
         ("relit / best-homogeneous", _figures(("ratios", "relit_vs_best_homogeneous")), "plain"),
@@ -203,6 +221,11 @@ COLUMNS = {
         ("relit mean rel.", _raw_scaled(*_STAT, "relit_mean_rel"), "plain"),
         ("relit std rel.", _raw_scaled(*_STAT, "relit_std_rel"), "plain"),
         ("relit spectrum log-RMSE", _raw_scaled(*_STAT, "relit_spectrum_log_rmse"), "plain"),
+        ("low-pass relit rel. RMSE", _LOWPASS, "plain"),
+        ("low-pass / photo-as-albedo", _figures(("ratios", "lowpass_vs_photo_as_albedo")), "plain"),
+        ("low-pass / homog.", _figures(("ratios", "lowpass_vs_best_homogeneous")), "plain"),
+        ("beats photo / homog.", _figures(("ratios", "lowpass_vs_photo_as_albedo"),
+                                          ("ratios", "lowpass_vs_best_homogeneous")), "beats"),
         *_COST],
     ("pixel", "real"): [
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
@@ -269,11 +292,16 @@ def markdown(report):
              "shots, `flash re-render` is the result under the input flash against the flash photo. Tile "
              "columns are mean absolute differences of per-map mean / standard deviation (albedos scaled) and "
              "texture statistics of relit images (`server.metrics`). Time is the method call alone in a fresh "
-             "process; memory is its peak RSS (+ the increase during the call). Ratios (pixel methods, "
-             "synthetic): the scaled relighting error over that of photo-as-albedo and of best-homogeneous "
-             "on the same input, and the mean normal error over that of flat normals; below 1 (`yes`) the "
-             "method beats that trivial answer, n/a where the baseline was not run. `flash`: the input flash "
-             "of the re-rendering, the method's `fitted` one or the `nominal` one at the camera.", ""]
+             "process; memory is its peak RSS (+ the increase during the call). `low-pass relit` (pixel and "
+             "tile methods, synthetic): sqrt(sum (s E - T)^2 / sum T^2) of the held-out renderings after a "
+             "Gaussian low pass (sigma = long side / 16), a tile repeated over the truth, so a tile's arbitrary "
+             "phase drops out and the highlight's shape and the regional colours remain "
+             "(`server.metrics.lowpass_relighting_errors`). Ratios (synthetic): for pixel methods the scaled "
+             "relighting error over that of photo-as-albedo and of best-homogeneous on the same input, and the "
+             "mean normal error over that of flat normals; for tile methods the scaled low-pass relighting error "
+             "over those of photo-as-albedo and best-homogeneous; below 1 (`yes`) the method beats that trivial "
+             "answer, n/a where the baseline was not run. `flash`: the input flash of the re-rendering, the "
+             "method's `fitted` one or the `nominal` one at the camera.", ""]
     for name, meta in report["methods"].items():
         runs = [r for r in runs_with_ratios if r["method"] == name]
         lines += [f"## {name}", "", f"{meta['kind']} method, needs {' + '.join(meta['needs'])}: "
