@@ -1,4 +1,4 @@
-"""The developer tools under test (tools.bench, tools.contact_sheet) import from the source tree's root."""
+"""The developer tools under test (tools.bench, .contact_sheet, .oneshot_colour) import from the source tree's root."""
 
 import importlib
 import sys
@@ -31,3 +31,9 @@ def bench():
 def contact_sheet():
     """The :mod:`tools.contact_sheet` module."""
     return _tool("contact_sheet")
+
+
+@pytest.fixture(scope="session")
+def oneshot_colour():
+    """The :mod:`tools.oneshot_colour` script as a module."""
+    return _tool("oneshot_colour")
