@@ -352,20 +352,22 @@ TWOSHOT_OPTIONS = (
 
 ONESHOT_OPTIONS = (
     Option("preset", {"enum": ["default", "quick"]}, "default", "named option set: 'quick' uses 9 tiles and "
-           "60 + 30 iterations (about a minute on 2 cores); explicit options win"),
+           "a 45 s optimisation budget (under a minute on 2 cores); explicit options win"),
     Option("n_tiles", _int(1, 64), 15, "number of photo tiles around the highlight", flag="--tiles"),
-    Option("tile", _int(16, 1024), 64, "tile side at the working resolution (px), a multiple of 16 at every "
-           "level; it should hold a few repetitions of the texture"),
-    Option("working_side", _int(16, 4096), 256, "long side the photo is reduced to (px)"),
+    Option("tile", _int(16, 1024, nullable=True), None, "tile side at the working resolution (px), a multiple "
+           "of 16 at every level; default: from the texture's scale in the photo (two repeats, 64 to 128 px)"),
+    Option("working_side", _int(16, 4096, nullable=True), None, "long side the photo is reduced to (px); "
+           "default: 256, smaller for a pattern too large for a 128 px tile"),
     Option("spacing", _number(above=0, high=4), 0.75, "least distance between tile centres, in tiles"),
     Option("levels", _int(1, 4), 2, "coarse-to-fine scales, each halving the tile"),
     Option("iterations", {"anyOf": [_int(0, 5000), {"type": "array", "items": _int(0, 5000), "minItems": 1,
                                                     "maxItems": 4}]},
-           (120, 100), "L-BFGS iterations per level, coarse to fine, or one number for all", syntax="integers"),
+           (300, 300), "most L-BFGS iterations per level, coarse to fine, or one number for all (the fit "
+           "stops earlier on a loss plateau or at max_seconds)", syntax="integers"),
     Option("model", {"enum": ["ggx", "blinn_phong"]}, "ggx", "BRDF model of the fit: isotropic GGX or the "
            "paper's Blinn-Phong (converted to GGX on export)"),
-    Option("specular", {"enum": ["grey", "rgb"]}, "grey", "specular albedo: grey (dielectrics) or RGB "
-           "(coloured metals)"),
+    Option("specular", {"enum": ["auto", "grey", "rgb"]}, "auto", "specular albedo: grey (dielectrics), RGB "
+           "(coloured metals), or auto: RGB where the photo's highlight is coloured"),
     Option("highlight", {"anyOf": [{"enum": ["fit", "centre"]}, _pair(_number())]}, "fit",
            "the flash highlight: 'fit' (found by a homogeneous fit), 'centre', or a (row, col) pixel",
            syntax="pixel"),
@@ -374,6 +376,8 @@ ONESHOT_OPTIONS = (
     Option("descriptor", {"enum": ["gram", "spectrum"]}, "gram",
            "texture descriptor: VGG Gram matrices, or the power spectrum (an ablation)"),
     Option("prior_weight", _number(0, 100), 0.05, "weight of the stationarity prior (0 = none)", flag="--prior"),
+    Option("colour_weight", _number(0, 100), 0.2, "weight of the colour-distribution and low-frequency terms "
+           "(0 = texture statistics only)"),
     Option("prior_terms", {"type": ["object", "null"], "additionalProperties": _number(0, 100),
                            "propertyNames": {"enum": ["mean", "variance", "skewness", "kurtosis", "correlation"]}}, None,
            "weights of the stationarity prior's terms", syntax="json"),
@@ -386,7 +390,8 @@ ONESHOT_OPTIONS = (
     Option("init_noise", _number(above=0, high=10), 0.5, "amplitude of the starting noise"),
     Option("patience", _int(1, 1000), 15, "iterations over which the loss must fall by rel_tol to go on"),
     Option("rel_tol", _number(above=0, high=100), 1e-3, "early stop: least relative loss decrease per iteration"),
-    Option("max_seconds", _number(above=0, high=86400, nullable=True), None, "time limit of the optimisation (s)"),
+    Option("max_seconds", _number(above=0, high=86400, nullable=True), 240.0, "time limit of the optimisation "
+           "(s; null = none), shared between the levels by their cost"),
     Option("expand", _pair(_int(1, 16384), nullable=True), None, "(rows, cols) of the tiled maps in expanded/ "
            "(default: the working photo's size)", syntax="size"),
     Option("rng", _SEED, 0, "random seed of the starting noise", flag="--seed"),

@@ -25,6 +25,27 @@ Descriptors, each returning per-tile losses and d loss / d t:
 - ``spectrum`` (ablation, as in Publication III's comparison): amplitude
   spectra of the Hann-windowed, mean-removed tiles per channel,
   :math:`\\sum |\\,|F(w t)| - |F(w y)|\\,|^2 / \\sum |F(w y)|^2`.
+
+The per-tile normalisation hides what a texture descriptor cannot see: a
+tile that drops one of a mosaic's materials, or tints it, or puts the
+highlight's fall-off in the wrong place, can match every Gram matrix.
+:class:`ColourTerm` compares what step 3 removes, on the tone-mapped tiles
+:math:`e = e(\\min(x, 1))` *before* it (beyond the paper, issue #13):
+
+- the colour distribution: for each of :data:`COLOUR_AXES` (R, G, B,
+  luminance, two opponent axes), the sorted projections of the rendering's
+  pixels against the photo tile's (the 1-D Wasserstein-2 distance of the two
+  histograms; its gradient moves each pixel toward the photo value of its
+  rank), so each material keeps its share and its colour;
+- the low frequencies: per channel, the tile's mean and its first moments
+  across the tile, :math:`\\langle e, 1\\rangle`,
+  :math:`\\langle e, \\sqrt 3\\, \\hat x\\rangle`,
+  :math:`\\langle e, \\sqrt 3\\, \\hat y\\rangle` with
+  :math:`\\hat x, \\hat y \\in [-1, 1]` (the mean radiance and its gradient:
+  where the highlight is and how it falls off).
+
+Both are in the units the network sees (times the tile's gain
+:math:`g_k^2`, over the target contrast squared), averaged over tiles.
 """
 
 from __future__ import annotations
@@ -37,6 +58,12 @@ TARGET_CONTRAST = 0.2
 MAX_GAIN = 10.0
 NET_MEAN = np.array([0.485, 0.456, 0.406])
 """The ImageNet mean the descriptor graphs subtract."""
+
+COLOUR_AXES = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
+                        [1 / np.sqrt(3), 1 / np.sqrt(3), 1 / np.sqrt(3)],
+                        [1 / np.sqrt(2), -1 / np.sqrt(2), 0.0],
+                        [1 / np.sqrt(6), 1 / np.sqrt(6), -2 / np.sqrt(6)]])
+"""Colour axes (rows) along which :class:`ColourTerm` compares the pixel distributions."""
 
 DESCRIPTORS = ("gram", "spectrum")
 """Names accepted by :func:`make_descriptor`."""
@@ -67,6 +94,62 @@ class TileTransform:
     def backward(self, x, grad_t):
         """d loss / d x from d loss / d t."""
         return grad_t * self.gain * _tone_slope(x) * (x < 1.0)
+
+
+def _moment_basis(size):
+    """(3, S, S): 1, sqrt(3) x and sqrt(3) y with x, y in [-1, 1] over the pixel centres (columns, rows)."""
+    ramp = (np.arange(size) + 0.5) / size * 2.0 - 1.0
+    ones = np.ones((size, size))
+    return np.stack([ones, np.sqrt(3.0) * ramp[None, :] * ones, np.sqrt(3.0) * ramp[:, None] * ones])
+
+
+class ColourTerm:
+    """Colour distribution and low-frequency shading of the renderings against the photo tiles (module docstring).
+
+    Parameters
+    ----------
+    photo_tiles : (K, S, S, 3) ndarray
+        Linear photo tiles.
+    gain : (K, 1, 1, 1) ndarray
+        The tiles' contrast gains (:attr:`TileTransform.gain`).
+    low_frequency_weight : float
+        Weight of the low-frequency part against the distribution part.
+    """
+
+    def __init__(self, photo_tiles, gain, *, low_frequency_weight=1.0):
+        encoded = tone(np.minimum(np.asarray(photo_tiles, np.float64), 1.0))
+        count, size = encoded.shape[:2]
+        self.scale = (np.asarray(gain, np.float64).reshape(count) / TARGET_CONTRAST) ** 2 / count
+        self.target_sorted = np.sort(encoded.reshape(count, -1, 3) @ COLOUR_AXES.T, axis=1)
+        self.basis = _moment_basis(size)
+        self.target_moments = self._moments(encoded)
+        self.low_frequency_weight = float(low_frequency_weight)
+
+    def _moments(self, encoded):
+        """(K, 3 basis, 3 channels) projections of tone-mapped tiles on the moment basis (pixel means)."""
+        return np.einsum("kijc,bij->kbc", encoded, self.basis) / self.basis[0].size
+
+    def __call__(self, x):
+        """Per-tile losses (K,), d loss / d x (K, S, S, 3), and the two parts' totals."""
+        x = np.asarray(x, np.float64)
+        encoded = tone(np.minimum(x, 1.0))
+        count, size = x.shape[:2]
+        pixels = size * size
+        values = encoded.reshape(count, pixels, 3) @ COLOUR_AXES.T          # (K, N, A)
+        order = np.argsort(values, axis=1)
+        matched = np.empty_like(values)
+        np.put_along_axis(matched, order, self.target_sorted, axis=1)
+        diff = values - matched
+        axes = COLOUR_AXES.shape[0]
+        distribution = self.scale * np.mean(diff ** 2, axis=(1, 2))
+        grad_e = ((2.0 * self.scale[:, None, None] / (pixels * axes)) * diff) @ COLOUR_AXES
+        moments = self._moments(encoded) - self.target_moments              # (K, 3, 3)
+        w = self.low_frequency_weight
+        low = w * self.scale * np.sum(moments ** 2, axis=(1, 2))
+        grad_e = grad_e.reshape(count, size, size, 3) + np.einsum(
+            "kbc,bij->kijc", (2.0 * w / pixels) * self.scale[:, None, None] * moments, self.basis)
+        grad_x = grad_e * _tone_slope(x) * (x < 1.0)
+        return distribution + low, grad_x, {"distribution": float(distribution.sum()), "low_frequency": float(low.sum())}
 
 
 class GramDescriptor:

@@ -9,7 +9,7 @@ import numpy as np
 
 from server.material import Camera, plausible_albedo, render, render_with_vjp, to_ggx
 from server.methods import METHODS, FitResult
-from server.oneshot._data import TileTransform, make_descriptor
+from server.oneshot._data import ColourTerm, TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import make_preconditioner
 from server.oneshot._priors import StationarityPrior
@@ -20,7 +20,7 @@ DEFAULTS = METHODS["oneshot"].defaults()
 
 PRESETS = {
     "default": {},
-    "quick": {"n_tiles": 9, "iterations": (60, 30)},
+    "quick": {"n_tiles": 9, "max_seconds": 45.0},
 }
 """Named option sets over :data:`DEFAULTS`; explicit options win."""
 
@@ -48,6 +48,7 @@ class _Level:
     precond: object
     transform: TileTransform
     descriptor: object
+    colour: ColourTerm | None
     prior: StationarityPrior | None
 
 
@@ -85,14 +86,16 @@ def _fold(grad, shifts):
 class Objective:
     """Total loss and gradient in the preconditioned variables at one level, with timings."""
 
-    def __init__(self, level, problem, *, model, prior_weight):
+    def __init__(self, level, problem, *, model, prior_weight, colour_weight):
         self.level = level
         self.problem = problem
         self.model = model
         self.prior_weight = prior_weight
+        self.colour_weight = colour_weight
         self.count = len(problem.origins)
         self.shifts = tile_shifts(self.count, level.size)
-        self.timings = {"descriptor_s": 0.0, "render_s": 0.0, "prior_s": 0.0, "objective_s": 0.0, "evaluations": 0}
+        self.timings = {"descriptor_s": 0.0, "render_s": 0.0, "colour_s": 0.0, "prior_s": 0.0, "objective_s": 0.0,
+                        "evaluations": 0}
         self.last = {}
         self._cache = (None, None)
 
@@ -138,8 +141,15 @@ class Objective:
         losses, grad_t = level.descriptor(level.transform(rad))
         self.timings["descriptor_s"] += time.perf_counter() - start
         start = time.perf_counter()
-        grad_rad = level.transform.backward(rad, grad_t).reshape(-1, level.size, 3)
-        grads = tile_vjp(grad_rad)
+        grad_rad = level.transform.backward(rad, grad_t)
+        colour, colour_parts = 0.0, {}
+        if level.colour is not None and self.colour_weight > 0:
+            colour_start = time.perf_counter()
+            colour_losses, colour_grad, colour_parts = level.colour(rad)
+            colour = self.colour_weight * float(np.sum(colour_losses))
+            grad_rad = grad_rad + self.colour_weight * colour_grad
+            self.timings["colour_s"] += time.perf_counter() - colour_start
+        grads = tile_vjp(grad_rad.reshape(-1, level.size, 3))
         self.timings["render_s"] += time.perf_counter() - start
         start = time.perf_counter()
         if level.prior is not None and self.prior_weight > 0:
@@ -152,8 +162,9 @@ class Objective:
         self.timings["prior_s"] += time.perf_counter() - start
         self.timings["evaluations"] += 1
         data = float(np.sum(losses))
-        self.last = {"data": data, "prior": float(prior), "terms": terms}
-        return data + prior, g_x
+        self.last = {"data": data, "colour": colour, "prior": float(prior), "terms": terms,
+                     "colour_terms": {k: self.colour_weight * v for k, v in colour_parts.items()}}
+        return data + colour + prior, g_x
 
 
 def _upsample(u, factor, layout):
@@ -175,7 +186,7 @@ def _check_options(options):
     merged = dict(DEFAULTS, **PRESETS[preset], **given)
 
     levels = merged["levels"]
-    if merged["tile"] % (16 * 2 ** (levels - 1)):
+    if merged["tile"] is not None and merged["tile"] % (16 * 2 ** (levels - 1)):
         raise ValueError(f"tile must be a multiple of {16 * 2 ** (levels - 1)} for {levels} level(s) "
                          f"(the descriptor needs multiples of 16 at every scale; got {merged['tile']})")
     iterations = merged["iterations"]
@@ -209,7 +220,7 @@ def _make_level(problem, factor, settings, extra):
     size = problem.tile // factor
     points = _block_mean(problem.tile_points(), factor).reshape(-1, size, 3)
     photo_tiles = _block_mean(problem.photo_tiles().astype(np.float64), factor)
-    layout = Layout(size, SPECULAR[settings["specular"]])
+    layout = Layout(size, SPECULAR[problem.specular])
     scales = [settings["step_scales"][g] for g in layout.groups]
     heights = [g == "height" for g in layout.groups]
     photo = problem.photo
@@ -224,7 +235,8 @@ def _make_level(problem, factor, settings, extra):
     descriptor = make_descriptor(settings["descriptor"], transform(photo_tiles), **descriptor_options)
     prior = (StationarityPrior(size, cutoff=settings["prior_cutoff"], term_weights=settings["prior_terms"])
              if settings["prior_weight"] > 0 else None)
-    return _Level(factor, size, points, photo_tiles, layout, precond, transform, descriptor, prior)
+    colour = ColourTerm(photo_tiles, transform.gain) if settings["colour_weight"] > 0 else None
+    return _Level(factor, size, points, photo_tiles, layout, precond, transform, descriptor, colour, prior)
 
 
 def _start(level, problem, rng, noise):
@@ -247,11 +259,12 @@ def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report)
     history = []
     state = {"reason": "iterations"}
     f0, _ = objective(x0)
-    history.append((f0, objective.last["data"], objective.last["prior"]))
+    history.append((f0, objective.last["data"], objective.last["prior"], objective.last["colour"]))
     report(0, f0)
 
     def callback(intermediate_result):
-        history.append((float(intermediate_result.fun), objective.last["data"], objective.last["prior"]))
+        history.append((float(intermediate_result.fun), objective.last["data"], objective.last["prior"],
+                        objective.last["colour"]))
         report(len(history) - 1, history[-1][0])
         if len(history) > patience:
             before, now = history[-1 - patience][0], history[-1][0]
@@ -271,6 +284,39 @@ def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report)
     if state["reason"] == "iterations" and not result.success and result.nit < iterations:
         state["reason"] = str(result.message)
     return result.x, history, state["reason"], time.perf_counter() - started
+
+
+def _level_deadline(deadline, costs):
+    """This level's deadline: its share, by cost, of the time left (later levels get what it leaves)."""
+    if deadline is None:
+        return None
+    now = time.perf_counter()
+    return now + max(deadline - now, 0.0) * float(costs[0] / costs.sum())
+
+
+def colour_check(photo_tiles, renderings):
+    """How far the fitted tile's mean colour under the input light is from the photo's (CIE Delta E 2000).
+
+    Parameters
+    ----------
+    photo_tiles, renderings : (K, S, S, 3) ndarray
+        Linear photo tiles and the tile rendered at their places (clipped at 1 like the photo).
+
+    Returns
+    -------
+    dict
+        ``delta_e2000`` (below 1: invisible; 2-3: seen side by side), and the
+        two mean colours (linear RGB).
+    """
+    from skimage.color import deltaE_ciede2000, rgb2lab
+
+    from server.capture import linear_to_srgb
+
+    photo = np.asarray(photo_tiles, np.float64).reshape(-1, 3).mean(axis=0)
+    rendered = np.minimum(np.asarray(renderings, np.float64), 1.0).reshape(-1, 3).mean(axis=0)
+    lab = [rgb2lab(np.clip(linear_to_srgb(np.clip(c, 0.0, 1.0)), 0.0, 1.0).reshape(1, 1, 3)) for c in (photo, rendered)]
+    return {"delta_e2000": float(deltaE_ciede2000(*lab)[0, 0]), "photo_mean_rgb": photo.tolist(),
+            "rendered_mean_rgb": rendered.tolist()}
 
 
 def _finish(svbrdf):
@@ -384,22 +430,24 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
     report("setup", 0.0)
     problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
                             spacing=settings["spacing"], working_side=settings["working_side"],
-                            model=settings["model"], highlight=settings["highlight"],
+                            model=settings["model"], highlight=settings["highlight"], specular=settings["specular"],
+                            step=16 * 2 ** (settings["levels"] - 1),
                             descriptor_options={k: v for k, v in extra.items() if k != "layer_weights"})
     setup_s = time.perf_counter() - started
 
     factors = [2 ** level for level in reversed(range(settings["levels"]))]
-    costs = np.array([(settings["tile"] // f) ** 2 * max(n, 1) for f, n in zip(factors, settings["iterations"])],
+    costs = np.array([(problem.tile // f) ** 2 * max(n, 1) for f, n in zip(factors, settings["iterations"])],
                      np.float64)
     done = np.concatenate([[0.0], np.cumsum(costs)]) / costs.sum()
     deadline = None if settings["max_seconds"] is None else time.perf_counter() + settings["max_seconds"]
-    curves = {"loss": [], "data": [], "prior": []}
+    curves = {"loss": [], "data": [], "prior": [], "colour": []}
     records = []
     x, previous = None, None
     for index, (factor, iterations) in enumerate(zip(factors, settings["iterations"])):
         level_started = time.perf_counter()
         level = _make_level(problem, factor, settings, extra)
-        objective = Objective(level, problem, model=settings["model"], prior_weight=settings["prior_weight"])
+        objective = Objective(level, problem, model=settings["model"], prior_weight=settings["prior_weight"],
+                              colour_weight=settings["colour_weight"])
         if previous is None:
             x = _start(level, problem, rng, settings["init_noise"])
         else:
@@ -410,7 +458,8 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
             report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=iteration, loss=float(loss))
 
         x, history, reason, loop_s = _minimise(objective, x, iterations=iterations, patience=settings["patience"],
-                                       rel_tol=settings["rel_tol"], deadline=deadline, report=level_report)
+                                               rel_tol=settings["rel_tol"], report=level_report,
+                                               deadline=_level_deadline(deadline, costs[index:]))
         previous = (level.precond.forward(x), factor)
         seconds = time.perf_counter() - level_started
         steps = max(len(history) - 1, 1)
@@ -418,11 +467,11 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         records.append({
             "tile": level.size, "iterations": len(history) - 1, "evaluations": evaluations, "stopped": reason,
             "loss_start": history[0][0], "loss_end": history[-1][0], "data_end": history[-1][1],
-            "prior_end": history[-1][2], "seconds": round(seconds, 3),
+            "prior_end": history[-1][2], "colour_end": history[-1][3], "seconds": round(seconds, 3),
             **{k: round(v, 3) for k, v in objective.timings.items() if k != "evaluations"},
             "seconds_per_iteration": round(loop_s / steps, 4),
             "descriptor_seconds_per_call": round(objective.timings["descriptor_s"] / max(evaluations, 1), 4)})
-        for key, column in (("loss", 0), ("data", 1), ("prior", 2)):
+        for key, column in (("loss", 0), ("data", 1), ("prior", 2), ("colour", 3)):
             curves[key].extend(float(h[column]) for h in history)
         final_objective = objective
 
@@ -449,12 +498,17 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         "stationarity": problem.stationarity,
         "light_intensity": float(problem.light.intensity[0]) / factor, "albedo_normalisation": factor,
         "homogeneous_fit": {"diffuse": problem.homogeneous.diffuse[0, 0].tolist(),
-                            "specular": float(problem.homogeneous.specular[0, 0, 0]),
+                            "specular": problem.homogeneous.specular[0, 0].tolist(),
                             "roughness": float(problem.homogeneous.roughness[0, 0])},
         "levels": records,
         "iterations": int(sum(r["iterations"] for r in records)),
         "loss_curve": curves["loss"], "data_curve": curves["data"], "prior_curve": curves["prior"],
+        "colour_curve": curves["colour"],
         "final_prior_terms": final_objective.last.get("terms", {}),
+        "final_colour_terms": final_objective.last.get("colour_terms", {}),
+        "tile_choice": problem.choices["scale"], "texture_scale": problem.choices["texture_scale"],
+        "specular_choice": problem.choices["specular"],
+        "colour_check": colour_check(problem.photo_tiles(), renderings),
         "speed": {"seconds_per_iteration": fine["seconds_per_iteration"],
                   "descriptor_seconds_per_call": fine["descriptor_seconds_per_call"],
                   "ratio": round(fine["seconds_per_iteration"] / max(fine["descriptor_seconds_per_call"], 1e-9), 3)},
@@ -513,6 +567,6 @@ def bench_run(inputs, **options):
     if tile.model != "ggx":
         tile, report = to_ggx(tile)
         result.info["conversion"] = {k: v for k, v in report.items() if k != "table"}
-    info = {k: v for k, v in result.info.items() if k not in ("loss_curve", "data_curve", "prior_curve")}
+    info = {k: v for k, v in result.info.items() if k not in ("loss_curve", "data_curve", "prior_curve", "colour_curve")}
     info["loss_curve_every_10"] = result.info["loss_curve"][::10]
     return tile, info

@@ -66,7 +66,8 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import CaptureError, ImageTooSmall, Issue, OverExposed, luminance
+from server.capture import (PATTERN_TOO_LARGE, CaptureError, ImageTooSmall, Issue, OverExposed, luminance,
+                            structure_image, texture_scale)
 from server.material import SVBRDF, Camera, PointLight, render
 from server.material.microfacet import roughness_from_logit, roughness_logit
 from server.oneshot._data import TileTransform, tone
@@ -93,6 +94,28 @@ OFFSET_BOUND = 0.4
 """The fitted mirror point stays within this fraction of the half-width and half-height of the photo."""
 ALBEDO_TARGET = 0.5
 """The light intensity is chosen so that the brightest albedo of the homogeneous fit is this."""
+WORKING_SIDE = 256
+"""Default long side of the working image (px)."""
+SCALE_SIDE = 512
+"""Long side (px) of the copy of the photo whose texture scale is measured."""
+MIN_TILE = 64
+"""Smallest automatic tile (px at the working size): VGG's deeper layers need that much context."""
+MAX_TILE = 128
+"""Largest automatic tile (px at the working size): the descriptor's cost grows with its area."""
+REPEATS = 2.0
+"""An automatic tile holds this many repeats of a periodic texture ..."""
+CORRELATIONS = 4.0
+"""... and this many correlation lengths of any texture."""
+MAX_TILE_FRACTION = 0.75
+"""An automatic tile is at most this fraction of the working image's short side."""
+METAL_SATURATION = 0.3
+"""A coloured specular is chosen when the highlight's colour, or the RGB homogeneous fit's F0, is this saturated."""
+METAL_COST_RATIO = 0.9
+"""... and explains the photo this much better (cost over the grey fit's)."""
+METAL_RESIDUAL = 0.05
+"""A highlight whose colour departs this much from white plus the diffuse colour is a metal's."""
+METAL_DOMINANT = 4.0
+"""A saturated highlight this many times the diffuse level is a metal's."""
 
 
 class NoHighlight(CaptureError):
@@ -131,6 +154,12 @@ class Problem:
         :func:`stationarity_measure` of the tiles (0 when every tile has the same statistics).
     warnings : list of dict
         :class:`server.capture.Issue` dicts.
+    specular : {"grey", "rgb"}
+        The specular colour the fit uses.
+    choices : dict
+        Why the tile, working size and specular colour are what they are:
+        ``"scale"`` (:meth:`ScaleChoice.as_dict`) and ``"specular"``
+        (:meth:`SpecularChoice.as_dict`).
     """
 
     photo: np.ndarray
@@ -145,6 +174,8 @@ class Problem:
     contrast: float
     stationarity: float
     warnings: list
+    specular: str = "grey"
+    choices: dict = dataclasses.field(default_factory=dict)
 
     def window(self, k):
         """(rows, cols) slices of tile ``k``."""
@@ -186,7 +217,7 @@ def highlight_contrast(photo):
     return float(np.log(max(float(blurred.max()), 1e-12) / max(median, 1e-12)))
 
 
-def homogeneous_fit(photo, camera, *, model, fit_offset=True):
+def homogeneous_fit(photo, camera, *, model, fit_offset=True, specular="grey"):
     """Fit one constant material and the mirror-point offset under the flash to a small copy of the photo.
 
     Parameters
@@ -199,6 +230,8 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True):
         BRDF model name.
     fit_offset : bool
         Fit the world offset of the mirror point (else it stays at the camera's foot).
+    specular : {"grey", "rgb"}
+        One specular albedo for all channels, or one per channel (a coloured metal).
 
     Returns
     -------
@@ -206,6 +239,9 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True):
         1 x 1 maps at unit light intensity.
     offset : (float, float)
         World (x, y) of the mirror point.
+    cost : float
+        The fit's robust cost (comparable between ``specular`` settings: same
+        residuals, same prior on the mean log specular).
     """
     from scipy.optimize import least_squares
 
@@ -216,43 +252,316 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True):
     half = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0]) / cam.focal_px
     bound = OFFSET_BOUND * half if fit_offset else np.full(2, 1e-9)
     shape = small.shape[:2]
+    n_spec = 3 if specular == "rgb" else 1
 
     def material(p):
-        return SVBRDF.constant(shape, diffuse=np.exp(p[:3]), specular=float(np.exp(p[3])),
-                               roughness=float(roughness_from_logit(p[4])), model=model)
+        spec = np.exp(p[3:3 + n_spec])
+        return SVBRDF.constant(shape, diffuse=np.exp(p[:3]), specular=spec if n_spec == 3 else float(spec[0]),
+                               roughness=float(roughness_from_logit(p[3 + n_spec])), model=model)
 
     def radiance(p):
-        eye = np.array([p[5], p[6], cam.distance])
+        eye = np.array([p[-2], p[-1], cam.distance])
         return render(material(p), points, eye, PointLight(tuple(eye)), dtype=np.float64)
 
     def residual(p):
         r = tone(radiance(p)) - target
         r = np.where(clipped, np.minimum(r, 0.0), r).ravel()
-        return np.concatenate([r, PULL * np.sqrt(r.size) * (p[3:5] - p_prior)])
+        pulled = np.array([p[3:3 + n_spec].mean(), p[3 + n_spec]])
+        return np.concatenate([r, PULL * np.sqrt(r.size) * (pulled - p_prior)])
 
     level = np.median(small.reshape(-1, 3), axis=0) * np.pi
     p_prior = np.array([np.log(0.04), roughness_logit(0.4)])
     best = None
     for roughness in (0.15, 0.45):
-        p0 = np.concatenate([np.log(np.clip(level, 2e-3, 1e3)), [np.log(0.04)], [roughness_logit(roughness)],
-                             [0.0, 0.0]])
-        lower = np.concatenate([np.full(3, np.log(1e-3)), [np.log(1e-3), roughness_logit(0.06)], -bound])
-        upper = np.concatenate([np.full(3, np.log(1e3)), [np.log(1e3), roughness_logit(0.7)], bound])
+        p0 = np.concatenate([np.log(np.clip(level, 2e-3, 1e3)), np.full(n_spec, np.log(0.04)),
+                             [roughness_logit(roughness)], [0.0, 0.0]])
+        lower = np.concatenate([np.full(3 + n_spec, np.log(1e-3)), [roughness_logit(0.06)], -bound])
+        upper = np.concatenate([np.full(3 + n_spec, np.log(1e3)), [roughness_logit(0.7)], bound])
         fit = least_squares(residual, p0, bounds=(lower, upper), loss="soft_l1", f_scale=0.05,
-                            diff_step=1e-4, max_nfev=30, tr_solver="lsmr",
-                            x_scale=np.array([1, 1, 1, 1, 1, 0.05, 0.05]))
+                            diff_step=1e-4, max_nfev=30 + 10 * n_spec, tr_solver="lsmr",
+                            x_scale=np.r_[np.ones(4 + n_spec), 0.05, 0.05])
         if best is None or fit.cost < best.cost:
             best = fit
     p = best.x
     fitted = material(p).crop(slice(0, 1), slice(0, 1))
     if fit_offset:
-        eye = np.array([p[5], p[6], cam.distance])
-        here = np.array([[[p[5], p[6], 0.0]]])
-        specular = render(fitted.replace(diffuse=np.zeros_like(fitted.diffuse)), here, eye, PointLight(tuple(eye)))
+        eye = np.array([p[-2], p[-1], cam.distance])
+        here = np.array([[[p[-2], p[-1], 0.0]]])
+        lobe = render(fitted.replace(diffuse=np.zeros_like(fitted.diffuse)), here, eye, PointLight(tuple(eye)))
         diffuse = render(fitted.replace(specular=np.zeros_like(fitted.specular)), here, eye, PointLight(tuple(eye)))
-        if float(specular.mean()) < MIN_LOBE_RATIO * float(diffuse.mean()):
-            return homogeneous_fit(photo, camera, model=model, fit_offset=False)
-    return fitted, (float(p[5]), float(p[6]))
+        if float(lobe.mean()) < MIN_LOBE_RATIO * float(diffuse.mean()):
+            return homogeneous_fit(photo, camera, model=model, fit_offset=False, specular=specular)
+    return fitted, (float(p[-2]), float(p[-1])), float(best.cost)
+
+
+@dataclasses.dataclass(frozen=True)
+class SpecularChoice:
+    """Grey or coloured specular albedo, decided from the photo (:func:`choose_specular`).
+
+    Attributes
+    ----------
+    mode : {"grey", "rgb"}
+    reason : str
+        One sentence for the manifest.
+    f0_rgb : (float, float, float)
+        F0 of the coloured homogeneous fit.
+    saturation : float
+        ``1 - min / max`` of ``f0_rgb``: 0 for a grey highlight.
+    cost_ratio : float
+        Cost of the coloured homogeneous fit over the grey one (below 1: it explains the photo better).
+    highlight_rgb : (float, float, float)
+        Colour the highlight adds (:func:`highlight_colour`), largest channel 1.
+    highlight_saturation, highlight_strength : float
+        Its ``1 - min/max``, and its luminance over the diffuse level there.
+    """
+
+    mode: str
+    reason: str
+    f0_rgb: tuple
+    saturation: float
+    cost_ratio: float
+    highlight_rgb: tuple = (1.0, 1.0, 1.0)
+    highlight_saturation: float = 0.0
+    highlight_strength: float = 0.0
+
+    def as_dict(self):
+        """JSON-ready description."""
+        return dataclasses.asdict(self)
+
+
+def highlight_colour(photo, camera, material, offset):
+    """The colour of what the highlight adds to the photo, beyond the homogeneous fit's diffuse shading.
+
+    On a copy :data:`INITIAL_FIT_SIDE` px wide, over the unclipped pixels
+    where the fitted lobe is at least 5% of its peak: the photo less the
+    fit's diffuse rendering, summed. A dielectric adds the light's (white)
+    colour, plus some of its diffuse colour where the constant fit is off; a
+    metal adds its own colour; a mosaic with a metal foil mostly the foil's,
+    whose lobe is many times a dielectric's.
+
+    Returns
+    -------
+    rgb : (3,) ndarray
+        The excess, divided by its largest channel (zeros when there is none).
+    strength : float
+        The excess's luminance over the diffuse rendering's there.
+    """
+    small, cam, _ = working_photo(photo, camera, INITIAL_FIT_SIDE)
+    points = cam.surface_points()
+    eye = np.array([offset[0], offset[1], cam.distance])
+    full = material.replace(**{k: np.broadcast_to(v, small.shape[:2] + v.shape[2:]).copy()
+                               for k, v in material.maps().items()})
+    light = PointLight(tuple(eye))
+    lobe = render(full.replace(diffuse=np.zeros_like(full.diffuse)), points, eye, light, dtype=np.float64).sum(-1)
+    diffuse = render(full.replace(specular=np.zeros_like(full.specular)), points, eye, light, dtype=np.float64)
+    core = (lobe >= 0.05 * lobe.max()) & np.all(small < CLIP_LEVEL, axis=-1)
+    if not core.any():
+        return np.zeros(3), 0.0
+    excess = np.maximum((small[core] - diffuse[core]).sum(axis=0), 0.0)
+    rgb = excess / max(float(excess.max()), 1e-12)
+    return rgb, float(luminance(excess[None, None])[0, 0] / max(float(luminance(diffuse[core][None]).sum()), 1e-12))
+
+
+def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
+    """Grey or RGB specular: RGB where the photo's highlight is coloured, as a metal's is.
+
+    A dielectric's highlight has the light's colour, a metal's the metal's.
+    What the highlight adds (:func:`highlight_colour`) is written as
+    ``a * white + b * diffuse colour + residual`` (least squares); a
+    dielectric's is white plus some of its diffuse colour (``b >= 0``, a
+    residual of 1-2%). Any of three signs says metal:
+
+    - the residual reaches :data:`METAL_RESIDUAL` of the excess's top channel,
+      or ``b < 0`` by as much: a colour neither the light nor the diffuse has
+      (a gold foil among grey and teal cards);
+    - the highlight is :data:`METAL_DOMINANT` times the diffuse level and
+      saturated (``1 - min/max`` at least :data:`METAL_SATURATION`): a metal
+      filling the frame, whose "diffuse" is its own lobe's tail;
+    - the coloured homogeneous fit (:func:`homogeneous_fit` with
+      ``specular="rgb"``) has a saturated F0 and explains the photo clearly
+      better (cost at most :data:`METAL_COST_RATIO` of the grey fit's).
+
+    A grey specular otherwise: a free colour would only pick up the diffuse
+    colour's noise.
+
+    Parameters
+    ----------
+    grey : SVBRDF
+        The grey homogeneous fit (1 x 1).
+    grey_cost : float
+        Its cost.
+    coloured : SVBRDF
+        The coloured homogeneous fit (1 x 1).
+    coloured_cost : float
+        Its cost.
+    highlight : ((3,) ndarray, float)
+        :func:`highlight_colour` of the grey fit.
+
+    Returns
+    -------
+    SpecularChoice
+    """
+    f0 = np.asarray(coloured.specular, np.float64).reshape(-1, 3)[0]
+    saturation = float(1.0 - f0.min() / max(f0.max(), 1e-12))
+    ratio = float(coloured_cost / max(grey_cost, 1e-12))
+    excess, strength = highlight
+    diffuse = np.asarray(grey.diffuse, np.float64).reshape(-1, 3)[0]
+    basis = np.stack([np.ones(3), diffuse / max(float(diffuse.max()), 1e-12)], axis=1)
+    (_, b), *_ = np.linalg.lstsq(basis, excess, rcond=None)
+    residual = float(np.abs(excess - basis @ np.linalg.lstsq(basis, excess, rcond=None)[0]).max())
+    excess_saturation = float(1.0 - excess.min()) if excess.max() > 0 else 0.0
+    colour = "(" + ", ".join(f"{v:.2f}" for v in excess) + ")"
+    signs = []
+    if residual >= METAL_RESIDUAL or b <= -METAL_RESIDUAL:
+        signs.append(f"it adds the colour {colour}, which neither the light nor the diffuse colour has "
+                     f"(departure {max(residual, -b):.2f})")
+    if strength >= METAL_DOMINANT and excess_saturation >= METAL_SATURATION:
+        signs.append(f"it is {strength:.1f} times the diffuse level and coloured {colour}")
+    if saturation >= METAL_SATURATION and ratio <= METAL_COST_RATIO:
+        signs.append(f"a coloured specular explains the photo {1 - ratio:.0%} better than a grey one")
+    if signs:
+        mode, reason = "rgb", "the highlight is coloured like a metal's: " + "; ".join(signs)
+    else:
+        mode = "grey"
+        reason = (f"the highlight has the light's colour, as a dielectric's: it adds {colour}, white plus the "
+                  f"diffuse colour to within {max(residual, -b):.2f} (a metal departs by {METAL_RESIDUAL} or more)")
+    return SpecularChoice(mode, reason, tuple(float(v) for v in f0), saturation, ratio,
+                          tuple(float(v) for v in excess), excess_saturation, strength)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScaleChoice:
+    """Tile and working size chosen from the texture's scale (:func:`choose_scale`).
+
+    Attributes
+    ----------
+    tile : int
+        Tile side at the working resolution (px).
+    working_side : int
+        Long side of the working image (px).
+    period_px, correlation_px : float or None
+        The texture's repeat (None when aperiodic) and correlation length, in
+        pixels of the input photo (:func:`server.capture.texture_scale`);
+        None when not measured (tile and working side both given).
+    repeats : float or None
+        Repeats of the pattern one tile holds.
+    reason : str
+        One sentence for the manifest.
+    warning : dict or None
+        ``pattern_too_large`` (an :class:`server.capture.Issue` dict) when a
+        tile that fits the frame cannot hold :data:`REPEATS` repeats.
+    """
+
+    tile: int
+    working_side: int
+    period_px: float | None
+    correlation_px: float | None
+    repeats: float | None
+    reason: str
+    warning: dict | None = None
+
+    def as_dict(self):
+        """JSON-ready description."""
+        return dataclasses.asdict(self)
+
+
+def _too_large(repeats):
+    """The ``pattern_too_large`` warning for a tile of ``repeats`` repeats, or None when it holds enough."""
+    if repeats is None or repeats >= 0.95 * REPEATS:
+        return None
+    return _warning("pattern_too_large", PATTERN_TOO_LARGE + f" (a tile holds {repeats:.1f} repeats; "
+                    f"{REPEATS:.0f} are needed to learn the pattern)", repeats, REPEATS)
+
+
+def _smaller_tile(choice, tile, scale):
+    """``choice`` with a smaller ``tile`` (so that enough tiles fit the frame), its repeats and warning updated."""
+    repeats = None if choice.period_px is None else tile / (choice.period_px * scale)
+    return dataclasses.replace(choice, tile=int(tile), repeats=repeats, warning=_too_large(repeats),
+                               reason=choice.reason + f"; made {tile} px so that {MIN_TILES} tiles fit the frame")
+
+
+def measure_texture_scale(photo):
+    """The texture scale of a flash photo, lengths in its own pixels (:func:`server.capture.texture_scale`).
+
+    Measured on a copy :data:`SCALE_SIDE` px on the long side: log luminance
+    less a local mean an eighth of the long side wide
+    (:func:`server.capture.structure_image`), which removes the flash's
+    fall-off and its broad highlight but keeps repeats up to about a third of
+    the frame.
+    """
+    rows, cols = photo.shape[:2]
+    factor = min(1.0, SCALE_SIDE / max(rows, cols))
+    small = photo if factor >= 1.0 else cv2.resize(
+        np.asarray(photo, np.float32), (max(16, round(cols * factor)), max(16, round(rows * factor))),
+        interpolation=cv2.INTER_AREA)
+    factor = small.shape[1] / cols
+    scale = texture_scale(structure_image(small, flatten_sigma=max(small.shape[:2]) / 8.0))
+    return dataclasses.replace(scale, **{name: None if getattr(scale, name) is None else getattr(scale, name) / factor
+                                         for name in ("period_px", "period_rows_px", "period_cols_px",
+                                                      "correlation_px")})
+
+
+def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
+    """Tile side and working size that hold :data:`REPEATS` repeats of the texture.
+
+    A tile (px at the working size) must hold :data:`REPEATS` periods and
+    :data:`CORRELATIONS` correlation lengths of the texture, be at least
+    :data:`MIN_TILE` (the network's context) and at most :data:`MAX_TILE`
+    (cost) and :data:`MAX_TILE_FRACTION` of the short side. When the texture
+    asks for more than :data:`MAX_TILE` at the default :data:`WORKING_SIDE`,
+    the working image is made smaller instead (the pattern then spans fewer
+    pixels). When no working size gives a tile that holds the pattern, the
+    largest that fits is used with the ``pattern_too_large`` warning
+    (:data:`server.capture.PATTERN_TOO_LARGE`).
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the input photo.
+    texture : server.capture.TextureScale or None
+        Lengths in pixels of the input photo (:func:`measure_texture_scale`);
+        None when not measured.
+    tile, working_side : int, optional
+        Given by the user: kept as they are.
+    step : int
+        Tiles are multiples of this (the descriptor's poolings at every level).
+
+    Returns
+    -------
+    ScaleChoice
+    """
+    rows, cols = (int(v) for v in shape)
+    long_side, short_side = max(rows, cols), min(rows, cols)
+    side = working_side or WORKING_SIDE
+    period = None if texture is None else texture.period_px
+    correlation = None if texture is None else texture.correlation_px
+    needed = max(REPEATS * (period or 0.0), CORRELATIONS * (correlation or 0.0))   # photo px
+
+    def fraction(w):
+        return min(1.0, w / long_side)
+
+    if tile is None and working_side is None and needed * fraction(side) > MAX_TILE:
+        side = max(16, int(np.floor(MAX_TILE * long_side / needed)))
+    scale = fraction(side)
+    largest = max(step, int(MAX_TILE_FRACTION * short_side * scale) // step * step)
+    if tile is None:
+        wanted = int(np.ceil(needed * scale / step)) * step
+        tile = int(min(max(wanted, MIN_TILE, step), MAX_TILE, largest))
+        if tile > short_side * scale:
+            tile = max(step, int(short_side * scale) // step * step)
+    repeats = None if period is None else tile / (period * scale)
+    warning = None
+    if texture is None:
+        reason = "the tile and working size were given"
+    elif period is None:
+        reason = (f"no repeat found; the texture's correlation length is {correlation:.1f} px of the photo, "
+                  f"{correlation * scale:.1f} px at the working size: a {tile} px tile")
+    else:
+        reason = (f"the pattern repeats every {period:.0f} px of the photo ({period * scale:.1f} px at the "
+                  f"{side} px working size): a {tile} px tile holds {repeats:.1f} repeats")
+        warning = _too_large(repeats)
+    return ScaleChoice(int(tile), int(side), None if texture is None else period,
+                       None if texture is None else correlation, repeats, reason, warning)
 
 
 def place_tiles(shape, tile, centre, n_tiles, spacing):
@@ -331,7 +640,8 @@ def stationarity_measure(tiles, *, model_dir=None, threads=None, provider="auto"
     return float(np.mean(spreads))
 
 
-def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model, highlight, descriptor_options=None):
+def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=None, model, highlight,
+                  specular="auto", step=32, descriptor_options=None):
     """Set up the fit; see the module docstring.
 
     Parameters
@@ -340,16 +650,22 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
         Linear flash photo.
     camera : Camera
         Its camera.
-    tile : int
-        Tile side at the working resolution, pixels.
+    tile : int, optional
+        Tile side at the working resolution, pixels; None: from the texture's
+        scale (:func:`choose_scale`).
     n_tiles : int
         Tiles wanted.
     spacing : float
         Smallest distance between tile centres, in tiles.
-    working_side : int
-        Long side of the working image.
+    working_side : int, optional
+        Long side of the working image; None: :data:`WORKING_SIDE`, or smaller
+        for a large pattern (:func:`choose_scale`).
     model : str
         BRDF model.
+    specular : {"auto", "grey", "rgb"}
+        The specular colour; "auto" decides from the photo (:func:`choose_specular`).
+    step : int
+        An automatic tile is a multiple of this.
     highlight : {"fit", "centre"} or (float, float)
         Where the mirror point is: fitted, the camera's foot, or a (row, col)
         pixel of the photo.
@@ -366,9 +682,13 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
     NoHighlight, OverExposed, ImageTooSmall
         See the module docstring.
     """
-    image, cam, scale = working_photo(photo, camera, working_side)
+    measured = None if tile is not None and working_side is not None else measure_texture_scale(photo)
+    scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
+    enlarged = tile is None and scale_choice.tile > MIN_TILE     # fewer tiles fit, by choice
+    tile = scale_choice.tile
+    image, cam, scale = working_photo(photo, camera, scale_choice.working_side)
     rows, cols = image.shape[:2]
-    warnings = []
+    warnings = [] if scale_choice.warning is None else [scale_choice.warning]
     if min(rows, cols) < tile:
         raise ImageTooSmall(
             f"The photo is {cols} x {rows} pixels at the working resolution, smaller than one {tile}-pixel tile. "
@@ -385,7 +705,21 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
             "poorly determined. A closer photo with the flash, or a darker room, helps.",
             contrast, WEAK_HIGHLIGHT_CONTRAST))
 
-    material, offset = homogeneous_fit(image, cam, model=model, fit_offset=highlight == "fit")
+    if specular not in ("auto", "grey", "rgb"):
+        raise ValueError(f"specular must be 'auto', 'grey' or 'rgb' (got {specular!r})")
+    material, offset, cost = homogeneous_fit(image, cam, model=model, fit_offset=highlight == "fit")
+    specular_choice = None
+    if specular in ("auto", "rgb"):
+        coloured, coloured_offset, coloured_cost = homogeneous_fit(image, cam, model=model,
+                                                                   fit_offset=highlight == "fit", specular="rgb")
+        specular_choice = choose_specular(material, cost, coloured, coloured_cost,
+                                          highlight_colour(image, cam, material, offset))
+        if specular == "rgb" or specular_choice.mode == "rgb":
+            material, offset = coloured, coloured_offset
+        if specular == "rgb":
+            specular_choice = dataclasses.replace(specular_choice, mode="rgb", reason="given")
+    else:
+        specular_choice = SpecularChoice("grey", "given", tuple(material.specular[0, 0].tolist()), 0.0, 1.0)
     cx, cy = cam.principal_point
     if isinstance(highlight, str):
         if highlight not in ("fit", "centre"):
@@ -401,14 +735,23 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
             "tilted; the lighting model is less accurate. Hold the phone parallel to the surface.",
             distance, OFF_CENTRE_WARNING))
 
-    origins = place_tiles((rows, cols), tile, centre, n_tiles, spacing)
-    if len(origins) < n_tiles:
-        origins = place_tiles((rows, cols), tile, centre, n_tiles, spacing / 2)
+    def placed(side):
+        origins = place_tiles((rows, cols), side, centre, n_tiles, spacing)
+        return origins if len(origins) >= n_tiles else place_tiles((rows, cols), side, centre, n_tiles, spacing / 2)
+
+    origins = placed(tile)
+    while enlarged and len(origins) < MIN_TILES and tile - step >= MIN_TILE:
+        tile -= step
+        origins = placed(tile)
+    if tile != scale_choice.tile:
+        scale_choice = _smaller_tile(scale_choice, tile, scale)
+        warnings = [w for w in warnings if w["code"] != "pattern_too_large"] + [scale_choice.warning] * bool(
+            scale_choice.warning)
     if len(origins) < MIN_TILES:
         raise ImageTooSmall(
             f"Only {len(origins)} tiles of {tile} pixels fit in the {cols} x {rows} working image; the fit needs "
             f"at least {MIN_TILES}. Use a smaller tile size or a larger photo.")
-    if len(origins) < n_tiles:
+    if len(origins) < n_tiles and not enlarged:
         warnings.append(_warning(
             "few_tiles", f"Only {len(origins)} of the {n_tiles} tiles asked for fit in the photo (overlapping); "
             "a larger photo or smaller tiles give the fit more views.", len(origins), n_tiles))
@@ -446,4 +789,7 @@ def build_problem(photo, camera, *, tile, n_tiles, spacing, working_side, model,
 
     return Problem(photo=image, camera=cam, eye=eye, light=light, tile=int(tile), origins=origins,
                    highlight=(float(centre[0]), float(centre[1])), homogeneous=material, scale=float(scale),
-                   contrast=float(contrast), stationarity=float(stationarity), warnings=warnings)
+                   contrast=float(contrast), stationarity=float(stationarity), warnings=warnings,
+                   specular=specular_choice.mode,
+                   choices={"scale": scale_choice.as_dict(), "specular": specular_choice.as_dict(),
+                            "texture_scale": None if measured is None else measured.as_dict()})
