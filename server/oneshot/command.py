@@ -26,8 +26,8 @@ def register(subparsers):
     p.add_argument("flash", type=Path, help="the flash photo (JPEG, PNG or HEIC)")
     p.add_argument("-o", "--output", required=True, type=Path, help="result folder to write")
     p.add_argument("--quick", action="store_const", dest="option_preset", const="quick",
-                   help=f"the quick preset, same as --preset quick: {quick['n_tiles']} tiles, "
-                        f"{quick['iterations'][0]} + {quick['iterations'][1]} iterations (about a minute on 2 cores)")
+                   help=f"the quick preset, same as --preset quick: {quick['n_tiles']} tiles and a "
+                        f"{quick['max_seconds']:.0f} s optimisation budget (under a minute on 2 cores)")
     add_reconstruction_arguments(p, "oneshot")
     p.set_defaults(run=run)
 

@@ -26,7 +26,7 @@ def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_m
     problem = build_problem(photo, camera, tile=32, n_tiles=4, spacing=0.75, working_side=96, model="ggx",
                             highlight="fit", descriptor_options={"model_dir": tiny_models})
     level = _fit._make_level(problem, 1, settings, extra)
-    objective = _fit.Objective(level, problem, model="ggx", prior_weight=0.5)
+    objective = _fit.Objective(level, problem, model="ggx", prior_weight=0.5, colour_weight=0.5)
     x = _fit._start(level, problem, np.random.default_rng(0), 0.5)
     value, grad = objective(x)
     v = np.random.default_rng(1).standard_normal(x.shape)
@@ -166,4 +166,4 @@ def test_bad_photo_and_camera_are_rejected(synthetic_capture):
 def test_presets_are_consistent():
     assert set(PRESETS["quick"]) <= set(DEFAULTS)
     quick = dict(DEFAULTS, **PRESETS["quick"])
-    assert sum(quick["iterations"]) < sum(DEFAULTS["iterations"]) and quick["n_tiles"] < DEFAULTS["n_tiles"]
+    assert quick["max_seconds"] < DEFAULTS["max_seconds"] and quick["n_tiles"] < DEFAULTS["n_tiles"]
