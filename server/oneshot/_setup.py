@@ -115,7 +115,9 @@ METAL_COST_RATIO = 0.9
 METAL_RESIDUAL = 0.05
 """A highlight whose colour departs this much from white plus the diffuse colour is a metal's."""
 METAL_DOMINANT = 4.0
-"""A saturated highlight this many times the diffuse level is a metal's."""
+"""A coloured highlight (saturation at least :data:`METAL_DOMINANT_SATURATION`) this many times the diffuse
+level is a metal's: a dielectric's that strong is white (black leather, aluminium-like lacquers: below 0.02)."""
+METAL_DOMINANT_SATURATION = 0.15
 
 
 class NoHighlight(CaptureError):
@@ -375,8 +377,8 @@ def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
       or ``b < 0`` by as much: a colour neither the light nor the diffuse has
       (a gold foil among grey and teal cards);
     - the highlight is :data:`METAL_DOMINANT` times the diffuse level and
-      saturated (``1 - min/max`` at least :data:`METAL_SATURATION`): a metal
-      filling the frame, whose "diffuse" is its own lobe's tail;
+      coloured (``1 - min/max`` at least :data:`METAL_DOMINANT_SATURATION`):
+      a metal filling the frame, whose "diffuse" is its own lobe's tail;
     - the coloured homogeneous fit (:func:`homogeneous_fit` with
       ``specular="rgb"``) has a saturated F0 and explains the photo clearly
       better (cost at most :data:`METAL_COST_RATIO` of the grey fit's).
@@ -415,7 +417,7 @@ def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
     if residual >= METAL_RESIDUAL or b <= -METAL_RESIDUAL:
         signs.append(f"it adds the colour {colour}, which neither the light nor the diffuse colour has "
                      f"(departure {max(residual, -b):.2f})")
-    if strength >= METAL_DOMINANT and excess_saturation >= METAL_SATURATION:
+    if strength >= METAL_DOMINANT and excess_saturation >= METAL_DOMINANT_SATURATION:
         signs.append(f"it is {strength:.1f} times the diffuse level and coloured {colour}")
     if saturation >= METAL_SATURATION and ratio <= METAL_COST_RATIO:
         signs.append(f"a coloured specular explains the photo {1 - ratio:.0%} better than a grey one")
