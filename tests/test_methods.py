@@ -50,9 +50,9 @@ def test_check_options_returns_the_given_options_and_resolve_fills_defaults():
 
 @pytest.mark.parametrize("options, option, words", [
     ({"threads": 64}, "threads", "unknown option 'threads' for method 'oneshot'; it accepts: preset, n_tiles"),
-    ({"tile": 8}, "tile", "option 'tile': 8 is less than the minimum of 16 (allowed: an integer from 16 to 1024)"),
+    ({"tile": 8}, "tile", "option 'tile': 8 is less than the minimum of 16 (allowed: an integer from 16 to 1024 or null)"),
     ({"tile": True}, "tile", "True is not of type 'integer'"),
-    ({"specular": "gold"}, "specular", "allowed: one of 'grey', 'rgb'"),
+    ({"specular": "gold"}, "specular", "allowed: one of 'auto', 'grey', 'rgb'"),
     ({"iterations": [1, "a"]}, "iterations", "option 'iterations'[1]"),
     ({"expand": [0, 4]}, "expand", "allowed: a list of 2 items, each an integer from 1 to 16384 or null"),
     ({"prior_terms": {"colour": 1}}, "prior_terms", "'colour' is not one of"),
@@ -99,13 +99,13 @@ def test_the_schemas_choices_are_the_methods_own():
     from server.material import BRDF_MODELS
     from server.oneshot import PRESETS, STEP_SCALES
     from server.oneshot._data import DESCRIPTORS
-    from server.oneshot._fit import SPECULAR
+    from server.oneshot._setup import SPECULAR_CHOICES
     from server.oneshot._precondition import PRECONDITIONERS
     from server.oneshot._priors import PRIOR_TERMS
 
     one = {o.name: o.schema for o in METHODS["oneshot"].options}
     assert set(one["preset"]["enum"]) == set(PRESETS)
-    assert set(one["specular"]["enum"]) == set(SPECULAR)
+    assert set(one["specular"]["enum"]) == set(SPECULAR_CHOICES)
     assert set(one["preconditioner"]["enum"]) == set(PRECONDITIONERS)
     assert set(one["descriptor"]["enum"]) == set(DESCRIPTORS)
     assert set(one["prior_terms"]["propertyNames"]["enum"]) == set(PRIOR_TERMS)

@@ -367,17 +367,23 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         ``preset`` ("default" or "quick", :data:`PRESETS`) and any of
         :data:`DEFAULTS`, which win over the preset:
 
-        - ``n_tiles`` (15), ``tile`` (64 px at the working resolution; a
-          multiple of 16 at every level), ``working_side`` (256: long side
+        - ``n_tiles`` (15), ``tile`` (None: from the texture's measured
+          scale, two repeats, 64 to 128 px at the working resolution; a
+          multiple of 16 at every level), ``working_side`` (None: 256, or
+          smaller for a pattern too large for a 128 px tile; the long side
           the photo is reduced to), ``spacing`` (0.75: least distance between
-          tile centres, in tiles);
+          tile centres, in tiles); see ``info["tile_choice"]``;
         - ``levels`` (2: coarse-to-fine scales, each halving the tile),
-          ``iterations`` (L-BFGS iterations per level, coarse to fine, or one
-          int for all), ``patience`` and ``rel_tol`` (early stop when the loss
-          fell by less than ``rel_tol`` per iteration over ``patience``
-          iterations), ``max_seconds`` (time limit of the optimisation);
+          ``iterations`` (most L-BFGS iterations per level, coarse to fine,
+          or one int for all), ``patience`` and ``rel_tol`` (the fit stops on
+          a plateau: the loss fell by less than ``rel_tol`` per iteration over
+          ``patience`` iterations), ``max_seconds`` (240 s: time limit of the
+          optimisation, shared between the levels by their cost);
         - ``model`` ("ggx" or "blinn_phong", the paper's), ``specular``
-          ("grey", default, or "rgb": a coloured specular albedo, for metals);
+          ("auto", default: RGB where the highlight is coloured like a
+          metal's, see ``info["specular_choice"]``; "grey"; "rgb");
+        - ``colour_weight`` (0.2): weight of the colour-distribution and
+          low-frequency terms (:class:`server.oneshot._data.ColourTerm`);
         - ``highlight`` ("fit": the mirror point from a homogeneous fit,
           "centre", or a (row, col) pixel of the photo);
         - ablations: ``preconditioner`` ("fourier", "none", "pyramid"),
@@ -405,7 +411,9 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
         beside the photo with the re-rendered tiles pasted in; ``info``:
         settings, tiles, loss curves, per-level iterations and timings,
-        ``speed`` and ``warnings``.
+        ``speed``, ``tile_choice``, ``specular_choice``, ``colour_check``
+        (CIE Delta E 2000 of the re-rendered tiles' mean colour against the
+        photo's) and ``warnings``.
 
     Raises
     ------

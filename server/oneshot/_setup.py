@@ -15,6 +15,18 @@ cannot locate the mirror point, and the camera's foot is used. Every tile keeps 
 (``camera.surface_points(rows, cols)``), so each one sees the near-field
 directions and ``1 / r**2`` fall-off of its place in the photo.
 
+Scale (issue #13): the texture's repeat and correlation length are measured
+on a 512-px copy of the photo (:func:`measure_texture_scale`,
+:func:`server.capture.texture_scale`), and :func:`choose_scale` sizes the
+tile to hold two repeats and four correlation lengths, 64 to 128 px at the
+256-px working size, shrinking the working image for larger patterns and
+warning ``pattern_too_large`` where even that cannot hold two repeats. A
+tile that holds one repeat gets filled with smaller copies of the pattern.
+
+Specular colour (issue #13): the fit uses a grey specular unless the
+highlight is coloured like a metal's (:func:`highlight_colour`,
+:func:`choose_specular`); the manifest says which and why.
+
 Tiles (the thesis, 6.3.2: "15 tiles scattered around the specular
 highlight"): candidate centres on a fine grid are taken in order of distance
 from the highlight and kept when at least ``spacing * tile`` pixels from every
@@ -94,6 +106,8 @@ OFFSET_BOUND = 0.4
 """The fitted mirror point stays within this fraction of the half-width and half-height of the photo."""
 ALBEDO_TARGET = 0.5
 """The light intensity is chosen so that the brightest albedo of the homogeneous fit is this."""
+SPECULAR_CHOICES = ("auto", "grey", "rgb")
+"""Values of the ``specular`` option: decided from the photo (:func:`choose_specular`), or given."""
 WORKING_SIDE = 256
 """Default long side of the working image (px)."""
 SCALE_SIDE = 512
@@ -707,7 +721,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
             "poorly determined. A closer photo with the flash, or a darker room, helps.",
             contrast, WEAK_HIGHLIGHT_CONTRAST))
 
-    if specular not in ("auto", "grey", "rgb"):
+    if specular not in SPECULAR_CHOICES:
         raise ValueError(f"specular must be 'auto', 'grey' or 'rgb' (got {specular!r})")
     material, offset, cost = homogeneous_fit(image, cam, model=model, fit_offset=highlight == "fit")
     specular_choice = None

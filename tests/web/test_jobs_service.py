@@ -65,7 +65,7 @@ def test_catalogue_lists_every_method_with_a_json_schema_of_its_options(methods)
     assert entry["needs_noflash"] is False and entry["inputs"] == "photos"
     assert catalogue["fourier"]["inputs"] == "session"
     iterations = catalogue["oneshot"]["options"]["properties"]["iterations"]
-    assert iterations["default"] == [120, 100] and iterations["description"]
+    assert iterations["default"] == [300, 300] and iterations["description"]
 
 
 def test_submit_and_run_in_process(jobs, capture_pair):
@@ -104,8 +104,8 @@ def test_submit_errors(jobs, capture_pair):
 @pytest.mark.parametrize("method, options, words", [
     ("oneshot", {"threads": 64}, "unknown option 'threads'"),
     ("oneshot", {"model_dir": "/tmp/nonexistent"}, "unknown option 'model_dir'"),
-    ("oneshot", {"tile": 8}, "allowed: an integer from 16 to 1024"),
-    ("oneshot", {"specular": "gold"}, "one of 'grey', 'rgb'"),
+    ("oneshot", {"tile": 8}, "allowed: an integer from 16 to 1024 or null"),
+    ("oneshot", {"specular": "gold"}, "one of 'auto', 'grey', 'rgb'"),
     ("twoshot", {"tile_px": "big"}, "'big' is not of type 'integer'"),
 ])
 def test_operator_settings_and_bad_values_are_refused_before_queueing(jobs, capture_pair, method, options, words):
