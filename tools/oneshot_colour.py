@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from server.metrics import delta_e2000
+
 REPO = Path(__file__).resolve().parents[1]
 """The repository root."""
 PHOTOS = REPO / "tests" / "data" / "real" / "flash_single"
@@ -103,19 +105,6 @@ def manifest_figures(manifest):
             "tile": _choice(method.get("tile_choice"), "tile", "tile_px", "size"),
             "specular": _choice(method.get("specular_choice"), "choice", "specular", "kind", "mode", "name"),
             "delta_e2000": _get(method, "colour_check", "delta_e2000")}
-
-
-def delta_e2000(linear_a, linear_b):
-    """CIEDE2000 between two linear RGB colours (3,), each clipped to [0, 1] and sRGB-encoded first."""
-    from skimage.color import deltaE_ciede2000, rgb2lab
-
-    from server.capture import linear_to_srgb
-
-    def lab(colour):
-        encoded = linear_to_srgb(np.clip(np.asarray(colour, np.float64), 0.0, 1.0))
-        return rgb2lab(np.asarray(encoded, np.float64).reshape(1, 1, 3))
-
-    return float(deltaE_ciede2000(lab(linear_a), lab(linear_b))[0, 0])
 
 
 def tile_colour_delta_e(photo_path, folder, manifest=None):

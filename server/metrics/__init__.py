@@ -31,6 +31,7 @@ Examples
 0.0
 """
 
+from server.metrics._colour import delta_e2000
 from server.metrics._maps import error_image, error_maps, fit_albedo_scale, map_errors
 from server.metrics._relight import LOWPASS_FRACTION, lowpass_relighting_errors, radiance_errors, relighting_errors
 from server.metrics._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
@@ -40,6 +41,7 @@ __all__ = [
     "DEFAULT_QUANTILES",
     "LOWPASS_FRACTION",
     "compare_statistics",
+    "delta_e2000",
     "error_image",
     "error_maps",
     "fit_albedo_scale",

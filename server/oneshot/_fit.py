@@ -9,6 +9,7 @@ import numpy as np
 
 from server.material import Camera, plausible_albedo, render, render_with_vjp, to_ggx
 from server.methods import METHODS, FitResult
+from server.metrics import delta_e2000
 from server.oneshot._data import ColourTerm, TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import make_preconditioner
@@ -308,14 +309,9 @@ def colour_check(photo_tiles, renderings):
         ``delta_e2000`` (below 1: invisible; 2-3: seen side by side), and the
         two mean colours (linear RGB).
     """
-    from skimage.color import deltaE_ciede2000, rgb2lab
-
-    from server.capture import linear_to_srgb
-
     photo = np.asarray(photo_tiles, np.float64).reshape(-1, 3).mean(axis=0)
     rendered = np.minimum(np.asarray(renderings, np.float64), 1.0).reshape(-1, 3).mean(axis=0)
-    lab = [rgb2lab(np.clip(linear_to_srgb(np.clip(c, 0.0, 1.0)), 0.0, 1.0).reshape(1, 1, 3)) for c in (photo, rendered)]
-    return {"delta_e2000": float(deltaE_ciede2000(*lab)[0, 0]), "photo_mean_rgb": photo.tolist(),
+    return {"delta_e2000": delta_e2000(photo, rendered), "photo_mean_rgb": photo.tolist(),
             "rendered_mean_rgb": rendered.tolist()}
 
 

@@ -47,11 +47,13 @@ def test_the_independent_check_is_zero_for_the_photo_the_tile_explains(oneshot_c
     assert oneshot_colour.tile_colour_delta_e(redder, tmp_path / "out" / "redder") > 2.0
 
 
-def test_delta_e2000_of_known_colours(oneshot_colour):
-    assert oneshot_colour.delta_e2000([0.2, 0.3, 0.4], [0.2, 0.3, 0.4]) == 0.0
+def test_delta_e2000_of_known_colours():
+    from server.metrics import delta_e2000
+
+    assert delta_e2000([0.2, 0.3, 0.4], [0.2, 0.3, 0.4]) == 0.0
     # sRGB white against black is 100 L* units apart; ΔE2000 of that pair is 100
-    assert oneshot_colour.delta_e2000([1.0, 1.0, 1.0], [0.0, 0.0, 0.0]) == pytest.approx(100.0, abs=0.01)
-    assert oneshot_colour.delta_e2000([2.0, 2.0, 2.0], [1.0, 1.0, 1.0]) == pytest.approx(0.0, abs=1e-9)  # clipped
+    assert delta_e2000([1.0, 1.0, 1.0], [0.0, 0.0, 0.0]) == pytest.approx(100.0, abs=0.01)
+    assert delta_e2000([2.0, 2.0, 2.0], [1.0, 1.0, 1.0]) == pytest.approx(0.0, abs=1e-9)  # clipped
 
 
 def test_manifest_figures_reads_what_is_there_and_none_else(oneshot_colour):
