@@ -126,8 +126,15 @@ METAL_SATURATION = 0.3
 """A coloured specular is chosen when the highlight's colour, or the RGB homogeneous fit's F0, is this saturated."""
 METAL_COST_RATIO = 0.9
 """... and explains the photo this much better (cost over the grey fit's)."""
+PERIOD_STRENGTH = 0.5
+"""Least autocorrelation at a repeat for the texture to count as periodic: the synthetic mosaics, weaves and
+tiles reach 0.59-1.0; a crack across painted plaster and a printed sign 0.41-0.44."""
+HIGHLIGHT_MASK = 0.5
+"""The texture scale is measured where the homogeneous fit's lobe is below this fraction of its diffuse level."""
 METAL_RESIDUAL = 0.05
-"""A highlight whose colour departs this much from white plus the diffuse colour is a metal's."""
+"""A highlight whose colour departs this much from white plus the diffuse colour is a metal's ..."""
+METAL_HIGHLIGHT = 0.5
+"""... when what it adds is at least this fraction of the diffuse level there (it is measured, not a residue)."""
 METAL_DOMINANT = 4.0
 """A coloured highlight (saturation at least :data:`METAL_DOMINANT_SATURATION`) this many times the diffuse
 level is a metal's: a dielectric's that strong is white (black leather, aluminium-like lacquers: below 0.02)."""
@@ -363,13 +370,8 @@ def highlight_colour(photo, camera, material, offset):
         The excess's luminance over the diffuse rendering's there.
     """
     small, cam, _ = working_photo(photo, camera, INITIAL_FIT_SIDE)
-    points = cam.surface_points()
-    eye = np.array([offset[0], offset[1], cam.distance])
-    full = material.replace(**{k: np.broadcast_to(v, small.shape[:2] + v.shape[2:]).copy()
-                               for k, v in material.maps().items()})
-    light = PointLight(tuple(eye))
-    lobe = render(full.replace(diffuse=np.zeros_like(full.diffuse)), points, eye, light, dtype=np.float64).sum(-1)
-    diffuse = render(full.replace(specular=np.zeros_like(full.specular)), points, eye, light, dtype=np.float64)
+    lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
+    lobe = lobe.sum(-1)
     core = (lobe >= 0.05 * lobe.max()) & np.all(small < CLIP_LEVEL, axis=-1)
     if not core.any():
         return np.zeros(3), 0.0
@@ -385,17 +387,25 @@ def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
     What the highlight adds (:func:`highlight_colour`) is written as
     ``a * white + b * diffuse colour + residual`` (least squares); a
     dielectric's is white plus some of its diffuse colour (``b >= 0``, a
-    residual of 1-2%). Any of three signs says metal:
+    residual of 1-2%). Everyday coloured metals are warm (gold, copper,
+    brass, bronze: red >= green >= blue); a bluish or greenish excess is the
+    camera's white balance or the constant diffuse's error, not a metal (on
+    real photos of wood, plaster and leather the excess is that, and
+    ill-conditioned where the diffuse is near grey). Any of three warm signs
+    says metal:
 
-    - the residual reaches :data:`METAL_RESIDUAL` of the excess's top channel,
-      or ``b < 0`` by as much: a colour neither the light nor the diffuse has
-      (a gold foil among grey and teal cards);
+    - the excess is saturated (``1 - min/max`` at least
+      :data:`METAL_SATURATION`), strong (at least :data:`METAL_HIGHLIGHT` of
+      the diffuse level there), and its residual reaches
+      :data:`METAL_RESIDUAL` of its top channel, or ``b < 0`` by as much: a
+      colour neither the light nor the diffuse has (a gold foil among grey
+      and teal cards);
     - the highlight is :data:`METAL_DOMINANT` times the diffuse level and
-      coloured (``1 - min/max`` at least :data:`METAL_DOMINANT_SATURATION`):
-      a metal filling the frame, whose "diffuse" is its own lobe's tail;
+      coloured (saturation at least :data:`METAL_DOMINANT_SATURATION`): a
+      metal filling the frame, whose "diffuse" is its own lobe's tail;
     - the coloured homogeneous fit (:func:`homogeneous_fit` with
-      ``specular="rgb"``) has a saturated F0 and explains the photo clearly
-      better (cost at most :data:`METAL_COST_RATIO` of the grey fit's).
+      ``specular="rgb"``) has a saturated warm F0 and explains the photo
+      clearly better (cost at most :data:`METAL_COST_RATIO` of the grey fit's).
 
     A grey specular otherwise: a free colour would only pick up the diffuse
     colour's noise.
@@ -427,20 +437,26 @@ def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
     residual = float(np.abs(excess - basis @ np.linalg.lstsq(basis, excess, rcond=None)[0]).max())
     excess_saturation = float(1.0 - excess.min()) if excess.max() > 0 else 0.0
     colour = "(" + ", ".join(f"{v:.2f}" for v in excess) + ")"
+    def warm(rgb):
+        return bool(rgb[0] >= rgb[1] - 0.02 and rgb[1] >= rgb[2] - 0.02)
+
     signs = []
-    if residual >= METAL_RESIDUAL or b <= -METAL_RESIDUAL:
+    departure = max(residual, -b)
+    if (departure >= METAL_RESIDUAL and excess_saturation >= METAL_SATURATION and strength >= METAL_HIGHLIGHT
+            and warm(excess)):
         signs.append(f"it adds the colour {colour}, which neither the light nor the diffuse colour has "
-                     f"(departure {max(residual, -b):.2f})")
-    if strength >= METAL_DOMINANT and excess_saturation >= METAL_DOMINANT_SATURATION:
+                     f"(departure {departure:.2f})")
+    if strength >= METAL_DOMINANT and excess_saturation >= METAL_DOMINANT_SATURATION and warm(excess):
         signs.append(f"it is {strength:.1f} times the diffuse level and coloured {colour}")
-    if saturation >= METAL_SATURATION and ratio <= METAL_COST_RATIO:
+    if saturation >= METAL_SATURATION and ratio <= METAL_COST_RATIO and warm(f0):
         signs.append(f"a coloured specular explains the photo {1 - ratio:.0%} better than a grey one")
     if signs:
         mode, reason = "rgb", "the highlight is coloured like a metal's: " + "; ".join(signs)
     else:
         mode = "grey"
-        reason = (f"the highlight has the light's colour, as a dielectric's: it adds {colour}, white plus the "
-                  f"diffuse colour to within {max(residual, -b):.2f} (a metal departs by {METAL_RESIDUAL} or more)")
+        reason = (f"the highlight has the light's colour, as a dielectric's: it adds {colour} (saturation "
+                  f"{excess_saturation:.2f}, {strength:.2f} of the diffuse level), white plus the diffuse colour to "
+                  f"within {departure:.2f}; a warm metal's is saturated, strong and departs by {METAL_RESIDUAL} or more")
     return SpecularChoice(mode, reason, tuple(float(v) for v in f0), saturation, ratio,
                           tuple(float(v) for v in excess), excess_saturation, strength)
 
@@ -496,22 +512,53 @@ def _smaller_tile(choice, tile, scale):
                                reason=choice.reason + f"; made {tile} px so that {MIN_TILES} tiles fit the frame")
 
 
-def measure_texture_scale(photo):
+def _shading(material, camera, offset, shape):
+    """(lobe, diffuse): the homogeneous fit's specular and diffuse renderings at ``camera``'s pixels, float64."""
+    eye = np.array([offset[0], offset[1], camera.distance])
+    full = material.replace(**{k: np.broadcast_to(v, tuple(shape) + v.shape[2:]).copy()
+                               for k, v in material.maps().items()})
+    light = PointLight(tuple(eye))
+    points = camera.surface_points()
+    lobe = render(full.replace(diffuse=np.zeros_like(full.diffuse)), points, eye, light, dtype=np.float64)
+    diffuse = render(full.replace(specular=np.zeros_like(full.specular)), points, eye, light, dtype=np.float64)
+    return lobe, diffuse
+
+
+def measure_texture_scale(photo, camera, material, offset):
     """The texture scale of a flash photo, lengths in its own pixels (:func:`server.capture.texture_scale`).
 
-    Measured on a copy :data:`SCALE_SIDE` px on the long side: log luminance
-    less a local mean an eighth of the long side wide
-    (:func:`server.capture.structure_image`), which removes the flash's
-    fall-off and its broad highlight but keeps repeats up to about a third of
-    the frame.
+    Measured on a copy :data:`SCALE_SIDE` px on the long side, shading-corrected:
+    divided by the homogeneous fit's rendering, with the highlight (where the
+    fitted lobe exceeds :data:`HIGHLIGHT_MASK` of the diffuse level) and clipped
+    pixels left out, so neither the flash's fall-off nor a sharp highlight reads
+    as texture. The structure image is its log luminance less a local mean an
+    eighth of the long side wide (:func:`server.capture.structure_image`),
+    which keeps repeats up to about a third of the frame. A repeat counts when
+    the autocorrelation there reaches :data:`PERIOD_STRENGTH`.
+
+    Parameters
+    ----------
+    photo : (H, W, 3) ndarray
+        Linear flash photo.
+    camera : Camera
+        Its camera.
+    material : SVBRDF
+        The 1 x 1 homogeneous fit (:func:`homogeneous_fit`).
+    offset : (float, float)
+        Its mirror-point offset.
+
+    Returns
+    -------
+    server.capture.TextureScale
     """
-    rows, cols = photo.shape[:2]
-    factor = min(1.0, SCALE_SIDE / max(rows, cols))
-    small = photo if factor >= 1.0 else cv2.resize(
-        np.asarray(photo, np.float32), (max(16, round(cols * factor)), max(16, round(rows * factor))),
-        interpolation=cv2.INTER_AREA)
-    factor = small.shape[1] / cols
-    scale = texture_scale(structure_image(small, flatten_sigma=max(small.shape[:2]) / 8.0))
+    small, cam, factor = working_photo(photo, camera, SCALE_SIDE)
+    lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
+    corrected = small / np.maximum(lobe + diffuse, 1e-6)
+    valid = (lobe.sum(-1) < HIGHLIGHT_MASK * diffuse.sum(-1)) & np.all(small < CLIP_LEVEL, axis=-1)
+    if valid.mean() < 0.25:
+        valid = np.ones(valid.shape, bool)
+    scale = texture_scale(structure_image(corrected, flatten_sigma=max(small.shape[:2]) / 8.0), valid,
+                          min_strength=PERIOD_STRENGTH)
     return dataclasses.replace(scale, **{name: None if getattr(scale, name) is None else getattr(scale, name) / factor
                                          for name in ("period_px", "period_rows_px", "period_cols_px",
                                                       "correlation_px")})
@@ -698,7 +745,24 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     NoHighlight, OverExposed, ImageTooSmall
         See the module docstring.
     """
-    measured = None if tile is not None and working_side is not None else measure_texture_scale(photo)
+    if specular not in SPECULAR_CHOICES:
+        raise ValueError(f"specular must be 'auto', 'grey' or 'rgb' (got {specular!r})")
+    material, offset, cost = homogeneous_fit(photo, camera, model=model, fit_offset=highlight == "fit")
+    if specular in ("auto", "rgb"):
+        coloured, coloured_offset, coloured_cost = homogeneous_fit(photo, camera, model=model,
+                                                                   fit_offset=highlight == "fit", specular="rgb")
+        specular_choice = choose_specular(material, cost, coloured, coloured_cost,
+                                          highlight_colour(photo, camera, material, offset))
+        grey_fit = (material, offset)
+        if specular == "rgb" or specular_choice.mode == "rgb":
+            material, offset = coloured, coloured_offset
+        if specular == "rgb":
+            specular_choice = dataclasses.replace(specular_choice, mode="rgb", reason="given")
+    else:
+        specular_choice = SpecularChoice("grey", "given", tuple(material.specular[0, 0].tolist()), 0.0, 1.0)
+        grey_fit = (material, offset)
+    measured = (None if tile is not None and working_side is not None
+                else measure_texture_scale(photo, camera, *grey_fit))
     scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
     enlarged = tile is None and scale_choice.tile > MIN_TILE     # fewer tiles fit, by choice
     tile = scale_choice.tile
@@ -721,21 +785,6 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
             "poorly determined. A closer photo with the flash, or a darker room, helps.",
             contrast, WEAK_HIGHLIGHT_CONTRAST))
 
-    if specular not in SPECULAR_CHOICES:
-        raise ValueError(f"specular must be 'auto', 'grey' or 'rgb' (got {specular!r})")
-    material, offset, cost = homogeneous_fit(image, cam, model=model, fit_offset=highlight == "fit")
-    specular_choice = None
-    if specular in ("auto", "rgb"):
-        coloured, coloured_offset, coloured_cost = homogeneous_fit(image, cam, model=model,
-                                                                   fit_offset=highlight == "fit", specular="rgb")
-        specular_choice = choose_specular(material, cost, coloured, coloured_cost,
-                                          highlight_colour(image, cam, material, offset))
-        if specular == "rgb" or specular_choice.mode == "rgb":
-            material, offset = coloured, coloured_offset
-        if specular == "rgb":
-            specular_choice = dataclasses.replace(specular_choice, mode="rgb", reason="given")
-    else:
-        specular_choice = SpecularChoice("grey", "given", tuple(material.specular[0, 0].tolist()), 0.0, 1.0)
     cx, cy = cam.principal_point
     if isinstance(highlight, str):
         if highlight not in ("fit", "centre"):
