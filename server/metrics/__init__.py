@@ -35,7 +35,7 @@ from server.metrics._colour import delta_e2000
 from server.metrics._maps import error_image, error_maps, fit_albedo_scale, map_errors
 from server.metrics._relight import LOWPASS_FRACTION, lowpass_relighting_errors, radiance_errors, relighting_errors
 from server.metrics._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
-                                   statistics_errors, texture_statistics, tile_to_shape)
+                                   statistics_errors, texture_statistics, tile_phase, tile_to_shape)
 
 __all__ = [
     "DEFAULT_QUANTILES",
@@ -53,5 +53,6 @@ __all__ = [
     "scale_statistics",
     "statistics_errors",
     "texture_statistics",
+    "tile_phase",
     "tile_to_shape",
 ]

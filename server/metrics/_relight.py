@@ -56,7 +56,7 @@ import numpy as np
 from server.material import SVBRDF, render
 from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points, check_sigma,
                                     check_svbrdf, least_squares_scale, rmse)
-from server.metrics._stats import tile_to_shape
+from server.metrics._stats import tile_phase, tile_to_shape
 
 LOWPASS_FRACTION = 16
 """Default low-pass width of :func:`lowpass_relighting_errors`: sigma = long side / this."""
@@ -150,8 +150,10 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     ----------
     estimate : SVBRDF
         Maps of the truth's shape (H, W), or a stationary, tileable tile of
-        any size, repeated over the truth's extent from the top-left
-        (:func:`~server.metrics.tile_to_shape`). Rendered with its own model.
+        any size at the truth's texel size, shifted to its best phase
+        (:func:`~server.metrics.tile_phase`) and repeated over the truth's
+        extent (:func:`~server.metrics.tile_to_shape`). Rendered with its own
+        model.
     truth : SVBRDF
         Ground-truth maps (H, W).
     points : (H, W, 3) ndarray
@@ -171,7 +173,8 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
         ``lowpass_rel_rmse`` and ``lowpass_rel_rmse_scaled`` (dimensionless,
         0 is perfect, 1 is as far off as a black estimate), ``radiance_scale``
         (the least-squares s, one for all geometries: albedos are relative),
-        ``sigma_px``, ``tiled`` (whether ``estimate`` was repeated), and
+        ``sigma_px``, ``tiled`` (whether ``estimate`` was repeated),
+        ``tile_shift`` (the circular shift applied to it, rows and cols), and
         ``per_light``: per geometry, the two relative errors (with the same
         s) and ``mean_radiance``, the mean low-passed true radiance. A figure
         is NaN where the low-passed truth is black.
@@ -202,9 +205,10 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     The low pass keeps a fraction :math:`\\exp(-2 \\pi^2 \\sigma^2 / P^2)` of
     a pattern of period P texels: 0.7% at :math:`P = 2 \\sigma`, but 29% at
     :math:`P = 4 \\sigma`, which with the default sigma is a tile a quarter of
-    the long side. Texture repeated inside the tile is gone; whatever varies
-    at the tile's own period still depends a little on the phase, so pass
-    ``sigma_px`` of at least half the tile's side where that matters.
+    the long side. That is why a tile is first shifted to its best phase: a
+    crop of the true maps two periods wide, repeated at another phase, scored
+    0.27-0.67 on the benchmark's mosaics unaligned (more than one homogeneous
+    material) and close to 0 aligned.
 
     Examples
     --------
@@ -228,8 +232,11 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     mask = check_mask(mask, truth.shape)
     sigma = check_sigma(sigma_px, truth.shape, fraction=LOWPASS_FRACTION)
     tiled = estimate.shape != truth.shape
+    shift = (0, 0)
     if tiled:
-        estimate = tile_to_shape(estimate, truth.shape)
+        shift = tile_phase(estimate, truth)
+        estimate = tile_to_shape(estimate.replace(**{k: np.roll(v, shift, axis=(0, 1))
+                                                     for k, v in estimate.maps().items()}), truth.shape)
 
     def lowpass(svbrdf, eye, light):
         image = np.asarray(render(svbrdf, points, eye, light), np.float32)
@@ -249,4 +256,5 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
                   "mean_radiance": float(np.mean(t))} for e, t in zip(low_estimate, low_truth)]
     return {"lowpass_rel_rmse": relative(low_estimate, low_truth, 1.0),
             "lowpass_rel_rmse_scaled": relative(low_estimate, low_truth, scale),
-            "radiance_scale": scale, "sigma_px": sigma, "tiled": tiled, "per_light": per_light}
+            "radiance_scale": scale, "sigma_px": sigma, "tiled": tiled, "tile_shift": list(shift),
+            "per_light": per_light}

@@ -208,6 +208,58 @@ def tile_to_shape(tile: SVBRDF, shape) -> SVBRDF:
     return tile.replace(**tiled, metadata=dict(tile.metadata))
 
 
+def tile_phase(tile: SVBRDF, truth: SVBRDF):
+    """The circular shift (rows, cols) of ``tile`` whose repetition best lines up with ``truth``.
+
+    A tile's phase, where its pattern starts, is arbitrary. Each of the
+    truth's albedo luminance (diffuse plus specular, Rec. 709 weights),
+    roughness and the normal's x and y is folded onto the tile's lattice (the
+    mean of the texels at the same position modulo the tile's size) and
+    circularly cross-correlated with the tile's own, both standardised, by
+    FFT; the shift of the peak of their sum is returned, so that
+    ``tile_to_shape(np.roll(tile, shift), truth.shape)`` lies over the truth
+    as well as the tile can.
+
+    Parameters
+    ----------
+    tile : SVBRDF
+        (S_r, S_c) tileable maps at the truth's texel size.
+    truth : SVBRDF
+        (H, W) maps, H >= S_r and W >= S_c.
+
+    Returns
+    -------
+    (int, int)
+    """
+    check_svbrdf("tile", tile)
+    check_svbrdf("truth", truth)
+    rows, cols = tile.shape
+    height, width = truth.shape
+    if rows > height or cols > width:
+        raise ValueError(f"the tile ({rows} x {cols}) must fit in the truth ({height} x {width})")
+    weights = np.array([0.2126, 0.7152, 0.0722])
+
+    def features(svbrdf):
+        normal = np.asarray(svbrdf.normal, np.float64)
+        return [(np.asarray(svbrdf.diffuse, np.float64) + np.asarray(svbrdf.specular, np.float64)) @ weights,
+                np.asarray(svbrdf.roughness, np.float64), normal[..., 0], normal[..., 1]]
+
+    flat = ((np.arange(height) % rows)[:, None] * cols + (np.arange(width) % cols)[None, :]).ravel()
+    counts = np.maximum(np.bincount(flat, minlength=rows * cols), 1)
+
+    def standard(a):
+        a = a - a.mean()
+        spread = a.std()
+        return a / spread if spread > 1e-9 else np.zeros_like(a)
+
+    correlation = np.zeros((rows, cols))
+    for own, true in zip(features(tile), features(truth)):
+        folded = (np.bincount(flat, true.ravel(), rows * cols) / counts).reshape(rows, cols)
+        correlation += np.real(np.fft.ifft2(np.fft.fft2(standard(folded)) * np.conj(np.fft.fft2(standard(own)))))
+    shift = np.unravel_index(int(np.argmax(correlation)), correlation.shape)
+    return int(shift[0]), int(shift[1])
+
+
 def statistics_errors(estimate_tile: SVBRDF, truth: SVBRDF, points, geometries, *,
                       n_bands=8, min_period=64) -> dict:
     """Statistics-based errors of a tile result against ground-truth maps.

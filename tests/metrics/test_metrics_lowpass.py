@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from server.material import SVBRDF, Camera, PointLight, render
-from server.metrics import LOWPASS_FRACTION, lowpass_relighting_errors, relighting_errors, tile_to_shape
+from server.metrics import LOWPASS_FRACTION, lowpass_relighting_errors, relighting_errors, tile_phase, tile_to_shape
 from server.synth import heldout_geometry
 
 SHAPE = (48, 64)
@@ -45,7 +45,18 @@ def test_a_tile_out_of_phase_is_close_after_the_low_pass_but_not_pixel_wise(tile
     points, geometries = camera.surface_points(), heldout_geometry(4)
     lowpass = lowpass_relighting_errors(tile, truth, points, geometries)
     pixelwise = relighting_errors(tile_to_shape(tile, SHAPE), truth, points, geometries)
-    assert lowpass["lowpass_rel_rmse_scaled"] < 0.05 < 0.4 < pixelwise["relative_rmse_scaled"]   # 0.039, 0.67
+    assert lowpass["lowpass_rel_rmse_scaled"] < 1e-6 < 0.4 < pixelwise["relative_rmse_scaled"]   # aligned; 0.67
+    assert lowpass["tile_shift"][0] == 5 and lowpass["tile_shift"][1] % 8 == 1      # the maps repeat every 8 columns
+
+
+def test_tile_phase_finds_the_shift_of_a_crop_of_a_periodic_truth(tile):
+    truth = tile_to_shape(tile, SHAPE)
+    crop = truth.crop(slice(7, 7 + 16), slice(3, 3 + 16))
+    shift = tile_phase(crop, truth)
+    realigned = crop.replace(**{k: np.roll(v, shift, axis=(0, 1)) for k, v in crop.maps().items()})
+    np.testing.assert_allclose(realigned.diffuse, tile.diffuse, atol=1e-6)
+    with pytest.raises(ValueError, match="must fit"):
+        tile_phase(truth, crop)
 
 
 def test_a_wrong_roughness_changes_the_highlight_and_shows(tile, camera):
