@@ -352,7 +352,7 @@ TWOSHOT_OPTIONS = (
 
 ONESHOT_OPTIONS = (
     Option("preset", {"enum": ["default", "quick"]}, "default", "named option set: 'quick' uses 9 tiles and "
-           "a 45 s optimisation budget (under a minute on 2 cores); explicit options win"),
+           "a 40 s optimisation budget (under a minute on 2 cores); explicit options win"),
     Option("n_tiles", _int(1, 64), 15, "number of photo tiles around the highlight", flag="--tiles"),
     Option("tile", _int(16, 1024, nullable=True), None, "tile side at the working resolution (px), a multiple "
            "of 16 at every level; default: from the texture's scale in the photo (two repeats, 64 to 128 px)"),

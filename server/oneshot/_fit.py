@@ -21,7 +21,7 @@ DEFAULTS = METHODS["oneshot"].defaults()
 
 PRESETS = {
     "default": {},
-    "quick": {"n_tiles": 9, "max_seconds": 45.0},
+    "quick": {"n_tiles": 9, "max_seconds": 40.0},
 }
 """Named option sets over :data:`DEFAULTS`; explicit options win."""
 
