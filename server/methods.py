@@ -357,7 +357,8 @@ ONESHOT_OPTIONS = (
     Option("tile", _int(16, 1024, nullable=True), None, "tile side at the working resolution (px), a multiple "
            "of 16 at every level; default: from the texture's scale in the photo (two repeats, 64 to 128 px)"),
     Option("working_side", _int(16, 4096, nullable=True), None, "long side the photo is reduced to (px); "
-           "default: 256, smaller for a pattern too large for a 128 px tile"),
+           "default: 256, smaller for a pattern too large for a 128 px tile, adjusted so that a tile holds whole repeats "
+           "of a periodic pattern"),
     Option("spacing", _number(above=0, high=4), 0.75, "least distance between tile centres, in tiles"),
     Option("levels", _int(1, 4), 2, "coarse-to-fine scales, each halving the tile"),
     Option("iterations", {"anyOf": [_int(0, 5000), {"type": "array", "items": _int(0, 5000), "minItems": 1,

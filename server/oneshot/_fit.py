@@ -366,8 +366,9 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         - ``n_tiles`` (15), ``tile`` (None: from the texture's measured
           scale, two repeats, 64 to 128 px at the working resolution; a
           multiple of 16 at every level), ``working_side`` (None: 256, or
-          smaller for a pattern too large for a 128 px tile; the long side
-          the photo is reduced to), ``spacing`` (0.75: least distance between
+          smaller for a pattern too large for a 128 px tile, then adjusted
+          so that the tile holds whole repeats of a periodic pattern; the
+          long side the photo is reduced to), ``spacing`` (0.75: least distance between
           tile centres, in tiles); see ``info["tile_choice"]``;
         - ``levels`` (2: coarse-to-fine scales, each halving the tile),
           ``iterations`` (most L-BFGS iterations per level, coarse to fine,

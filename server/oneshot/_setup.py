@@ -573,9 +573,12 @@ def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
     (cost) and :data:`MAX_TILE_FRACTION` of the short side. When the texture
     asks for more than :data:`MAX_TILE` at the default :data:`WORKING_SIDE`,
     the working image is made smaller instead (the pattern then spans fewer
-    pixels). When no working size gives a tile that holds the pattern, the
-    largest that fits is used with the ``pattern_too_large`` warning
-    (:data:`server.capture.PATTERN_TOO_LARGE`).
+    pixels). For a periodic texture the working size is then adjusted (unless
+    given) so that the tile holds a whole number of repeats, at least
+    :data:`REPEATS`: a periodic tile holding 2.56 repeats must stretch the
+    pattern to 2 or squeeze it to 3 (by 28% or 15%). When no working size
+    gives a tile that holds the pattern, the largest that fits is used with
+    the ``pattern_too_large`` warning (:data:`server.capture.PATTERN_TOO_LARGE`).
 
     Parameters
     ----------
@@ -612,6 +615,11 @@ def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
         tile = int(min(max(wanted, MIN_TILE, step), MAX_TILE, largest))
         if tile > short_side * scale:
             tile = max(step, int(short_side * scale) // step * step)
+    if period is not None and working_side is None:
+        whole = int(np.floor(tile / (period * scale) + 0.05))
+        if whole >= REPEATS and tile * long_side / (whole * period) <= long_side:
+            side = int(round(tile * long_side / (whole * period)))       # the tile holds whole repeats
+            scale = fraction(side)
     repeats = None if period is None else tile / (period * scale)
     warning = None
     if texture is None:
