@@ -7,16 +7,12 @@ of view); ``--run`` makes them first. The table has, per photo, from the
 manifest ``svbrdf.json``: the fit's wall time (``method.timings.fit_s``, else
 the top-level ``timings.fit_s`` where :func:`server.reconstruct.reconstruct`
 puts it), the final data loss (``method.levels[-1].data_end``), the chosen
-tile size (``method.tile_choice``) and specular kind
-(``method.specular_choice``), and the method's own colour difference
-(``method.colour_check.delta_e2000``); "-" where the manifest has no such
-entry. Beside it, the same difference computed here from the files
-(:func:`tile_colour_delta_e`): CIEDE2000 between the mean linear RGB of the
-photo's tiles at the working resolution and the mean of the result tile
-re-rendered under the fitted flash at each tile's place, both sRGB-encoded
-(:func:`server.capture.linear_to_srgb`) before :func:`skimage.color.rgb2lab`.
-ΔE2000 of about 1 is a just noticeable difference; above 5 a colour looks
-different side by side.
+tile and working size (``method.tile_choice``), the specular colour
+(``method.specular_choice.mode``), and the method's colour check
+(``method.colour_check.delta_e2000``: CIE Delta E 2000 between the mean colour
+of the photo's tiles and of the tile re-rendered at their places under the
+fitted flash, :func:`server.metrics.delta_e2000`; below 1 invisible, 2-3 seen
+side by side); "-" where the manifest has no such entry.
 
 Usage (from the repository root)::
 
@@ -33,10 +29,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
-
-from server.metrics import delta_e2000
 
 REPO = Path(__file__).resolve().parents[1]
 """The repository root."""
@@ -77,17 +69,6 @@ def _get(value, *keys):
     return value
 
 
-def _choice(value, *keys):
-    """A choice entry as short text: a plain value as it is, a dict by its first of ``keys``, else compact JSON."""
-    if value is None or isinstance(value, (str, int, float, bool)):
-        return value
-    if isinstance(value, dict):
-        for key in keys:
-            if value.get(key) is not None:
-                return value[key]
-    return json.dumps(value, separators=(",", ":"))
-
-
 def manifest_figures(manifest):
     """The table's figures from one result manifest (a dict); each is None where the manifest lacks it.
 
@@ -95,70 +76,16 @@ def manifest_figures(manifest):
     -------
     dict
         ``fit_s``, ``data_end``, ``tile`` (the chosen tile side, px at the
-        working size), ``specular`` (the specular choice) and ``delta_e2000``
-        (the method's own colour check).
+        working size), ``working_side``, ``specular`` ("grey" or "rgb") and
+        ``delta_e2000`` (the method's colour check).
     """
     method = manifest.get("method", {})
     fit_s = _get(method, "timings", "fit_s")
     return {"fit_s": fit_s if fit_s is not None else _get(manifest, "timings", "fit_s"),
             "data_end": _get(method, "levels", -1, "data_end"),
-            "tile": _choice(method.get("tile_choice"), "tile", "tile_px", "size"),
-            "specular": _choice(method.get("specular_choice"), "choice", "specular", "kind", "mode", "name"),
+            "tile": _get(method, "tile_choice", "tile"), "working_side": _get(method, "tile_choice", "working_side"),
+            "specular": _get(method, "specular_choice", "mode"),
             "delta_e2000": _get(method, "colour_check", "delta_e2000")}
-
-
-def tile_colour_delta_e(photo_path, folder, manifest=None):
-    """ΔE2000 of the mean colour of the photo's tiles and of the result tile re-rendered there (module docstring).
-
-    Parameters
-    ----------
-    photo_path : path
-        The linear flash photo the result was made from.
-    folder : path
-        Its one-shot result folder (``svbrdf.json`` and the tile's maps).
-    manifest : dict, optional
-        The folder's manifest, if already read.
-
-    Returns
-    -------
-    float or None
-        None where the manifest lacks what the re-rendering needs (the tiles'
-        places, their size, the working size, the fitted flash, the camera) or
-        the maps are not one tile of that size.
-    """
-    from server.capture import load_photo
-    from server.export import read_maps
-    from server.material import Camera, PointLight, render
-
-    folder = Path(folder)
-    if manifest is None:
-        manifest = json.loads((folder / "svbrdf.json").read_text())
-    method, camera = manifest.get("method", {}), _get(manifest, "capture", "camera")
-    tiles, size, working = method.get("tiles"), method.get("tile_size"), method.get("working_size")
-    offset, intensity = _get(method, "highlight", "world_offset"), method.get("light_intensity")
-    if None in (tiles, size, working, offset, intensity, camera) or not tiles:
-        return None
-    tile = read_maps(folder)
-    if tile.shape != (int(size), int(size)):
-        return None
-    photo = load_photo(photo_path, colorspace="linear").linear
-    rows, cols = (int(v) for v in working)
-    if photo.shape[:2] != (rows, cols):
-        import cv2
-
-        photo = cv2.resize(np.asarray(photo, np.float32), (cols, rows), interpolation=cv2.INTER_AREA)
-    working_camera = Camera(cols, rows, float(camera["focal_px"]) * cols / int(camera["width"]),
-                            float(camera["distance"]))
-    points = working_camera.surface_points()
-    eye = np.array([offset[0], offset[1], working_camera.distance], np.float32)
-    light = PointLight(tuple(float(v) for v in eye), float(intensity))
-    photo_sum, render_sum = np.zeros(3), np.zeros(3)
-    for place in tiles:
-        row, col, side = int(place["row"]), int(place["col"]), int(size)
-        window = slice(row, row + side), slice(col, col + side)
-        photo_sum += np.asarray(photo[window], np.float64).reshape(-1, 3).mean(axis=0)
-        render_sum += render(tile, points[window], eye, light, dtype=np.float64).reshape(-1, 3).mean(axis=0)
-    return delta_e2000(photo_sum / len(tiles), render_sum / len(tiles))
 
 
 def _cell(value, digits=3):
@@ -172,23 +99,18 @@ def _cell(value, digits=3):
 
 def colour_table(out_root, photo_paths):
     """The markdown table (a str) of the result folders ``out_root/<stem>`` of ``photo_paths``."""
-    lines = ["| photo | wall s (fit) | final data loss | tile px | specular | ΔE2000 (manifest) | ΔE2000 (files) |",
+    lines = ["| photo | wall s (fit) | final data loss | tile px | working side px | specular | ΔE2000 |",
              "|---|---|---|---|---|---|---|"]
     for photo in photo_paths:
         folder = Path(out_root) / Path(photo).stem
         if not (folder / "svbrdf.json").is_file():
             lines.append(f"| {Path(photo).stem} | no result | - | - | - | - | - |")
             continue
-        manifest = json.loads((folder / "svbrdf.json").read_text())
-        figures = manifest_figures(manifest)
-        try:
-            independent = tile_colour_delta_e(photo, folder, manifest)
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            print(f"oneshot_colour: {folder.name}: no independent colour check ({error})", file=sys.stderr)
-            independent = None
+        figures = manifest_figures(json.loads((folder / "svbrdf.json").read_text()))
         seconds = figures["fit_s"]
         cells = [f"{seconds:.1f}" if isinstance(seconds, (int, float)) else "-", _cell(figures["data_end"]),
-                 _cell(figures["tile"]), _cell(figures["specular"]), _cell(figures["delta_e2000"]), _cell(independent)]
+                 _cell(figures["tile"]), _cell(figures["working_side"]), _cell(figures["specular"]),
+                 _cell(figures["delta_e2000"])]
         lines.append("| " + " | ".join([folder.name] + cells) + " |")
     return "\n".join(lines)
 

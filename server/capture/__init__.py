@@ -25,7 +25,8 @@ from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once 
 from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
 from ._photo import COLORSPACES, Photo
-from ._scale import PATTERN_TOO_LARGE, TextureScale, structure_image, texture_scale
+from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, TextureScale, scale_structure,
+                     structure_image, texture_scale)
 
 __all__ = [
     # decoding
@@ -50,6 +51,9 @@ __all__ = [
     "STRATEGIES",
     # texture scale
     "PATTERN_TOO_LARGE",
+    "TILE_REPEATS",
+    "TILE_CORRELATIONS",
+    "scale_structure",
     "TextureScale",
     "structure_image",
     "texture_scale",

@@ -16,10 +16,17 @@ import numpy as np
 
 from ._colour import luminance
 
-__all__ = ["PATTERN_TOO_LARGE", "TextureScale", "structure_image", "texture_scale"]
+__all__ = ["PATTERN_TOO_LARGE", "TILE_REPEATS", "TILE_CORRELATIONS", "TextureScale", "scale_structure",
+           "structure_image", "texture_scale"]
 
 PATTERN_TOO_LARGE = "The pattern repeats too slowly for this framing: step back or crop less."
-"""Message of the ``pattern_too_large`` warning: a tile of the methods cannot hold two repeats in this frame."""
+"""Message of the ``pattern_too_large`` warning: a tile of the methods cannot hold two repeats in this frame.
+
+The warning's ``value`` is the tile side the texture needs and its ``threshold`` the side used (px)."""
+TILE_REPEATS = 2.0
+"""A tile (two-shot's master, one-shot's) holds this many repeats of a periodic texture ..."""
+TILE_CORRELATIONS = 4.0
+"""... and this many correlation lengths of any texture."""
 
 
 def structure_image(image, *, flatten_sigma=24.0):
@@ -39,6 +46,23 @@ def structure_image(image, *, flatten_sigma=24.0):
     lum = luminance(np.asarray(image, np.float32))
     log = np.log(lum + (1e-3 + 0.01 * float(lum.mean())))
     return (log - cv2.GaussianBlur(log, (0, 0), float(flatten_sigma), borderType=cv2.BORDER_REFLECT)).astype(np.float32)
+
+
+def scale_structure(image):
+    """The structure image for :func:`texture_scale`: :func:`structure_image` flattened at an eighth of the long side.
+
+    Repeats up to about a third of the frame survive the removal of the local mean.
+
+    Parameters
+    ----------
+    image : (H, W, 3) ndarray
+        Linear RGB (a no-flash guide, or a flash photo divided by its shading).
+
+    Returns
+    -------
+    (H, W) ndarray of float32
+    """
+    return structure_image(image, flatten_sigma=max(np.shape(image)[:2]) / 8.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,6 +150,8 @@ def _correlation_length(rho, max_lag):
     if len(below) == 0:
         return float(max_lag)
     k = int(below[0])
+    if k == 0:                                  # a featureless image: no correlation at all
+        return 0.0
     return float(k - 1 + (radial[k - 1] - np.exp(-1.0)) / (radial[k - 1] - radial[k]))
 
 

@@ -30,7 +30,7 @@ The per-tile normalisation hides what a texture descriptor cannot see: a
 tile that drops one of a mosaic's materials, or tints it, or puts the
 highlight's fall-off in the wrong place, can match every Gram matrix.
 :class:`ColourTerm` compares what step 3 removes, on the tone-mapped tiles
-:math:`e = e(\\min(x, 1))` *before* it (beyond the paper, issue #13):
+:math:`e(\\min(x, 1))` (the tone curve of step 2) *before* it (beyond the paper, issue #13):
 
 - the colour distribution: for each of :data:`COLOUR_AXES` (R, G, B,
   luminance, two opponent axes), the sorted projections of the rendering's
@@ -39,10 +39,10 @@ highlight's fall-off in the wrong place, can match every Gram matrix.
   rank), so each material keeps its share and its colour;
 - the low frequencies: per channel, the tile's mean and its first moments
   across the tile, :math:`\\langle e, 1\\rangle`,
-  :math:`\\langle e, \\sqrt 3\\, \\hat x\\rangle`,
-  :math:`\\langle e, \\sqrt 3\\, \\hat y\\rangle` with
-  :math:`\\hat x, \\hat y \\in [-1, 1]` (the mean radiance and its gradient:
-  where the highlight is and how it falls off).
+  :math:`\\langle e, \\sqrt 3\\, \\hat c\\rangle`,
+  :math:`\\langle e, \\sqrt 3\\, \\hat r\\rangle` with the column and
+  row coordinates :math:`\\hat c, \\hat r \\in [-1, 1]` (pixel means: the
+  mean radiance and its gradient, where the highlight is and how it falls off).
 
 Both are in the units the network sees (times the tile's gain
 :math:`g_k^2`, over the target contrast squared), averaged over tiles.
@@ -97,7 +97,7 @@ class TileTransform:
 
 
 def _moment_basis(size):
-    """(3, S, S): 1, sqrt(3) x and sqrt(3) y with x, y in [-1, 1] over the pixel centres (columns, rows)."""
+    """(3, S, S): 1, sqrt(3) c and sqrt(3) r, with the column and row coordinates c, r in [-1, 1] at pixel centres."""
     ramp = (np.arange(size) + 0.5) / size * 2.0 - 1.0
     ones = np.ones((size, size))
     return np.stack([ones, np.sqrt(3.0) * ramp[None, :] * ones, np.sqrt(3.0) * ramp[:, None] * ones])

@@ -301,7 +301,7 @@ def colour_check(photo_tiles, renderings):
     Parameters
     ----------
     photo_tiles, renderings : (K, S, S, 3) ndarray
-        Linear photo tiles and the tile rendered at their places (clipped at 1 like the photo).
+        Linear photo tiles and the tile rendered at their places; both are clipped at 1, as the camera does.
 
     Returns
     -------
@@ -309,7 +309,7 @@ def colour_check(photo_tiles, renderings):
         ``delta_e2000`` (below 1: invisible; 2-3: seen side by side), and the
         two mean colours (linear RGB).
     """
-    photo = np.asarray(photo_tiles, np.float64).reshape(-1, 3).mean(axis=0)
+    photo = np.minimum(np.asarray(photo_tiles, np.float64), 1.0).reshape(-1, 3).mean(axis=0)
     rendered = np.minimum(np.asarray(renderings, np.float64), 1.0).reshape(-1, 3).mean(axis=0)
     return {"delta_e2000": delta_e2000(photo, rendered), "photo_mean_rgb": photo.tolist(),
             "rendered_mean_rgb": rendered.tolist()}
@@ -503,7 +503,8 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         "stationarity": problem.stationarity,
         "light_intensity": float(problem.light.intensity[0]) / factor, "albedo_normalisation": factor,
         "homogeneous_fit": {"diffuse": problem.homogeneous.diffuse[0, 0].tolist(),
-                            "specular": problem.homogeneous.specular[0, 0].tolist(),
+                            "specular": float(problem.homogeneous.specular[0, 0].mean()),
+                            "specular_rgb": problem.homogeneous.specular[0, 0].tolist(),
                             "roughness": float(problem.homogeneous.roughness[0, 0])},
         "levels": records,
         "iterations": int(sum(r["iterations"] for r in records)),

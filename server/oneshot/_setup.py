@@ -78,8 +78,8 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import (PATTERN_TOO_LARGE, CaptureError, ImageTooSmall, Issue, OverExposed, luminance,
-                            structure_image, texture_scale)
+from server.capture import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, CaptureError, ImageTooSmall, Issue,
+                            OverExposed, luminance, scale_structure, texture_scale)
 from server.material import SVBRDF, Camera, PointLight, render
 from server.material.microfacet import roughness_from_logit, roughness_logit
 from server.oneshot._data import TileTransform, tone
@@ -116,10 +116,8 @@ MIN_TILE = 64
 """Smallest automatic tile (px at the working size): VGG's deeper layers need that much context."""
 MAX_TILE = 128
 """Largest automatic tile (px at the working size): the descriptor's cost grows with its area."""
-REPEATS = 2.0
-"""An automatic tile holds this many repeats of a periodic texture ..."""
-CORRELATIONS = 4.0
-"""... and this many correlation lengths of any texture."""
+REPEATS = TILE_REPEATS
+"""An automatic tile holds this many repeats of a periodic texture, and ``TILE_CORRELATIONS`` correlation lengths."""
 MAX_TILE_FRACTION = 0.75
 """An automatic tile is at most this fraction of the working image's short side."""
 METAL_SATURATION = 0.3
@@ -139,6 +137,9 @@ METAL_DOMINANT = 4.0
 """A coloured highlight (saturation at least :data:`METAL_DOMINANT_SATURATION`) this many times the diffuse
 level is a metal's: a dielectric's that strong is white (black leather, aluminium-like lacquers: below 0.02)."""
 METAL_DOMINANT_SATURATION = 0.15
+"""Least saturation of a highlight :data:`METAL_DOMINANT` times the diffuse level for it to be a metal's."""
+MIN_SCALE_SIDE = 16
+"""The texture scale is measured on photos with at least twice this short side (the autocorrelation's least)."""
 
 
 class NoHighlight(CaptureError):
@@ -181,8 +182,10 @@ class Problem:
         The specular colour the fit uses.
     choices : dict
         Why the tile, working size and specular colour are what they are:
-        ``"scale"`` (:meth:`ScaleChoice.as_dict`) and ``"specular"``
-        (:meth:`SpecularChoice.as_dict`).
+        ``"scale"`` (:meth:`ScaleChoice.as_dict`), ``"specular"``
+        (:meth:`SpecularChoice.as_dict`) and ``"texture_scale"`` (the
+        measured :class:`server.capture.TextureScale` as a dict, None when
+        not measured).
     """
 
     photo: np.ndarray
@@ -336,16 +339,18 @@ class SpecularChoice:
         Colour the highlight adds (:func:`highlight_colour`), largest channel 1.
     highlight_saturation, highlight_strength : float
         Its ``1 - min/max``, and its luminance over the diffuse level there.
+
+    The measured fields are None when the mode was given, not decided.
     """
 
     mode: str
     reason: str
     f0_rgb: tuple
-    saturation: float
-    cost_ratio: float
-    highlight_rgb: tuple = (1.0, 1.0, 1.0)
-    highlight_saturation: float = 0.0
-    highlight_strength: float = 0.0
+    saturation: float | None = None
+    cost_ratio: float | None = None
+    highlight_rgb: tuple | None = None
+    highlight_saturation: float | None = None
+    highlight_strength: float | None = None
 
     def as_dict(self):
         """JSON-ready description."""
@@ -433,8 +438,9 @@ def choose_specular(grey, grey_cost, coloured, coloured_cost, highlight):
     excess, strength = highlight
     diffuse = np.asarray(grey.diffuse, np.float64).reshape(-1, 3)[0]
     basis = np.stack([np.ones(3), diffuse / max(float(diffuse.max()), 1e-12)], axis=1)
-    (_, b), *_ = np.linalg.lstsq(basis, excess, rcond=None)
-    residual = float(np.abs(excess - basis @ np.linalg.lstsq(basis, excess, rcond=None)[0]).max())
+    coefficients = np.linalg.lstsq(basis, excess, rcond=None)[0]
+    b = float(coefficients[1])
+    residual = float(np.abs(excess - basis @ coefficients).max())
     excess_saturation = float(1.0 - excess.min()) if excess.max() > 0 else 0.0
     colour = "(" + ", ".join(f"{v:.2f}" for v in excess) + ")"
     def warm(rgb):
@@ -497,18 +503,23 @@ class ScaleChoice:
         return dataclasses.asdict(self)
 
 
-def _too_large(repeats):
-    """The ``pattern_too_large`` warning for a tile of ``repeats`` repeats, or None when it holds enough."""
-    if repeats is None or repeats >= 0.95 * REPEATS:
+def _too_large(tile, period):
+    """The ``pattern_too_large`` warning for a ``tile`` and a ``period`` (px at the working size; None: aperiodic).
+
+    None when the tile holds :data:`REPEATS` repeats (to 5 %); the warning's value is the side needed, its
+    threshold the tile's.
+    """
+    if period is None or tile >= 0.95 * REPEATS * period:
         return None
-    return _warning("pattern_too_large", PATTERN_TOO_LARGE + f" (a tile holds {repeats:.1f} repeats; "
-                    f"{REPEATS:.0f} are needed to learn the pattern)", repeats, REPEATS)
+    return _warning("pattern_too_large", PATTERN_TOO_LARGE + f" (a tile holds {tile / period:.1f} repeats; "
+                    f"{REPEATS:.0f} are needed to learn the pattern)", REPEATS * period, tile)
 
 
 def _smaller_tile(choice, tile, scale):
     """``choice`` with a smaller ``tile`` (so that enough tiles fit the frame), its repeats and warning updated."""
-    repeats = None if choice.period_px is None else tile / (choice.period_px * scale)
-    return dataclasses.replace(choice, tile=int(tile), repeats=repeats, warning=_too_large(repeats),
+    period = None if choice.period_px is None else choice.period_px * scale
+    repeats = None if period is None else tile / period
+    return dataclasses.replace(choice, tile=int(tile), repeats=repeats, warning=_too_large(tile, period),
                                reason=choice.reason + f"; made {tile} px so that {MIN_TILES} tiles fit the frame")
 
 
@@ -529,9 +540,11 @@ def measure_texture_scale(photo, camera, material, offset):
 
     Measured on a copy :data:`SCALE_SIDE` px on the long side, shading-corrected:
     divided by the homogeneous fit's rendering, with the highlight (where the
-    fitted lobe exceeds :data:`HIGHLIGHT_MASK` of the diffuse level) and clipped
-    pixels left out, so neither the flash's fall-off nor a sharp highlight reads
-    as texture. The structure image is its log luminance less a local mean an
+    fitted lobe exceeds both :data:`HIGHLIGHT_MASK` of the diffuse level and a
+    tenth of its own peak, so that a metal, all lobe, keeps its tails) and
+    clipped pixels left out, so neither the flash's fall-off nor a sharp
+    highlight reads as texture. Where that leaves under a quarter of the
+    frame, every pixel is used. The structure image is its log luminance less a local mean an
     eighth of the long side wide (:func:`server.capture.structure_image`),
     which keeps repeats up to about a third of the frame. A repeat counts when
     the autocorrelation there reaches :data:`PERIOD_STRENGTH`.
@@ -554,11 +567,12 @@ def measure_texture_scale(photo, camera, material, offset):
     small, cam, factor = working_photo(photo, camera, SCALE_SIDE)
     lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
     corrected = small / np.maximum(lobe + diffuse, 1e-6)
-    valid = (lobe.sum(-1) < HIGHLIGHT_MASK * diffuse.sum(-1)) & np.all(small < CLIP_LEVEL, axis=-1)
-    if valid.mean() < 0.25:
+    strength = lobe.sum(-1)
+    valid = ((strength < HIGHLIGHT_MASK * diffuse.sum(-1)) | (strength < HIGHLIGHT_MASK * 0.2 * strength.max())) & np.all(
+        small < CLIP_LEVEL, axis=-1)
+    if valid.mean() < 0.25:                 # a highlight over most of the frame: measure everywhere
         valid = np.ones(valid.shape, bool)
-    scale = texture_scale(structure_image(corrected, flatten_sigma=max(small.shape[:2]) / 8.0), valid,
-                          min_strength=PERIOD_STRENGTH)
+    scale = texture_scale(scale_structure(corrected), valid, min_strength=PERIOD_STRENGTH)
     return dataclasses.replace(scale, **{name: None if getattr(scale, name) is None else getattr(scale, name) / factor
                                          for name in ("period_px", "period_rows_px", "period_cols_px",
                                                       "correlation_px")})
@@ -568,7 +582,7 @@ def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
     """Tile side and working size that hold :data:`REPEATS` repeats of the texture.
 
     A tile (px at the working size) must hold :data:`REPEATS` periods and
-    :data:`CORRELATIONS` correlation lengths of the texture, be at least
+    :data:`server.capture.TILE_CORRELATIONS` correlation lengths of the texture, be at least
     :data:`MIN_TILE` (the network's context) and at most :data:`MAX_TILE`
     (cost) and :data:`MAX_TILE_FRACTION` of the short side. When the texture
     asks for more than :data:`MAX_TILE` at the default :data:`WORKING_SIDE`,
@@ -601,7 +615,7 @@ def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
     side = working_side or WORKING_SIDE
     period = None if texture is None else texture.period_px
     correlation = None if texture is None else texture.correlation_px
-    needed = max(REPEATS * (period or 0.0), CORRELATIONS * (correlation or 0.0))   # photo px
+    needed = max(REPEATS * (period or 0.0), TILE_CORRELATIONS * (correlation or 0.0))   # photo px
 
     def fraction(w):
         return min(1.0, w / long_side)
@@ -623,14 +637,14 @@ def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):
     repeats = None if period is None else tile / (period * scale)
     warning = None
     if texture is None:
-        reason = "the tile and working size were given"
+        reason = "the texture's scale was not measured (tile and working size given, or a photo under 32 px)"
     elif period is None:
         reason = (f"no repeat found; the texture's correlation length is {correlation:.1f} px of the photo, "
                   f"{correlation * scale:.1f} px at the working size: a {tile} px tile")
     else:
         reason = (f"the pattern repeats every {period:.0f} px of the photo ({period * scale:.1f} px at the "
                   f"{side} px working size): a {tile} px tile holds {repeats:.1f} repeats")
-        warning = _too_large(repeats)
+        warning = _too_large(tile, period * scale)
     return ScaleChoice(int(tile), int(side), None if texture is None else period,
                        None if texture is None else correlation, repeats, reason, warning)
 
@@ -711,6 +725,21 @@ def stationarity_measure(tiles, *, model_dir=None, threads=None, provider="auto"
     return float(np.mean(spreads))
 
 
+def _too_small(shape, tile):
+    """The :class:`ImageTooSmall` error for a working image of ``shape`` and a tile of ``tile`` px."""
+    rows, cols = shape[:2]
+    return ImageTooSmall(
+        f"The photo is {cols} x {rows} pixels at the working resolution, smaller than one {tile}-pixel tile. "
+        "Use a smaller tile size or a larger photo (or a larger working size).")
+
+
+def _pixel_offset(pixel, camera):
+    """World (x, y) of the surface point seen at the (row, col) ``pixel`` of ``camera``'s photo."""
+    row, col = (float(v) for v in pixel)
+    cx, cy = camera.principal_point
+    return ((col - cx) / camera.focal_px * camera.distance, (cy - row) / camera.focal_px * camera.distance)
+
+
 def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=None, model, highlight,
                   specular="auto", step=32, descriptor_options=None):
     """Set up the fit; see the module docstring.
@@ -752,24 +781,41 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     ------
     NoHighlight, OverExposed, ImageTooSmall
         See the module docstring.
+    ValueError
+        For a ``specular`` or ``highlight`` that is not one of the choices.
     """
     if specular not in SPECULAR_CHOICES:
-        raise ValueError(f"specular must be 'auto', 'grey' or 'rgb' (got {specular!r})")
+        raise ValueError(f"specular must be one of {SPECULAR_CHOICES} (got {specular!r})")
+    if isinstance(highlight, str) and highlight not in ("fit", "centre"):
+        raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
+    preview, _, _ = working_photo(photo, camera, working_side or WORKING_SIDE)
+    if tile is not None and min(preview.shape[:2]) < tile:
+        raise _too_small(preview.shape, tile)
+    contrast = highlight_contrast(preview)
+    if contrast < NO_HIGHLIGHT_CONTRAST:
+        raise NoHighlight(
+            "The flash photo shows no flash highlight: it looks evenly lit, so the method cannot tell how "
+            "shiny the surface is. Turn the phone's flash on, hold the phone parallel to the surface about "
+            "20 cm above it, and take the photo again.")
+
     material, offset, cost = homogeneous_fit(photo, camera, model=model, fit_offset=highlight == "fit")
-    if specular in ("auto", "rgb"):
+    if not isinstance(highlight, str):
+        offset = _pixel_offset(highlight, camera)
+    grey_fit = (material, offset)
+    if specular == "grey":
+        specular_choice = SpecularChoice("grey", "given", tuple(material.specular[0, 0].tolist()))
+    else:
         coloured, coloured_offset, coloured_cost = homogeneous_fit(photo, camera, model=model,
                                                                    fit_offset=highlight == "fit", specular="rgb")
-        specular_choice = choose_specular(material, cost, coloured, coloured_cost,
-                                          highlight_colour(photo, camera, material, offset))
-        grey_fit = (material, offset)
-        if specular == "rgb" or specular_choice.mode == "rgb":
-            material, offset = coloured, coloured_offset
         if specular == "rgb":
-            specular_choice = dataclasses.replace(specular_choice, mode="rgb", reason="given")
-    else:
-        specular_choice = SpecularChoice("grey", "given", tuple(material.specular[0, 0].tolist()), 0.0, 1.0)
-        grey_fit = (material, offset)
-    measured = (None if tile is not None and working_side is not None
+            specular_choice = SpecularChoice("rgb", "given", tuple(coloured.specular[0, 0].tolist()))
+        else:
+            specular_choice = choose_specular(material, cost, coloured, coloured_cost,
+                                              highlight_colour(photo, camera, material, offset))
+        if specular_choice.mode == "rgb":
+            material = coloured
+            offset = coloured_offset if isinstance(highlight, str) else offset
+    measured = (None if (tile is not None and working_side is not None) or min(photo.shape[:2]) < 2 * MIN_SCALE_SIDE
                 else measure_texture_scale(photo, camera, *grey_fit))
     scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
     enlarged = tile is None and scale_choice.tile > MIN_TILE     # fewer tiles fit, by choice
@@ -778,15 +824,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     rows, cols = image.shape[:2]
     warnings = [] if scale_choice.warning is None else [scale_choice.warning]
     if min(rows, cols) < tile:
-        raise ImageTooSmall(
-            f"The photo is {cols} x {rows} pixels at the working resolution, smaller than one {tile}-pixel tile. "
-            "Use a smaller tile size or a larger photo (or a larger working size).")
-    contrast = highlight_contrast(image)
-    if contrast < NO_HIGHLIGHT_CONTRAST:
-        raise NoHighlight(
-            "The flash photo shows no flash highlight: it looks evenly lit, so the method cannot tell how "
-            "shiny the surface is. Turn the phone's flash on, hold the phone parallel to the surface about "
-            "20 cm above it, and take the photo again.")
+        raise _too_small(image.shape, tile)
     if contrast < WEAK_HIGHLIGHT_CONTRAST:
         warnings.append(_warning(
             "weak_highlight", "The flash highlight is faint, so the shininess (specular and roughness) is "
@@ -794,12 +832,6 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
             contrast, WEAK_HIGHLIGHT_CONTRAST))
 
     cx, cy = cam.principal_point
-    if isinstance(highlight, str):
-        if highlight not in ("fit", "centre"):
-            raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
-    else:
-        row, col = (float(v) * scale for v in highlight)
-        offset = ((col - cx) / cam.focal_px * cam.distance, (cy - row) / cam.focal_px * cam.distance)
     centre = (cy - offset[1] * cam.focal_px / cam.distance, cx + offset[0] * cam.focal_px / cam.distance)
     distance = np.hypot(centre[0] - cy, centre[1] - cx) / max(np.hypot(cx, cy), 1e-9)
     if distance > OFF_CENTRE_WARNING:

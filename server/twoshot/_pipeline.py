@@ -8,7 +8,7 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import Photo, align_pair, structure_image, texture_scale, validate_capture
+from server.capture import Photo, align_pair, scale_structure, structure_image, texture_scale, validate_capture
 from server.material import Camera
 from server.methods import METHODS, FitResult
 
@@ -20,7 +20,7 @@ from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, choose_tile, estimate_vignetting,
-                     plan_tiles, scale_structure, stationarity_issue, working_scale, working_side_for)
+                     plan_tiles, stationarity_issue, working_scale, working_side_for)
 from .transport import brief_descriptors, default_patch_size, forward_transport, match_quality
 
 __all__ = ["fit", "bench_run", "DEFAULTS"]

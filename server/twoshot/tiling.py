@@ -22,7 +22,7 @@ The two-shot method needs what :mod:`server.capture` cannot judge alone:
 
 Scale-aware tiling (issue #12): :func:`server.capture.texture_scale` measures the guide's
 repeat along rows and cols and its correlation length (pixels) from the
-autocorrelation of :func:`scale_structure`; :func:`choose_tile` turns that
+autocorrelation of :func:`server.capture.scale_structure`; :func:`choose_tile` turns that
 into a tile side holding two repeats (a ``pattern_too_large`` warning when
 ``MIN_TILES`` of those do not fit); :func:`choose_master` picks the tile whose
 colour, luminance and structure histograms are closest to the whole guide's
@@ -44,12 +44,13 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import PATTERN_TOO_LARGE, CaptureError, Issue, TextureScale, luminance, structure_image
+from server.capture import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, CaptureError, Issue, TextureScale,
+                            luminance)
 
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
            "check_highlight", "tile_statistics", "stationarity_issue", "MIN_TILES", "MIN_HIGHLIGHT_CONTRAST",
-           "STATIONARITY_LIMITS", "DEFAULT_TILE", "TileChoice", "scale_structure",
+           "STATIONARITY_LIMITS", "DEFAULT_TILE", "TileChoice",
            "choose_tile", "master_distances", "choose_master", "working_side_for"]
 
 MIN_TILES = 4
@@ -388,25 +389,6 @@ class TileChoice:
                 "warning": None if self.warning is None else self.warning.as_dict()}
 
 
-def scale_structure(guide):
-    """The guide's structure image for :func:`texture_scale`: slow repeats kept.
-
-    :func:`server.capture.structure_image` with a flattening sigma
-    of an eighth of the long side (pixels), so repeats up to about a third of
-    the frame survive the removal of the local mean.
-
-    Parameters
-    ----------
-    guide : (H, W, 3) ndarray
-        Linear no-flash photo at the working resolution.
-
-    Returns
-    -------
-    (H, W) ndarray of float32
-    """
-    return structure_image(guide, flatten_sigma=max(np.shape(guide)[:2]) / 8.0)
-
-
 def _largest_tile(shape, min_tiles, max_fraction):
     """Largest multiple of 8 (>= 16, <= max_fraction of the short side) of which min_tiles fit a grid; None if none."""
     rows, cols = shape
@@ -415,7 +397,7 @@ def _largest_tile(shape, min_tiles, max_fraction):
     return int(fits.max()) if len(fits) else None
 
 
-def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES, periods=2.0, correlations=4.0,
+def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES, periods=TILE_REPEATS, correlations=TILE_CORRELATIONS,
                 max_fraction=0.5):
     """Tile side for the texture: a few repeats of it, yet enough tiles in the frame.
 

@@ -40,13 +40,6 @@ def _result(root, name, *, tint=(1.0, 1.0, 1.0), method_extra=None):
     return photo
 
 
-def test_the_independent_check_is_zero_for_the_photo_the_tile_explains(oneshot_colour, tmp_path):
-    same = _result(tmp_path, "same")
-    redder = _result(tmp_path, "redder", tint=(1.15, 1.0, 0.9))
-    assert oneshot_colour.tile_colour_delta_e(same, tmp_path / "out" / "same") < 0.05
-    assert oneshot_colour.tile_colour_delta_e(redder, tmp_path / "out" / "redder") > 2.0
-
-
 def test_delta_e2000_of_known_colours():
     from server.metrics import delta_e2000
 
@@ -57,31 +50,30 @@ def test_delta_e2000_of_known_colours():
 
 
 def test_manifest_figures_reads_what_is_there_and_none_else(oneshot_colour):
-    manifest = {"method": {"levels": [{"data_end": 0.5}, {"data_end": 0.04}], "tile_choice": {"tile": 96},
-                           "specular_choice": {"choice": "metal", "score": 0.8},
+    manifest = {"method": {"levels": [{"data_end": 0.5}, {"data_end": 0.04}],
+                           "tile_choice": {"tile": 96, "working_side": 328, "reason": "..."},
+                           "specular_choice": {"mode": "rgb", "reason": "..."},
                            "colour_check": {"delta_e2000": 1.7}}, "timings": {"fit_s": 30.0}}
     assert oneshot_colour.manifest_figures(manifest) == {"fit_s": 30.0, "data_end": 0.04, "tile": 96,
-                                                         "specular": "metal", "delta_e2000": 1.7}
+                                                         "working_side": 328, "specular": "rgb", "delta_e2000": 1.7}
     manifest["method"]["timings"] = {"fit_s": 28.0}
-    manifest["method"]["specular_choice"] = "grey"
     assert oneshot_colour.manifest_figures(manifest)["fit_s"] == 28.0
-    assert oneshot_colour.manifest_figures(manifest)["specular"] == "grey"
     assert oneshot_colour.manifest_figures({}) == {"fit_s": None, "data_end": None, "tile": None,
-                                                   "specular": None, "delta_e2000": None}
+                                                   "working_side": None, "specular": None, "delta_e2000": None}
 
 
 def test_table_and_sheet_from_the_command_line(oneshot_colour, tmp_path, capsys):
     _result(tmp_path, "a")
-    _result(tmp_path, "b", method_extra={"colour_check": {"delta_e2000": 2.5}, "specular_choice": "rgb",
+    _result(tmp_path, "b", method_extra={"colour_check": {"delta_e2000": 2.5}, "specular_choice": {"mode": "rgb"},
                                          "tile_choice": {"tile": 16, "working_side": 64}})
     (tmp_path / "c.png").write_bytes((tmp_path / "a.png").read_bytes())      # a photo without a result
     sheet = tmp_path / "sheet.png"
     assert oneshot_colour.main([str(tmp_path / "out"), "--photos", str(tmp_path), "--sheet", str(sheet)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("| photo | wall s (fit) | final data loss | tile px | specular | ΔE2000 (manifest) |")
+    assert lines[0] == "| photo | wall s (fit) | final data loss | tile px | working side px | specular | ΔE2000 |"
     rows = {line.split(" | ")[0][2:]: line.strip("| ").split(" | ") for line in lines[2:]}
-    assert rows["a"][1:6] == ["41.2", "0.0312", "-", "-", "-"] and float(rows["a"][6]) < 0.05
-    assert rows["b"][3:6] == ["16", "rgb", "2.5"]
+    assert rows["a"][1:7] == ["41.2", "0.0312", "-", "-", "-", "-"]
+    assert rows["b"][3:7] == ["16", "64", "rgb", "2.5"]
     assert rows["c"][1] == "no result"
     assert sheet.is_file()
 

@@ -68,13 +68,14 @@ def test_the_tile_holds_two_repeats_and_the_working_image_shrinks_for_large_patt
     huge = choose_scale(shape, TextureScale(700.0, 700.0, 700.0, 80.0, 0.6))
     assert huge.warning["code"] == "pattern_too_large" and huge.repeats < REPEATS
     assert "step back or crop less" in huge.warning["message"]
+    assert huge.warning["threshold"] == huge.tile and huge.warning["value"] > huge.tile      # needed px > used px
 
 
 def test_given_sizes_are_kept():
     choice = choose_scale((768, 1024), TextureScale(300.0, 300.0, 300.0, 40.0, 0.6), tile=64, working_side=512)
     assert (choice.tile, choice.working_side) == (64, 512)
     assert choice.warning["code"] == "pattern_too_large"          # 64 px at 512 holds one repeat of 150 px
-    assert choose_scale((768, 1024), None, tile=64, working_side=256).reason == "the tile and working size were given"
+    assert "not measured" in choose_scale((768, 1024), None, tile=64, working_side=256).reason
 
 
 def test_the_fit_uses_the_scale_it_measured(tiny_models):

@@ -12,11 +12,11 @@ import pytest
 from conftest import periodic_image
 from scipy.ndimage import gaussian_filter
 
-from server.capture import PATTERN_TOO_LARGE, TextureScale, structure_image, texture_scale
+from server.capture import PATTERN_TOO_LARGE, TextureScale, scale_structure, structure_image, texture_scale
 from server.capture import _scale as scale_module
 from server.twoshot import tiling as tiling_module
 from server.twoshot.tiling import (MIN_TILES, choose_master, choose_tile, master_distances,
-                                   plan_tiles, scale_structure, working_side_for)
+                                   plan_tiles, working_side_for)
 
 SHAPE = (768, 1024)
 COLOURS = np.array([(0.55, 0.30, 0.15), (0.08, 0.15, 0.30), (0.35, 0.55, 0.15)])
