@@ -545,7 +545,7 @@ def measure_texture_scale(photo, camera, material, offset):
     clipped pixels left out, so neither the flash's fall-off nor a sharp
     highlight reads as texture. Where that leaves under a quarter of the
     frame, every pixel is used. The structure image is its log luminance less a local mean an
-    eighth of the long side wide (:func:`server.capture.structure_image`),
+    eighth of the long side wide (:func:`server.capture.scale_structure`),
     which keeps repeats up to about a third of the frame. A repeat counts when
     the autocorrelation there reaches :data:`PERIOD_STRENGTH`.
 
