@@ -12,9 +12,10 @@ flash against the flash photo, over the pixels no channel of which is clipped
 photo and rendered under the flash, against the photo. Both kinds, on
 synthetic inputs: ``lowpass_relighting``,
 :func:`server.metrics.lowpass_relighting_errors` under the same held-out
-shots (a tile repeated over the truth's extent; both renderings low-passed
-with the default sigma, long side / 16, so a tile's arbitrary phase drops
-out and pixel and tile methods get one comparable figure). Real inputs have
+shots (a tile shifted to its best phase, :func:`server.metrics.tile_phase`,
+and repeated over the truth's extent; both renderings low-passed with the
+default sigma, long side / 16, so pixel and tile methods get one comparable
+figure). Real inputs have
 no ground truth, so only ``input_rerender`` is reported. Photos are auto-exposed
 and flash power is unknown, so albedos are relative; the ``*_scaled`` figures
 (after the least-squares global scale) are the ones to compare, the raw ones
