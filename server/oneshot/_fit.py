@@ -184,7 +184,7 @@ def _check_options(options):
     """The preset's and the given options over the defaults, checked (schema, then what it cannot say)."""
     given = METHODS["oneshot"].check_options(options)
     preset = given.get("preset", "default")
-    merged = dict(DEFAULTS, **PRESETS[preset], **given)
+    merged = {**DEFAULTS, **PRESETS[preset], **given}
 
     levels = merged["levels"]
     if merged["tile"] is not None and merged["tile"] % (16 * 2 ** (levels - 1)):
@@ -458,13 +458,18 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         else:
             x = level.precond.inverse(_upsample(previous[0], previous[1] // factor, level.layout))
 
-        def level_report(iteration, loss, index=index, iterations=iterations):
-            fraction = done[index] + (done[index + 1] - done[index]) * min(iteration / max(iterations, 1), 1.0)
+        level_deadline, level_start = _level_deadline(deadline, costs[index:]), time.perf_counter()
+
+        def level_report(iteration, loss, index=index, iterations=iterations, end=level_deadline, begin=level_start):
+            share = min(iteration / max(iterations, 1), 1.0)
+            if end is not None:           # the time budget, not the iteration cap, usually ends a level
+                share = max(share, min((time.perf_counter() - begin) / max(end - begin, 1e-9), 1.0))
+            fraction = done[index] + (done[index + 1] - done[index]) * share
             report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=iteration, loss=float(loss))
 
         x, history, reason, loop_s = _minimise(objective, x, iterations=iterations, patience=settings["patience"],
                                                rel_tol=settings["rel_tol"], report=level_report,
-                                               deadline=_level_deadline(deadline, costs[index:]))
+                                               deadline=level_deadline)
         previous = (level.precond.forward(x), factor)
         seconds = time.perf_counter() - level_started
         steps = max(len(history) - 1, 1)

@@ -167,3 +167,5 @@ def test_presets_are_consistent():
     assert set(PRESETS["quick"]) <= set(DEFAULTS)
     quick = dict(DEFAULTS, **PRESETS["quick"])
     assert quick["max_seconds"] < DEFAULTS["max_seconds"] and quick["n_tiles"] < DEFAULTS["n_tiles"]
+    given = _fit._check_options({"preset": "quick", "n_tiles": 5, "max_seconds": 10})     # explicit options win
+    assert (given["n_tiles"], given["max_seconds"]) == (5, 10)
