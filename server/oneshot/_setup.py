@@ -523,11 +523,16 @@ def _smaller_tile(choice, tile, scale):
                                reason=choice.reason + f"; made {tile} px so that {MIN_TILES} tiles fit the frame")
 
 
+def _spread(material, shape):
+    """The 1 x 1 ``material`` repeated to (rows, cols) ``shape``."""
+    return material.replace(**{k: np.broadcast_to(v, tuple(shape) + v.shape[2:]).copy()
+                               for k, v in material.maps().items()})
+
+
 def _shading(material, camera, offset, shape):
     """(lobe, diffuse): the homogeneous fit's specular and diffuse renderings at ``camera``'s pixels, float64."""
     eye = np.array([offset[0], offset[1], camera.distance])
-    full = material.replace(**{k: np.broadcast_to(v, tuple(shape) + v.shape[2:]).copy()
-                               for k, v in material.maps().items()})
+    full = _spread(material, shape)
     light = PointLight(tuple(eye))
     points = camera.surface_points()
     lobe = render(full.replace(diffuse=np.zeros_like(full.diffuse)), points, eye, light, dtype=np.float64)
@@ -788,10 +793,11 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
         raise ValueError(f"specular must be one of {SPECULAR_CHOICES} (got {specular!r})")
     if isinstance(highlight, str) and highlight not in ("fit", "centre"):
         raise ValueError(f"highlight must be 'fit', 'centre' or a (row, col) pixel (got {highlight!r})")
-    preview, _, _ = working_photo(photo, camera, working_side or WORKING_SIDE)
-    if tile is not None and min(preview.shape[:2]) < tile:
-        raise _too_small(preview.shape, tile)
-    contrast = highlight_contrast(preview)
+    first_side = working_side or WORKING_SIDE
+    preview = working_photo(photo, camera, first_side)          # (image, camera, scale), reused when kept
+    if tile is not None and min(preview[0].shape[:2]) < tile:
+        raise _too_small(preview[0].shape, tile)
+    contrast = highlight_contrast(preview[0])
     if contrast < NO_HIGHLIGHT_CONTRAST:
         raise NoHighlight(
             "The flash photo shows no flash highlight: it looks evenly lit, so the method cannot tell how "
@@ -820,7 +826,8 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
     enlarged = tile is None and scale_choice.tile > MIN_TILE     # fewer tiles fit, by choice
     tile = scale_choice.tile
-    image, cam, scale = working_photo(photo, camera, scale_choice.working_side)
+    image, cam, scale = (preview if scale_choice.working_side == first_side
+                         else working_photo(photo, camera, scale_choice.working_side))
     rows, cols = image.shape[:2]
     warnings = [] if scale_choice.warning is None else [scale_choice.warning]
     if min(rows, cols) < tile:
@@ -879,9 +886,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     eye = np.array([offset[0], offset[1], cam.distance], np.float32)
     light = PointLight(tuple(float(v) for v in eye), 1.0 / factor)
 
-    shading = render(material.replace(**{k: np.broadcast_to(v, (rows, cols) + v.shape[2:]).copy()
-                                          for k, v in material.maps().items()}),
-                     cam.surface_points(), eye, light)
+    shading = render(_spread(material, (rows, cols)), cam.surface_points(), eye, light)
     albedo = image / np.maximum(shading, 1e-6) * material.diffuse[0, 0]
     stationarity = stationarity_measure(np.stack([albedo[r:r + tile, c:c + tile] for r, c in origins]),
                                         **(descriptor_options or {}))
