@@ -6,21 +6,28 @@ docs/conventions.md; :func:`read_maps` reads one back. One module per format:
 - :mod:`.png` -- 8/16-bit map PNGs (colour maps sRGB, the rest linear)
 - :mod:`.exr` -- float32 EXR maps, linear
 - :mod:`.gltf` -- ``material.gltf`` + ``material.bin``: a textured quad
-  (the specular and anisotropy mappings are documented there)
+  (the specular and anisotropy mappings are documented there), and the same
+  as one self-contained ``material.glb`` (textures embedded, 8-bit)
 - :mod:`.manifest` -- ``svbrdf.json`` and its validation
 - :mod:`.previews` -- ``preview_relight.png`` and ``preview_maps.png``
-- :mod:`.archive` -- ``result.zip``
+- :mod:`.archive` -- ``result.zip`` and ``result_full.zip``
 
 Texture channel layouts and the normal conventions are stated once, in
-:mod:`server.export._layout`.
+:mod:`server.export._layout`; map sizes in :mod:`server.export._size`.
 
-Result folder (``normal_convention="opengl"``, ``formats=("png16", "exr",
-"gltf")``, anisotropic maps)::
+Result folder (defaults: ``formats=("png16", "gltf")``,
+``normal_convention="opengl"``, ``max_side=2048``; anisotropic maps)::
 
     diffuse.png  specular.png  roughness.png  normal.png  anisotropy.png
-    diffuse.exr  specular.exr  roughness.exr  normal.exr  anisotropy.exr  anisotropy_rotation.exr
-    metallicRoughness.png  material.gltf  material.bin
+    metallicRoughness.png  material.gltf  material.bin  material.glb
     preview_relight.png  preview_maps.png  svbrdf.json  result.zip
+
+Maps longer than ``max_side`` are area-averaged down to it; with
+``full_resolution=True`` the maps at their own size go to
+``result_full.zip`` as well. With ``"exr"`` in ``formats`` the float maps
+``diffuse.exr  specular.exr  roughness.exr  normal.exr  anisotropy.exr
+anisotropy_rotation.exr`` are added. ``result.zip`` holds every file but
+the ``.glb``, which is a download of its own.
 
 With ``normal_convention="directx"`` (Unreal) ``normal.png`` and
 ``normal.exr`` have Y flipped, and ``normal_opengl.png`` is added for the
@@ -29,7 +36,9 @@ glTF, whose normal maps are OpenGL by specification.
 
 from __future__ import annotations
 
+import os
 import pathlib
+import threading
 import time
 
 import numpy as np
@@ -37,8 +46,9 @@ import numpy as np
 from server.material import SVBRDF, Camera, to_ggx
 
 from . import exr, gltf, manifest, png, previews
-from ._layout import NORMAL_CONVENTIONS, check_convention
-from .archive import ZIP_NAME, write_zip
+from ._layout import MAP_FILE_STEMS, METALLIC_ROUGHNESS_STEM, NORMAL_CONVENTIONS, check_convention, encode_metallic_roughness
+from ._size import DEFAULT_MAX_SIDE, reduced, resized_image as reduced_image
+from .archive import FULL_ZIP_NAME, ZIP_NAME, write_members, write_zip
 from .manifest import (GENERATED_KEYS, ManifestError, build_manifest, check_extra, read_manifest,
                        write_manifest)
 
@@ -47,17 +57,20 @@ FORMATS = ("png8", "png16", "exr", "gltf")
 
 MANIFEST_NAME = "svbrdf.json"
 
+GLB_NAME = "material.glb"
+"""The self-contained binary glTF (textures embedded, 8-bit): the one-file download."""
+
 _CORE_MAPS = ("diffuse", "specular", "roughness", "normal")
 
 __all__ = [
-    "FORMATS", "MANIFEST_NAME", "NORMAL_CONVENTIONS", "ManifestError", "export_result", "read_manifest",
+    "DEFAULT_MAX_SIDE", "FORMATS", "FULL_ZIP_NAME", "GLB_NAME", "MANIFEST_NAME", "ZIP_NAME", "NORMAL_CONVENTIONS", "ManifestError", "export_result", "read_manifest",
     "read_maps", "archive", "exr", "gltf", "manifest", "png", "previews",
 ]
 
 
 def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=None,
-                  formats=("png16", "exr", "gltf"), zip=True, normal_convention="opengl",
-                  extra_images=None, extra_results=None):
+                  formats=("png16", "gltf"), zip=True, normal_convention="opengl",
+                  extra_images=None, extra_results=None, max_side=DEFAULT_MAX_SIDE, full_resolution=False):
     """Write the result folder of an SVBRDF.
 
     Parameters
@@ -83,33 +96,48 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
     formats : sequence of str
         From :data:`FORMATS`: exactly one of ``"png16"`` (default; 16 bits
         per channel, where precision matters) and ``"png8"``, plus optionally
-        ``"exr"`` and ``"gltf"``.
+        ``"exr"`` and ``"gltf"`` (default: ``material.gltf`` + ``.bin``
+        beside the PNGs, and the self-contained ``material.glb``).
     zip : bool
-        Also write ``result.zip`` holding every other file.
+        Also write ``result.zip`` holding every other file but the ``.glb``
+        files (a download of their own).
     normal_convention : {"opengl", "directx"}
         Y direction of ``normal.png`` / ``normal.exr`` (DirectX for Unreal).
     extra_images : dict, optional
         Auxiliary per-pixel images by name (e.g. ``{"confidence": (H, W)}``), (H, W) or (H, W, 3)
-        linear floats: each is written as ``<name>.png`` (16-bit, clipped to
-        [0, 1]) and, with ``"exr"``, ``<name>.exr``, and listed in the
-        manifest under ``extras``.
+        linear floats on the maps' pixel grid: each is written as ``<name>.png`` (16-bit, clipped to
+        [0, 1]) and, with ``"exr"``, ``<name>.exr``, at the size of the written maps, and listed in
+        the manifest under ``extras``.
     extra_results : dict, optional
         Auxiliary SVBRDFs by name (e.g. ``{"tile": master_tile}``): each is
-        exported into the subfolder ``<name>/`` with the same formats (no zip
-        of its own); its files join the zip and the manifest's ``extras``.
+        exported into the subfolder ``<name>/`` with the same formats and
+        ``max_side`` (no zip of its own); its files join the zip and the
+        manifest's ``extras``.
+    max_side : int or None
+        Long side (pixels) of the maps, extra images and extra results in
+        the folder (:data:`DEFAULT_MAX_SIDE`, 2048): larger ones are
+        area-averaged down (:mod:`server.export._size`); None keeps their size.
+    full_resolution : bool
+        Also write ``result_full.zip``: the map PNGs (and EXRs with
+        ``"exr"``), ``metallicRoughness.png`` and the extra images at the
+        maps' own size, with the folder's ``material.gltf``, ``material.bin``
+        and ``svbrdf.json``. Written straight into the archive (no loose
+        full-size files).
 
     Returns
     -------
     dict
         File name (relative to ``folder``) -> Path of everything written, in
-        writing order; ``svbrdf.json`` and ``result.zip`` last. The manifest's
-        ``timings.export_s`` is the time spent up to writing it.
+        writing order; ``svbrdf.json``, ``result.zip`` and
+        ``result_full.zip`` last. The manifest's ``timings.export_s`` is the
+        time spent up to writing it; its ``export`` section gives the map
+        size written, the size they were made at and the archives.
 
     Raises
     ------
     ValueError
         For a bad ``svbrdf``, ``formats``, ``normal_convention``, ``camera``,
-        ``photo`` or ``manifest_extra``.
+        ``photo``, ``manifest_extra`` or ``max_side``.
     """
     start = time.perf_counter()
     if not isinstance(svbrdf, SVBRDF):
@@ -126,6 +154,8 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
     if svbrdf.model != "ggx":
         svbrdf, report = to_ggx(svbrdf)
         conversion = {k: v for k, v in report.items() if k != "table"}
+    full, svbrdf = svbrdf, reduced(svbrdf, max_side)
+    images = _check_extra_images(extra_images or {}, full.shape)
     folder = pathlib.Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
 
@@ -150,19 +180,26 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         if svbrdf.is_anisotropic:
             textures["anisotropy"] = pngs["anisotropy"].name
         add([folder / textures["metallic_roughness"]])
-        gltf_paths = gltf.write_gltf(folder, svbrdf.shape, textures,
-                                     tileable=bool(svbrdf.metadata.get("tileable", False)))
+        tileable = bool(svbrdf.metadata.get("tileable", False))
+        gltf_paths = gltf.write_gltf(folder, svbrdf.shape, textures, tileable=tileable)
         add(gltf_paths.values())
+        add([gltf.write_glb(folder / GLB_NAME, svbrdf.shape, _glb_textures(svbrdf), tileable=tileable)])
         gltf_entry = {"path": gltf_paths["gltf"].name, "textures": textures,
                       "specular_color_factor": gltf.SPECULAR_COLOR_FACTOR, "ior": gltf.GLTF_IOR}
     add(previews.write_previews(svbrdf, folder, photo=photo, camera=camera).values())
-    extras = _write_extras(folder, extra_images or {}, extra_results or {}, written, formats=formats,
-                           normal_convention=normal_convention, want_exr=want_exr)
+    extras = _write_extras(folder, {name: reduced_image(image, svbrdf.shape) for name, image in images.items()},
+                           extra_results or {}, written, formats=formats, normal_convention=normal_convention,
+                           want_exr=want_exr, max_side=max_side)
     if extras:
         extra["extras"] = extras
 
     if conversion is not None:
         extra["conversion"] = conversion
+    extra["export"] = {
+        "max_side": max_side, "size": {"width": svbrdf.shape[1], "height": svbrdf.shape[0]},
+        "full_size": {"width": full.shape[1], "height": full.shape[0]},
+        "glb": GLB_NAME if want_gltf else None, "zip": ZIP_NAME if zip else None,
+        "full_resolution_zip": FULL_ZIP_NAME if full_resolution else None}
     extra["timings"] = dict(extra.get("timings", {}), export_s=round(time.perf_counter() - start, 4))
     files = list(written) + [MANIFEST_NAME]
     doc = build_manifest(svbrdf, maps=_map_entries(svbrdf, pngs, exrs, bits, normal_convention, written),
@@ -170,18 +207,75 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
                          camera=camera, extra=extra)
     written[MANIFEST_NAME] = write_manifest(doc, folder / MANIFEST_NAME)
     if zip:
-        written[ZIP_NAME] = write_zip(folder, files)
+        written[ZIP_NAME] = write_zip(folder, [name for name in files if not name.endswith(".glb")])
+    if full_resolution:
+        members = _full_members(full, images, folder, bits=bits, want_exr=want_exr, want_gltf=want_gltf,
+                                normal_convention=normal_convention)
+        written[FULL_ZIP_NAME] = write_members(folder / FULL_ZIP_NAME, members)
     return written
 
 
-def _write_extras(folder, images, results, written, *, formats, normal_convention, want_exr):
-    """Write auxiliary images and sub-results; returns their manifest entries."""
-    entries = {}
+def _glb_textures(svbrdf):
+    """Role -> 8-bit PNG bytes of the glTF textures (OpenGL normals), for :func:`server.export.gltf.write_glb`."""
+    images = png.map_images(svbrdf, normal_convention="opengl")
+    textures = {"base_color": images["diffuse"], "metallic_roughness": encode_metallic_roughness(svbrdf.roughness),
+                "normal": images["normal"], "specular_color": images["specular"]}
+    if "anisotropy" in images:
+        textures["anisotropy"] = images["anisotropy"]
+    return {role: png.encode_png(image, bits=8) for role, image in textures.items()}
+
+
+def _full_members(full, images, folder, *, bits, want_exr, want_gltf, normal_convention):
+    """``(name, data)`` members of ``result_full.zip``, each encoded when the archive asks for it."""
+    encode = lambda image: (lambda: png.encode_png(image, bits=bits))
+    maps = png.map_images(full, normal_convention=normal_convention)
+    members = [(f"{MAP_FILE_STEMS[name]}.png", encode(image)) for name, image in maps.items()]
+    if want_gltf:
+        if normal_convention != "opengl":
+            members.append(("normal_opengl.png", encode(png.map_images(full)["normal"])))
+        members.append((f"{METALLIC_ROUGHNESS_STEM}.png", encode(encode_metallic_roughness(full.roughness))))
+        members += [(name, (folder / name).read_bytes) for name in ("material.gltf", "material.bin")]
+    members += [(f"{name}.png", encode(np.clip(image, 0.0, 1.0))) for name, image in images.items()]
+    if want_exr:
+        stems = dict(MAP_FILE_STEMS, anisotropy_rotation=exr.ROTATION_STEM)
+        members += [(f"{stems[name]}.exr", _exr_bytes(folder, lambda path, image=image: exr.write_exr(path, image)))
+                    for name, image in exr.map_exr_images(full, normal_convention=normal_convention).items()]
+        members += [(f"{name}.exr", _exr_bytes(folder, lambda path, image=image: exr.write_exr(path, image)))
+                    for name, image in images.items()]
+    members.append((MANIFEST_NAME, (folder / MANIFEST_NAME).read_bytes))
+    return members
+
+
+def _exr_bytes(folder, write):
+    """A function returning the bytes ``write(path)`` puts in a file (a temporary one in ``folder``, removed)."""
+    def data():
+        path = folder / f".full-{os.getpid()}-{threading.get_ident()}.exr"
+        try:
+            write(path)
+            return path.read_bytes()
+        finally:
+            path.unlink(missing_ok=True)
+    return data
+
+
+def _check_extra_images(images, shape):
+    """The extra images as finite float32 arrays on the (H, W) ``shape`` grid of the maps, else ValueError."""
+    checked = {}
     for name, image in images.items():
         _check_extra_name(name)
         image = np.asarray(image, np.float32)
         if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)) or not np.all(np.isfinite(image)):
             raise ValueError(f"extra image {name!r} must be a finite (H, W) or (H, W, 3) array")
+        if image.shape[:2] != tuple(shape):
+            raise ValueError(f"extra image {name!r} is {image.shape[:2]}, not on the maps' {tuple(shape)} grid")
+        checked[name] = image
+    return checked
+
+
+def _write_extras(folder, images, results, written, *, formats, normal_convention, want_exr, max_side):
+    """Write auxiliary images and sub-results; returns their manifest entries."""
+    entries = {}
+    for name, image in images.items():
         paths = [png.write_png(folder / f"{name}.png", np.clip(image, 0.0, 1.0), bits=16)]
         if want_exr:
             paths.append(exr.write_exr(folder / f"{name}.exr", image))
@@ -189,7 +283,8 @@ def _write_extras(folder, images, results, written, *, formats, normal_conventio
         entries[name] = {"files": [p.name for p in paths], "min": float(image.min()), "max": float(image.max())}
     for name, result in results.items():
         _check_extra_name(name)
-        sub = export_result(result, folder / name, formats=formats, zip=False, normal_convention=normal_convention)
+        sub = export_result(result, folder / name, formats=formats, zip=False, normal_convention=normal_convention,
+                            max_side=max_side)
         written.update({f"{name}/{file}": path for file, path in sub.items()})
         entries[name] = {"folder": name, "files": [f"{name}/{file}" for file in sub]}
     return entries

@@ -1,9 +1,10 @@
-"""``result.zip``: every file of a result folder in one archive.
+"""``result.zip`` and ``result_full.zip``: result files in one archive.
 
 Members are stored flat under their names relative to the folder, in the
-order given, deflate-compressed (PNG and EXR data are already compressed, so
-this mostly shrinks the JSON and glTF), with a fixed timestamp so the same
-files give the same archive bytes.
+order given, with a fixed timestamp so the same files give the same archive
+bytes. PNG, EXR and GLB members are stored as they are (their data is
+compressed already; deflating it again saves about 1 % for seconds of
+CPU); the others (JSON, glTF, bin) are deflated.
 
 Examples
 --------
@@ -20,7 +21,11 @@ import pathlib
 import zipfile
 
 ZIP_NAME = "result.zip"
+FULL_ZIP_NAME = "result_full.zip"
+"""The archive of the maps at the photo's own resolution (export option ``full_resolution``)."""
+
 _EPOCH = (1980, 1, 1, 0, 0, 0)
+_STORED = (".png", ".exr", ".glb")
 
 
 def write_zip(folder, names, *, zip_name=ZIP_NAME):
@@ -40,14 +45,39 @@ def write_zip(folder, names, *, zip_name=ZIP_NAME):
         The archive.
     """
     folder = pathlib.Path(folder)
-    path = folder / zip_name
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name in names:
+    for name in names:
+        member = pathlib.PurePosixPath(name)
+        if member.is_absolute() or ".." in member.parts or not (folder / member).is_file():
+            raise ValueError(f"names must be files inside {folder}, got {name!r}")
+    return write_members(folder / zip_name, ((name, lambda name=name: (folder / name).read_bytes())
+                                             for name in names))
+
+
+def write_members(path, members):
+    """Write an archive from ``(name, data)`` pairs, one member at a time.
+
+    Parameters
+    ----------
+    path : str or Path
+        The archive to write.
+    members : iterable of (str, callable)
+        Member name (relative POSIX path) and a function returning its
+        bytes, called when the member is written, so that only one member's
+        data is held at a time.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = pathlib.Path(path)
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members:
             member = pathlib.PurePosixPath(name)
-            if member.is_absolute() or ".." in member.parts or not (folder / member).is_file():
-                raise ValueError(f"names must be files inside {folder}, got {name!r}")
+            if member.is_absolute() or ".." in member.parts or not member.parts:
+                raise ValueError(f"member names must be relative paths, got {name!r}")
             info = zipfile.ZipInfo(member.as_posix(), date_time=_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = zipfile.ZIP_STORED if member.suffix in _STORED else zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
-            archive.writestr(info, (folder / member).read_bytes())
+            archive.writestr(info, data())
     return path

@@ -103,8 +103,23 @@ def write_map_exrs(svbrdf, folder, *, normal_convention="opengl"):
         Map name -> written Path; ``anisotropy`` and ``anisotropy_rotation``
         only when anisotropic.
     """
-    check_convention(normal_convention)
     folder = pathlib.Path(folder)
+    stems = dict(MAP_FILE_STEMS, anisotropy_rotation=ROTATION_STEM)
+    return {name: write_exr(folder / f"{stems[name]}.exr", image)
+            for name, image in map_exr_images(svbrdf, normal_convention=normal_convention).items()}
+
+
+def map_exr_images(svbrdf, *, normal_convention="opengl"):
+    """The float images of the map EXRs (the table above), keyed by map name.
+
+    Returns
+    -------
+    dict
+        ``diffuse``, ``specular``, ``roughness``, ``normal`` and, when
+        anisotropic, ``anisotropy`` and ``anisotropy_rotation``; the file
+        stems are :data:`MAP_FILE_STEMS` and :data:`ROTATION_STEM`.
+    """
+    check_convention(normal_convention)
     normal = svbrdf.normal.copy()
     if normal_convention == "directx":
         normal[..., 1] = -normal[..., 1]
@@ -114,14 +129,12 @@ def write_map_exrs(svbrdf, folder, *, normal_convention="opengl"):
         "roughness": svbrdf.roughness,
         "normal": 0.5 * (normal + 1.0),
     }
-    stems = dict(MAP_FILE_STEMS)
     if svbrdf.is_anisotropic:
         anisotropy = encode_anisotropy(svbrdf.anisotropy, svbrdf.anisotropy_rotation)
         anisotropy[..., 2] = svbrdf.anisotropy
         images["anisotropy"] = anisotropy
         images["anisotropy_rotation"] = svbrdf.anisotropy_rotation
-        stems["anisotropy_rotation"] = ROTATION_STEM
-    return {name: write_exr(folder / f"{stems[name]}.exr", image) for name, image in images.items()}
+    return images
 
 
 def read_map_exrs(folder, *, normal_convention="opengl"):

@@ -1,4 +1,4 @@
-"""``material.gltf``: the maps on a textured quad, for Blender, Unity, Unreal and web viewers.
+"""``material.gltf`` and ``material.glb``: the maps on a textured quad, for Blender, Unity, Unreal and web viewers.
 
 Geometry
 --------
@@ -60,7 +60,11 @@ Metallic (0) and Normal (via a Normal Map node) are linked. Since Blender 4.0
 its scalar "Specular" (``F0 / 0.08`` in luminance) and "Specular Tint" and
 does not import anisotropy.
 
-Files are referenced by relative URI; geometry goes to ``material.bin``.
+``material.gltf`` references its files by relative URI, geometry in
+``material.bin`` (:func:`write_gltf`; whole inside the result folder or
+zip). ``material.glb`` (:func:`write_glb`) is the same document as one
+self-contained binary glTF, the textures embedded as 8-bit PNGs: the
+one-file download.
 
 Examples
 --------
@@ -157,8 +161,65 @@ def write_gltf(folder, shape, textures, *, tileable=False, name="material"):
     bin_path = folder / f"{name}.bin"
     bin_path.write_bytes(blob)
     roles = [r for r in TEXTURE_ROLES if r in textures]
+    images = [pygltflib.Image(uri=textures[r], mimeType=pygltflib.IMAGEPNG, name=r) for r in roles]
+    gltf = _document(shape, roles, images, accessors, views, pygltflib.Buffer(uri=bin_path.name, byteLength=len(blob)),
+                     tileable=tileable, name=name)
+    gltf_path = folder / f"{name}.gltf"
+    gltf_path.write_text(gltf.to_json(indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return {"gltf": gltf_path, "bin": bin_path}
+
+
+def write_glb(path, shape, textures, *, tileable=False, name="material"):
+    """Write a self-contained binary glTF: the quad and material of :func:`write_gltf`, textures embedded.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.glb`` file to write.
+    shape : (int, int)
+        (H, W) of the maps: the quad's aspect ratio.
+    textures : dict
+        Role -> PNG file bytes, for the roles of :func:`write_gltf`
+        (``anisotropy`` optional). They are stored in the binary chunk
+        (one bufferView each, ``mimeType`` image/png), so the file needs
+        nothing beside it.
+    tileable : bool
+        Sampler wrap mode: REPEAT for tileable maps, else CLAMP_TO_EDGE.
+    name : str
+        Node, mesh and material name.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    required = set(TEXTURE_ROLES) - {"anisotropy"}
+    if not required <= set(textures) or not set(textures) <= set(TEXTURE_ROLES):
+        raise ValueError(f"textures must map {sorted(required)} (and optionally 'anisotropy') to PNG bytes, "
+                         f"got {sorted(textures)}")
+    roles = [r for r in TEXTURE_ROLES if r in textures]
+    for role in roles:
+        if not isinstance(textures[role], bytes) or not textures[role].startswith(b"\x89PNG\r\n\x1a\n"):
+            raise ValueError(f"textures[{role!r}] must be the bytes of a PNG file")
+    blob, accessors, views = _geometry(quad_vertices(shape))
+    blob, images = bytearray(blob), []
+    for role in roles:
+        views.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(textures[role])))
+        images.append(pygltflib.Image(bufferView=len(views) - 1, mimeType=pygltflib.IMAGEPNG, name=role))
+        blob += textures[role]
+        blob += b"\0" * (-len(blob) % 4)
+    gltf = _document(shape, roles, images, accessors, views, pygltflib.Buffer(byteLength=len(blob)),
+                     tileable=tileable, name=name)
+    gltf.set_binary_blob(bytes(blob))
+    path = pathlib.Path(path)
+    path.write_bytes(b"".join(gltf.save_to_bytes()))
+    return path
+
+
+def _document(shape, roles, images, accessors, views, buffer, *, tileable, name):
+    """The glTF document of the textured quad (images given, in ``roles`` order)."""
     wrap = pygltflib.REPEAT if tileable else pygltflib.CLAMP_TO_EDGE
-    gltf = pygltflib.GLTF2(
+    return pygltflib.GLTF2(
         asset=pygltflib.Asset(version="2.0", generator=f"svbrdf-capture {server.__version__}"),
         scene=0,
         scenes=[pygltflib.Scene(nodes=[0])],
@@ -168,17 +229,14 @@ def write_gltf(folder, shape, textures, *, tileable=False, name="material"):
             indices=4, material=0, mode=pygltflib.TRIANGLES)])],
         materials=[_material(name, {role: i for i, role in enumerate(roles)})],
         textures=[pygltflib.Texture(sampler=0, source=i) for i in range(len(roles))],
-        images=[pygltflib.Image(uri=textures[r], mimeType=pygltflib.IMAGEPNG, name=r) for r in roles],
+        images=images,
         samplers=[pygltflib.Sampler(magFilter=pygltflib.LINEAR, minFilter=pygltflib.LINEAR_MIPMAP_LINEAR,
                                     wrapS=wrap, wrapT=wrap)],
         accessors=accessors,
         bufferViews=views,
-        buffers=[pygltflib.Buffer(uri=bin_path.name, byteLength=len(blob))],
-        extensionsUsed=[e for e in EXTENSIONS if e != "KHR_materials_anisotropy" or "anisotropy" in textures],
+        buffers=[buffer],
+        extensionsUsed=[e for e in EXTENSIONS if e != "KHR_materials_anisotropy" or "anisotropy" in roles],
     )
-    gltf_path = folder / f"{name}.gltf"
-    gltf_path.write_text(gltf.to_json(indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    return {"gltf": gltf_path, "bin": bin_path}
 
 
 def texture_wiring(path):

@@ -62,6 +62,25 @@ def write_png(path, image, *, bits=16):
     Path
         ``path``.
     """
+    path = pathlib.Path(path)
+    path.write_bytes(encode_png(image, bits=bits))
+    return path
+
+
+def encode_png(image, *, bits=16):
+    """The PNG file bytes of a [0, 1] float image (what :func:`write_png` writes).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) ndarray of float
+        Values in [0, 1] (clipped), RGB order.
+    bits : {8, 16}
+        Bit depth per channel.
+
+    Returns
+    -------
+    bytes
+    """
     if bits not in PNG_BITS:
         raise ValueError(f"bits must be one of {PNG_BITS}, got {bits!r}")
     image = np.asarray(image, np.float32)
@@ -72,10 +91,8 @@ def write_png(path, image, *, bits=16):
         codes = codes[..., ::-1]
     ok, data = cv2.imencode(".png", np.ascontiguousarray(codes))
     if not ok:
-        raise OSError(f"could not encode {path} as PNG")
-    path = pathlib.Path(path)
-    path.write_bytes(data.tobytes())
-    return path
+        raise OSError("could not encode the image as PNG")
+    return data.tobytes()
 
 
 def read_png(path):
@@ -121,8 +138,22 @@ def write_map_pngs(svbrdf, folder, *, bits=16, normal_convention="opengl"):
     dict
         Map name -> written Path (``anisotropy`` only when anisotropic).
     """
-    check_convention(normal_convention)
     folder = pathlib.Path(folder)
+    return {name: write_png(folder / f"{MAP_FILE_STEMS[name]}.png", image, bits=bits)
+            for name, image in map_images(svbrdf, normal_convention=normal_convention).items()}
+
+
+def map_images(svbrdf, *, normal_convention="opengl"):
+    """The [0, 1] images of the map PNGs, before quantisation (the table above).
+
+    Returns
+    -------
+    dict
+        Map name -> (H, W) or (H, W, 3) float32 image: ``diffuse``,
+        ``specular``, ``roughness``, ``normal`` and, when anisotropic,
+        ``anisotropy``.
+    """
+    check_convention(normal_convention)
     images = {
         "diffuse": encode_color(svbrdf.diffuse, srgb=True),
         "specular": encode_color(svbrdf.specular, srgb=True),
@@ -131,8 +162,7 @@ def write_map_pngs(svbrdf, folder, *, bits=16, normal_convention="opengl"):
     }
     if svbrdf.is_anisotropic:
         images["anisotropy"] = encode_anisotropy(svbrdf.anisotropy, svbrdf.anisotropy_rotation)
-    return {name: write_png(folder / f"{MAP_FILE_STEMS[name]}.png", image, bits=bits)
-            for name, image in images.items()}
+    return images
 
 
 def write_normal_png(svbrdf, path, *, bits=16, normal_convention="opengl"):

@@ -48,6 +48,7 @@ from server.capture import linear_to_srgb, luminance, srgb_to_linear
 from server.material import Camera, PointLight, flash_light, render
 
 from ._layout import encode_anisotropy, encode_color, encode_normal
+from ._size import reduced
 from .png import quantise, write_png
 
 PREVIEW_LIGHTS = {
@@ -249,21 +250,11 @@ def _downscaled(svbrdf, camera, max_side):
     """Maps and camera reduced so the long side is at most ``max_side`` (unchanged if already small)."""
     if max_side < 1:
         raise ValueError(f"max_side must be a positive integer, got {max_side!r}")
-    rows, cols = svbrdf.shape
-    factor = max_side / max(rows, cols)
-    if factor >= 1:
+    small = reduced(svbrdf, max_side)
+    if small is svbrdf:
         return svbrdf, camera
-    size = (max(1, round(cols * factor)), max(1, round(rows * factor)))
-    area = lambda a: cv2.resize(a, size, interpolation=cv2.INTER_AREA)
-    normal = area(svbrdf.normal)
-    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-    small = svbrdf.replace(
-        diffuse=area(svbrdf.diffuse), specular=area(svbrdf.specular), roughness=area(svbrdf.roughness),
-        normal=normal,
-        anisotropy=None if svbrdf.anisotropy is None else area(svbrdf.anisotropy),
-        anisotropy_rotation=None if svbrdf.anisotropy_rotation is None
-        else cv2.resize(svbrdf.anisotropy_rotation, size, interpolation=cv2.INTER_NEAREST))
-    return small, Camera(size[0], size[1], camera.focal_px * size[0] / cols, camera.distance)
+    rows, cols = small.shape
+    return small, Camera(cols, rows, camera.focal_px * cols / svbrdf.shape[1], camera.distance)
 
 
 def _row(panels):

@@ -14,7 +14,7 @@ def test_extra_images_and_results_land_in_folder_zip_and_manifest(tmp_path):
     maps = SVBRDF.constant((12, 16), diffuse=0.3, roughness=0.4)
     tile = SVBRDF.constant((6, 6), diffuse=0.6, roughness=0.2)
     confidence = np.linspace(0, 1, 12 * 16, dtype=np.float32).reshape(12, 16)
-    written = export_result(maps, tmp_path, extra_images={"confidence": confidence},
+    written = export_result(maps, tmp_path, formats=("png16", "exr", "gltf"), extra_images={"confidence": confidence},
                             extra_results={"tile": tile})
     assert {"confidence.png", "confidence.exr", "tile/diffuse.png", "tile/svbrdf.json"} <= set(written)
     doc = json.loads((tmp_path / "svbrdf.json").read_text())
@@ -26,7 +26,8 @@ def test_extra_images_and_results_land_in_folder_zip_and_manifest(tmp_path):
 
 
 @pytest.mark.parametrize("images", [{"normal": np.zeros((4, 4))}, {"bad name": np.zeros((4, 4))},
-                                    {"confidence": np.full((4, 4), np.nan)}, {"confidence": np.zeros((4, 4, 2))}])
+                                    {"confidence": np.full((4, 4), np.nan)}, {"confidence": np.zeros((4, 4, 2))},
+                                    {"confidence": np.zeros((4, 5))}])
 def test_bad_extras_are_rejected(tmp_path, images):
     with pytest.raises(ValueError, match="extra"):
         export_result(SVBRDF.constant((4, 4)), tmp_path, extra_images=images)

@@ -12,10 +12,9 @@ from server.material import SVBRDF
 from .conftest import SHAPE, assert_maps_close, random_svbrdf
 
 ISO_FILES = ["diffuse.png", "specular.png", "roughness.png", "normal.png",
-             "diffuse.exr", "specular.exr", "roughness.exr", "normal.exr",
-             "metallicRoughness.png", "material.gltf", "material.bin",
+             "metallicRoughness.png", "material.gltf", "material.bin", "material.glb",
              "preview_relight.png", "preview_maps.png", "svbrdf.json"]
-ANISO_FILES = ISO_FILES + ["anisotropy.png", "anisotropy.exr", "anisotropy_rotation.exr"]
+ANISO_FILES = ISO_FILES + ["anisotropy.png"]
 
 
 def test_default_layout_and_zip(maps, camera, tmp_path):
@@ -26,7 +25,7 @@ def test_default_layout_and_zip(maps, camera, tmp_path):
     assert list(written)[-2:] == ["svbrdf.json", "result.zip"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(written)
     with zipfile.ZipFile(written["result.zip"]) as archive:
-        assert sorted(archive.namelist()) == sorted(files)
+        assert sorted(archive.namelist()) == sorted(set(files) - {"material.glb"})
         assert archive.read("svbrdf.json") == (tmp_path / "svbrdf.json").read_bytes()
         assert archive.testzip() is None
     doc = json.loads((tmp_path / "svbrdf.json").read_text())
@@ -36,14 +35,25 @@ def test_default_layout_and_zip(maps, camera, tmp_path):
     assert doc["gltf"]["textures"]["metallic_roughness"] == "metallicRoughness.png"
     assert doc["gltf"]["specular_color_factor"] == pytest.approx(25.0)
     encodings = {f["path"]: f["encoding"] for entry in doc["maps"].values() for f in entry["files"]}
-    assert encodings["diffuse.png"] == "srgb" and encodings["diffuse.exr"] == "linear"
-    assert encodings["normal.png"] == "normal_opengl"
+    assert encodings["diffuse.png"] == "srgb" and encodings["normal.png"] == "normal_opengl"
     if maps.is_anisotropic:
-        assert encodings["anisotropy.png"] == "khr_anisotropy" and encodings["anisotropy_rotation.exr"] == "radians"
+        assert encodings["anisotropy.png"] == "khr_anisotropy"
+    assert doc["export"] == {"max_side": 2048, "size": {"width": SHAPE[1], "height": SHAPE[0]},
+                             "full_size": {"width": SHAPE[1], "height": SHAPE[0]}, "glb": "material.glb",
+                             "zip": "result.zip", "full_resolution_zip": None}
+
+
+def test_exr_layout_and_encodings(aniso, tmp_path):
+    written = export_result(aniso, tmp_path, formats=("png16", "exr", "gltf"))
+    exrs = ["diffuse.exr", "specular.exr", "roughness.exr", "normal.exr", "anisotropy.exr", "anisotropy_rotation.exr"]
+    assert set(exrs) <= set(written) and set(exrs) <= set(zipfile.ZipFile(written["result.zip"]).namelist())
+    doc = json.loads((tmp_path / "svbrdf.json").read_text())
+    encodings = {f["path"]: f["encoding"] for entry in doc["maps"].values() for f in entry["files"]}
+    assert encodings["diffuse.exr"] == "linear" and encodings["anisotropy_rotation.exr"] == "radians"
 
 
 def test_read_back_exact_from_exr(maps, tmp_path):
-    export_result(maps, tmp_path, zip=False)
+    export_result(maps, tmp_path, formats=("png16", "exr", "gltf"), zip=False)
     got = read_maps(tmp_path)
     assert_maps_close(got, maps, None)
     assert got.model == "ggx"
@@ -70,7 +80,7 @@ def test_exr_wins_over_png(aniso, tmp_path):
 
 
 def test_directx_export(aniso, tmp_path):
-    written = export_result(aniso, tmp_path, normal_convention="directx", zip=False)
+    written = export_result(aniso, tmp_path, formats=("png16", "exr", "gltf"), normal_convention="directx", zip=False)
     assert "normal_opengl.png" in written
     gl = png.read_png(tmp_path / "normal_opengl.png").astype(np.int64)
     dx = png.read_png(tmp_path / "normal.png").astype(np.int64)
