@@ -22,17 +22,34 @@ is the same integral with :math:`P = w(x) e^{-i\\omega^T x}`.
 
 Quadrature
 ----------
-The monitor is tiled by square-ish *coarse cells* (``cell_m``). Each cell
-emits the exact cell average of the pattern (the wave's box average,
-``sinc(omega1 d1 / 2) sinc(omega2 d2 / 2)``, times the window at the cell
-centre), and the integrand's smooth part is taken at the cell centre. The
-specular lobe of a glossy texel is far narrower than a cell, so per texel a
-block of ``fine_cells`` x ``fine_cells`` coarse cells around the mirror point
-of its true normal is integrated again on a ``fine_sub`` times finer grid, and
-the specular term of those coarse cells is left out; the diffuse term stays on
-the coarse grid. The sum is exact as cells shrink; the tests check the
-convergence against a much finer uniform grid. Pattern sums over the fine
-block are separable DFTs (two matrix products).
+Per texel, the monitor is covered by a tensor grid of nodes ``u_a`` x ``v_b``
+that runs from edge to edge and is *graded* around the mirror point
+(u0, v0) of the texel's true normal (:class:`_GradedGrid`): the node density
+at a distance d from it is ``1 / (beta sqrt(a^2 + d^2)) + 1 / cell_m``, so
+the spacing is about ``h0 = beta a`` at the peak, about ``beta d`` in the
+lobe's tails and at most ``cell_m`` far away, with ``beta = 2 / fine_cells``
+and ``h0 = min(cell_m / fine_sub, 0.1 alpha D)`` (alpha the GGX width, D the
+distance to the mirror point: the peak gets ~13 nodes across its width
+whatever the roughness). A fixed node count per axis (the largest any texel
+needs) keeps the work vectorised; a texel with less to resolve gets a
+proportionally finer grid. The integrand (BRDF, cosines, emission, window)
+is evaluated at the nodes, diffuse and specular alike, and interpolated
+linearly along each axis; the pattern's plane wave is integrated *exactly*
+against the interpolant (a Filon rule: each node's weight is the transform
+of its hat function, :func:`_hat_weights`), so the error is that of the
+interpolation, ~c h^2 on the smooth grid map at every frequency, rather
+than growing with the frequency times the cell size as for a midpoint
+rule; Richardson extrapolation against every other node cancels that term
+(:func:`_richardson_weights`). ``cell_m`` must stay below half the shortest
+pattern wavelength (6.6 mm at frequency 40 on a 53 cm monitor). The
+per-texel sums are separable DFTs (float32 matrix products over v, then a
+weighted sum over u).
+
+The default (6 mm, ``fine_cells`` 8, ``fine_sub`` 8) is within 0.5 % *per
+coefficient* (each coefficient of at least 1 % of DC; smaller ones within
+0.5 % of 1 % of DC) of a twice finer, 4x more finely graded grid for
+roughness >= 0.1 (tests; docs/fourier.md, "Simulator convergence", has
+the table and a comparison with the former uniform midpoint scheme).
 
 Noise (:func:`capture`): each of the four part photos of a frequency gets
 Gaussian read noise and shot noise (variance ``shot * I``), plus a constant
@@ -52,7 +69,7 @@ from .patterns import FREQUENCIES, PART_SIGNS
 from .rig import Rig
 
 
-def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fine_cells=6, fine_sub=6,
+def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fine_cells=8, fine_sub=8,
              chunk=64):
     """Noise-free measurements of a material on the rig, and the DC (window-only) image.
 
@@ -66,11 +83,14 @@ def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fi
     frequencies : (J, 2) array_like
         Pattern frequencies (default all 37).
     cell_m : float
-        Coarse cell size on the monitor (metres).
-    fine_cells, fine_sub : int
-        Size of the per-texel fine block (coarse cells per side) and its subdivision.
+        Largest node spacing on the monitor (metres), far from the specular peak.
+    fine_cells : float
+        The spacing grows back from the peak's to ``cell_m`` over about
+        ``fine_cells / 2`` spacings of ``cell_m`` on either side (grading 2 / fine_cells).
+    fine_sub : float
+        The spacing at the mirror point is at most ``cell_m / fine_sub`` (finer for glossy texels).
     chunk : int
-        Texels integrated at a time (memory ~ chunk x cells x 100 bytes).
+        Texels integrated at a time (memory ~ chunk x nodes x 150 bytes).
 
     Returns
     -------
@@ -88,21 +108,23 @@ def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fi
     if pts.shape != material.shape + (3,):
         raise ValueError(f"points must have shape {material.shape + (3,)}, got {pts.shape}")
     freq = np.asarray(frequencies, np.float64).reshape(-1, 2)
-    if not cell_m > 0 or int(fine_cells) < 1 or int(fine_sub) < 1:
-        raise ValueError("cell_m must be positive, fine_cells and fine_sub at least 1")
-    grid = _Grid(rig, cell_m, int(fine_cells), int(fine_sub))
+    if not (cell_m > 0 and fine_cells > 0 and fine_sub >= 1 and int(chunk) >= 1):
+        raise ValueError("cell_m and fine_cells must be positive, fine_sub and chunk at least 1, got "
+                         f"{cell_m!r}, {fine_cells!r}, {fine_sub!r}, {chunk!r}")
     freq_all = np.vstack([freq, [[0.0, 0.0]]])
     rows, cols = material.shape
     n = rows * cols
     flat = {name: arr.reshape(n, -1) for name, arr in material.maps().items()}
     p = pts.reshape(n, 3)
+    normal = _unit(flat["normal"].astype(np.float64))
+    alpha = roughness_to_alpha(flat["roughness"][:, 0]).b
+    grid = _GradedGrid(rig, p, normal, alpha, float(cell_m), 2.0 / float(fine_cells), float(fine_sub))
     out = np.zeros((n, len(freq_all), 3), np.complex128)
     fast = material.model == "ggx" and not material.is_anisotropic
-    coarse_b = grid.coarse_pattern(freq_all)                                     # (n_c, J)
     for start in range(0, n, int(chunk)):
         sl = slice(start, min(n, start + int(chunk)))
         sub = {k: v[sl] for k, v in flat.items()}
-        out[sl] = _integrate(material, sub, p[sl], rig, grid, freq_all, coarse_b, fast)
+        out[sl] = _integrate(material, sub, p[sl], normal[sl], alpha[sl], rig, grid.nodes(sl), freq_all, fast)
     out = out.reshape(rows, cols, len(freq_all), 3) * rig.radiance
     return out[:, :, :-1], out[:, :, -1].real
 
@@ -173,39 +195,92 @@ def simulate_measurements(material, rig, points, *, rng=None, frequencies=FREQUE
     return Measurements(noisy, frequencies, points, sigma, valid)
 
 
-class _Grid:
-    """Coarse cells and the fine sub-grid of the monitor."""
+class _GradedGrid:
+    """Per-texel node positions (monitor u and v, metres), graded around each texel's mirror point.
 
-    def __init__(self, rig, cell_m, fine_cells, fine_sub):
+    The node density at a distance d from the mirror point is
+    ``1 / (beta sqrt(a^2 + d^2)) + 1 / cell_m``: spacing ``~beta a`` at the
+    peak, ``~beta d`` in the lobe's tails and at most ``cell_m`` far away. Its
+    integral ``G(d) = asinh(d / a) / beta + d / cell_m`` is smooth, so the
+    nodes are a smooth map of equally spaced ones (Richardson extrapolation
+    relies on that).
+    """
+
+    def __init__(self, rig, p, normal, alpha, cell_m, beta, fine_sub):
+        wo = _unit(np.asarray(rig.eye) - p)
+        refl = 2 * (normal * wo).sum(-1, keepdims=True) * normal - wo
+        nd = refl @ rig.normal
+        tau = ((np.asarray(rig.monitor_centre) - p) @ rig.normal) / np.where(nd < -1e-9, nd, -1e-9)
+        tau = np.maximum(tau, 0.0)
+        hit = p + tau[:, None] * refl - np.asarray(rig.monitor_centre)
         width, height = rig.monitor_size_m
-        self.nu = max(fine_cells, int(round(width / cell_m)))
-        self.nv = max(fine_cells, int(round(height / cell_m)))
-        self.hu, self.hv = width / self.nu, height / self.nv
-        self.width, self.height = width, height
-        self.k, self.sub = fine_cells, fine_sub
-        self.rig = rig
-        u = (np.arange(self.nu) + 0.5) * self.hu - width / 2
-        v = (np.arange(self.nv) + 0.5) * self.hv - height / 2
-        uu, vv = np.meshgrid(u, v, indexing="ij")                                 # (nu, nv)
-        self.cu, self.cv = uu.reshape(-1), vv.reshape(-1)
-        self.centres = self.world(self.cu, self.cv)                               # (n_c, 3)
-        self.area = self.hu * self.hv
+        self.half = (width / 2, height / 2)
+        self.centre = (np.clip(hit @ np.asarray(rig.monitor_u), -width / 2, width / 2),
+                       np.clip(hit @ np.asarray(rig.monitor_v), -height / 2, height / 2))
+        distance = np.where(tau > 0, tau, np.linalg.norm(np.asarray(rig.monitor_centre) - p, axis=-1))
+        self.a = np.clip(_PEAK * alpha * distance, 1e-6, cell_m / fine_sub) / beta
+        self.cell, self.beta = cell_m, beta
+        self.count = [2 * int(np.ceil(np.max(self._g(c + half, self.a) + self._g(half - c, self.a)) / 2)) + 1
+                      for c, half in zip(self.centre, self.half)]
 
-    def world(self, u, v):
-        rig = self.rig
-        return (np.asarray(rig.monitor_centre) + np.asarray(u)[..., None] * np.asarray(rig.monitor_u)
-                + np.asarray(v)[..., None] * np.asarray(rig.monitor_v))
+    def _g(self, d, a):
+        """Node-count measure from the peak to a distance d >= 0."""
+        return np.arcsinh(d / a) / self.beta + d / self.cell
 
-    def box(self, freq, du, dv):
-        """Box-average factor of exp(-i w.x) over a du x dv (metres) cell."""
-        s = self.rig.scale
-        return np.sinc(freq[:, 0] * s * du / (2 * np.pi)) * np.sinc(freq[:, 1] * s * dv / (2 * np.pi))
+    def _g_inv(self, g, a):
+        d = g * self.cell                        # an upper bound; Newton on the concave G then climbs from below
+        for _ in range(40):
+            d = np.maximum(d - (self._g(d, a) - g) / (1 / (self.beta * np.sqrt(a * a + d * d)) + 1 / self.cell), 0)
+        return d
 
-    def coarse_pattern(self, freq):
-        s = self.rig.scale
-        x = s * np.stack([self.cu, self.cv], axis=-1)
-        w = _window(x, self.rig.window_sigma)
-        return w[:, None] * np.exp(-1j * (x @ freq.T)) * self.box(freq, self.hu, self.hv)[None, :]
+    def nodes(self, sl):
+        """((n, Nu), (n, Nv)) node coordinates of the texels ``sl``, each from edge to edge."""
+        out = []
+        a = self.a[sl, None]
+        for centre, half, count in zip(self.centre, self.half, self.count):
+            lo, hi = self._g(centre[sl, None] + half, a), self._g(half - centre[sl, None], a)
+            t = -lo + (lo + hi) * np.linspace(0.0, 1.0, count)[None]
+            d = np.sign(t) * self._g_inv(np.abs(t), a)
+            out.append(np.clip(centre[sl, None] + d, -half, half))
+        return tuple(out)
+
+
+_PEAK = 0.1
+"""Node spacing at a texel's mirror point as a fraction of alpha x distance (the GGX peak's width on the monitor
+is ~1.3 alpha x distance)."""
+
+
+def _richardson_weights(nodes, k):
+    """Filon weights (n, N, J) of an odd node row (n, N), Richardson-extrapolated from every other node.
+
+    The linear-interpolation error of a smooth integrand on a smoothly graded
+    grid is ~c h^2, so ``(4 W_h - W_2h) / 3`` cancels it (Romberg's step).
+    """
+    phase = np.exp(-1j * nodes[..., None] * k)                                    # (n, N, J)
+    w = 4 * _hat_weights(nodes, k, phase)
+    w[:, ::2] -= _hat_weights(nodes[:, ::2], k, phase[:, ::2])
+    return w / 3
+
+
+def _hat_weights(nodes, k, phase):
+    """Transforms of the hat functions of a node row: (n, N) nodes, (J,) wavenumbers (1/m) -> (n, N, J).
+
+    ``W[a, j] = int hat_a(u) exp(-i k_j u) du``, hat_a the piecewise-linear
+    function that is 1 at node a and 0 at the others, over [u_0, u_N-1];
+    ``phase`` is ``exp(-i k u_a)``.
+    """
+    h = np.diff(nodes, axis=-1)[..., None]                                        # (n, N-1, 1)
+    x = h * k
+    small = np.abs(x) < 0.05
+    xs = np.where(small, 1.0, x)
+    c, s = np.cos(xs), np.sin(xs)
+    # A(x) = int_0^1 t exp(-i x t) dt; the other end's share is exp(-i x) conj(A(x))
+    a = np.where(small, 0.5 - x * x / 8 - 1j * (x / 3 - x ** 3 / 30),
+                 ((c + xs * s - 1) + 1j * (xs * c - s)) / (xs * xs)) * h
+    w = np.zeros(nodes.shape + (len(k),), np.complex128)
+    w[..., :-1, :] = phase[..., 1:, :] * np.conj(a)                               # node a, segment to its right
+    w[..., 1:, :] += phase[..., :-1, :] * a                                       # node a + 1, segment to its left
+    return w
 
 
 def _window(x, sigma):
@@ -259,67 +334,31 @@ def _brdf_terms(material, sub, wi, wo, cos_i, alpha):
     return f * np.maximum(cos_i, 0)[..., None]
 
 
-def _integrate(material, sub, p, rig, grid, freq, coarse_b, fast):
+def _integrate(material, sub, p, normal, alpha, rig, nodes, freq, fast):
+    """Measurements (n, J, 3) of texels ``p`` (n, 3) on their graded node grids ``nodes``."""
     n = len(p)
-    normal = _unit(sub["normal"].astype(np.float64))
+    u, v = nodes                                                                  # (n, Nu), (n, Nv)
+    nu, nv = u.shape[1], v.shape[1]
     wo = _unit(np.asarray(rig.eye) - p)
-    alpha = roughness_to_alpha(sub["roughness"][:, 0]).b
-    rho_d = sub["diffuse"].astype(np.float64)
-    f0 = sub["specular"].astype(np.float64)
-    # the per-texel fine block: coarse cells around the mirror point of the true normal
-    refl = 2 * (normal * wo).sum(-1, keepdims=True) * normal - wo
-    nd = refl @ rig.normal
-    tau = ((np.asarray(rig.monitor_centre) - p) @ rig.normal) / np.where(nd < -1e-9, nd, -1e-9)
-    hit = p + np.maximum(tau, 0)[:, None] * refl - np.asarray(rig.monitor_centre)
-    hu, hv = hit @ np.asarray(rig.monitor_u), hit @ np.asarray(rig.monitor_v)
-    i0 = np.clip(np.floor((hu + grid.width / 2) / grid.hu).astype(int) - grid.k // 2, 0, grid.nu - grid.k)
-    j0 = np.clip(np.floor((hv + grid.height / 2) / grid.hv).astype(int) - grid.k // 2, 0, grid.nv - grid.k)
-    ci = np.arange(grid.nu * grid.nv) // grid.nv
-    cj = np.arange(grid.nu * grid.nv) % grid.nv
-    in_block = ((ci[None] >= i0[:, None]) & (ci[None] < i0[:, None] + grid.k)
-                & (cj[None] >= j0[:, None]) & (cj[None] < j0[:, None] + grid.k))
-    # coarse grid: diffuse everywhere, specular outside the fine block
-    positions = np.broadcast_to(grid.centres, (n,) + grid.centres.shape)
-    wi, cos_i, cos_o, emit, lit = _transport(rig, p, normal, wo, positions, grid.area)
-    keep = ~in_block
+    uu = np.broadcast_to(u[:, :, None], (n, nu, nv)).reshape(n, -1)
+    vv = np.broadcast_to(v[:, None, :], (n, nu, nv)).reshape(n, -1)
+    positions = (np.asarray(rig.monitor_centre) + uu[..., None] * np.asarray(rig.monitor_u)
+                 + vv[..., None] * np.asarray(rig.monitor_v))
+    wi, cos_i, cos_o, emit, lit = _transport(rig, p, normal, wo, positions, 1.0)
+    emit = emit * _window(rig.scale * np.stack([uu, vv], -1), rig.window_sigma)
     if fast:
         s1, s2 = _ggx_terms(wi, wo, cos_i, cos_o, alpha)
-        diffuse = np.where(lit, cos_i, 0.0) * emit / np.pi
-        yd = diffuse @ coarse_b
-        y1 = (s1 * emit * keep) @ coarse_b
-        y2 = (s2 * emit * keep) @ coarse_b
-        out = rho_d[:, None, :] * yd[..., None] + f0[:, None, :] * y1[..., None] + y2[..., None]
+        terms = np.stack([np.where(lit, cos_i, 0.0) / np.pi, s1, s2], 1) * emit[:, None]   # (n, 3, m)
     else:
-        full = _brdf_terms(material, sub, wi, wo, cos_i, alpha) * emit[..., None]
-        spec_only = _brdf_terms(material, {**sub, "diffuse": np.zeros_like(sub["diffuse"])}, wi, wo, cos_i,
-                                alpha) * emit[..., None]
-        full = full - spec_only * in_block[..., None]
-        out = np.einsum("nmk,mj->njk", full, coarse_b)
-    # fine blocks: the specular term on the sub-grid, summed as separable DFTs
-    kf = grid.k * grid.sub
-    du, dv = grid.hu / grid.sub, grid.hv / grid.sub
-    a = np.arange(kf)
-    u = (i0[:, None] * grid.hu - grid.width / 2) + (a[None] + 0.5) * du          # (n, kf)
-    v = (j0[:, None] * grid.hv - grid.height / 2) + (a[None] + 0.5) * dv
-    fine_pos = grid.world(np.repeat(u[:, :, None], kf, 2), np.repeat(v[:, None, :], kf, 1)).reshape(n, kf * kf, 3)
-    wi, cos_i, cos_o, emit, _ = _transport(rig, p, normal, wo, fine_pos, du * dv)
-    s = rig.scale
-    xw = s * np.stack([np.repeat(u[:, :, None], kf, 2), np.repeat(v[:, None, :], kf, 1)], -1).reshape(n, -1, 2)
-    emit = emit * _window(xw, rig.window_sigma)
-    e1 = np.exp(-1j * s * freq[:, 0, None] * (a[None] * du))                   # (J, kf)
-    e2 = np.exp(-1j * s * freq[:, 1, None] * (a[None] * dv))
-    phase = (np.exp(-1j * s * (freq[None, :, 0] * u[:, :1] + freq[None, :, 1] * v[:, :1]))
-             * grid.box(freq, du, dv)[None])                                     # (n, J)
-
-    def dft(g):
-        q = (g.reshape(n * kf, kf) @ e2.T).reshape(n, kf, -1)                    # sum over v index
-        return np.einsum("naj,ja->nj", q, e1) * phase
-
+        terms = np.moveaxis(_brdf_terms(material, sub, wi, wo, cos_i, alpha) * emit[..., None], 2, 1)
+    k = rig.scale * freq                                                          # (J, 2) wavenumbers (1/m)
+    w1, w2 = _richardson_weights(u, k[:, 0]), _richardson_weights(v, k[:, 1])     # (n, Nu, J), (n, Nv, J)
+    # the sum over v as real float32 matrix products per texel (BLAS; float32 is ~1e-6 relative here)
+    g = terms.reshape(n, -1, nv).astype(np.float32)                               # (n, C Nu, Nv)
+    w2_real = np.concatenate([w2.real, w2.imag], -1).astype(np.float32)           # (n, Nv, 2J)
+    q = np.stack([g[i] @ w2_real[i] for i in range(n)]).reshape(n, -1, nu, 2, len(k)).astype(np.float64)
+    y = np.einsum("ncaj,naj->njc", q[..., 0, :] + 1j * q[..., 1, :], w1)         # (n, J, C)
     if fast:
-        s1, s2 = _ggx_terms(wi, wo, cos_i, cos_o, alpha)
-        out += f0[:, None, :] * dft(s1 * emit)[..., None] + dft(s2 * emit)[..., None]
-    else:
-        spec = _brdf_terms(material, {**sub, "diffuse": np.zeros_like(sub["diffuse"])}, wi, wo, cos_i,
-                           alpha) * emit[..., None]
-        out += np.stack([dft(spec[..., k]) for k in range(3)], axis=-1)
-    return out
+        rho_d, f0 = sub["diffuse"].astype(np.float64), sub["specular"].astype(np.float64)
+        return rho_d[:, None, :] * y[..., :1] + f0[:, None, :] * y[..., 1:2] + y[..., 2:3]
+    return y

@@ -26,8 +26,10 @@ def test_fast_ggx_path_equals_the_renderer_brdf():
     generic = fast.replace(anisotropy=np.zeros((3, 3)), anisotropy_rotation=np.zeros((3, 3)))
     z_fast, dc_fast = simulate(fast, rig, pts, frequencies=FEW, cell_m=0.02, fine_cells=3, fine_sub=3)
     z_gen, dc_gen = simulate(generic, rig, pts, frequencies=FEW, cell_m=0.02, fine_cells=3, fine_sub=3)
-    np.testing.assert_allclose(z_fast, z_gen, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(dc_fast, dc_gen, rtol=1e-9)
+    # equal to the float32 precision of the quadrature's sums (a formula difference would show at >= 1e-3)
+    scale = np.abs(dc_gen).max()
+    np.testing.assert_allclose(z_fast, z_gen, rtol=2e-6, atol=2e-6 * scale)
+    np.testing.assert_allclose(dc_fast, dc_gen, rtol=2e-6)
 
 
 def test_a_small_monitor_is_a_point_light():
@@ -54,14 +56,24 @@ def test_a_small_monitor_is_a_point_light():
         np.testing.assert_allclose(dc[r, c], want, rtol=5e-3)   # finite size: r^2 varies 0.5% over the panel
 
 
-@pytest.mark.parametrize("roughness", [0.08, 0.3])
-def test_quadrature_converges(roughness):
+def per_coefficient_error(z, reference, *, floor=0.01):
+    """Largest |z - reference| relative to each coefficient, floored at ``floor`` times the DC (index 0)."""
+    dc = np.abs(reference[..., :1, :])
+    return float(np.max(np.abs(z - reference) / np.maximum(np.abs(reference), floor * dc)))
+
+
+@pytest.mark.parametrize("roughness, tilt, f0", [(0.1, (0.0, 0.0), 0.9), (0.1, (0.15, 0.1), 0.04),
+                                                  (0.3, (-0.3, 0.2), 0.5), (0.7, (0.0, 0.0), 0.04)])
+def test_default_quadrature_is_within_half_a_percent_per_coefficient(roughness, tilt, f0):
+    """Every coefficient (of at least 1% of DC) within 0.5% of a grid twice as fine, graded 4 times finer."""
     rig = default_rig()
-    pts = sample_points((2, 2), 0.05)
-    mat = _material((2, 2), diffuse=0.5, specular=0.5, roughness=roughness)
-    z0, _ = simulate(mat, rig, pts, frequencies=FEW)
-    z1, _ = simulate(mat, rig, pts, frequencies=FEW, cell_m=0.003, fine_cells=8, fine_sub=8)
-    assert np.max(np.abs(z0 - z1)) < 0.006 * np.max(np.abs(z1))
+    pts = sample_points((2, 2), 0.05)[[0, 1], [0, 1]][None]
+    n = np.array([tilt[0], tilt[1], 1.0])
+    mat = SVBRDF(diffuse=np.full((1, 2, 3), 0.3), specular=np.full((1, 2, 3), f0), roughness=np.full((1, 2), roughness),
+                 normal=np.broadcast_to(n / np.linalg.norm(n), (1, 2, 3)).copy())
+    z0, _ = simulate(mat, rig, pts)
+    z1, _ = simulate(mat, rig, pts, cell_m=0.003, fine_cells=32, fine_sub=32)
+    assert per_coefficient_error(z0, z1) < 0.005
 
 
 def test_capture_recombines_and_cancels_ambient():
