@@ -18,7 +18,8 @@ the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 """
 
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
-from ._checks import DEFAULT_LIMITS, CheckLimits, Issue, check_flash_photo, check_pair, validate_capture
+from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
+                      check_flash_photo, check_pair, check_photo, validate_capture)
 from ._colour import linear_to_srgb, luminance, srgb_to_linear
 from ._decode import DEFAULT_MAX_PIXELS, heif_supported, load_photo
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
@@ -61,6 +62,12 @@ __all__ = [
     "Issue",
     "CheckLimits",
     "DEFAULT_LIMITS",
+    "ROLES",
+    "PhotoCheck",
+    "BLUR_SCALES",
+    "BLUR_FLOOR",
+    "blur_px",
+    "check_photo",
     "check_flash_photo",
     "check_pair",
     "validate_capture",

@@ -1,4 +1,4 @@
-"""Input checks: is this capture good enough to reconstruct from?
+r"""Input checks: is this capture good enough to reconstruct from?
 
 The checks report structured :class:`Issue` findings rather than raising, so
 a client can show every problem at once; :func:`validate_capture` raises the
@@ -14,8 +14,8 @@ code                      severity         measure (``Issue.value``)
 ``clipped_highlight``     warning, error   area fraction with a channel >= ``clip_level``
 ``highlight_off_centre``  warning          distance of the brightest blurred spot from
                                            the centre over the half-diagonal
-``blurred``               warning, error   blur effect (Crete-Roffet et al. 2007),
-                                           0 sharp to 1 blurred
+``blurred``               warning, error   estimated blur, pixels at the analysis
+                                           size (:func:`blur_px`)
 ``flash_not_fired``       warning          none: EXIF Flash contradicts the photo's role
 ``size_mismatch``         error            relative aspect-ratio difference of the pair
 ``not_aligned``           error            alignment residual over the long side, or
@@ -24,6 +24,30 @@ code                      severity         measure (``Issue.value``)
 
 Measures are taken on the photo scaled down to ``analysis_side`` pixels
 (long side), so they describe what a method working at about that size sees.
+:func:`check_photo` checks one photo in its role and returns the measures
+with the issues: job submission (:func:`validate_capture`) and the web
+page's photo check (``POST /api/v1/checks``) both go through it.
+
+The blur measure (:func:`blur_px`) estimates the Gaussian blur of the
+photo, in pixels at the analysis size, from the image's own gradient
+energy after two further blurs. For a natural image, whose power spectrum
+falls as :math:`1/k^2`, the gradient energy after a Gaussian blur of
+:math:`t` on top of the photo's own blur :math:`b` is
+:math:`E(t) \propto 1 / \sqrt{b^2 + t^2}`, so with
+:math:`R^2 = E(t_2) / E(t_1)`
+
+.. math::
+
+    b = \sqrt{\frac{R^2 t_2^2 - t_1^2}{1 - R^2}}
+
+(:data:`BLUR_SCALES` = (2, 4) px). Energy below :data:`BLUR_FLOOR`, about
+a fifteenth of one 8-bit code step per pixel, counts as no detail, so JPEG
+blocking and noise in a strongly blurred photo do not read as sharpness.
+The estimate rises with the blur: on the repository's 14 real photos,
+blurred by a Gaussian of sigma 0 / 2 / 4 / 8 / 16 px and saved as JPEG, it
+is at most 3.4 px sharp and at least 6.5 px at sigma 8 (tests/capture).
+Blur effect (Crete-Roffet et al. 2007, [1]_), the measure used before, fell
+again above sigma 4 on JPEG photos and passed sigma 8 as sharp.
 
 Examples
 --------
@@ -48,9 +72,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import typing
+
 import cv2
 import numpy as np
-from skimage.measure import blur_effect
 
 from ._align import Alignment, align_pair
 from ._colour import linear_to_srgb, luminance
@@ -64,7 +89,17 @@ from ._errors import (
 )
 from ._photo import Photo
 
-__all__ = ["Issue", "CheckLimits", "DEFAULT_LIMITS", "check_flash_photo", "check_pair", "validate_capture"]
+__all__ = ["Issue", "CheckLimits", "DEFAULT_LIMITS", "PhotoCheck", "ROLES", "BLUR_SCALES", "BLUR_FLOOR", "blur_px",
+           "check_photo", "check_flash_photo", "check_pair", "validate_capture"]
+
+ROLES = ("flash", "noflash")
+"""The roles of a photo in a capture."""
+
+BLUR_SCALES = (2.0, 4.0)
+"""Standard deviations (pixels at the analysis size) of the two further blurs of :func:`blur_px`."""
+
+BLUR_FLOOR = 1e-6
+"""Gradient energy per pixel (sRGB units squared) added to both energies of :func:`blur_px`: the no-detail floor."""
 
 SEVERITIES = ("warning", "error")
 _ERRORS = {
@@ -165,8 +200,8 @@ class CheckLimits:
     clip_error: float = 0.15
     off_centre_warning: float = 0.8
     off_centre_contrast: float = 0.25
-    blur_warning: float = 0.6
-    blur_error: float = 0.8
+    blur_warning: float = 4.5
+    blur_error: float = 9.0
     max_aspect_difference: float = 0.01
     max_residual: float = 0.004
     min_correlation: float = 0.1
@@ -221,8 +256,7 @@ def _too_small(photo, min_side, role):
     )]
 
 
-def _too_dark(lum, limits, role):
-    level = float(np.percentile(lum, 99))
+def _too_dark(level, limits, role):
     if level >= limits.dark_level:
         return []
     advice = "Turn the flash on and make sure nothing covers it." if role == "flash" else "Add more light."
@@ -233,8 +267,7 @@ def _too_dark(lum, limits, role):
     )]
 
 
-def _clipped(photo, limits):
-    fraction = float((photo.linear.max(axis=2) >= limits.clip_level).mean())
+def _clipped(fraction, limits):
     if fraction < limits.clip_warning:
         return []
     severity = "error" if fraction >= limits.clip_error else "warning"
@@ -273,12 +306,42 @@ def _off_centre(lum, limits):
     )]
 
 
-def _blurred(lum, limits, role):
-    encoded = linear_to_srgb(lum)
-    if min(encoded.shape) < 16 or float(encoded.std()) < 1e-3:
-        return []  # no content to judge sharpness by
-    value = float(blur_effect(encoded))
-    if not np.isfinite(value) or value < limits.blur_warning:
+def blur_px(image):
+    """Estimated Gaussian blur of an image, in its pixels (the module docstring).
+
+    Parameters
+    ----------
+    image : (M, N) ndarray
+        Grey image, display-encoded (sRGB) values in [0, 1].
+
+    Returns
+    -------
+    float
+        The blur's standard deviation in pixels, 0 for a sharp image; it
+        rises with the blur.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> sharp = cv2.GaussianBlur(rng.uniform(0, 1, (256, 256)).astype(np.float32), (0, 0), 1.0)
+    >>> blurred = cv2.GaussianBlur(sharp, (0, 0), 6.0)
+    >>> blur_px(sharp) < 3 < blur_px(blurred)
+    True
+    """
+    image = np.asarray(image, np.float32)
+    t1, t2 = BLUR_SCALES
+    energy = lambda t: _gradient_energy(cv2.GaussianBlur(image, (0, 0), t, borderType=cv2.BORDER_REFLECT))
+    ratio = min((energy(t2) + BLUR_FLOOR) / (energy(t1) + BLUR_FLOOR), 1.0 - 1e-9)
+    return float(np.sqrt(max(ratio * t2**2 - t1**2, 0.0) / (1.0 - ratio)))
+
+
+def _gradient_energy(image):
+    rows, cols = np.gradient(image)
+    return float(np.mean(rows * rows + cols * cols))
+
+
+def _blurred(value, limits, role):
+    if value is None or value < limits.blur_warning:
         return []
     severity = "error" if value >= limits.blur_error else "warning"
     return [Issue(
@@ -287,6 +350,14 @@ def _blurred(lum, limits, role):
         "focus). Hold the phone steady, tap the screen to focus on the surface, and take it again.",
         value, limits.blur_error if severity == "error" else limits.blur_warning, role,
     )]
+
+
+def _blur_measure(lum):
+    """:func:`blur_px` of the analysis luminance, or None where there is no content to judge sharpness by."""
+    encoded = linear_to_srgb(lum)
+    if min(encoded.shape) < 16 or float(encoded.std()) < 1e-3:
+        return None
+    return round(blur_px(encoded), 3)
 
 
 def _flash_tag(photo, role):
@@ -300,8 +371,69 @@ def _flash_tag(photo, role):
     return [Issue("flash_not_fired", "warning", message, None, None, role)]
 
 
+class PhotoCheck(typing.NamedTuple):
+    """What :func:`check_photo` found.
+
+    Attributes
+    ----------
+    issues : list of Issue
+        The findings, errors and warnings.
+    measures : dict
+        What was measured: ``width``, ``height``, ``short_side`` (pixels),
+        ``luminance_p99`` (linear), and unless the photo was too small or
+        too dark ``blur_px`` (:func:`blur_px`, None without content to
+        judge by) and for a flash photo ``clipped_fraction``.
+    """
+
+    issues: list
+    measures: dict
+
+
+def check_photo(photo, role="flash", *, min_side=None, limits=None):
+    """Check one photo of a capture in its role: the per-photo part of :func:`validate_capture`.
+
+    Parameters
+    ----------
+    photo : Photo
+    role : {"flash", "noflash"}
+        A flash photo is also checked for clipping, an off-centre highlight
+        and its EXIF flash tag; a no-flash photo for its flash tag.
+    min_side : int, optional
+        Smallest acceptable short side (pixels); default
+        ``limits.min_side_flash_only`` for a flash photo,
+        ``limits.min_side_pair`` for a no-flash photo.
+    limits : CheckLimits, optional
+        Thresholds; default :data:`DEFAULT_LIMITS`.
+
+    Returns
+    -------
+    PhotoCheck
+        Issues with codes ``too_small``, ``too_dark`` (when either, nothing
+        else is measured), ``clipped_highlight``, ``highlight_off_centre``,
+        ``blurred``, ``flash_not_fired``, and the measures.
+    """
+    photo, limits = _photo(photo, "photo"), _limits(limits)
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    if min_side is None:
+        min_side = limits.min_side_flash_only if role == "flash" else limits.min_side_pair
+    measures = {"width": photo.width, "height": photo.height, "short_side": min(photo.width, photo.height)}
+    issues = _too_small(photo, min_side, role)
+    lum = _analysis_luminance(photo, limits.analysis_side)
+    measures["luminance_p99"] = float(np.percentile(lum, 99))
+    issues += _too_dark(measures["luminance_p99"], limits, role)
+    if issues:
+        return PhotoCheck(issues, measures)
+    measures["blur_px"] = _blur_measure(lum)
+    if role == "flash":
+        measures["clipped_fraction"] = float((photo.linear.max(axis=2) >= limits.clip_level).mean())
+        issues += _clipped(measures["clipped_fraction"], limits) + _off_centre(lum, limits)
+    issues += _blurred(measures["blur_px"], limits, role) + _flash_tag(photo, role)
+    return PhotoCheck(issues, measures)
+
+
 def check_flash_photo(photo, *, min_side=None, limits=None):
-    """Check a flash photo.
+    """Check a flash photo (the issues of :func:`check_photo` in the ``"flash"`` role).
 
     Parameters
     ----------
@@ -321,14 +453,7 @@ def check_flash_photo(photo, *, min_side=None, limits=None):
         the photo is fine. When it is too small or too dark nothing else is
         measured.
     """
-    photo, limits = _photo(photo, "photo"), _limits(limits)
-    min_side = limits.min_side_flash_only if min_side is None else min_side
-    issues = _too_small(photo, min_side, "flash")
-    lum = _analysis_luminance(photo, limits.analysis_side)
-    issues += _too_dark(lum, limits, "flash")
-    if issues:
-        return issues
-    return _clipped(photo, limits) + _off_centre(lum, limits) + _blurred(lum, limits, "flash") + _flash_tag(photo, "flash")
+    return check_photo(photo, "flash", min_side=min_side, limits=limits).issues
 
 
 def check_pair(flash, noflash, *, alignment=None, min_side=None, limits=None, **align_options):
@@ -358,12 +483,7 @@ def check_pair(flash, noflash, *, alignment=None, min_side=None, limits=None, **
     flash, noflash, limits = _photo(flash, "flash"), _photo(noflash, "noflash"), _limits(limits)
     if alignment is not None and not isinstance(alignment, Alignment):
         raise ValueError(f"alignment must be an Alignment, got {type(alignment).__name__}")
-    min_side = limits.min_side_pair if min_side is None else min_side
-    issues = _too_small(noflash, min_side, "noflash")
-    lum = _analysis_luminance(noflash, limits.analysis_side)
-    issues += _too_dark(lum, limits, "noflash")
-    if not issues:
-        issues += _blurred(lum, limits, "noflash") + _flash_tag(noflash, "noflash")
+    issues = check_photo(noflash, "noflash", min_side=min_side, limits=limits).issues
     aspect_f, aspect_n = flash.width / flash.height, noflash.width / noflash.height
     difference = abs(aspect_f / aspect_n - 1.0)
     if difference > limits.max_aspect_difference:

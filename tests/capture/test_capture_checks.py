@@ -63,7 +63,7 @@ def test_dim_photo_is_too_dark(synth):
     assert ("too_dark", "error") in codes(check_flash_photo(dim))
 
 
-@pytest.mark.parametrize("sigma, severity", [(2.5, "warning"), (6.0, "error")])
+@pytest.mark.parametrize("sigma, severity", [(6.0, "warning"), (12.0, "error")])
 def test_blurred_photo(synth, sigma, severity):
     blurred = Photo.from_array(cv2.GaussianBlur(synth.flash_photo((128, 128)), (0, 0), sigma))
     issues = check_flash_photo(blurred)
