@@ -314,7 +314,7 @@ def read_maps(folder, *, normal_convention=None):
     SVBRDF
         With ``model`` from the manifest (``"ggx"`` without one) and
         ``metadata`` holding the manifest's provenance sections (capture,
-        method, timings, quality, conversion, ...) and ``albedo_scale``.
+        method, timings, quality, conversion, ...), ``albedo_scale`` and ``units``.
 
     Raises
     ------
@@ -338,6 +338,7 @@ def read_maps(folder, *, normal_convention=None):
     if doc is not None:
         metadata = {k: v for k, v in doc.items() if k not in GENERATED_KEYS}
         metadata["albedo_scale"] = doc["conventions"]["albedo_scale"]
+        metadata["units"] = doc["conventions"]["units"]
     return SVBRDF(**maps, model=doc["model"] if doc else "ggx", metadata=metadata)
 
 

@@ -8,10 +8,12 @@ folder explains itself. Top-level keys (all written by :func:`build_manifest`):
 - ``model``: the BRDF model of the maps (``"ggx"`` for every export),
   ``size`` (``width``, ``height``), ``anisotropic``.
 - ``conventions``: colour, normals (space, convention, encoding), roughness,
-  anisotropy, units, and ``albedo_scale`` (``calibrated`` and a ``note``;
-  uncalibrated by default: the flash power is unknown, so albedos are
-  relative; the capture stage normalises by EXIF exposure time x ISO where
-  present and says so in ``capture``).
+  anisotropy, ``units`` (camera heights by default; a method whose lengths
+  are metres, the rig, says so) and ``albedo_scale`` (``calibrated`` and a
+  ``note``; uncalibrated by default: the flash power is unknown, so albedos
+  are relative; the capture stage normalises by EXIF exposure time x ISO
+  where present and says so in ``capture``). Each is one statement: a
+  method replaces the default, nothing else in the manifest restates it.
 - ``maps``: map name -> ``{"files": [{"path", "format", "encoding",
   "channels", "bits"}], "clipped_fraction"}``; ``clipped_fraction`` is the
   share of values outside [0, 1] that the integer files had to clip.
@@ -61,6 +63,10 @@ DEFAULT_ALBEDO_SCALE = {
              "any exposure normalisation (EXIF exposure time x ISO) is stated by the capture section"),
 }
 
+DEFAULT_UNITS = ("world frame: sample plane z = 0, x along image columns, y up the image, z toward the camera; "
+                 "lengths in camera heights (d = 1)")
+"""``conventions.units`` of the photo methods (the flash geometry of docs/conventions.md)."""
+
 FILE_ENCODINGS = ("srgb", "linear", "normal_opengl", "normal_directx", "khr_anisotropy", "radians")
 """Allowed ``encoding`` of a file entry."""
 
@@ -91,7 +97,8 @@ def build_manifest(svbrdf, *, maps, files, normal_convention="opengl", gltf=None
     extra : dict, optional
         More manifest content, merged last (nested dicts merge key by key).
         An ``albedo_scale`` key, in ``extra`` or in the metadata, replaces
-        ``conventions.albedo_scale`` (it needs a boolean ``calibrated``).
+        ``conventions.albedo_scale`` (it needs a boolean ``calibrated``); a
+        ``units`` key (a string) replaces ``conventions.units``.
 
     Returns
     -------
@@ -102,6 +109,7 @@ def build_manifest(svbrdf, *, maps, files, normal_convention="opengl", gltf=None
     extra = check_extra(to_jsonable(dict(extra or {})), "manifest_extra")
     rows, cols = svbrdf.shape
     albedo_scale = extra.pop("albedo_scale", metadata.pop("albedo_scale", DEFAULT_ALBEDO_SCALE))
+    units = extra.pop("units", metadata.pop("units", DEFAULT_UNITS))
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -110,7 +118,7 @@ def build_manifest(svbrdf, *, maps, files, normal_convention="opengl", gltf=None
         "model": svbrdf.model,
         "size": {"width": cols, "height": rows},
         "anisotropic": svbrdf.is_anisotropic,
-        "conventions": _conventions(normal_convention, albedo_scale),
+        "conventions": _conventions(normal_convention, albedo_scale, units),
         "maps": maps,
         "files": list(files),
         **({"gltf": gltf} if gltf is not None else {}),
@@ -213,7 +221,7 @@ def to_jsonable(value):
     return str(value)
 
 
-def _conventions(normal_convention, albedo_scale):
+def _conventions(normal_convention, albedo_scale, units):
     if normal_convention not in NORMAL_CONVENTIONS:
         raise ValueError(f"normal_convention must be one of {NORMAL_CONVENTIONS}, got {normal_convention!r}")
     return {
@@ -231,8 +239,7 @@ def _conventions(normal_convention, albedo_scale):
         "anisotropy": ("KHR_materials_anisotropy: alpha_t = alpha + (1 - alpha) * s^2 along the tangent, "
                        "alpha_b = alpha; tangent angle counter-clockwise from +X toward +Y (up the image)"),
         "image_origin": "row 0 = top of the sample (world +y) = glTF v 0",
-        "units": ("world frame: sample plane z = 0, x along image columns, y up the image, z toward the "
-                  "camera; lengths in camera heights (d = 1)"),
+        "units": units,
         "albedo_scale": albedo_scale,
     }
 
@@ -272,6 +279,7 @@ _SCHEMA = _obj(
             "colour": _STR,
             "normals": _obj(required={"convention": ("enum", NORMAL_CONVENTIONS), "encoding": _STR}),
             "albedo_scale": _obj(required={"calibrated": _BOOL}),
+            "units": _STR,
         }),
         "maps": _obj(values=_obj(required={"files": ("list", _FILE)}, optional={"clipped_fraction": _NUM})),
         "files": ("list", ("path",)),

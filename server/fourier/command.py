@@ -110,7 +110,7 @@ def _simulate(args):
         check_output_file(out.with_name("rig.json"), (".json",), name="rig file")
     if args.truth:
         check_output_folder(args.truth, name="--truth")
-    rig = default_rig()
+    rig = default_rig(radiance_calibrated=True)           # the simulator's radiance is exact
     truth = SAMPLES[args.sample]((args.size, args.size), rng=args.seed)
     points = sample_points(truth.shape, 0.05)
     out.parent.mkdir(parents=True, exist_ok=True)

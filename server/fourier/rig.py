@@ -34,6 +34,10 @@ import numpy as np
 
 from .patterns import WINDOW_FRACTION
 
+RESULT_UNITS = ("world frame: sample plane z = 0, x along image columns, y up the image, z out of the sample; "
+                "lengths in metres")
+"""``conventions.units`` of a rig result's manifest."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Emission:
@@ -102,6 +106,10 @@ class Rig:
         Radiance of a white pixel along the normal, in the measurements' units.
     window_fraction : float
         Window sigma as a fraction of the half-extents (:func:`~server.fourier.patterns.window_sigma`).
+    radiance_calibrated : bool
+        Whether ``radiance`` was measured (the app's emission step against a
+        reference card of known albedo, or the simulator's own value): then
+        the solved albedos are absolute, else relative (:meth:`result_conventions`).
     """
 
     eye: tuple
@@ -113,6 +121,7 @@ class Rig:
     emission: Emission = Emission.cosine_power(0.0)
     radiance: float = 1.0
     window_fraction: float = WINDOW_FRACTION
+    radiance_calibrated: bool = False
 
     def __post_init__(self):
         vec = {}
@@ -141,6 +150,8 @@ class Rig:
             raise ValueError(f"radiance must be positive, got {self.radiance!r}")
         if not 0 < self.window_fraction <= 1:
             raise ValueError(f"window_fraction must be in (0, 1], got {self.window_fraction!r}")
+        if not isinstance(self.radiance_calibrated, bool):
+            raise ValueError(f"radiance_calibrated must be true or false, got {self.radiance_calibrated!r}")
         for name, v in vec.items():
             object.__setattr__(self, name, tuple(float(c) for c in v))
         object.__setattr__(self, "monitor_size_m", tuple(float(c) for c in size))
@@ -183,6 +194,22 @@ class Rig:
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
 
+    def result_conventions(self):
+        """The result manifest's statements for maps solved on this rig: ``albedo_scale`` and ``units``.
+
+        One statement each (:func:`server.export.build_manifest` puts them under
+        ``conventions``): albedos are absolute exactly when ``radiance_calibrated``,
+        and lengths are metres.
+        """
+        if self.radiance_calibrated:
+            note = ("absolute: the rig's white radiance was calibrated (against a reference card of known "
+                    "albedo, or exactly known in a simulation), so albedos are reflectances")
+        else:
+            note = ("relative: the rig's white radiance was not calibrated, so albedos are known up to one "
+                    "common factor (the ratio of the true white radiance to the rig's radiance value)")
+        return {"albedo_scale": {"calibrated": self.radiance_calibrated, "note": note},
+                "units": RESULT_UNITS}
+
     def to_dict(self):
         """JSON-ready description (``Rig.from_dict`` inverts it)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -201,7 +228,8 @@ class Rig:
 
 
 def default_rig(*, camera_deg=45.0, camera_distance_m=0.5, monitor_deg=45.0, monitor_distance_m=0.35,
-                monitor_size_m=(0.531, 0.299), monitor_px=(1920, 1080), emission_exponent=2.0, radiance=1.0):
+                monitor_size_m=(0.531, 0.299), monitor_px=(1920, 1080), emission_exponent=2.0, radiance=1.0,
+                radiance_calibrated=False):
     """A 24-inch 16:9 monitor and a camera on opposite sides of the sample, facing each other's mirror image.
 
     The camera looks at the origin from ``camera_deg`` off the normal on the -y
@@ -215,7 +243,8 @@ def default_rig(*, camera_deg=45.0, camera_distance_m=0.5, monitor_deg=45.0, mon
     centre = monitor_distance_m * np.array([0.0, np.sin(b), np.cos(b)])
     return Rig(eye=tuple(eye), monitor_centre=tuple(centre), monitor_u=(1.0, 0.0, 0.0),
                monitor_v=(0.0, -np.cos(b), np.sin(b)), monitor_size_m=monitor_size_m, monitor_px=monitor_px,
-               emission=Emission.cosine_power(emission_exponent), radiance=radiance)
+               emission=Emission.cosine_power(emission_exponent), radiance=radiance,
+               radiance_calibrated=radiance_calibrated)
 
 
 def sample_points(shape, size_m):

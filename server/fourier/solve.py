@@ -199,8 +199,7 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
     info["confidence_s"] = time.perf_counter() - t_conf
     info["time_s"] = time.perf_counter() - start
     svbrdf = to_svbrdf(u)
-    svbrdf.metadata.update(method="fourier", scale=("albedos are absolute when rig.radiance is the calibrated "
-                                                    "white radiance; relative otherwise"))
+    svbrdf.metadata.update(method="fourier", **rig.result_conventions())
     images = {"confidence": confidence}
     if fit_kurtosis:
         images["kurtosis"] = np.clip(np.exp(u[..., KURTOSIS]) / 2, 0, 1).astype(np.float32)

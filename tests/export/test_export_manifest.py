@@ -152,3 +152,32 @@ def test_to_jsonable_handles_exif_values():
     assert out == {"ExposureTime": 1 / 60, "ISO": 100, "Gain": 0.5, "Make": "Phone", "Size": [3, 4],
                    "Matrix": [[1.0, 0.0], [0.0, 1.0]], "Bad": None, "7": None}
     json.dumps(out, allow_nan=False)
+
+
+@pytest.mark.parametrize("calibrated", [True, False])
+def test_rig_result_states_one_albedo_scale_and_metres(tmp_path, maps, calibrated):
+    """A rig result's manifest: units in metres, one albedo-scale statement; written, read back, validated."""
+    from server.export import export_result, read_maps
+    from server.fourier import default_rig
+
+    conventions = default_rig(radiance_calibrated=calibrated).result_conventions()
+    rig_maps = maps.replace(metadata={"method": {"name": "fourier"}, **conventions})
+    export_result(rig_maps, tmp_path / "a", formats=("png16",), zip=False)
+    doc = manifest.read_manifest(tmp_path / "a" / "svbrdf.json")
+    assert doc["conventions"]["albedo_scale"] == conventions["albedo_scale"]
+    assert doc["conventions"]["albedo_scale"]["calibrated"] is calibrated
+    assert doc["conventions"]["albedo_scale"]["note"].startswith("absolute" if calibrated else "relative")
+    assert doc["conventions"]["units"] == conventions["units"] and "metres" in doc["conventions"]["units"]
+    text = json.dumps({k: v for k, v in doc.items() if k != "conventions"})
+    assert "scale" not in doc and "absolute" not in text and "relative" not in text and "camera heights" not in text
+    export_result(read_maps(tmp_path / "a"), tmp_path / "b", formats=("png16",), zip=False)
+    again = manifest.read_manifest(tmp_path / "b" / "svbrdf.json")
+    assert again["conventions"] == doc["conventions"]
+
+
+def test_photo_results_keep_camera_heights(doc):
+    assert "camera heights" in doc["conventions"]["units"] and doc["conventions"]["units"] == manifest.DEFAULT_UNITS
+    bad = copy.deepcopy(doc)
+    bad["conventions"]["units"] = 1
+    with pytest.raises(ManifestError, match="conventions.units"):
+        manifest.validate_manifest(bad)

@@ -12,6 +12,8 @@ def test_simulate_then_solve(tmp_path, capsys):
     assert cli.main(["rig", "solve", str(data), "-o", str(tmp_path / "result")]) == 0
     manifest = json.loads((tmp_path / "result" / "svbrdf.json").read_text())
     assert manifest["method"]["name"] == "fourier"
+    assert manifest["conventions"]["albedo_scale"]["calibrated"] is True and "scale" not in manifest
+    assert "metres" in manifest["conventions"]["units"]
     assert (tmp_path / "result" / "confidence.png").is_file() and (tmp_path / "result" / "result.zip").is_file()
     assert "solved in" in capsys.readouterr().out
 

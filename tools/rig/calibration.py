@@ -201,8 +201,9 @@ def texel_homography(k, sample_pose, board, shape, size_m):
 
 
 def make_rig(geometry, monitor_px, emission, radiance):
-    """The calibrated :class:`Rig`."""
-    return Rig(monitor_px=tuple(monitor_px), emission=emission, radiance=radiance, **geometry)
+    """The calibrated :class:`Rig` (its white radiance measured: the solved albedos are absolute)."""
+    return Rig(monitor_px=tuple(monitor_px), emission=emission, radiance=radiance, radiance_calibrated=True,
+               **geometry)
 
 
 def _gray8(image):
