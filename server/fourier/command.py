@@ -171,7 +171,7 @@ def _bench(args):
 def _upload(args):
     from tqdm import tqdm
 
-    from .session import pack_session
+    from .session import pack_session, upload_advice
 
     session = pathlib.Path(args.session)
     if not session.exists():
@@ -192,6 +192,9 @@ def _upload(args):
         archive = archive.getvalue()
     else:
         archive = session.read_bytes()
+    advice = upload_advice(len(archive))
+    if advice:
+        print(f"warning: {advice}", file=sys.stderr, flush=True)
     base = args.server.rstrip("/")
     headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
     body, content_type = _multipart({"options": options} if options is not None else {},

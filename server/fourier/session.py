@@ -3,20 +3,39 @@
 A session is one folder::
 
     session.json          the manifest (below)
-    photos/f00_p0.npy     part photo k of frequency j: f{j:02d}_p{k}.npy (float32 linear RGB)
-                          or .png / .tif (16-bit linear, as a raw converter writes it)
+    photos/f00_p0.png     part photo k of frequency j: f{j:02d}_p{k}.png, 16-bit linear RGB (the default;
+                          also .tif), or .npy (float32 linear RGB)
     ...
 
 ``session.json``::
 
-    {"version": 1,
+    {"version": 2,
      "rig": {...Rig.to_dict()...},
      "frequencies": [[0, 0], [1, 0], ...],
      "texels": {"shape": [H, W], "size_m": 0.05},
      "homography": [[...3 x 3...]],      # texel (col, row) -> photo pixel (x, y); identity if rectified
-     "white_level": 1.0,                 # photo value at which pixels saturate
-     "read_noise": 0.00025,              # photo noise standard deviation (same units)
-     "photos": {"0": ["photos/f00_p0.npy", ... 4 names], ...}}
+     "white_level": 65535,               # photo code at which pixels saturate
+     "black_level": 1024,                # photo code of no light
+     "read_noise": 0.00025,              # photo noise standard deviation, in units of white - black
+     "photos": {"0": ["photos/f00_p0.png", ... 4 names], ...}}
+
+**Photo values.** Reading turns a photo's codes into linear values
+``(code - black_level) / (white_level - black_level)``, so 1 is the
+saturation level, and flags codes at or above ``white_level`` as saturated;
+the rig's ``radiance`` and ``read_noise`` are in these units.
+:class:`SessionWriter` takes linear photos in the camera's units with the
+camera's saturation level ``white_level`` and stores them so: as 16-bit
+PNG codes (black level 1024, so read noise below black is kept, white level
+65535: steps of 1.6e-5 of white) or, with ``photo_format="npy"``, as float32
+values (black 0, white 1); it divides the rig's radiance and the read noise
+by the camera's white level likewise. Version 1 sessions (no black level,
+``white_level`` a photo value, integer photos read as code / max code) are
+still read.
+
+**Size.** A PNG session of 37 frequencies is 148 photos of 6 bytes a pixel
+before compression; noise fills the low bits, so the zip is ~70 % of that
+(docs/fourier.md, "Sessions on disk"). :func:`upload_advice` says when an
+archive exceeds the service's default upload limit and how to raise it.
 
 :func:`read_session` checks everything before loading (clear :class:`RigDataError`
 for a missing or unreadable file, a missing frequency, a bad manifest),
@@ -60,16 +79,32 @@ from .rig import Rig, sample_points
 MANIFEST = "session.json"
 _PHOTO_NAME = re.compile(r"photos/f\d{2,3}_p[0-3]\.(npy|png|tif|tiff)")
 """Accepted photo paths (relative, inside photos/: nothing from a manifest can point elsewhere)."""
-VERSION = 1
+VERSION = 2
+READ_VERSIONS = (1, 2)
+"""Session versions :func:`read_session` reads (1: no black level, white level as a photo value)."""
+PHOTO_FORMATS = {"png16": (".png", 1024, 65535), "npy": (".npy", 0.0, 1.0)}
+"""Photo formats :class:`SessionWriter` writes: file suffix, black level and white level (codes)."""
+DEFAULT_UPLOAD_LIMIT = 64 * 2**20
+"""The service's default upload limit (bytes; ``MAX_CONTENT_LENGTH``, raised with ``SVBRDF_MAX_CONTENT_LENGTH``)."""
 MAX_ARCHIVE_MEMBERS = 10_000
 """Most entries :func:`unpack_session` reads from an archive (a session of 37 frequencies has 149)."""
 _ZIP_METHODS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 """Member compressions accepted from outside: deflate bounds its output per read, bzip2 and LZMA do not."""
 
 
-def photo_name(j, k, ext=".npy"):
+def photo_name(j, k, ext=".png"):
     """Relative path of part photo k of frequency index j."""
     return f"photos/f{j:02d}_p{k}{ext}"
+
+
+def upload_advice(nbytes, *, limit=DEFAULT_UPLOAD_LIMIT):
+    """None if an archive of ``nbytes`` fits the upload limit, else a message saying how to raise it."""
+    if nbytes <= limit:
+        return None
+    need = 2 ** int(np.ceil(np.log2(nbytes)))
+    return (f"the session archive is {nbytes / 2**20:.0f} MiB, more than the {limit / 2**20:g} MiB a server "
+            f"accepts by default: start the server with SVBRDF_MAX_CONTENT_LENGTH={need} (bytes) or more, or "
+            "record a smaller texel grid")
 
 
 class SessionWriter:
@@ -88,38 +123,56 @@ class SessionWriter:
     homography : (3, 3) array_like, optional
         Texel (col, row) -> photo (x, y); identity when photos are already rectified.
     white_level, read_noise : float
-        Photo value at which pixels saturate; photo noise standard deviation.
+        The camera's saturation level and photo noise standard deviation, in
+        the units of the photos given to :meth:`add` (and of ``rig.radiance``).
+    photo_format : {"png16", "npy"}
+        16-bit linear PNG (default) or float32 ``.npy`` files (see the module notes).
     extra : dict, optional
         More manifest content (calibration results, camera, timings).
     """
 
     def __init__(self, folder, rig, *, frequencies=FREQUENCIES, shape, size_m, homography=None, white_level=1.0,
-                 read_noise=0.0, extra=None):
+                 read_noise=0.0, photo_format="png16", extra=None):
         self.folder = pathlib.Path(folder)
         if self.folder.exists():
             raise ValueError(f"session folder {self.folder} already exists")
         if not isinstance(rig, Rig):
             raise ValueError(f"rig must be a Rig, got {type(rig).__name__}")
+        if photo_format not in PHOTO_FORMATS:
+            raise ValueError(f"photo_format must be one of {sorted(PHOTO_FORMATS)}, got {photo_format!r}")
+        if not (np.isfinite(white_level) and white_level > 0):
+            raise ValueError(f"white_level must be positive, got {white_level!r}")
+        self.ext, black, white = PHOTO_FORMATS[photo_format]
+        self.white = float(white_level)
         self.tmp = self.folder.with_name(self.folder.name + ".part")
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         (self.tmp / "photos").mkdir(parents=True)
         self.frequencies = np.asarray(frequencies, np.float64).reshape(-1, 2)
-        self.manifest = {"version": VERSION, "rig": rig.to_dict(), "frequencies": self.frequencies.tolist(),
+        self.levels = (black, white)
+        self.manifest = {"version": VERSION, "rig": rig.replace(radiance=rig.radiance / self.white).to_dict(),
+                         "frequencies": self.frequencies.tolist(),
                          "texels": {"shape": [int(shape[0]), int(shape[1])], "size_m": float(size_m)},
                          "homography": (np.eye(3) if homography is None else np.asarray(homography)).tolist(),
-                         "white_level": float(white_level), "read_noise": float(read_noise), "photos": {},
-                         **(extra or {})}
+                         "white_level": white, "black_level": black, "read_noise": float(read_noise) / self.white,
+                         "photos": {}, **(extra or {})}
 
     def add(self, j, k, photo):
-        """Store part photo k (0..3) of frequency index j: (h, w, 3) linear float."""
+        """Store part photo k (0..3) of frequency index j: (h, w, 3) linear, in the camera's units."""
         photo = np.asarray(photo, np.float32)
         if photo.ndim != 3 or photo.shape[2] != 3:
             raise ValueError(f"photo must be (h, w, 3), got {photo.shape}")
         if not (0 <= j < len(self.frequencies) and 0 <= k < 4):
             raise ValueError(f"no part ({j}, {k}) in this session")
-        name = photo_name(j, k)
-        np.save(self.tmp / name, photo)
+        name = photo_name(j, k, self.ext)
+        black, white = self.levels
+        if self.ext == ".npy":
+            np.save(self.tmp / name, photo / np.float32(self.white))
+        else:
+            code = np.clip(np.round(black + photo / self.white * (white - black)), 0, 65535).astype(np.uint16)
+            if not cv2.imwrite(str(self.tmp / name), np.ascontiguousarray(code[..., ::-1]),
+                               [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                raise OSError(f"cannot write {self.tmp / name}")
         names = self.manifest["photos"].setdefault(str(j), [None] * 4)
         names[k] = name
 
@@ -167,8 +220,9 @@ def read_manifest(folder):
     for key in ("rig", "frequencies", "texels", "photos"):
         if key not in manifest:
             raise RigDataError("bad_manifest", f"{MANIFEST} lacks the {key!r} entry")
-    if manifest.get("version") != VERSION:
-        raise RigDataError("bad_manifest", f"{MANIFEST} has version {manifest.get('version')!r}, expected {VERSION}")
+    if manifest.get("version") not in READ_VERSIONS:
+        raise RigDataError("bad_manifest", f"{MANIFEST} has version {manifest.get('version')!r}, expected one of "
+                                           f"{list(READ_VERSIONS)}")
     return manifest
 
 
@@ -228,12 +282,16 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
         size_m = float(manifest["texels"]["size_m"])
         homography = np.asarray(manifest.get("homography", np.eye(3).tolist()), np.float64).reshape(3, 3)
         white = float(manifest.get("white_level", np.inf))
+        black = float(manifest.get("black_level", 0.0))
         read_noise = float(manifest.get("read_noise", 0.0))
     except (ValueError, TypeError, KeyError) as exc:
         raise RigDataError("bad_manifest", f"{MANIFEST}: {exc}") from None
     if len(shape) != 2 or min(shape) < 1 or not (np.isfinite(size_m) and size_m > 0):
         raise RigDataError("bad_manifest", f"{MANIFEST}: texels must have a shape [rows, cols] >= 1 and a "
                                            f"size_m > 0, got {manifest['texels']!r:.80}")
+    if manifest["version"] >= 2 and not (np.isfinite(white) and np.isfinite(black) and white > black):
+        raise RigDataError("bad_manifest", f"{MANIFEST}: white_level must be finite and above black_level, got "
+                                           f"{white!r} and {black!r}")
     if max_texels is not None and shape[0] * shape[1] > max_texels:
         raise RigDataError("too_many_texels", f"the session's texel grid {shape[0]} x {shape[1]} is larger than "
                                               f"the {max_texels} texels accepted: record a smaller grid")
@@ -245,9 +303,13 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
     saturated = np.zeros(shape + (len(freq),), bool)
     dc_sum = np.zeros(shape + (3,))
     for j, parts in enumerate(names):
-        parts = np.stack([_rectify(_load_photo(folder, name, max_pixels), homography, shape) for name in parts])
-        saturated[:, :, j] = np.any(parts >= white, axis=(0, 3))
-        z[:, :, j] = recombine(parts)
+        codes = [_load_photo(folder, name, max_pixels) for name in parts]
+        if manifest["version"] == 1:                          # codes as photo values, integer images scaled to 1
+            codes = [c / (np.iinfo(c.dtype).max if c.dtype.kind == "u" else 1) for c in codes]
+        codes = np.stack([_rectify(c.astype(np.float32), homography, shape) for c in codes])
+        saturated[:, :, j] = np.any(codes >= white, axis=(0, 3))
+        parts = codes if manifest["version"] == 1 else (codes - black) / (white - black)
+        z[:, :, j] = recombine(parts.astype(np.float32))
         dc_sum += parts.sum(0)
     meas_dc = dc_sum / len(freq) / 2                      # mean of I1 + I2: DC plus twice the ambient
     sigma = np.sqrt(np.maximum(2 * read_noise ** 2, 1e-4 * max(float(meas_dc.mean()), 1e-12) ** 2))
@@ -258,6 +320,7 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
 
 
 def _load_photo(folder, name, max_pixels):
+    """The stored codes of one photo: (h, w, 3) RGB, uint8 / uint16 from an image file, any number from .npy."""
     path = folder / name
     try:
         if path.suffix == ".npy":
@@ -279,7 +342,7 @@ def _load_photo(folder, name, max_pixels):
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             if img is None:
                 raise ValueError("not an image")
-            img = img[..., ::-1].astype(np.float32) / (65535.0 if img.dtype == np.uint16 else 255.0)
+            img = img[..., ::-1]
     except PIL.Image.DecompressionBombError:
         raise RigDataError("image_too_large", f"photo {name} has more than the {max_pixels / 1e6:g} megapixels "
                                               "accepted") from None
@@ -288,9 +351,9 @@ def _load_photo(folder, name, max_pixels):
             raise
         reason = "not a PNG or TIFF image" if isinstance(exc, PIL.UnidentifiedImageError) else exc
         raise RigDataError("bad_file", f"cannot read photo {name}: {reason}") from None
-    if img.ndim != 3 or img.shape[2] != 3 or not np.all(np.isfinite(img)):
+    if img.ndim != 3 or img.shape[2] != 3 or not (img.dtype.kind == "u" or np.all(np.isfinite(img))):
         raise RigDataError("bad_file", f"photo {name} must be a finite (h, w, 3) image, got shape {img.shape}")
-    return img.astype(np.float32)
+    return img
 
 
 def _check_pixels(name, size, max_pixels):

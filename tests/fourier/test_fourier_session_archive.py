@@ -20,9 +20,10 @@ FREQ = FREQUENCIES[:3]
 
 @pytest.fixture
 def tiny(tmp_path):
-    """A 4 x 4 session of 3 frequencies (random photos: these tests read files, they do not solve)."""
+    """A 4 x 4 session of 3 frequencies, float .npy photos (random: these tests read files, they do not solve)."""
     photos = np.random.default_rng(0).uniform(0.1, 0.5, (3, 4, 4, 4, 3)).astype(np.float32)
-    return write_session(tmp_path / "tiny", photos, default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05)
+    return write_session(tmp_path / "tiny", photos, default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05,
+                         photo_format="npy")
 
 
 def _zip(members, method=zipfile.ZIP_DEFLATED):

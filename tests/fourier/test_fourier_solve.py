@@ -173,7 +173,8 @@ def test_session_folder(rig, tmp_path):
     z, dc = simulate(truth, rig, sample_points(shape, 0.05), frequencies=freq, cell_m=0.02, fine_cells=3,
                      fine_sub=3)
     noisy, _, _, photos = capture(z, dc, ambient=0.05, return_photos=True)
-    folder = write_session(tmp_path / "s1", photos, rig, frequencies=freq, shape=shape, size_m=0.05)
+    folder = write_session(tmp_path / "s1", photos, rig, frequencies=freq, shape=shape, size_m=0.05,
+                           photo_format="npy")
     meas, rig_back = read_session(folder, required=freq)
     np.testing.assert_allclose(meas.z, noisy, atol=1e-6)
     assert rig_back == rig and meas.valid.all()
@@ -185,7 +186,7 @@ def test_session_folder(rig, tmp_path):
         read_session(folder, required=freq)
     assert info.value.code == "missing_file"
     with pytest.raises(ValueError, match="already exists"):
-        write_session(folder, photos, rig, frequencies=freq, shape=shape, size_m=0.05)
+        write_session(folder, photos, rig, frequencies=freq, shape=shape, size_m=0.05, photo_format="npy")
     (folder / "session.json").write_text("{")
     with pytest.raises(RigDataError) as info:
         read_session(folder)

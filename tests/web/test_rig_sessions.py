@@ -12,6 +12,7 @@ import socket
 import stat
 import zipfile
 
+import cv2
 import numpy as np
 import pytest
 import requests
@@ -63,15 +64,13 @@ def rezip(archive, *, drop=(), put=None, manifest=None, info=None):
 
 
 def _symlink():
-    member = zipfile.ZipInfo("photos/f00_p0.npy")
+    member = zipfile.ZipInfo("photos/f00_p0.png")
     member.external_attr = (stat.S_IFLNK | 0o777) << 16
     return member, "/etc/passwd"
 
 
-def _npy(shape):
-    buf = io.BytesIO()
-    np.save(buf, np.zeros(shape, np.float32))
-    return buf.getvalue()
+def _png(shape):
+    return cv2.imencode(".png", np.zeros(shape, np.uint16))[1].tobytes()
 
 
 # ---------------------------------------------------------------- refused uploads leave nothing behind
@@ -101,19 +100,19 @@ BAD_UPLOADS = {
     "not a zip": (lambda a: b"PK but not really " * 64, 415, "not_a_zip", "zip archive"),
     "traversal": (lambda a: rezip(a, put={"../evil.txt": "x"}), 422, "unsafe_path", "'..'"),
     "absolute path": (lambda a: rezip(a, put={"/etc/evil": "x"}), 422, "unsafe_path", "absolute"),
-    "symlink": (lambda a: rezip(a, drop={"photos/f00_p0.npy"}, info=_symlink()), 422, "unsafe_path", "links"),
+    "symlink": (lambda a: rezip(a, drop={"photos/f00_p0.png"}, info=_symlink()), 422, "unsafe_path", "links"),
     "missing manifest": (lambda a: rezip(a, drop={"session.json"}), 422, "missing_manifest", "session.json"),
-    "missing frequency file": (lambda a: rezip(a, drop={"photos/f05_p2.npy"}), 422, "missing_file", "f05_p2"),
+    "missing frequency file": (lambda a: rezip(a, drop={"photos/f05_p2.png"}), 422, "missing_file", "f05_p2"),
     "missing frequency": (lambda a: rezip(a, manifest=lambda m: (m["frequencies"].pop(), m["photos"].pop("36"))),
                           422, "missing_frequencies", "(40, -40)"),
     "saturated": (lambda a: rezip(a, manifest=lambda m: m.update(white_level=1e-6)), 422, "saturated",
                   "shorten the exposure"),
     "calibration": (lambda a: rezip(a, manifest=lambda m: m["rig"].update(eye=[0, 0, -0.5])), 422,
                     "calibration", "above the sample plane"),
-    "damaged photo": (lambda a: rezip(a, put={"photos/f03_p1.npy": b"\x93NUMPY junk"}), 422, "bad_file", "f03_p1"),
+    "damaged photo": (lambda a: rezip(a, put={"photos/f03_p1.png": b"\x89PNG junk"}), 422, "bad_file", "f03_p1"),
     "zip bomb": (lambda a: rezip(a, put={"photos/f99_p0.npy": bytes(8 * 2**20)}), 413, "archive_too_large",
                  "unpacks to"),
-    "photo bomb": (lambda a: rezip(a, put={"photos/f00_p0.npy": _npy((40, 40, 3))}), 413, "image_too_large",
+    "photo bomb": (lambda a: rezip(a, put={"photos/f00_p0.png": _png((40, 40, 3))}), 413, "image_too_large",
                    "40 x 40"),
     "texel grid": (lambda a: rezip(a, manifest=lambda m: m["texels"].update(shape=[17, 16])), 413,
                    "too_many_texels", "17 x 16"),

@@ -12,7 +12,7 @@ every screen as a PNG.
 Steps (:class:`Workflow`): camera intrinsics (ChArUco views), sample plane
 (the printed board where the sample goes), monitor pose (the board shown on
 the monitor), emission falloff (white reference card under monitor spots),
-capture (37 frequencies x 4 parts into a session folder,
+capture (37 frequencies x 4 parts into a session folder of 16-bit linear PNGs,
 :class:`server.fourier.session.SessionWriter`), solve
 and export through the one reconstruction pipeline (:func:`server.reconstruct.reconstruct`, method ``fourier``).
 """
@@ -30,7 +30,7 @@ import numpy as np
 
 from server.cli import CommandError
 from server.fourier import FREQUENCIES, RigDataError, Session, on_counts, pattern_parts
-from server.fourier.session import SessionWriter, read_session
+from server.fourier.session import SessionWriter, read_session, upload_advice
 from server.reconstruct import reconstruct
 
 from . import calibration
@@ -331,9 +331,12 @@ def run(camera, settings, out, *, display):
     display.wait("emission", "Emission falloff", [f"cos^{emission_exponent(emission):.2f} falloff, "
                                                   f"white radiance {radiance:.3f}"])
     t0 = time.perf_counter()
-    flow.capture()
+    folder = flow.capture()
+    nbytes = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+    advice = upload_advice(nbytes)
     display.wait("capture", "Capture done", [f"{len(settings.frequencies) * 4} photos in "
-                                             f"{time.perf_counter() - t0:.0f} s", "Solving next."])
+                                             f"{time.perf_counter() - t0:.0f} s, {nbytes / 2**20:.1f} MiB on disk",
+                                             *([f"To upload: {advice}."] if advice else []), "Solving next."])
     flow.solve()
     res = flow.state["result"]
     display.wait("done", "Done", [res.info["message"], f"Maps and material.gltf in {out / 'result'}",
