@@ -109,7 +109,7 @@ def add_reconstruction_arguments(parser, method):
 
     spec = METHODS[method]
     group = parser.add_argument_group(f"{method} options (also the API's options)")
-    for option in spec.options:
+    for option in spec.user_options:
         group.add_argument(*_option_flags(option), dest=_option_dest(option), default=None,
                            **_option_argparse(option))
     if spec.inputs == "photos":
@@ -136,8 +136,8 @@ def method_options(method, args):
     from server.methods import METHODS
 
     spec = METHODS[method]
-    given = {o.name: getattr(args, _option_dest(o)) for o in spec.options}
-    for option in spec.options:
+    given = {o.name: getattr(args, _option_dest(o)) for o in spec.user_options}
+    for option in spec.user_options:
         if option.syntax == "integers" and given[option.name] is not None and len(given[option.name]) == 1:
             given[option.name] = given[option.name][0]
     return spec.check_options({name: value for name, value in given.items() if value is not None})

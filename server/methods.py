@@ -44,7 +44,8 @@ import numbers
 
 import jsonschema
 
-__all__ = ["FitResult", "Option", "OptionError", "Method", "METHODS", "INPUTS", "KINDS"]
+__all__ = ["FitResult", "Option", "OptionError", "Method", "METHODS", "INPUTS", "KINDS", "EXPORT_OPTIONS",
+           "STAGE_LABELS"]
 
 INPUTS = ("photos", "session")
 """What a method reconstructs from: a flash (and no-flash) photo, or a rig session folder."""
@@ -215,7 +216,12 @@ class Method:
     description : str
         One line for users.
     options : tuple of Option
-        Everything a user may set.
+        The keyword options of the method's ``fit``. A user may also set
+        the :data:`EXPORT_OPTIONS` (:attr:`user_options`).
+    stages : dict
+        The stage names the method's ``fit`` reports through ``progress``,
+        in order, -> the stage in plain words for a person
+        (:meth:`stage_label`).
     """
 
     name: str
@@ -225,6 +231,7 @@ class Method:
     kind: str
     description: str
     options: tuple = ()
+    stages: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         if self.inputs not in INPUTS:
@@ -234,20 +241,48 @@ class Method:
 
     @property
     def option_names(self):
-        """The option names, in declaration order."""
+        """The names of the ``fit`` options, in declaration order."""
         return tuple(o.name for o in self.options)
 
+    @property
+    def user_options(self):
+        """Everything a user may set: the ``fit`` options, then :data:`EXPORT_OPTIONS` (the API's
+        ``options``, the command line's flags)."""
+        return self.options + EXPORT_OPTIONS
+
     def option(self, name):
-        """The :class:`Option` called ``name``."""
-        for option in self.options:
+        """The :class:`Option` called ``name`` (a ``fit`` or an export option)."""
+        for option in self.user_options:
             if option.name == name:
                 return option
         raise OptionError(name, f"unknown option {name!r} for method {self.name!r}; it accepts: "
-                                f"{', '.join(self.option_names) or 'none'}")
+                                f"{', '.join(o.name for o in self.user_options)}")
 
     def defaults(self):
-        """Option name -> default value."""
+        """``fit`` option name -> default value."""
         return {o.name: o.default for o in self.options}
+
+    def split_options(self, options):
+        """Checked options (:meth:`check_options`) as ``(fit options, export options)``.
+
+        The export options come back complete (defaults filled in), the
+        ``fit`` options as given.
+        """
+        options = self.check_options(options)
+        export = {o.name: options.pop(o.name, o.default) for o in EXPORT_OPTIONS}
+        return options, export
+
+    def stage_label(self, stage):
+        """The stage in plain words: the method's own (:attr:`stages`), a job's or the pipeline's
+        (:data:`STAGE_LABELS`), else the name made readable ("final_fit" -> "Final fit").
+
+        >>> METHODS["twoshot"].stage_label("transport")
+        'Matching the two photos'
+        >>> METHODS["oneshot"].stage_label("checks")
+        'Checking the photos'
+        """
+        stage = str(stage)
+        return self.stages.get(stage) or STAGE_LABELS.get(stage) or stage.replace("_", " ").capitalize()
 
     def check_options(self, options):
         """Validate options against the schema.
@@ -279,9 +314,9 @@ class Method:
         return dict(self.defaults(), **self.check_options(options))
 
     def json_schema(self):
-        """The options as one JSON Schema object (no other properties allowed)."""
+        """The user's options (:attr:`user_options`) as one JSON Schema object (no other properties allowed)."""
         return {"type": "object", "additionalProperties": False,
-                "properties": {o.name: o.json_schema() for o in self.options}}
+                "properties": {o.name: o.json_schema() for o in self.user_options}}
 
     def load(self):
         """The method's module (imported now; ImportError where it cannot load here)."""
@@ -393,8 +428,8 @@ ONESHOT_OPTIONS = (
     Option("rel_tol", _number(above=0, high=100), 1e-3, "early stop: least relative loss decrease per iteration"),
     Option("max_seconds", _number(above=0, high=86400, nullable=True), 240.0, "time limit of the optimisation "
            "(s; null = none), shared between the levels by their cost"),
-    Option("expand", _pair(_int(1, 16384), nullable=True), None, "(rows, cols) of the tiled maps in expanded/ "
-           "(default: the working photo's size)", syntax="size"),
+    Option("expand", _pair(_int(1, 16384), nullable=True), (2048, 2048), "(rows, cols) of the tiled maps in "
+           "expanded/ (null: the working photo's size)", syntax="size"),
     Option("rng", _SEED, 0, "random seed of the starting noise", flag="--seed"),
 )
 """Options of :func:`server.oneshot.fit`."""
@@ -412,15 +447,55 @@ FOURIER_OPTIONS = (
 )
 """Options of :func:`server.fourier.fit`."""
 
+EXPORT_OPTIONS = (
+    Option("full_resolution", _BOOL, False, "also export the maps at the photo's full resolution, as "
+           "result_full.zip (the result folder and result.zip hold them at 2048 px on the long side)"),
+    Option("exr", _BOOL, False, "also write float EXR maps (linear)"),
+)
+"""Options of the export (:func:`server.export.export_result`), the same for every method."""
+
+STAGE_LABELS = {
+    "queued": "Waiting for a free worker",
+    "starting": "Starting",
+    "checks": "Checking the photos",
+    "export": "Writing the maps",
+    "done": "Done",
+    "failed": "Stopped",
+}
+"""Stages of every job in plain words: the queue's, the pipeline's (:func:`server.reconstruct.reconstruct`)
+and the end; a method's own are its :attr:`Method.stages`."""
+
+TWOSHOT_STAGES = {
+    "align": "Aligning the two photos",
+    "transport": "Matching the two photos",
+    "initial_fit": "Fitting the material",
+    "refine": "Refining the texture",
+    "final_fit": "Fitting the material in detail",
+    "reverse": "Spreading the material over the photo",
+    "photometric": "Refining the maps pixel by pixel",
+    "output": "Finishing the maps",
+}
+"""Stages of :func:`server.twoshot.fit`, in order."""
+
+ONESHOT_STAGES = {
+    "setup": "Finding the highlight and the texture's scale",
+    "fit": "Fitting the material",
+    "result": "Finishing the tile",
+}
+"""Stages of :func:`server.oneshot.fit`, in order."""
+
+FOURIER_STAGES = {"solve": "Solving the rig's measurements"}
+"""Stages of :func:`server.fourier.fit`."""
+
 METHODS = {
     "twoshot": Method("twoshot", "server.twoshot", inputs="photos", needs_noflash=True, kind="pixel",
                       description="two-shot capture (flash + no-flash guide, stationary material; Publication II)",
-                      options=TWOSHOT_OPTIONS),
+                      options=TWOSHOT_OPTIONS, stages=TWOSHOT_STAGES),
     "oneshot": Method("oneshot", "server.oneshot", inputs="photos", needs_noflash=False, kind="tile",
                       description="one-shot capture (one flash photo, neural texture descriptor, tileable tile; "
-                                  "Publication III)", options=ONESHOT_OPTIONS),
+                                  "Publication III)", options=ONESHOT_OPTIONS, stages=ONESHOT_STAGES),
     "fourier": Method("fourier", "server.fourier", inputs="session", needs_noflash=False, kind="pixel",
                       description="monitor rig (a session of Fourier-pattern photos, any flat sample; "
-                                  "Publication I)", options=FOURIER_OPTIONS),
+                                  "Publication I)", options=FOURIER_OPTIONS, stages=FOURIER_STAGES),
 }
 """Reconstruction methods by name."""

@@ -16,7 +16,10 @@ and front the user came through (the method contract: :mod:`server.methods`):
    :class:`server.fourier.RigDataError`). Warnings travel with the result;
 3. run the method's ``fit``;
 4. export (:func:`server.export.export_result`) with the method's extra
-   images (e.g. a confidence map) and sub-results (e.g. a master tile).
+   images (e.g. a confidence map) and sub-results (e.g. a master tile):
+   maps at 2048 px on the long side, ``material.glb``, ``result.zip``, and
+   with the export options EXR maps (``exr``) and ``result_full.zip``
+   (``full_resolution``).
 """
 
 from __future__ import annotations
@@ -48,7 +51,9 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
     output : str or Path, optional
         Result folder to write; None skips the export.
     options : dict, optional
-        The method's options (:attr:`server.methods.Method.options`).
+        The method's options and the export options
+        (:attr:`server.methods.Method.user_options`: ``exr``,
+        ``full_resolution``).
     colorspace : {"srgb", "linear"}
         Encoding of the photo files.
     focal_35mm : float, optional
@@ -81,7 +86,7 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(METHODS)}")
     spec = METHODS[method]
-    options = spec.check_options(options)
+    options, export_options = spec.split_options(options)
     if spec.needs_noflash and noflash is None:
         raise ValueError(f"method {method!r} needs a no-flash photo as well as the flash photo")
     if spec.inputs == "session" and noflash is not None:
@@ -125,8 +130,10 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
         method_timings = info.pop("timings", {})
         extra = {"method": {"name": method, **info}, "capture": record,
                  "timings": dict(method_timings, **{k: round(v, 3) for k, v in timings.items()})}
+        formats = ("png16", "exr", "gltf") if export_options["exr"] else ("png16", "gltf")
         written = export_result(result.svbrdf, output, photo=photo, camera=camera, manifest_extra=extra,
-                                extra_images=result.extra_images, extra_results=result.extra_results)
+                                extra_images=result.extra_images, extra_results=result.extra_results,
+                                formats=formats, full_resolution=export_options["full_resolution"])
         timings["export_s"] = time.perf_counter() - export_started
     timings["total_s"] = time.perf_counter() - started
     result.info["timings"] = dict(result.info.get("timings", {}), **{k: round(v, 3) for k, v in timings.items()})

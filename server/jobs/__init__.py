@@ -17,15 +17,16 @@ With ``Settings(redis_url=...)`` the records and the queue live in Redis and
 """
 
 from .queue import EmbeddedConsumer, make_huey, start_embedded_consumer
-from .run import JobCancelled
-from .service import ID_PATTERN, TEXTURE_MAPS, Jobs
+from .run import JobCancelled, eta_s, stage_label
+from .service import DOWNLOADS, ID_PATTERN, TEXTURE_MAPS, Jobs
 from .settings import Settings
 from .submit import PHOTO_ROLES, SubmitError, default_method, method_catalogue
 from .store import FIELDS, FINAL_STATES, STATES, JobStore, RedisJobStore, SqliteJobStore, open_store
 from .worker import run_worker
 
 __all__ = [
-    "Jobs", "Settings", "SubmitError", "JobCancelled", "ID_PATTERN", "PHOTO_ROLES", "TEXTURE_MAPS", "default_method",
+    "Jobs", "Settings", "SubmitError", "JobCancelled", "ID_PATTERN", "PHOTO_ROLES", "TEXTURE_MAPS", "DOWNLOADS",
+    "eta_s", "stage_label", "default_method",
     "method_catalogue", "run_worker",
     "JobStore", "SqliteJobStore", "RedisJobStore", "open_store", "STATES", "FINAL_STATES", "FIELDS",
     "make_huey", "EmbeddedConsumer", "start_embedded_consumer",

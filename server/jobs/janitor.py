@@ -56,7 +56,7 @@ def reap(jobs, now=None):
 def _requeue(jobs, rec, detail):
     attempt = rec["attempt"] + 1
     if jobs.store.update(rec["id"], {"state": "queued", "stage": "queued", "attempt": attempt, "worker": None,
-                                     "progress": 0.0, "iteration": None, "detail": {"note": detail}},
+                                     "iteration": None, "expected_end_at": None, "detail": {"note": detail}},
                          attempt=rec["attempt"], states=(rec["state"],)) is None:
         return False
     jobs.tasks.run_job(rec["id"], attempt)

@@ -2,6 +2,18 @@
 
 Every method takes the same road (:func:`server.reconstruct.reconstruct`):
 the job's inputs are the stored photos or the unpacked session folder.
+
+Progress, as a person sees it:
+
+- ``progress`` is the pipeline's fraction of the whole run, kept from going
+  backwards: each write is the largest fraction reported so far in the
+  job's life (a requeued attempt starts from where the last one got);
+- ``stage`` is the code's name; its words for a person come from the
+  method (:meth:`server.methods.Method.stage_label`, :func:`stage_label`);
+- the estimated end (``expected_end_at``) is the time the run has taken
+  divided by its progress, from :data:`ETA_FROM` on, smoothed
+  exponentially (:data:`ETA_SMOOTHING`) because the stages' weights only
+  roughly follow their times; :func:`eta_s` turns it into seconds left.
 """
 
 from __future__ import annotations
@@ -19,12 +31,18 @@ from server.reconstruct import reconstruct
 
 from .submit import PHOTO_ROLES
 
-__all__ = ["JobCancelled", "run_job"]
+__all__ = ["JobCancelled", "run_job", "eta_s", "stage_label", "estimate_end", "ETA_FROM", "ETA_SMOOTHING"]
 
 log = logging.getLogger(__name__)
 
 PROGRESS_EVERY_S = 0.2
 """Least seconds between two progress writes of the same stage."""
+
+ETA_FROM = 0.1
+"""Least progress at which a time estimate is made (before it, the photos' checks dominate the time)."""
+
+ETA_SMOOTHING = 0.3
+"""Weight of the newest estimate of the end time against the previous one."""
 
 
 class JobCancelled(BaseException):
@@ -78,7 +96,7 @@ def _reconstruct(jobs, record, folder, scratch, beat):
     inputs = record["inputs"]
     job_id, attempt = record["id"], record["attempt"]
     settings = jobs.settings
-    last = {"stage": None, "at": 0.0}
+    last = {"stage": None, "at": 0.0, "progress": float(record["progress"] or 0.0), "end": None}
 
     def progress(stage, fraction, **details):
         if beat.lost.is_set():
@@ -89,7 +107,9 @@ def _reconstruct(jobs, record, folder, scratch, beat):
         last.update(stage=stage, at=now)
         detail = {k: v for k, v in details.items() if _json_scalar(v)} or None
         iteration = details.get("iteration")
-        fields = {"stage": str(stage), "progress": round(min(max(float(fraction), 0.0), 1.0), 4),
+        last["progress"] = max(last["progress"], round(min(max(float(fraction), 0.0), 1.0), 4))
+        last["end"] = estimate_end(record["started_at"], last["progress"], time.time(), last["end"])
+        fields = {"stage": str(stage), "progress": last["progress"], "expected_end_at": last["end"],
                   "iteration": iteration if isinstance(iteration, int) else None, "detail": detail}
         if jobs.store.update(job_id, fields, attempt=attempt, states=("running",)) is None:
             beat.lost.set()
@@ -124,9 +144,62 @@ def _reconstruct(jobs, record, folder, scratch, beat):
                         "message": f"The reconstruction failed unexpectedly ({type(error).__name__}: "
                                    f"{error}). Try again; if it fails again, report job {job_id}."})
     info = result.info
-    return {"state": "succeeded", "stage": "done", "progress": 1.0, "files": sorted(written),
+    return {"state": "succeeded", "stage": "done", "progress": 1.0, "expected_end_at": None, "files": sorted(written),
             "warnings": info.get("warnings", record["warnings"]), "timings": info.get("timings", {}),
             "detail": None}
+
+
+def estimate_end(started_at, progress, now, previous=None):
+    """The estimated end time of a run (UNIX seconds), or None before :data:`ETA_FROM`.
+
+    Parameters
+    ----------
+    started_at : float
+        When the run started (UNIX seconds).
+    progress : float
+        Its fraction done, in [0, 1].
+    now : float
+        The time of the report (UNIX seconds).
+    previous : float, optional
+        The last estimate, smoothed with the new one by :data:`ETA_SMOOTHING`.
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> estimate_end(100.0, 0.5, 160.0)
+    220.0
+    >>> estimate_end(100.0, 0.5, 160.0, previous=200.0)
+    206.0
+    >>> estimate_end(100.0, 0.05, 110.0) is None
+    True
+    """
+    if started_at is None or progress < ETA_FROM:
+        return previous
+    raw = started_at + (now - started_at) / progress
+    return round(raw if previous is None else previous + ETA_SMOOTHING * (raw - previous), 3)
+
+
+def eta_s(record, now=None):
+    """Estimated seconds left of a job: 0 once it succeeded, None when unknown (queued, failed, too early).
+
+    Never negative: a run past its estimated end has 0 left until its next report moves the estimate.
+    """
+    if record["state"] == "succeeded":
+        return 0.0
+    end = record.get("expected_end_at")
+    if record["state"] != "running" or end is None:
+        return None
+    return round(max(0.0, end - (time.time() if now is None else now)), 1)
+
+
+def stage_label(record):
+    """The job's stage in plain words (:meth:`server.methods.Method.stage_label` of its method)."""
+    spec = METHODS.get(record["method"])
+    stage = record["stage"] or "queued"
+    return spec.stage_label(stage) if spec is not None else str(stage).replace("_", " ").capitalize()
 
 
 def _json_scalar(value):
@@ -134,7 +207,7 @@ def _json_scalar(value):
 
 
 def _failed(error):
-    return {"state": "failed", "stage": "failed", "error": error, "detail": None}
+    return {"state": "failed", "stage": "failed", "error": error, "detail": None, "expected_end_at": None}
 
 
 class _Heartbeat:

@@ -41,13 +41,20 @@ from .settings import Settings
 from .store import open_store
 from .tasks import register_tasks
 
-__all__ = ["Jobs", "ID_PATTERN", "TEXTURE_MAPS"]
+__all__ = ["Jobs", "ID_PATTERN", "TEXTURE_MAPS", "DOWNLOADS"]
 
 ID_PATTERN = re.compile(r"[A-Za-z0-9_-]{24}")
 """Job ids: 24 URL-safe characters from :func:`secrets.token_urlsafe` (144 random bits)."""
 
-TEXTURE_MAPS = ("diffuse", "specular", "roughness", "normal", "anisotropy")
-"""Maps :meth:`Jobs.texture` serves as viewer textures."""
+TEXTURE_MAPS = ("diffuse", "specular", "roughness", "normal", "anisotropy", "confidence")
+"""Maps :meth:`Jobs.texture` serves as viewer textures (and the confidence map, white = trusted)."""
+
+DOWNLOADS = (
+    ("material.glb", "3D material (.glb) for Blender and glTF viewers"),
+    ("result.zip", "All maps as PNG files (.zip)"),
+    ("result_full.zip", "All maps at the photo's full resolution (.zip)"),
+)
+"""The downloads of a succeeded job, in the order offered (the first is the one-tap download): file, label."""
 
 
 class Jobs:
@@ -139,6 +146,21 @@ class Jobs:
         """
         return submit.submit_session(self, archive, options=options)
 
+    def check_photo(self, data, *, role="flash", method=None, colorspace="srgb"):
+        """Check one photo as :meth:`submit` would, without submitting (:func:`server.jobs.submit.check_upload`).
+
+        Returns
+        -------
+        dict
+            ``ok``, ``errors``, ``warnings`` and ``measures``.
+
+        Raises
+        ------
+        server.jobs.SubmitError
+            No photo, an unknown role, method or colorspace.
+        """
+        return submit.check_upload(self, data, role=role, method=method, colorspace=colorspace)
+
     def get(self, job_id):
         """The record of a job, or None (also for malformed ids)."""
         if not isinstance(job_id, str) or not ID_PATTERN.fullmatch(job_id):
@@ -169,6 +191,27 @@ class Jobs:
             return None
         path = self.jobs_dir / record["id"] / "result" / name
         return path if path.is_file() else None
+
+    def downloads(self, record):
+        """The downloads a succeeded job has, in :data:`DOWNLOADS` order.
+
+        Returns
+        -------
+        list of dict
+            ``{"name", "label", "bytes"}`` for each download file the result
+            holds (empty unless the job succeeded).
+        """
+        out = []
+        for name, label in DOWNLOADS:
+            path = self.result_file(record, name)
+            if path is not None:
+                out.append({"name": name, "label": label, "bytes": path.stat().st_size})
+        return out
+
+    def disk_bytes(self, job_id):
+        """Bytes a job's folder takes on disk now (inputs, result, viewer textures)."""
+        folder = self.jobs_dir / job_id
+        return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
 
     def texture(self, record, name, *, max_side=1024):
         """An 8-bit PNG of a result map, long side at most ``max_side``, for viewers on phones.

@@ -36,9 +36,11 @@ FINAL_STATES = ("succeeded", "failed")
 FIELDS = (
     "id", "state", "method", "options", "inputs", "created_at", "updated_at", "started_at", "finished_at",
     "stage", "progress", "iteration", "detail", "warnings", "timings", "error", "files", "attempt", "worker",
-    "heartbeat_at", "version",
+    "heartbeat_at", "version", "expected_end_at",
 )
-"""Keys of a job record. Times are UNIX seconds (float); ``progress`` is in [0, 1]."""
+"""Keys of a job record. Times are UNIX seconds (float); ``progress`` is in [0, 1] and never decreases
+over the job's life (a requeued attempt keeps it); ``expected_end_at`` is the running job's estimated end
+(:func:`server.jobs.run.eta_s`)."""
 
 
 def new_record(job_id, *, method, options, inputs, warnings, now=None):
@@ -65,7 +67,7 @@ def new_record(job_id, *, method, options, inputs, warnings, now=None):
         "created_at": now, "updated_at": now, "started_at": None, "finished_at": None,
         "stage": "queued", "progress": 0.0, "iteration": None, "detail": None,
         "warnings": list(warnings), "timings": {}, "error": None, "files": [],
-        "attempt": 1, "worker": None, "heartbeat_at": None, "version": 1,
+        "attempt": 1, "worker": None, "heartbeat_at": None, "version": 1, "expected_end_at": None,
     }
 
 

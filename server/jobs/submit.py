@@ -11,13 +11,14 @@ from __future__ import annotations
 import secrets
 import shutil
 
-from server.capture import CaptureError, load_photo, validate_capture
+from server.capture import DEFAULT_LIMITS, ROLES, CaptureError, check_photo, load_photo, validate_capture
 from server.fourier.session import unpack_session
 from server.methods import METHODS, OptionError
 
 from .store import new_record
 
-__all__ = ["SubmitError", "PHOTO_ROLES", "method_catalogue", "default_method", "submit_photos", "submit_session"]
+__all__ = ["SubmitError", "PHOTO_ROLES", "method_catalogue", "default_method", "submit_photos", "submit_session",
+           "check_upload", "decode_photo"]
 
 PHOTO_ROLES = {"flash": "Flash photo", "noflash": "No-flash photo"}
 """Upload roles and the names used for them in messages."""
@@ -169,6 +170,64 @@ def submit_session(jobs, archive, *, method="fourier", options=None):
         raise
     jobs.tasks.run_job(job_id, 1)
     return record
+
+
+def check_upload(jobs, data, *, role="flash", method=None, colorspace="srgb"):
+    """Check one photo as job submission would, without submitting (``POST /api/v1/checks``).
+
+    The same steps as :func:`submit_photos`: :func:`decode_photo`, then the
+    per-photo checks of :func:`server.capture.validate_capture`
+    (:func:`server.capture.check_photo`) with the method's smallest side
+    (``min_side_pair`` for a method that needs the no-flash photo, else
+    ``min_side_flash_only``). The pair's checks (shape, alignment) need
+    both photos and are left to the submission.
+
+    Parameters
+    ----------
+    jobs : server.jobs.Jobs
+    data : bytes
+        The photo file.
+    role : {"flash", "noflash"}
+    method : str, optional
+        A photo method; default :func:`default_method`.
+    colorspace : {"srgb", "linear"}
+
+    Returns
+    -------
+    dict
+        ``ok`` (no errors), ``errors`` and ``warnings`` (lists of ``{"code",
+        "message", "value", "threshold"}``; an undecodable file is one error
+        with the decoder's code, e.g. ``unsupported_format``,
+        ``corrupt_image``, ``image_too_large``) and ``measures``
+        (:class:`server.capture.PhotoCheck`).
+
+    Raises
+    ------
+    SubmitError
+        No photo, an unknown role, method or colorspace.
+    """
+    spec = _method(default_method() if method is None else method, "photos")
+    if role not in ROLES:
+        raise SubmitError("bad_options", f"role must be one of {', '.join(ROLES)}, got {role!r}.", field="role")
+    if colorspace not in ("srgb", "linear"):
+        raise SubmitError("bad_options", f"colorspace must be 'srgb' or 'linear', got {colorspace!r}.",
+                          field="colorspace")
+    if not data:
+        raise SubmitError("missing_photo", "The photo is missing: send it as the 'photo' file.", field="photo")
+    limits = DEFAULT_LIMITS
+    min_side = limits.min_side_pair if spec.needs_noflash else limits.min_side_flash_only
+    with jobs.check_slots:
+        try:
+            photo = decode_photo(data, role, colorspace, jobs.settings.max_pixels)
+        except CaptureError as error:
+            return {"ok": False, "errors": [{"code": error.code, "message": str(error), "value": None,
+                                             "threshold": None}], "warnings": [], "measures": {}}
+        issues, measures = check_photo(photo, role, min_side=min_side, limits=limits)
+    entry = lambda issue: {"code": issue.code, "message": issue.message, "value": issue.value,
+                           "threshold": issue.threshold}
+    errors = [entry(i) for i in issues if i.severity == "error"]
+    return {"ok": not errors, "errors": errors, "warnings": [entry(i) for i in issues if i.severity == "warning"],
+            "measures": measures}
 
 
 def decode_photo(data, role, colorspace, max_pixels):

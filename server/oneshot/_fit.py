@@ -357,7 +357,7 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
         The photo's camera.
     progress : callable, optional
         ``progress(stage, fraction, **details)``: stages ``"setup"``,
-        ``"fit"`` (details ``level``, ``iteration``, ``loss``) and
+        ``"fit"`` (details ``level``, ``iteration`` counted over all levels, ``loss``) and
         ``"result"``; ``fraction`` in [0, 1].
     **options
         ``preset`` ("default" or "quick", :data:`PRESETS`) and any of
@@ -465,7 +465,9 @@ def fit(flash, noflash=None, *, camera, progress=None, model_dir=None, threads=N
             if end is not None:           # the time budget, not the iteration cap, usually ends a level
                 share = max(share, min((time.perf_counter() - begin) / max(end - begin, 1e-9), 1.0))
             fraction = done[index] + (done[index + 1] - done[index]) * share
-            report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=iteration, loss=float(loss))
+            done_before = sum(r["iterations"] for r in records)      # the step count runs on across levels
+            report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=done_before + iteration,
+                   loss=float(loss))
 
         x, history, reason, loop_s = _minimise(objective, x, iterations=iterations, patience=settings["patience"],
                                                rel_tol=settings["rel_tol"], report=level_report,

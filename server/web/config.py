@@ -25,6 +25,7 @@ SSE_PING_S           15                      keep-alive comment interval of even
 SSE_MAX_S            300                     an event stream closes after this (clients reconnect)
 SERVER_THREADS       32                      request threads of the waitress server
 TEXTURE_MAX_SIDE     1024                    long side of the viewer textures (``/textures/``)
+THUMBNAIL_MAX_SIDE   256                     long side of the maps' thumbnails (``/thumbnails/``)
 CLIENT_DIR           ``<repo>/client_web``   the web client's static files
 ===================  ======================  ==================================================
 
@@ -64,6 +65,7 @@ DEFAULTS = {
     "SSE_MAX_S": 300.0,
     "SERVER_THREADS": 32,
     "TEXTURE_MAX_SIDE": 1024,
+    "THUMBNAIL_MAX_SIDE": 256,
     "CLIENT_DIR": str(Path(__file__).resolve().parents[2] / "client_web"),
 }
 """Default configuration (see the module docstring)."""

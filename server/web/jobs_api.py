@@ -9,8 +9,9 @@ DELETE   /jobs/{id}                  204; stops a running job, removes its files
 GET      /jobs/{id}/events           server-sent events: the job at each change
 GET      /jobs/{id}/files            the result files (once succeeded)
 GET      /jobs/{id}/files/{name}     one result file (maps, glTF, previews)
-GET      /jobs/{id}/textures/{map}   a map as a small 8-bit PNG (viewer, thumbnails)
-GET      /jobs/{id}/result.zip       every result file as a download
+GET      /jobs/{id}/textures/{map}   a map as a small 8-bit PNG (viewer; also ``confidence``)
+GET      /jobs/{id}/thumbnails/{map} a map as a thumbnail (long side ``THUMBNAIL_MAX_SIDE``)
+GET      /jobs/{id}/result.zip       the maps at the default size (2048 px long side) as a download
 =======  ==========================  ===============================================
 
 Views stay thin: parse the request, call :class:`server.jobs.Jobs`, shape the
@@ -27,7 +28,8 @@ import time
 
 from flask import Blueprint, Response, current_app, request, send_file, stream_with_context, url_for
 
-from server.jobs import FINAL_STATES, TEXTURE_MAPS
+from server.jobs import FINAL_STATES, TEXTURE_MAPS, eta_s, stage_label
+from server.methods import METHODS
 
 from .errors import api_error
 
@@ -58,9 +60,21 @@ def _token_query():
     return {"access_token": token} if token else {}
 
 
+_MAP_STEMS = ("diffuse", "specular", "roughness", "normal", "anisotropy")
+
+
 def job_view(record):
-    """The JSON form of a job record (``PUBLIC_FIELDS``, times, inputs without file names, links)."""
+    """The JSON form of a job record.
+
+    ``PUBLIC_FIELDS``, times, inputs without file names, ``stage_label``
+    (the stage in plain words) and ``eta_s`` (seconds left, or None); once
+    succeeded also ``downloads`` (name, label, bytes, url; the first is
+    the one-tap ``material.glb``), ``tiled`` (the maps are a tile to repeat)
+    and the result's links.
+    """
     view = {k: record[k] for k in PUBLIC_FIELDS}
+    view["stage_label"] = stage_label(record)
+    view["eta_s"] = eta_s(record)
     view.update({k: _iso(record[k]) for k in _TIME_FIELDS})
     view["inputs"] = {role: {k: v for k, v in spec.items() if k != "file"} if isinstance(spec, dict) else spec
                       for role, spec in record["inputs"].items()}
@@ -72,12 +86,23 @@ def job_view(record):
         files = set(record["files"])
         links["files"] = url_for("jobs.list_files", job_id=job_id)
         links["zip"] = url_for("jobs.result_zip", job_id=job_id, **q)
-        for key, name in (("gltf", "material.gltf"), ("manifest", "svbrdf.json"),
+        for key, name in (("glb", "material.glb"), ("zip_full", "result_full.zip"), ("manifest", "svbrdf.json"),
                           ("preview_relight", "preview_relight.png"), ("preview_maps", "preview_maps.png")):
             if name in files:
                 links[key] = url_for("jobs.get_file", job_id=job_id, name=name, **q)
         links["textures"] = {stem: url_for("jobs.get_texture", job_id=job_id, name=stem, **q)
-                             for stem in TEXTURE_MAPS if f"{stem}.png" in files}
+                             for stem in _MAP_STEMS if f"{stem}.png" in files}
+        links["thumbnails"] = {stem: url_for("jobs.get_thumbnail", job_id=job_id, name=stem, **q)
+                               for stem in _MAP_STEMS if f"{stem}.png" in files}
+        if "confidence.png" in files:
+            links["confidence"] = url_for("jobs.get_texture", job_id=job_id, name="confidence", **q)
+        downloads = _jobs().downloads(record)
+        for entry in downloads:
+            entry["url"] = (links["zip"] if entry["name"] == "result.zip"
+                            else url_for("jobs.get_file", job_id=job_id, name=entry["name"], **q))
+        view["downloads"] = downloads
+        spec = METHODS.get(record["method"])
+        view["tiled"] = spec is not None and spec.kind == "tile"
         links["maps"] = {stem: url_for("jobs.get_file", job_id=job_id, name=f"{stem}.png", **q)
                          for stem in ("diffuse", "specular", "roughness", "normal", "anisotropy",
                                       "metallicRoughness") if f"{stem}.png" in files}
@@ -229,6 +254,8 @@ def list_files(job_id):
 def _media_type(name):
     if name.endswith(".gltf"):
         return "model/gltf+json"
+    if name.endswith(".glb"):
+        return "model/gltf-binary"
     if name.endswith(".exr"):
         return "image/x-exr"
     return mimetypes.guess_type(name)[0] or "application/octet-stream"
@@ -241,7 +268,8 @@ def get_file(job_id, name):
     path = _jobs().result_file(record, name)
     if path is None:
         api_error(404, "file_not_found", f"This job's result has no file {name!r}; see its 'files' list.")
-    return send_file(path, mimetype=_media_type(name), max_age=3600, conditional=True)
+    return send_file(path, mimetype=_media_type(name), max_age=3600, conditional=True,
+                     as_attachment=name.endswith((".glb", ".zip")))
 
 
 @bp.get("/<job_id>/textures/<name>")
@@ -249,6 +277,17 @@ def get_texture(job_id, name):
     """A map as an 8-bit PNG of at most ``TEXTURE_MAX_SIDE`` pixels (for the viewer and thumbnails)."""
     record = _succeeded(job_id)
     path = _jobs().texture(record, name, max_side=current_app.config["TEXTURE_MAX_SIDE"])
+    if path is None:
+        api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
+                                         f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")
+    return send_file(path, mimetype="image/png", max_age=3600, conditional=True)
+
+
+@bp.get("/<job_id>/thumbnails/<name>")
+def get_thumbnail(job_id, name):
+    """A map as an 8-bit PNG of at most ``THUMBNAIL_MAX_SIDE`` pixels (the result view's thumbnails)."""
+    record = _succeeded(job_id)
+    path = _jobs().texture(record, name, max_side=current_app.config["THUMBNAIL_MAX_SIDE"])
     if path is None:
         api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
                                          f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")

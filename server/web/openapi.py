@@ -64,8 +64,23 @@ _SCHEMAS = {
             "options": {"type": "object", "additionalProperties": True},
             "stage": {"type": "string", "description": "`queued`, `starting`, `checks`, the method's own "
                                                        "stages, `export`, `done` or `failed`."},
-            "progress": {"type": "number", "minimum": 0, "maximum": 1},
-            "iteration": {"type": "integer", "nullable": True},
+            "stage_label": {"type": "string", "description": "The stage in plain words for a person, e.g. "
+                                                             "\"Matching the two photos\"."},
+            "progress": {"type": "number", "minimum": 0, "maximum": 1,
+                         "description": "Fraction of the whole job done; never decreases over the job's life."},
+            "eta_s": {"type": "number", "minimum": 0, "nullable": True,
+                      "description": "Estimated seconds left (elapsed time over progress, smoothed); null when "
+                                     "unknown (queued, failed, or too early to tell), 0 once succeeded."},
+            "iteration": {"type": "integer", "nullable": True,
+                          "description": "The method's step count, running on across its levels."},
+            "tiled": {"type": "boolean", "description": "Succeeded jobs: the maps are a tileable tile (one-shot) "
+                                                        "to be repeated by a viewer; false for full maps."},
+            "downloads": {"type": "array", "description": "Succeeded jobs: the downloads, the one-tap "
+                                                          "`material.glb` first, then `result.zip`, then "
+                                                          "`result_full.zip` when full resolution was asked for.",
+                          "items": {"type": "object", "required": ["name", "label", "bytes", "url"],
+                                    "properties": {"name": {"type": "string"}, "label": {"type": "string"},
+                                                   "bytes": {"type": "integer"}, "url": {"type": "string"}}}},
             "detail": {"type": "object", "nullable": True, "additionalProperties": True},
             "warnings": {"type": "array", "items": {"$ref": "#/components/schemas/Issue"}},
             "timings": {"type": "object", "additionalProperties": {"type": "number"}},
@@ -80,10 +95,19 @@ _SCHEMAS = {
                 "session": {"$ref": "#/components/schemas/Session"}}},
             "links": {"type": "object", "required": ["self", "events"], "properties": {
                 "self": {"type": "string"}, "events": {"type": "string"}, "files": {"type": "string"},
-                "zip": {"type": "string"}, "gltf": {"type": "string"}, "manifest": {"type": "string"},
+                "zip": {"type": "string", "description": "result.zip: the maps at 2048 px on the long side"},
+                "zip_full": {"type": "string", "description": "result_full.zip, when the job's options asked for "
+                                                              "`full_resolution`"},
+                "glb": {"type": "string", "description": "material.glb: binary glTF with the textures embedded"},
+                "manifest": {"type": "string"},
                 "preview_relight": {"type": "string"}, "preview_maps": {"type": "string"},
+                "confidence": {"type": "string", "description": "The confidence map as a grey 8-bit PNG on "
+                                                                "the textures' pixel grid (white = trusted), "
+                                                                "where the method wrote one."},
                 "maps": {"type": "object", "additionalProperties": {"type": "string"}},
-                "textures": {"type": "object", "additionalProperties": {"type": "string"}}}},
+                "textures": {"type": "object", "additionalProperties": {"type": "string"}},
+                "thumbnails": {"type": "object", "additionalProperties": {"type": "string"},
+                               "description": "Each map as a PNG of at most THUMBNAIL_MAX_SIDE (256) px."}}},
         },
     },
     "Method": {
@@ -98,6 +122,23 @@ _SCHEMAS = {
                                                   "and `description`; other names are refused (400 "
                                                   "`bad_options`)."},
                        "unavailable": {"type": "string"}},
+    },
+    "CheckResult": {
+        "type": "object", "required": ["ok", "errors", "warnings", "measures"],
+        "properties": {
+            "ok": {"type": "boolean", "description": "No errors: the photo would be accepted by POST /jobs "
+                                                     "(the pair's own checks aside)."},
+            "errors": {"type": "array", "items": {"$ref": "#/components/schemas/CheckIssue"}},
+            "warnings": {"type": "array", "items": {"$ref": "#/components/schemas/CheckIssue"}},
+            "measures": {"type": "object", "additionalProperties": True,
+                         "description": "`width`, `height`, `short_side` (px), `luminance_p99` (linear), "
+                                        "`blur_px` (estimated blur, px at the analysis size), "
+                                        "`clipped_fraction` (flash photos)."}},
+    },
+    "CheckIssue": {
+        "type": "object", "required": ["code", "message"],
+        "properties": {"code": {"type": "string"}, "message": {"type": "string"}, "value": _NULLABLE_NUMBER,
+                       "threshold": _NULLABLE_NUMBER},
     },
     "FileList": {
         "type": "object", "required": ["id", "files"],
@@ -153,18 +194,41 @@ def _paths(max_bytes, session_bytes, session_texels):
                 "type": "object", "required": ["methods", "default"],
                 "properties": {"methods": {"type": "array", "items": {"$ref": "#/components/schemas/Method"}},
                                "default": _NULLABLE_STRING}}), "401": unauthorized}}},
-        "/api/v1/checks": {"get": {
-            "operationId": "getChecks", "summary": "Thresholds of the input checks, for checking on the device",
-            "tags": ["service"],
-            "description": "The fields of server.capture.CheckLimits, the thresholds POST /jobs applies: "
-                           "`dark_level` and `clip_level` in linear units (an 8-bit sRGB code c is saturated "
-                           "when srgb_to_linear(c / 255) >= clip_level), area fractions (`clip_warning`, "
-                           "`clip_error`), blur-effect values from 0 sharp to 1 blurred (`blur_warning`, "
-                           "`blur_error`), pixels (`min_side_flash_only`, `min_side_pair`, `analysis_side`).",
-            "responses": {"200": _json("The thresholds.", {
-                "type": "object", "required": ["limits"],
-                "properties": {"limits": {"type": "object", "additionalProperties": {"type": "number"}}}}),
-                "401": unauthorized}}},
+        "/api/v1/checks": {
+            "get": {
+                "operationId": "getChecks", "summary": "Thresholds of the input checks",
+                "tags": ["service"],
+                "description": "The fields of server.capture.CheckLimits, the thresholds POST /jobs applies: "
+                               "`dark_level` and `clip_level` in linear units (an 8-bit sRGB code c is saturated "
+                               "when srgb_to_linear(c / 255) >= clip_level), area fractions (`clip_warning`, "
+                               "`clip_error`), the estimated blur in pixels at the analysis size "
+                               "(`blur_warning`, `blur_error`), pixels (`min_side_flash_only`, `min_side_pair`, "
+                               "`analysis_side`).",
+                "responses": {"200": _json("The thresholds.", {
+                    "type": "object", "required": ["limits"],
+                    "properties": {"limits": {"type": "object", "additionalProperties": {"type": "number"}}}}),
+                    "401": unauthorized}},
+            "post": {
+                "operationId": "checkPhoto", "summary": "Check one photo as POST /jobs would, without submitting",
+                "tags": ["service"],
+                "description": "Runs the server's capture checks on one photo through the code path of job "
+                               "submission: decoding, size, darkness, clipping and highlight (flash), blur, "
+                               "EXIF flash tag. Answers 200 whatever the photo: undecodable or too-small photos "
+                               "are `ok: false` with the server's code (`unsupported_format`, `corrupt_image`, "
+                               "`image_too_large`, `too_small`, ...) and message. Errors block the photo; "
+                               "warnings may be accepted.",
+                "requestBody": {"required": True, "content": {"multipart/form-data": {
+                    "schema": {"type": "object", "required": ["photo"], "additionalProperties": False, "properties": {
+                        "photo": {"type": "string", "format": "binary"},
+                        "role": {"type": "string", "enum": ["flash", "noflash"], "default": "flash"},
+                        "method": {"type": "string", "description": "A photo method from /methods (its "
+                                                                  "smallest photo side applies); default: "
+                                                                  "/methods' `default`."},
+                        "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"}}}}}},
+                "responses": {"200": _json("What the checks found.", {"$ref": "#/components/schemas/CheckResult"}),
+                              "400": _error("No photo, an unknown role, method or field."),
+                              "401": unauthorized, "413": _error("Upload too large."),
+                              "415": _error("Not multipart.")}}},
         "/api/v1/jobs": {"post": {
             "operationId": "createJob", "summary": "Upload a capture and start its reconstruction",
             "tags": ["jobs"],
@@ -180,7 +244,9 @@ def _paths(max_bytes, session_bytes, session_texels):
                                 "description": "The same view without the flash (two-shot)."},
                     "method": {"type": "string", "description": "A name from /methods; default: its `default`."},
                     "options": {"type": "string", "description": "JSON object of the method's options (their "
-                                                              "schema: /methods)."},
+                                                              "schema: /methods), including the export's "
+                                                              "`full_resolution` (also result_full.zip) and "
+                                                              "`exr` (float EXR maps), both default false."},
                     "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"},
                     "focal_35mm": {"type": "number", "description": "35 mm-equivalent focal length, "
                                                                     "overriding EXIF."}}}}}},
@@ -253,7 +319,7 @@ def _paths(max_bytes, session_bytes, session_texels):
         "/api/v1/jobs/{job_id}/files/{name}": {
             "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
                                      "description": "A name from the file list, e.g. `diffuse.png`, "
-                                                    "`material.gltf`, `svbrdf.json`.",
+                                                    "`material.glb`, `result_full.zip`, `svbrdf.json`.",
                                      "schema": {"type": "string"}}, _TOKEN_QUERY],
             "get": {"operationId": "getFile", "summary": "One result file (maps, glTF, previews, manifest)",
                     "tags": ["results"],
@@ -263,14 +329,24 @@ def _paths(max_bytes, session_bytes, session_texels):
         "/api/v1/jobs/{job_id}/textures/{name}": {
             "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
                                      "schema": {"type": "string", "enum": list(TEXTURE_MAPS)}}, _TOKEN_QUERY],
-            "get": {"operationId": "getTexture", "summary": "A map as a small 8-bit PNG (viewers, thumbnails)",
+            "get": {"operationId": "getTexture", "summary": "A map (or the confidence map) as a small 8-bit PNG for viewers",
+                    "tags": ["results"],
+                    "responses": {"200": {"description": "The PNG.", "content": {"image/png": {"schema": {
+                        "type": "string", "format": "binary"}}}},
+                        "401": unauthorized, "404": _error("No such job or map."), "409": not_finished}}},
+        "/api/v1/jobs/{job_id}/thumbnails/{name}": {
+            "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
+                                     "schema": {"type": "string", "enum": list(TEXTURE_MAPS)}}, _TOKEN_QUERY],
+            "get": {"operationId": "getThumbnail", "summary": "A map as a thumbnail (8-bit PNG, long side 256)",
                     "tags": ["results"],
                     "responses": {"200": {"description": "The PNG.", "content": {"image/png": {"schema": {
                         "type": "string", "format": "binary"}}}},
                         "401": unauthorized, "404": _error("No such job or map."), "409": not_finished}}},
         "/api/v1/jobs/{job_id}/result.zip": {
             "parameters": [_JOB_ID, _TOKEN_QUERY],
-            "get": {"operationId": "getZip", "summary": "All result files as one zip", "tags": ["results"],
+            "get": {"operationId": "getZip", "summary": "The result files (maps at 2048 px on the long side) as "
+                                                       "one zip; material.glb and result_full.zip are files of "
+                                                       "their own", "tags": ["results"],
                     "responses": {"200": {"description": "The zip.", "content": {"application/zip": {"schema": {
                         "type": "string", "format": "binary"}}}},
                         "401": unauthorized, "404": unknown_job, "409": not_finished}}},
@@ -297,7 +373,8 @@ def openapi_document(*, token=False, max_bytes, session_bytes=None, session_texe
         "info": {"title": "svbrdf capture service", "version": __version__,
                  "description": "Photos of a flat material in (a flash photo, and for two-shot a no-flash "
                                 "photo of the same view), SVBRDF texture maps out: diffuse, specular, "
-                                "roughness, anisotropy, normals, as PNG/EXR, glTF and a zip. Errors are "
+                                "roughness, anisotropy, normals, as PNG (EXR on request), a self-contained "
+                                "binary glTF and a zip. Errors are "
                                 "`{\"error\": {\"code\", \"message\"}}` with a message for the user."},
         "servers": [{"url": "/"}],
         "paths": _paths(max_bytes, session_bytes, session_texels),

@@ -7,6 +7,7 @@ import time
 import zipfile
 
 import numpy as np
+import pygltflib
 import pytest
 import requests
 from PIL import Image
@@ -111,13 +112,22 @@ def test_job_end_to_end(api, capture_pair):
     assert diffuse.headers["Content-Type"] == "image/png"
     assert Image.open(io.BytesIO(diffuse.content)).size == (512, 384)
 
-    gltf = requests.get(api.root + links["gltf"], timeout=30)
-    assert gltf.headers["Content-Type"] == "model/gltf+json"
-    for image in gltf.json()["images"]:  # relative URIs resolve to served files
-        assert requests.get(api.root + links["gltf"].rsplit("/", 1)[0] + "/" + image["uri"], timeout=30).ok
+    assert "gltf" not in links            # material.gltf needs its neighbours: it travels in the zip
+    glb = requests.get(api.root + links["glb"], timeout=30)
+    assert glb.headers["Content-Type"] == "model/gltf-binary" and "attachment" in glb.headers["Content-Disposition"]
+    document = pygltflib.GLTF2.load_from_bytes(glb.content)
+    assert len(document.images) >= 4 and all(image.uri is None for image in document.images)
+
+    downloads = job["downloads"]
+    assert [d["name"] for d in downloads] == ["material.glb", "result.zip"]
+    assert downloads[0]["bytes"] == len(glb.content) and all(d["label"] and d["bytes"] > 0 for d in downloads)
+    assert downloads[1]["url"] == links["zip"] and "zip_full" not in links
+    assert job["tiled"] is False and job["stage_label"] == "Done" and job["eta_s"] == 0
+    thumbnail = Image.open(io.BytesIO(requests.get(api.root + links["thumbnails"]["diffuse"], timeout=30).content))
+    assert max(thumbnail.size) == 256
 
     archive = requests.get(api.root + links["zip"], timeout=30)
-    assert archive.headers["Content-Type"] == "application/zip"
+    assert archive.headers["Content-Type"] == "application/zip" and len(archive.content) == downloads[1]["bytes"]
     assert "attachment" in archive.headers["Content-Disposition"]
     assert {"diffuse.png", "specular.png", "roughness.png", "normal.png"} <= set(
         zipfile.ZipFile(io.BytesIO(archive.content)).namelist())

@@ -14,8 +14,10 @@ from schemathesis.specs.openapi.checks import positive_data_acceptance
 EXAMPLES = 8
 
 # A schema-valid upload is still refused when its bytes are not a usable photo or rig session (checked by
-# decoding and unpacking, which a schema cannot express), so "valid data is accepted" does not hold for them.
-EXCLUDED = {"createJob": [positive_data_acceptance], "createRigSession": [positive_data_acceptance]}
+# decoding and unpacking, which a schema cannot express), so "valid data is accepted" does not hold for them;
+# a photo check is refused when its free-text 'method' names no installed method (the list is /methods').
+EXCLUDED = {"createJob": [positive_data_acceptance], "createRigSession": [positive_data_acceptance],
+            "checkPhoto": [positive_data_acceptance]}
 
 
 def _operations(url):

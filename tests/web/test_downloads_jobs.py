@@ -1,0 +1,121 @@
+"""Downloads, progress words, time left and monotone progress of jobs run in process (server.jobs)."""
+
+import io
+import sys
+import time
+import zipfile
+
+import numpy as np
+import pygltflib
+import pytest
+
+from server.jobs import DOWNLOADS, Jobs, Settings, eta_s, stage_label
+from server.jobs.run import estimate_end
+from server.material import SVBRDF
+from server.methods import METHODS, ONESHOT_STAGES, STAGE_LABELS, TWOSHOT_STAGES, FitResult, Method
+
+from . import web_launch
+
+
+def fit(flash, noflash, *, camera, progress):
+    """A test method whose own progress goes back (0.6 then 0.3), as a second level's restart would."""
+    for stage, fraction in (("first", 0.2), ("second", 0.6), ("third", 0.3), ("fourth", 0.8)):
+        progress(stage, fraction)
+    return FitResult(SVBRDF.constant((flash.height, flash.width), diffuse=0.4),
+                     extra_images={"confidence": np.full((flash.height, flash.width), 0.75, np.float32)})
+
+
+BACKWARDS = Method("backwards", sys.modules[__name__].__name__, inputs="photos", needs_noflash=False, kind="tile",
+                   description="test only: progress that goes back", stages={"second": "The second step"})
+
+
+@pytest.fixture
+def jobs(tmp_path, monkeypatch):
+    for name, spec in {**web_launch.TEST_METHODS, "backwards": BACKWARDS}.items():
+        monkeypatch.setitem(METHODS, name, spec)
+    service = Jobs(Settings(data_dir=str(tmp_path / "data"), heartbeat_s=0.2, stale_s=1.0, job_ttl_s=60.0))
+    yield service
+    service.close()
+
+
+def test_every_stage_a_method_or_the_pipeline_reports_has_words():
+    from server.twoshot._pipeline import _STAGES
+
+    assert [name for name, _ in _STAGES] == list(TWOSHOT_STAGES)
+    assert list(ONESHOT_STAGES) == ["setup", "fit", "result"]
+    assert {"queued", "starting", "checks", "export", "done", "failed"} <= set(STAGE_LABELS)
+    assert METHODS["twoshot"].stage_label("transport") == "Matching the two photos"
+    assert METHODS["fourier"].stage_label("export") == "Writing the maps"
+    assert stage_label({"method": "nonexistent", "stage": "some_stage"}) == "Some stage"
+
+
+def test_eta_is_never_negative_and_known_only_while_running():
+    now = 1000.0
+    running = {"state": "running", "expected_end_at": now + 42.0}
+    assert eta_s(running, now) == 42.0 and eta_s(running, now + 100) == 0.0
+    assert eta_s({"state": "queued", "expected_end_at": None}, now) is None
+    assert eta_s({"state": "failed", "expected_end_at": None}, now) is None
+    assert eta_s({"state": "succeeded", "expected_end_at": None}, now) == 0.0
+    assert estimate_end(now, 0.25, now + 10.0) == now + 40.0 and estimate_end(None, 0.5, now) is None
+
+
+def test_progress_never_goes_back_and_has_words_and_time_left(jobs, capture_pair, monkeypatch):
+    seen = []
+    update = jobs.store.update
+
+    def recording(job_id, fields, **kw):
+        doc = update(job_id, fields, **kw)
+        if doc is not None and "progress" in fields:
+            seen.append((doc["progress"], stage_label(doc), doc["expected_end_at"]))
+        return doc
+
+    monkeypatch.setattr(jobs.store, "update", recording)
+    record = jobs.submit(flash=capture_pair["flash"], method="backwards")
+    jobs.run(record["id"], 1)
+    done = jobs.get(record["id"])
+    assert done["state"] == "succeeded", done
+    progress = [p for p, _, _ in seen]
+    assert progress == sorted(progress) and progress[-1] == 1.0
+    assert "The second step" in [label for _, label, _ in seen]
+    assert "Checking the photos" in [label for _, label, _ in seen]
+    ends = [end for p, _, end in seen if p >= 0.1 and p < 1]
+    assert ends and all(end is not None and end >= done["started_at"] for end in ends)
+    assert done["expected_end_at"] is None
+
+
+def test_downloads_are_listed_in_order_with_their_sizes_and_the_disk_use_is_bounded(jobs, capture_pair):
+    record = jobs.submit(flash=capture_pair["flash"], noflash=capture_pair["noflash"], method="fake_pair",
+                         options={"steps": 1, "full_resolution": True, "exr": True})
+    jobs.run(record["id"], 1)
+    done = jobs.get(record["id"])
+    assert done["state"] == "succeeded", done
+    downloads = jobs.downloads(done)
+    assert [d["name"] for d in downloads] == [name for name, _ in DOWNLOADS]
+    folder = jobs.jobs_dir / done["id"] / "result"
+    assert all(d["bytes"] == (folder / d["name"]).stat().st_size for d in downloads)
+    assert jobs.disk_bytes(done["id"]) <= 2.5 * sum(d["bytes"] for d in downloads)
+    full = zipfile.ZipFile(folder / "result_full.zip")
+    assert {"diffuse.png", "diffuse.exr", "normal.exr", "material.gltf", "svbrdf.json"} <= set(full.namelist())
+    assert "diffuse.exr" in done["files"]
+    glb = pygltflib.GLTF2.load_from_bytes((folder / "material.glb").read_bytes())
+    assert all(image.uri is None for image in glb.images)
+
+
+def test_default_options_give_no_exr_and_no_full_zip(jobs, capture_pair):
+    record = jobs.submit(flash=capture_pair["flash"], noflash=capture_pair["noflash"], method="fake_pair",
+                         options={"steps": 1})
+    jobs.run(record["id"], 1)
+    done = jobs.get(record["id"])
+    assert [d["name"] for d in jobs.downloads(done)] == ["material.glb", "result.zip"]
+    assert not [name for name in done["files"] if name.endswith(".exr")]
+    assert jobs.downloads(jobs.submit(flash=capture_pair["flash"], noflash=capture_pair["noflash"],
+                                      method="fake_pair")) == []          # queued: nothing yet
+
+
+def test_a_requeued_attempt_keeps_the_progress(jobs, capture_pair):
+    record = jobs.submit(flash=capture_pair["flash"], method="backwards")
+    jobs.store.update(record["id"], {"state": "running", "progress": 0.7, "heartbeat_at": time.time() - 10},
+                      attempt=1)
+    jobs.reap()
+    again = jobs.get(record["id"])
+    assert again["state"] == "queued" and again["attempt"] == 2 and again["progress"] == 0.7
