@@ -535,8 +535,8 @@ def _cmd_export(args):
     _check_maps(args.maps)
     check_output_folder(args.output, name="-o/--output")
     material = _load_maps(args.maps)
-    written = export_result(material, args.output, normal_convention=args.normals,
-                            manifest_extra={"exported_from": str(args.maps)})
+    written = export_result(material, args.output, normal_convention=args.normals, formats=("png16", "exr", "gltf"),
+                            max_side=None, manifest_extra={"exported_from": str(args.maps)})
     print(f"exported {len(written)} files to {args.output}")
 
 

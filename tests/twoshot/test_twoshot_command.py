@@ -26,11 +26,11 @@ def pair_folder(tmp_path_factory):
 def test_cli_writes_the_result_folder(pair_folder, tmp_path, capsys):
     out = tmp_path / "result"
     status = cli.main(["twoshot", str(pair_folder / "flash.jpg"), str(pair_folder / "noflash.jpg"), "-o", str(out),
-                       "--working-side", "256", *QUICK])
+                       "--working-side", "256", "--exr", *QUICK])
     printed = capsys.readouterr().out
     assert status == 0 and "maps written to" in printed
     for name in ("diffuse.png", "normal.png", "anisotropy.png", "confidence.png", "confidence.exr",
-                 "material.gltf", "preview_relight.png", "result.zip", "master_tile/diffuse.png"):
+                 "material.gltf", "material.glb", "preview_relight.png", "result.zip", "master_tile/diffuse.png"):
         assert (out / name).is_file(), name
     maps = read_maps(out)
     assert maps.shape == (384, 512)                          # the photo's size, though fitted at 192 x 256
