@@ -47,7 +47,7 @@ from server.material import SVBRDF, Camera, to_ggx
 
 from . import exr, gltf, manifest, png, previews
 from ._layout import MAP_FILE_STEMS, METALLIC_ROUGHNESS_STEM, NORMAL_CONVENTIONS, check_convention, encode_metallic_roughness
-from ._size import DEFAULT_MAX_SIDE, reduced, resized_image as reduced_image
+from ._size import DEFAULT_MAX_SIDE, reduced, reduced_shape, resized_image as reduced_image
 from .archive import FULL_ZIP_NAME, ZIP_NAME, write_members, write_zip
 from .manifest import (GENERATED_KEYS, ManifestError, build_manifest, check_extra, read_manifest,
                        write_manifest)
@@ -105,9 +105,9 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         Y direction of ``normal.png`` / ``normal.exr`` (DirectX for Unreal).
     extra_images : dict, optional
         Auxiliary per-pixel images by name (e.g. ``{"confidence": (H, W)}``), (H, W) or (H, W, 3)
-        linear floats on the maps' pixel grid: each is written as ``<name>.png`` (16-bit, clipped to
-        [0, 1]) and, with ``"exr"``, ``<name>.exr``, at the size of the written maps, and listed in
-        the manifest under ``extras``.
+        linear floats: each is written as ``<name>.png`` (16-bit, clipped to [0, 1]) and, with
+        ``"exr"``, ``<name>.exr``, reduced to ``max_side`` like the maps (so an image on the maps'
+        pixel grid stays on it), and listed in the manifest under ``extras``.
     extra_results : dict, optional
         Auxiliary SVBRDFs by name (e.g. ``{"tile": master_tile}``): each is
         exported into the subfolder ``<name>/`` with the same formats and
@@ -155,7 +155,7 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         svbrdf, report = to_ggx(svbrdf)
         conversion = {k: v for k, v in report.items() if k != "table"}
     full, svbrdf = svbrdf, reduced(svbrdf, max_side)
-    images = _check_extra_images(extra_images or {}, full.shape)
+    images = _check_extra_images(extra_images or {})
     folder = pathlib.Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
 
@@ -187,7 +187,8 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
         gltf_entry = {"path": gltf_paths["gltf"].name, "textures": textures,
                       "specular_color_factor": gltf.SPECULAR_COLOR_FACTOR, "ior": gltf.GLTF_IOR}
     add(previews.write_previews(svbrdf, folder, photo=photo, camera=camera).values())
-    extras = _write_extras(folder, {name: reduced_image(image, svbrdf.shape) for name, image in images.items()},
+    extras = _write_extras(folder, {name: reduced_image(image, reduced_shape(image.shape[:2], max_side))
+                                    for name, image in images.items()},
                            extra_results or {}, written, formats=formats, normal_convention=normal_convention,
                            want_exr=want_exr, max_side=max_side)
     if extras:
@@ -258,16 +259,14 @@ def _exr_bytes(folder, write):
     return data
 
 
-def _check_extra_images(images, shape):
-    """The extra images as finite float32 arrays on the (H, W) ``shape`` grid of the maps, else ValueError."""
+def _check_extra_images(images):
+    """The extra images as finite float32 arrays, else ValueError."""
     checked = {}
     for name, image in images.items():
         _check_extra_name(name)
         image = np.asarray(image, np.float32)
         if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)) or not np.all(np.isfinite(image)):
             raise ValueError(f"extra image {name!r} must be a finite (H, W) or (H, W, 3) array")
-        if image.shape[:2] != tuple(shape):
-            raise ValueError(f"extra image {name!r} is {image.shape[:2]}, not on the maps' {tuple(shape)} grid")
         checked[name] = image
     return checked
 
