@@ -82,41 +82,67 @@ export function submitJob(form, onProgress) {
   });
 }
 
+// POST /checks: the server's capture checks on one photo (the same code path as a job submission).
+// Resolves with {ok, errors: [{code, message}], warnings: [{code, message}], measures}; rejects with an
+// ApiError when the server gives no verdict (network, an older server without the endpoint).
+export async function checkPhotoOnServer(blob, role) {
+  const form = new FormData();
+  form.append("photo", blob, "photo.jpg");
+  form.append("role", role);
+  let response;
+  try {
+    response = await fetch(`${BASE}/checks`, { method: "POST", headers: headers(), body: form });
+  } catch {
+    throw new ApiError(0, "network", "Cannot reach the server. Check the connection and try again.");
+  }
+  if (!response.ok) throw await asError(response);
+  return response.json();
+}
+
 // Follow a job through its server-sent events; falls back to polling if the stream breaks.
-// onJob(job) is called at every change; resolves with the final job.
-export function followJob(job, onJob) {
+// onJob(job) is called at every change; resolves with the final job, or with null once `signal`
+// (an AbortSignal) aborts: the page left the job.
+export function followJob(job, onJob, signal) {
   return new Promise((resolve, reject) => {
     let done = false;
     let source = null;
     let pollTimer = null;
-    const finish = (j) => {
-      if (done) return;
+    const stop = () => {
       done = true;
       if (source) source.close();
       clearTimeout(pollTimer);
+    };
+    const finish = (j) => {
+      if (done) return;
+      stop();
       resolve(j);
     };
+    if (signal) {
+      if (signal.aborted) { finish(null); return; }
+      signal.addEventListener("abort", () => finish(null), { once: true });
+    }
     const handle = (j) => {
+      if (done) return;
       onJob(j);
       if (j.state === "succeeded" || j.state === "failed") finish(j);
+    };
+    const gone = () => {
+      stop();
+      reject(new ApiError(404, "job_not_found", "This capture was deleted on the server (or it expired)."));
     };
     const poll = async () => {
       if (done) return;
       try {
         handle(await getJSON(`/jobs/${encodeURIComponent(job.id)}`));
       } catch (e) {
-        if (e.status === 404) { done = true; reject(new ApiError(404, "job_not_found", e.message)); return; }
+        if (e.status === 404) { gone(); return; }
       }
       if (!done) pollTimer = setTimeout(poll, 1000);
     };
     if (!("EventSource" in window)) { poll(); return; }
     source = new EventSource(withToken(job.links.events));
     source.addEventListener("job", (e) => handle(JSON.parse(e.data)));
-    source.addEventListener("gone", () => {
-      done = true;
-      source.close();
-      reject(new ApiError(404, "job_not_found", "The job was deleted."));
-    });
+    source.addEventListener("gone", gone);
     source.onerror = () => {
       // The stream closes after a while or when the network blips: poll until the next event.
       if (!done && source.readyState === EventSource.CLOSED) { source = null; poll(); }

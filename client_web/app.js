@@ -1,9 +1,17 @@
 // The capture flow: method -> flash photo -> no-flash photo -> upload -> progress -> result.
 // Plain ES modules, no build step; talks to the server only through the REST API (api.js).
+//
+// Where the page is lives in the URL hash, so that reload, Back and reopening return to it:
+//   #/            the first screen (method choice and this phone's recent captures)
+//   #/capture     taking and checking the photos (a reload goes back to #/: the photos are gone)
+//   #/job/<id>    a job: its progress while it runs, then its result or its error
+// The jobs themselves are kept in localStorage (recent.js).
 
 import { ApiError, deleteJob, followJob, getJSON, setToken, submitJob, withToken } from "./api.js";
 import { Camera, askOrientationPermission, watchLevel } from "./camera.js";
-import { checkPhoto, samplePixels } from "./checks.js";
+import { checkPhoto } from "./checks.js";
+import { formatBytes, timeLeft } from "./format.js";
+import { forgetJob, recentJobs, rememberJob } from "./recent.js";
 import { Viewer } from "./viewer.js";
 
 const $ = (id) => document.getElementById(id);
@@ -14,6 +22,8 @@ const LABELS = {
   oneshot: ["One-shot", "A single flash photo. Gives a tileable texture that summarises the material."],
   fourier: ["Monitor rig", "Lab capture with a monitor as the light (not from a phone)."],
 };
+const ANNOUNCE_GAP_MS = 8000;  // live progress is spoken at most this often, and at each new stage
+const TILE_REPEAT = 3;         // a tileable result is shown repeated 3 x 3
 
 const state = {
   methods: [],
@@ -21,13 +31,21 @@ const state = {
   role: "flash",
   photos: {},
   camera: null,
-  cameraReady: false,
   stopLevel: null,
-  job: null,
+  capturing: false,
+  job: null,          // the job the page shows (its last view)
+  jobId: null,
+  jobAbort: null,     // aborts following the job when the page leaves it
+  shownProgress: {},  // job id -> largest progress shown (the bar never moves back)
+  announced: { at: 0, stage: null },
   viewer: null,
   pendingBlob: null,
+  photosJob: null,    // the job the photos in state.photos were uploaded as
+  reviewSeq: 0,
 };
 window.svbrdf = state; // for the browser tests and for curious users
+
+// ---------------------------------------------------------------- steps and navigation
 
 function show(step) {
   for (const s of document.querySelectorAll(".step")) s.classList.toggle("active", s.dataset.step === step);
@@ -39,10 +57,31 @@ function show(step) {
     const skipped = li.dataset.for === "noflash" && state.method && !state.method.needs_noflash;
     li.classList.toggle("current", i === at);
     li.classList.toggle("done", i < at && !skipped);
+    if (i === at) li.setAttribute("aria-current", "step"); else li.removeAttribute("aria-current");
     li.hidden = skipped;
   }
   document.body.dataset.step = step;
   window.scrollTo(0, 0);
+  // Keyboard and screen-reader users start at the new step's heading.
+  const heading = document.querySelector(`.step[data-step="${step}"] h2`);
+  if (heading) heading.focus({ preventScroll: true });
+}
+
+// Go to a hash: a new history entry (replace: this one), then show it.
+function navigate(hash, { replace = false } = {}) {
+  if (location.hash !== hash) history[replace ? "replaceState" : "pushState"](null, "", hash);
+  route();
+}
+
+function route() {
+  const match = location.hash.match(/^#\/job\/([A-Za-z0-9_-]+)$/);
+  if (match) { openJob(match[1]); return; }
+  if (location.hash === "#/capture" && state.capturing) return;
+  leaveJob();
+  stopCamera();
+  state.capturing = false;
+  if (location.hash !== "#/" && location.hash !== "") history.replaceState(null, "", "#/");
+  home();
 }
 
 function fail(error, { retake = true } = {}) {
@@ -53,7 +92,13 @@ function fail(error, { retake = true } = {}) {
   show("error");
 }
 
-// ---------------------------------------------------------------- 1. method
+// ---------------------------------------------------------------- 1. method and recent captures
+
+async function home() {
+  show("method");
+  if (!state.methods.length) await loadMethods();
+  renderRecent();
+}
 
 async function loadMethods() {
   let answer;
@@ -70,41 +115,95 @@ async function loadMethods() {
   box.textContent = "";
   const ordered = [...state.methods].sort((a, b) => (b.name === RECOMMENDED) - (a.name === RECOMMENDED));
   const chosen = ordered.find((m) => m.name === answer.default) || ordered[0];
+  // Native radio buttons: arrow keys move the choice, Tab leaves the group.
   for (const m of ordered) {
     const [label, desc] = LABELS[m.name] || [m.name, m.description];
-    const button = document.createElement("button");
-    button.type = "button";
-    button.className = "choice";
-    button.setAttribute("role", "radio");
-    button.dataset.method = m.name;
-    button.innerHTML = `<span class="name"></span><span class="desc"></span>`;
-    button.querySelector(".name").textContent = label;
+    const choice = document.createElement("label");
+    choice.className = "choice";
+    choice.dataset.method = m.name;
+    choice.innerHTML = `<input type="radio" name="method"><span class="name"></span><span class="desc"></span>`;
+    const input = choice.querySelector("input");
+    input.value = m.name;
+    choice.querySelector(".name").textContent = label;
     if (m.name === RECOMMENDED) {
       const tag = document.createElement("span");
       tag.className = "tag";
       tag.textContent = "Recommended";
-      button.querySelector(".name").append(tag);
+      choice.querySelector(".name").append(tag);
     }
-    button.querySelector(".desc").textContent = desc;
-    button.addEventListener("click", () => choose(m));
-    box.append(button);
+    choice.querySelector(".desc").textContent = desc;
+    input.addEventListener("change", () => { if (input.checked) choose(m); });
+    box.append(choice);
   }
   $("methods-note").textContent = state.methods.length ? ""
     : "No reconstruction method is installed on this server yet, so captures cannot be processed.";
   $("start").disabled = !state.methods.length;
   if (chosen) choose(chosen);
-  show("method");
 }
 
 function choose(method) {
   state.method = method;
-  for (const b of document.querySelectorAll(".choice")) b.setAttribute("aria-checked", String(b.dataset.method === method.name));
+  for (const input of document.querySelectorAll("#methods input")) input.checked = input.value === method.name;
+}
+
+const STATE_WORDS = { queued: "Waiting", running: "Running", succeeded: "Finished", failed: "Failed" };
+
+function methodLabel(name) {
+  return (LABELS[name] || [name])[0];
+}
+
+// The recent captures of this phone, with their state from the server; deleted jobs are dropped.
+async function renderRecent() {
+  const kept = recentJobs();
+  const list = $("recent-list");
+  $("recent").hidden = !kept.length;
+  if (!kept.length) return;
+  const answers = await Promise.all(kept.map((j) => getJSON(`/jobs/${encodeURIComponent(j.id)}`).catch((e) => e)));
+  list.textContent = "";
+  let dropped = 0;
+  kept.forEach((kept_job, i) => {
+    const answer = answers[i];
+    if (answer instanceof ApiError && answer.status === 404) { forgetJob(kept_job.id); dropped++; return; }
+    const job = answer instanceof ApiError ? null : answer;
+    const li = document.createElement("li");
+    const a = document.createElement("a");
+    a.href = `#/job/${kept_job.id}`;
+    a.dataset.job = kept_job.id;
+    const thumb = job && job.links && job.links.thumbnails && job.links.thumbnails.diffuse;
+    if (thumb) {
+      const img = document.createElement("img");
+      img.src = withToken(thumb);
+      img.alt = "";
+      a.append(img);
+    }
+    const text = document.createElement("span");
+    const when = new Date(kept_job.created).toLocaleString([], { dateStyle: "medium", timeStyle: "short" });
+    const status = !job ? "state unknown (no answer)"
+      : job.state === "running" ? `${STATE_WORDS.running}, ${Math.round(job.progress * 100)} %`
+      : STATE_WORDS[job.state] || job.state;
+    text.innerHTML = `<b></b><span class="when"></span><span class="status"></span>`;
+    text.querySelector("b").textContent = methodLabel(kept_job.method);
+    text.querySelector(".when").textContent = when;
+    text.querySelector(".status").textContent = status;
+    a.append(text);
+    li.dataset.state = job ? job.state : "unknown";
+    li.append(a);
+    list.append(li);
+  });
+  $("recent").hidden = !list.children.length;
+  if (dropped) {
+    $("recent-note").textContent = dropped === 1
+      ? "One capture was deleted on the server (or expired), so it is no longer listed."
+      : `${dropped} captures were deleted on the server (or expired), so they are no longer listed.`;
+  }
 }
 
 // ---------------------------------------------------------------- 2./3. camera
 
 async function openCamera(role) {
   state.role = role;
+  state.capturing = true;
+  if (location.hash !== "#/capture") history.pushState(null, "", "#/capture");
   const pair = state.method.needs_noflash;
   $("camera-title").textContent = role === "flash"
     ? (pair ? "Photo 1 of 2: with the flash" : "Photo with the flash")
@@ -115,7 +214,13 @@ async function openCamera(role) {
   $("file-note").innerHTML = role === "flash"
     ? "Opens your phone's own camera: turn its flash <b>on</b> for this photo."
     : "Opens your phone's own camera: turn its flash <b>off</b> for this photo.";
+  $("flash-note").textContent = "";
+  $("viewfinder").hidden = true;
+  $("shutter").hidden = true;
   $("shutter").disabled = true;
+  $("camera-message").hidden = false;
+  $("camera-message").textContent = "Starting the camera…";
+  useCameraApp(false);
   show("camera");
   if (!Camera.supported()) {
     cameraUnavailable(window.isSecureContext
@@ -127,31 +232,47 @@ async function openCamera(role) {
     if (!state.camera) state.camera = new Camera($("video"));
     await state.camera.start();
   } catch (e) {
+    stopCamera();
     cameraUnavailable(e && e.name === "NotAllowedError"
       ? "Camera access was refused. Allow it in the browser settings, or use the camera app."
       : "The camera could not be started.");
     return;
   }
-  $("vf-empty").classList.add("hidden");
-  // Without flash control, the flash photo is better taken with the camera app (flash on).
-  const noFlash = role === "flash" && state.camera.flashMode === "none";
-  $("file-label").classList.replace(noFlash ? "secondary" : "primary", noFlash ? "primary" : "secondary");
-  $("shutter").disabled = false;
+  if (state.role !== role || document.body.dataset.step !== "camera") return; // left meanwhile
   const mode = state.camera.flashMode;
+  if (role === "flash" && mode === "none") {
+    // One path only: this browser cannot fire the flash, so the camera app takes the flash photo.
+    stopCamera();
+    cameraUnavailable("This browser cannot fire the flash.", "Take this photo with your camera app, flash on.");
+    return;
+  }
+  $("camera-message").hidden = true;
+  $("viewfinder").hidden = false;
+  $("shutter").hidden = false;
+  $("shutter").disabled = false;
   $("flash-note").textContent = role === "noflash" ? "The flash stays off for this photo."
     : mode === "flash" ? "The flash fires when you take the photo."
-    : mode === "torch" ? "The light turns on for a moment when you take the photo."
-    : "This browser cannot fire the flash: take this photo with the camera app (below), flash on.";
+    : "The light turns on for a moment when you take the photo.";
   if (role === "flash" && pair) await state.camera.lock(); // same exposure and white balance for both shots
   if (!state.stopLevel) state.stopLevel = watchLevel(showLevel);
 }
 
-function cameraUnavailable(reason) {
-  $("camera-error").textContent = `${reason} Take the photo with the camera app instead (button below).`;
-  $("vf-empty").classList.remove("hidden");
-  $("shutter").disabled = true;
-  $("file-label").classList.replace("secondary", "primary");
+// No live camera for this photo: no viewfinder, the camera app is the one way on.
+function cameraUnavailable(reason, advice = "Take the photo with your camera app instead.") {
+  $("viewfinder").hidden = true;
+  $("shutter").hidden = true;
+  $("camera-message").hidden = false;
+  $("camera-message").textContent = `${reason} ${advice}`;
   $("flash-note").textContent = "";
+  useCameraApp(true);
+}
+
+// The camera-app button as the main action (true) or as the alternative under the shutter.
+function useCameraApp(main) {
+  const button = $("camera-app");
+  button.className = main ? "primary big" : "secondary big small";
+  button.textContent = main ? "Take the photo with the camera app" : "Use the camera app instead";
+  $("file-note").hidden = !main;
 }
 
 function showLevel(beta, gamma) {
@@ -184,34 +305,42 @@ async function shoot() {
 
 // ---------------------------------------------------------------- review
 
+function checkItem(className, code, message) {
+  const li = document.createElement("li");
+  li.className = className;
+  li.dataset.code = code;
+  li.textContent = message;
+  return li;
+}
+
 async function review(blob) {
+  const seq = ++state.reviewSeq;
   state.pendingBlob = blob;
-  const url = URL.createObjectURL(blob);
   const img = $("review-img");
-  img.src = url;
+  img.hidden = false;
+  img.onerror = () => { img.hidden = true; };
+  img.src = URL.createObjectURL(blob);
   $("review-title").textContent = state.role === "flash" ? "Check the flash photo" : "Check the no-flash photo";
   const list = $("review-checks");
   list.textContent = "";
+  list.append(checkItem("pending", "checking", "Checking the photo…"));
+  $("accept").disabled = true;
+  $("accept").hidden = false;
   show("review");
-  let result;
-  try {
-    const bitmap = await createImageBitmap(blob);
-    result = await checkPhoto(samplePixels(bitmap, bitmap.width, bitmap.height), state.role);
-    bitmap.close();
-  } catch {
-    result = { issues: [{ code: "unreadable", severity: "error", message: "This file is not a photo this browser can read. Take it again." }] };
-  }
-  for (const issue of result.issues) {
-    const li = document.createElement("li");
-    li.className = issue.severity;
-    li.dataset.code = issue.code;
-    li.textContent = issue.message;
-    list.append(li);
-  }
-  const bad = result.issues.some((i) => i.severity === "error");
-  $("accept").textContent = bad ? "Use anyway" : "Use photo";
-  $("accept").className = bad ? "secondary big" : "primary big";
-  $("retake").className = bad ? "primary big" : "secondary big";
+  const verdict = await checkPhoto(blob, state.role);
+  if (seq !== state.reviewSeq) return; // retaken meanwhile
+  list.textContent = "";
+  for (const e of verdict.errors) list.append(checkItem("error", e.code, e.message));
+  for (const w of verdict.warnings) list.append(checkItem("warning", w.code, w.message));
+  if (verdict.ok && !verdict.warnings.length) list.append(checkItem("ok", "ok", "The photo passed the checks."));
+  // Errors block (the server would refuse the photo); warnings leave the choice.
+  const blocked = !verdict.ok;
+  const warned = !blocked && verdict.warnings.some((w) => w.code !== "checks_unavailable");
+  $("accept").hidden = blocked;
+  $("accept").disabled = blocked;
+  $("accept").textContent = warned ? "Use anyway" : "Use photo";
+  $("accept").className = warned ? "secondary big" : "primary big";
+  $("retake").className = blocked || warned ? "primary big" : "secondary big";
 }
 
 function accept() {
@@ -223,12 +352,26 @@ function accept() {
 
 // ---------------------------------------------------------------- upload and progress
 
-function stageText(job) {
-  if (job.state === "queued") return job.attempt > 1 ? "Waiting for a worker (trying again)…" : "Waiting for a free worker…";
-  const names = { starting: "Starting", checks: "Checking the photos", export: "Writing the maps", done: "Done" };
-  let text = names[job.stage] || `Working: ${job.stage}`;
-  if (job.iteration !== null && job.iteration !== undefined) text += `, step ${job.iteration}`;
-  return `${text}… ${Math.round(job.progress * 100)} %`;
+function stageLabel(job) {
+  if (job.state === "queued") return job.attempt > 1 ? "Waiting for a worker (trying again)" : "Waiting for a free worker";
+  return job.stage_label || "Working";
+}
+
+// Show a job's progress: the bar and the line never move backwards; the live region speaks at a new
+// stage and otherwise at most every ANNOUNCE_GAP_MS.
+function showProgress(job) {
+  const shown = Math.max(state.shownProgress[job.id] || 0, job.progress || 0);
+  state.shownProgress[job.id] = shown;
+  $("job-bar").value = shown;
+  const label = stageLabel(job);
+  const left = timeLeft(job.eta_s);
+  const text = `${label}… ${Math.round(shown * 100)} %${left ? `, ${left}` : ""}`;
+  $("job-stage").textContent = text;
+  const now = Date.now();
+  if (label !== state.announced.stage || now - state.announced.at >= ANNOUNCE_GAP_MS) {
+    state.announced = { at: now, stage: label };
+    $("announce").textContent = text;
+  }
 }
 
 function listWarnings(list, warnings) {
@@ -241,23 +384,28 @@ function listWarnings(list, warnings) {
   }
 }
 
+function showThumbs(photos) {
+  const thumbs = $("upload-thumbs");
+  thumbs.textContent = "";
+  for (const role of ["flash", "noflash"]) {
+    if (!photos[role]) continue;
+    const img = document.createElement("img");
+    img.alt = role === "flash" ? "Flash photo" : "No-flash photo";
+    img.src = URL.createObjectURL(photos[role]);
+    thumbs.append(img);
+  }
+}
+
 async function upload() {
   stopCamera();
   show("upload");
   $("upload-title").textContent = "Uploading…";
+  $("upload-meter").hidden = false;
   $("upload-bar").value = 0;
   $("job-bar").value = 0;
   $("job-stage").textContent = "";
   $("job-warnings").textContent = "";
-  const thumbs = $("upload-thumbs");
-  thumbs.textContent = "";
-  for (const role of ["flash", "noflash"]) {
-    if (!state.photos[role]) continue;
-    const img = document.createElement("img");
-    img.alt = role === "flash" ? "Flash photo" : "No-flash photo";
-    img.src = URL.createObjectURL(state.photos[role]);
-    thumbs.append(img);
-  }
+  showThumbs(state.photos);
   const form = new FormData();
   form.append("method", state.method.name);
   form.append("flash", state.photos.flash, "flash.jpg");
@@ -270,38 +418,111 @@ async function upload() {
     fail(e);
     return;
   }
+  rememberJob(job);
   state.job = job;
+  state.photosJob = job.id;
+  state.capturing = false;
+  navigate(`#/job/${job.id}`, { replace: true });
+}
+
+function leaveJob() {
+  if (state.jobAbort) state.jobAbort.abort();
+  state.jobAbort = null;
+  state.jobId = null;
+}
+
+// Show a job from its id: progress while it runs, then the result or the error.
+async function openJob(id) {
+  if (state.jobId === id) return;
+  leaveJob();
+  stopCamera();
+  state.capturing = false;
+  state.jobId = id;
+  const abort = new AbortController();
+  state.jobAbort = abort;
+  let job = state.job && state.job.id === id ? state.job : null;
+  if (!job) {
+    show("upload");
+    $("upload-title").textContent = "Opening the capture…";
+    try {
+      job = await getJSON(`/jobs/${encodeURIComponent(id)}`);
+    } catch (e) {
+      if (abort.signal.aborted) return;
+      if (e.status === 401) { show("token"); return; }
+      if (e.status === 404) { forgetJob(id); jobGone(); return; }
+      fail(e, { retake: false });
+      return;
+    }
+    if (abort.signal.aborted) return;
+  }
+  state.job = job;
+  rememberJob(job);
+  if (!state.methods.length) await loadMethods();
+  if (abort.signal.aborted) return;
+  state.method = state.methods.find((m) => m.name === job.method) || state.method;
+  if (job.state === "succeeded") { await showResult(job); return; }
+  if (job.state === "failed") { showFailure(job); return; }
+  show("upload");
   $("upload-title").textContent = "Reconstructing the material…";
+  $("upload-meter").hidden = true;
+  if (state.photosJob !== id) $("upload-thumbs").textContent = "";
   listWarnings($("job-warnings"), job.warnings);
+  showProgress(job);
   let final;
   try {
-    final = await followJob(job, (j) => {
-      state.job = j;
-      $("job-bar").value = j.progress;
-      $("job-stage").textContent = stageText(j);
-    });
+    final = await followJob(job, (j) => { state.job = j; showProgress(j); }, abort.signal);
   } catch (e) {
+    if (abort.signal.aborted) return;
+    if (e.status === 404) { forgetJob(id); jobGone(); return; }
     fail(e);
     return;
   }
-  if (final.state === "failed") {
-    fail(new ApiError(0, final.error.code, final.error.message));
-    return;
-  }
-  await showResult(final);
+  if (!final || abort.signal.aborted) return;
+  if (final.state === "failed") showFailure(final);
+  else await showResult(final);
+}
+
+function showFailure(job) {
+  fail(new ApiError(0, job.error.code, job.error.message));
+}
+
+// The job of the URL no longer exists: back to the first screen, with a word.
+function jobGone() {
+  state.jobId = null;
+  history.replaceState(null, "", "#/");
+  home();
+  $("recent-note").textContent = "That capture was deleted on the server (or it expired), so it cannot be shown.";
 }
 
 // ---------------------------------------------------------------- result
 
-async function showResult(job) {
-  show("result");
+function showDownloads(job) {
   const links = job.links;
-  $("download-zip").href = withToken(links.zip);
-  $("download-gltf").href = withToken(links.gltf || links.zip);
-  listWarnings($("result-warnings"), job.warnings);
+  const downloads = job.downloads && job.downloads.length ? job.downloads
+    : [{ name: "result.zip", label: "All maps (zip)", bytes: null, url: links.zip }];
+  const list = $("downloads");
+  list.textContent = "";
+  downloads.forEach((d, i) => {
+    const li = document.createElement("li");
+    const a = document.createElement("a");
+    a.href = withToken(d.url);
+    a.setAttribute("download", d.name);
+    a.className = i === 0 ? "primary big download" : "secondary big download";
+    a.dataset.name = d.name;
+    a.innerHTML = `<span class="label"></span><span class="size"></span>`;
+    a.querySelector(".label").textContent = d.label || d.name;
+    a.querySelector(".size").textContent = [d.name, formatBytes(d.bytes)].filter(Boolean).join(" · ");
+    li.append(a);
+    list.append(li);
+  });
+  $("blender-help").hidden = !downloads.some((d) => d.name.endsWith(".glb"));
+}
+
+function showThumbnails(links) {
   const maps = $("maps");
   maps.textContent = "";
-  for (const [name, url] of Object.entries(links.textures || {})) {
+  const small = links.thumbnails || links.textures || {};
+  for (const [name, url] of Object.entries(small)) {
     const fig = document.createElement("figure");
     const img = document.createElement("img");
     img.src = withToken(url);
@@ -309,26 +530,60 @@ async function showResult(job) {
     img.loading = "lazy";
     const cap = document.createElement("figcaption");
     cap.textContent = name;
-    fig.append(img, cap);
+    const full = links.maps && links.maps[name];
+    if (full) {
+      const a = document.createElement("a");
+      a.href = withToken(full);
+      a.target = "_blank";
+      a.rel = "noopener";
+      a.append(img);
+      fig.append(a, cap);
+    } else {
+      fig.append(img, cap);
+    }
     maps.append(fig);
   }
+}
+
+async function showResult(job) {
+  show("result");
+  const links = job.links;
+  showDownloads(job);
+  listWarnings($("result-warnings"), job.warnings);
+  showThumbnails(links);
+  $("confidence-toggle").hidden = !links.confidence;
+  $("show-confidence").checked = false;
   let manifest = null;
   try { manifest = await (await fetch(withToken(links.manifest))).json(); } catch { /* default geometry */ }
   const cam = manifest && manifest.capture && manifest.capture.camera;
-  const size = manifest ? manifest.size : { width: 1024, height: 768 };
-  const geometry = cam ? { width: cam.width, height: cam.height, focalPx: cam.focal_px }
-    : { width: size.width, height: size.height, focalPx: (28 / 36) * Math.max(size.width, size.height) };
+  const size = manifest && manifest.size ? manifest.size : { width: 1024, height: 768 };
+  const repeat = job.tiled ? TILE_REPEAT : 1;
+  let geometry;
+  if (job.tiled) {
+    // A tile has no photo geometry: a 28 mm-equivalent view over the repeated tiles.
+    const width = size.width * repeat;
+    const height = size.height * repeat;
+    geometry = { width, height, focalPx: (28 / 36) * Math.max(width, height) };
+  } else {
+    geometry = cam ? { width: cam.width, height: cam.height, focalPx: cam.focal_px }
+      : { width: size.width, height: size.height, focalPx: (28 / 36) * Math.max(size.width, size.height) };
+  }
+  $("viewer-hint").textContent = job.tiled
+    ? "The tile repeats as it would on a surface. Tap or drag sideways to move the light."
+    : "Tap the image, or drag sideways, to move the light. Arrow keys move it too.";
   const canvas = $("viewer");
   const viewer = new Viewer(canvas);
   state.viewer = viewer;
   const textures = {};
   for (const [k, v] of Object.entries(links.textures)) textures[k] = withToken(v);
+  if (links.confidence) textures.confidence = withToken(links.confidence);
   try {
-    await viewer.load(textures, geometry);
+    await viewer.load(textures, geometry, { repeat });
     canvas.classList.remove("hidden");
     $("viewer-fallback").classList.add("hidden");
   } catch (e) {
     canvas.classList.add("hidden");
+    $("confidence-toggle").hidden = true;
     const img = $("viewer-fallback");
     img.src = withToken(links.preview_relight);
     img.classList.remove("hidden");
@@ -337,12 +592,8 @@ async function showResult(job) {
 
 // ---------------------------------------------------------------- wiring
 
-function reset() {
-  stopCamera();
-  state.photos = {};
-  state.job = null;
-  state.role = "flash";
-  show("method");
+function openFilePicker() {
+  $("file-input").click();
 }
 
 function init() {
@@ -352,6 +603,7 @@ function init() {
     openCamera("flash");
   });
   $("shutter").addEventListener("click", shoot);
+  $("camera-app").addEventListener("click", openFilePicker);
   $("file-input").addEventListener("change", (e) => {
     const file = e.target.files && e.target.files[0];
     e.target.value = "";
@@ -360,15 +612,22 @@ function init() {
   $("retake").addEventListener("click", () => openCamera(state.role));
   $("accept").addEventListener("click", accept);
   $("cancel").addEventListener("click", async () => {
-    if (state.job) { try { await deleteJob(state.job.id); } catch { /* gone already */ } }
-    reset();
+    const id = state.jobId;
+    leaveJob();
+    if (id) {
+      try { await deleteJob(id); } catch { /* gone already */ }
+      forgetJob(id);
+    }
+    navigate("#/");
   });
-  $("again").addEventListener("click", reset);
-  $("error-retake").addEventListener("click", () => { state.photos = {}; openCamera("flash"); });
-  $("error-home").addEventListener("click", reset);
+  $("again").addEventListener("click", () => navigate("#/"));
+  $("error-retake").addEventListener("click", () => { leaveJob(); state.photos = {}; openCamera("flash"); });
+  $("error-home").addEventListener("click", () => navigate("#/"));
   $("exposure").addEventListener("input", (e) => { if (state.viewer) state.viewer.setExposure(Number(e.target.value)); });
-  $("token-save").addEventListener("click", () => { setToken($("token").value.trim()); loadMethods(); });
-  loadMethods();
+  $("show-confidence").addEventListener("change", (e) => { if (state.viewer) state.viewer.setShowConfidence(e.target.checked); });
+  $("token-save").addEventListener("click", () => { setToken($("token").value.trim()); state.methods = []; route(); });
+  window.addEventListener("hashchange", route);
+  route();
 }
 
 init();

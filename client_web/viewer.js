@@ -7,6 +7,10 @@
 // height-correlated Smith G2 and Schlick F with F0 = specular. Normals OpenGL (+Y up), anisotropy in the
 // KHR_materials_anisotropy layout. Colour maps are sRGB-decoded; the output is clipped and sRGB-encoded,
 // as server/export/previews.py does.
+//
+// A tileable result (one-shot: `tiled`) is repeated REPEAT x REPEAT times over the view, as a material
+// is on a surface; the lighting geometry then spans the whole view. An optional confidence map (grey,
+// white = trusted) can be shown as a tint over the texels that are a guess.
 
 const VERT = `#version 300 es
 in vec2 aPos;
@@ -20,10 +24,12 @@ const FRAG = `#version 300 es
 precision highp float;
 in vec2 vUv;
 out vec4 outColor;
-uniform sampler2D uDiffuse, uSpecular, uRoughness, uNormal, uAnisotropy;
+uniform sampler2D uDiffuse, uSpecular, uRoughness, uNormal, uAnisotropy, uConfidence;
 uniform bool uAnisotropic;
-uniform vec2 uSize;       // map size in texels (W, H)
+uniform vec2 uSize;       // size of the view in texels (W, H): the maps, times uRepeat for a tile
 uniform float uFocal;     // focal length in texels
+uniform float uRepeat;    // times the maps repeat across the view (1 for full maps)
+uniform float uShowConfidence;  // 0: off, 1: tint the untrusted texels
 uniform vec3 uLight, uEye;
 uniform float uIntensity, uExposure;
 const float PI = 3.141592653589793;
@@ -45,17 +51,18 @@ void main() {
   vec2 centre = (uSize - 1.0) * 0.5;
   vec3 p = vec3((texel.x - centre.x) / uFocal, (centre.y - texel.y) / uFocal, 0.0);
 
-  vec3 rho = srgbToLinear(texture(uDiffuse, vUv).rgb);
-  vec3 f0 = srgbToLinear(texture(uSpecular, vUv).rgb);
-  float rough = texture(uRoughness, vUv).r;
-  vec3 m = texture(uNormal, vUv).rgb * 2.0 - 1.0;
+  vec2 uv = vUv * uRepeat;  // wraps (REPEAT) for a tile
+  vec3 rho = srgbToLinear(texture(uDiffuse, uv).rgb);
+  vec3 f0 = srgbToLinear(texture(uSpecular, uv).rgb);
+  float rough = texture(uRoughness, uv).r;
+  vec3 m = texture(uNormal, uv).rgb * 2.0 - 1.0;
   float mLen = length(m);
   vec3 n = mLen > 1e-12 ? m / mLen : vec3(0.0, 0.0, 1.0);
 
   float s = 0.0;
   vec3 t0;
   if (uAnisotropic) {
-    vec4 a = texture(uAnisotropy, vUv);
+    vec4 a = texture(uAnisotropy, uv);
     vec2 d = a.rg * 2.0 - 1.0;
     float phi = atan(d.y, d.x);
     t0 = vec3(cos(phi), sin(phi), 0.0);
@@ -91,7 +98,9 @@ void main() {
     vec3 F = f0 + (1.0 - f0) * w5;
     radiance = uIntensity / r2 * ci * (rho / PI + F * K);
   }
-  outColor = vec4(linearToSrgb(radiance * uExposure), 1.0);
+  vec3 shown = linearToSrgb(radiance * uExposure);
+  float guess = uShowConfidence * (1.0 - texture(uConfidence, uv).r);
+  outColor = vec4(mix(shown, vec3(1.0, 0.2, 0.6), 0.75 * guess), 1.0);
 }`;
 
 function compile(gl, type, source) {
@@ -112,8 +121,9 @@ function loadImage(url) {
 }
 
 export class Viewer {
-  // canvas: the <canvas>; maps: {diffuse, specular, roughness, normal, anisotropy?} texture URLs;
-  // geometry: {width, height, focalPx} of the maps.
+  // canvas: the <canvas>. load() takes maps: {diffuse, specular, roughness, normal, anisotropy?,
+  // confidence?} texture URLs; geometry: {width, height, focalPx} of the view in texels (for a tile:
+  // the tile's size times `repeat`); repeat: how often the maps repeat across the view.
   constructor(canvas) {
     this.canvas = canvas;
     this.gl = canvas.getContext("webgl2", { preserveDrawingBuffer: true, antialias: false });
@@ -121,11 +131,12 @@ export class Viewer {
     this.exposure = 1;
     this.light = [0, 0, 1];
     this.frame = 0;
+    this.showConfidence = false;
   }
 
   get supported() { return !!this.gl; }
 
-  async load(maps, geometry) {
+  async load(maps, geometry, { repeat = 1 } = {}) {
     const gl = this.gl;
     if (!gl) throw new Error("WebGL2 is not available");
     const program = gl.createProgram();
@@ -141,14 +152,15 @@ export class Viewer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
 
-    const names = ["diffuse", "specular", "roughness", "normal"].concat(maps.anisotropy ? ["anisotropy"] : []);
+    const names = ["diffuse", "specular", "roughness", "normal", "anisotropy", "confidence"].filter((k) => maps[k]);
     const images = await Promise.all(names.map((k) => loadImage(maps[k])));
     gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);  // raw values: normals must not be colour-managed
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);                   // texture t = 0 is image row 0
     gl.useProgram(program);
     const uniformName = { diffuse: "uDiffuse", specular: "uSpecular", roughness: "uRoughness", normal: "uNormal",
-      anisotropy: "uAnisotropy" };
+      anisotropy: "uAnisotropy", confidence: "uConfidence" };
+    const wrap = repeat === 1 ? gl.CLAMP_TO_EDGE : gl.REPEAT;
     names.forEach((name, unit) => {
       const tex = gl.createTexture();
       gl.activeTexture(gl.TEXTURE0 + unit);
@@ -156,11 +168,14 @@ export class Viewer {
       gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, images[unit]);
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
-      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
-      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, wrap);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, wrap);
       gl.uniform1i(gl.getUniformLocation(program, uniformName[name]), unit);
     });
     gl.uniform1i(gl.getUniformLocation(program, "uAnisotropic"), maps.anisotropy ? 1 : 0);
+    gl.uniform1f(gl.getUniformLocation(program, "uRepeat"), repeat);
+    this.hasConfidence = !!maps.confidence;
+    this.uShowConfidence = gl.getUniformLocation(program, "uShowConfidence");
     this.size = [geometry.width, geometry.height];
     this.focal = geometry.focalPx;
     gl.uniform2f(gl.getUniformLocation(program, "uSize"), geometry.width, geometry.height);
@@ -192,8 +207,24 @@ export class Viewer {
       this.setLight([x, y, this.lightHeight]);
       e.preventDefault();
     };
+    // The canvas lets vertical touch drags scroll the page (touch-action: pan-y in style.css): a tap or a
+    // sideways drag moves the light, a vertical swipe scrolls (the browser then cancels the pointer).
     this.canvas.addEventListener("pointerdown", (e) => { this.canvas.setPointerCapture(e.pointerId); move(e); });
     this.canvas.addEventListener("pointermove", (e) => { if (e.buttons || e.pointerType === "touch") move(e); });
+    const keys = { ArrowLeft: [-1, 0], ArrowRight: [1, 0], ArrowUp: [0, 1], ArrowDown: [0, -1] };
+    this.canvas.addEventListener("keydown", (e) => {
+      const step = keys[e.key];
+      if (!step) return;
+      e.preventDefault();
+      const reach = Math.max(...this.size) / (2 * this.focal);  // half the view, in plane units
+      this.setLight([this.light[0] + 0.1 * reach * step[0], this.light[1] + 0.1 * reach * step[1], this.lightHeight]);
+    });
+  }
+
+  // Show (true) or hide the confidence tint; no effect without a confidence map.
+  setShowConfidence(on) {
+    this.showConfidence = on && this.hasConfidence;
+    this.requestDraw();
   }
 
   setLight(position) {
@@ -220,6 +251,7 @@ export class Viewer {
     // Keep the brightness under the light about that of the flash photo (I = 1 at height 1).
     gl.uniform1f(this.uIntensity, this.light[2] * this.light[2]);
     gl.uniform1f(this.uExposure, this.exposure);
+    gl.uniform1f(this.uShowConfidence, this.showConfidence ? 1 : 0);
     gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
     this.frame += 1;
   }

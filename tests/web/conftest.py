@@ -3,11 +3,18 @@
 Servers run ``tests/web/web_launch.py serve`` (the ``svbrdf`` command with the
 test-only methods ``fake_pair`` / ``fake_flash`` registered) on 127.0.0.1 with
 a free port, short heartbeat and janitor intervals, and their own data folder.
+
+The browser is Debian's chromium driven by Playwright (no browser download),
+in a phone profile, with a fake camera that plays the real towel pair of
+``tests/data/real/flash_pair_towel`` (``towel_video``): one second of the
+flash photo, one second of the no-flash photo, repeated.
 """
 
 import io
+import json
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,6 +33,36 @@ LAUNCH = HERE / "web_launch.py"
 ARTIFACTS = REPO / "test-artifacts" / "web"
 START_TIMEOUT_S = 90
 JOB_TIMEOUT_S = 120
+TOWEL = REPO / "tests" / "data" / "real" / "flash_pair_towel"
+"""The real flash (point.jpg) / no-flash (ambient.jpg) pair, 800 x 600."""
+
+CHROMIUM = shutil.which("chromium")
+PHONE = {"viewport": {"width": 390, "height": 844}, "device_scale_factor": 2, "is_mobile": True,
+         "has_touch": True}
+"""The phone profile of the browser tests (a 390 x 844 CSS-pixel portrait phone)."""
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-fake-device-for-media-stream",
+                  "--use-fake-ui-for-media-stream", "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync"]
+BROWSER_TIMEOUT_MS = 120_000
+VIDEO_FPS = 4
+"""Frame rate of the fake camera; each photo is shown for VIDEO_FPS frames (one second)."""
+
+FLASH_CONTROL_JS = """
+(() => {
+  // Emulate a phone whose browser can fire the flash (Chrome on Android reports fillLightMode "flash";
+  // Chromium's fake camera reports none). takePhoto then falls back to a frame of the live video.
+  if (!window.ImageCapture) return;
+  const original = ImageCapture.prototype.getPhotoCapabilities;
+  ImageCapture.prototype.getPhotoCapabilities = async function () {
+    const caps = await original.call(this);
+    return { fillLightMode: ["off", "flash"], imageWidth: caps.imageWidth, imageHeight: caps.imageHeight };
+  };
+})();
+"""
+"""An init script that gives the fake camera a controllable flash."""
+
+NO_CAMERA_JS = "Object.defineProperty(navigator, 'mediaDevices', {value: undefined})"
+"""An init script for a browser without camera access (a plain-http page, say)."""
 
 FAST_ENV = {
     "SVBRDF_HEARTBEAT_S": "0.5",
@@ -56,6 +93,125 @@ def capture_pair():
     capture = synth_capture(material, camera=Camera.from_focal_35mm(512, 384, 28.0), rng=0, n_heldout=0)
     return {"flash": jpeg_bytes(capture.flash), "noflash": jpeg_bytes(capture.noflash),
             "flash_linear": capture.flash, "noflash_linear": capture.noflash}
+
+
+def write_y4m(path, frames, fps=VIDEO_FPS):
+    """Write sRGB uint8 frames (each (H, W, 3), H and W even) as a Y4M video (4:2:0, full range).
+
+    For Chromium's ``--use-file-for-fake-video-capture``, which plays the
+    frames in a loop at ``fps`` frames per second.
+    """
+    chunks = []
+    for frame in frames:
+        rgb = np.asarray(frame, np.float64)
+        r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+        y = 0.299 * r + 0.587 * g + 0.114 * b
+        u = 128 - 0.168736 * r - 0.331264 * g + 0.5 * b
+        v = 128 + 0.5 * r - 0.418688 * g - 0.081312 * b
+        sub = lambda c: c.reshape(c.shape[0] // 2, 2, c.shape[1] // 2, 2).mean(axis=(1, 3))  # noqa: E731
+        planes = [np.clip(np.round(p), 0, 255).astype(np.uint8).tobytes() for p in (y, sub(u), sub(v))]
+        chunks.append(b"FRAME\n" + b"".join(planes))
+    h, w = np.asarray(frames[0]).shape[:2]
+    path.write_bytes(f"YUV4MPEG2 W{w} H{h} F{fps}:1 Ip A1:1 C420jpeg XCOLORRANGE=FULL\n".encode() + b"".join(chunks))
+
+
+def towel_frames():
+    """The towel pair as sRGB uint8 arrays: {"flash": point.jpg, "noflash": ambient.jpg}."""
+    return {role: np.asarray(Image.open(TOWEL / name).convert("RGB"))
+            for role, name in (("flash", "point.jpg"), ("noflash", "ambient.jpg"))}
+
+
+@pytest.fixture(scope="session")
+def towel_video(tmp_path_factory):
+    """A Y4M of the towel pair for the fake camera: the flash photo for 1 s, then the no-flash photo for 1 s."""
+    frames = towel_frames()
+    path = tmp_path_factory.mktemp("camera") / "towel.y4m"
+    write_y4m(path, [frames["flash"]] * VIDEO_FPS + [frames["noflash"]] * VIDEO_FPS)
+    return path
+
+
+@pytest.fixture(scope="module")
+def browser(towel_video):
+    """Headless Debian chromium with the towel pair as its fake camera (skipped without chromium/playwright)."""
+    sync_api = pytest.importorskip("playwright.sync_api", reason="needs the playwright package")
+    if CHROMIUM is None:
+        pytest.skip("needs Debian's chromium (apt-get install chromium)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                              args=CHROMIUM_FLAGS + [f"--use-file-for-fake-video-capture={towel_video}"])
+        yield b
+        b.close()
+
+
+def open_page(browser, server, **profile):
+    """A new context and page on ``server`` (the phone profile, overridden by ``profile``); errors collected."""
+    context = browser.new_context(**{**PHONE, **profile}, accept_downloads=True, base_url=server.url, bypass_csp=True)
+    page = context.new_page()
+    page.set_default_timeout(BROWSER_TIMEOUT_MS)
+    page.errors = []
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    return page
+
+
+@pytest.fixture
+def page(browser, server):
+    """The phone page's browser tab (390 x 844); ``page.errors`` lists uncaught script errors."""
+    page = open_page(browser, server)
+    yield page
+    page.context.close()
+
+
+def with_job_options(page, options):
+    """Make the page's job submissions carry ``options`` (a dict; the page itself sends none).
+
+    The multipart body of ``POST /api/v1/jobs`` gets an ``options`` field
+    before its closing boundary.
+    """
+    def add(route):
+        request = route.request
+        if request.method != "POST":
+            route.continue_()
+            return
+        boundary = request.headers["content-type"].split("boundary=", 1)[1].encode()
+        body = request.post_data_buffer
+        end = body.rindex(b"--" + boundary + b"--")
+        part = (b"--" + boundary + b'\r\nContent-Disposition: form-data; name="options"\r\n\r\n'
+                + json.dumps(options).encode() + b"\r\n")
+        route.continue_(post_data=body[:end] + part + body[end:])
+    page.route("**/api/v1/jobs", add)
+
+
+def shoot_live(page, role):
+    """Press the shutter just after the fake camera switched to ``role``'s photo ("flash" or "noflash").
+
+    The towel video alternates the two photos every second; the page
+    compares each video frame with small copies of both and clicks the
+    shutter on the first frame of the wanted one.
+    """
+    frames = towel_frames()
+    small = {k: np.asarray(Image.fromarray(v).convert("L").resize((16, 12), Image.BILINEAR), float).ravel().tolist()
+             for k, v in frames.items()}
+    page.evaluate("""([want, refs]) => new Promise((resolve) => {
+        const video = document.getElementById('video');
+        const canvas = Object.assign(document.createElement('canvas'), {width: 16, height: 12});
+        const ctx = canvas.getContext('2d', {willReadFrequently: true});
+        const nearest = () => {
+            ctx.drawImage(video, 0, 0, 16, 12);
+            const d = ctx.getImageData(0, 0, 16, 12).data;
+            const dist = (ref) => ref.reduce((s, v, i) => {
+                const g = 0.299 * d[4 * i] + 0.587 * d[4 * i + 1] + 0.114 * d[4 * i + 2];
+                return s + (g - v) ** 2; }, 0);
+            return dist(refs.flash) < dist(refs.noflash) ? 'flash' : 'noflash';
+        };
+        let last = nearest();
+        const tick = () => {
+            const now = nearest();
+            if (now === want && last !== want) { document.getElementById('shutter').click(); resolve(); return; }
+            last = now;
+            video.requestVideoFrameCallback(tick);
+        };
+        video.requestVideoFrameCallback(tick);
+    })""", [role, small])
 
 
 class ServerProcess:
