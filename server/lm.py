@@ -333,8 +333,9 @@ def levenberg_marquardt(residuals, x0, *, prior=None, prior_target=None, loss="l
         Scale of the Cauchy loss (standard deviations), > 0.
     damping : {"global", "per_block"}
         Damping rule.
-    damping0 : float
-        Starting damping factor, > 0.
+    damping0 : float or (N,) array_like
+        Starting damping factor, > 0; with the per-block rule also one per block
+        (e.g. the ``damping`` of an earlier call, to continue it).
     project : callable, optional
         ``project(x)`` -> (N, P): maps a candidate onto the feasible set (may work in place).
     max_iter : int
@@ -369,7 +370,12 @@ def levenberg_marquardt(residuals, x0, *, prior=None, prior_target=None, loss="l
         raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
     if damping not in DAMPING:
         raise ValueError(f"damping must be one of {DAMPING}, got {damping!r}")
-    for name, value in (("loss_scale", loss_scale), ("damping0", damping0), ("cg_rtol", cg_rtol)):
+    lam0 = np.asarray(damping0, np.float64)
+    if not (lam0.ndim == 0 or (damping == "per_block" and lam0.shape == (len(x),))) or not (
+            np.all(np.isfinite(lam0)) and np.all(lam0 > 0)):
+        raise ValueError(f"damping0 must be positive (one value, or one per block with the per-block rule), "
+                         f"got {damping0!r}")
+    for name, value in (("loss_scale", loss_scale), ("cg_rtol", cg_rtol)):
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be positive, got {value!r}")
     if not tol >= 0:
@@ -384,7 +390,7 @@ def levenberg_marquardt(residuals, x0, *, prior=None, prior_target=None, loss="l
     count, p = x.shape
     per_block = damping == "per_block"
     lo, hi = _DAMPING_RANGE
-    lam = np.full(count, float(damping0)) if per_block else float(damping0)
+    lam = np.broadcast_to(lam0, (count,)).copy() if per_block else float(lam0)
     x = np.asarray(project(x), np.float64)
 
     def total(v):

@@ -42,16 +42,31 @@ def _residuals(prep, z, weight, free, chunk):
             if not jacobian:
                 yield sl, e, None
                 continue
-            # (n, J, 3, P) complex -> (n, P, 2 J 3) float with Re, Im interleaved like e, seen as (n, 2 J 3, P)
-            jw = np.ascontiguousarray(np.moveaxis(jac, -1, 1) * w[:, None]).view(np.float64).reshape(n, p, -1)
+            # (n, J, 3, P) complex64 -> (n, P, 2 J 3) float32 with Re, Im interleaved like e, seen as (n, 2 J 3, P)
+            jw = np.ascontiguousarray(np.moveaxis(jac, -1, 1) * w[:, None].astype(np.float32))
+            jw = jw.view(np.float32).reshape(n, p, -1)
             yield sl, e, np.swapaxes(jw, 1, 2)
 
     return residuals
 
 
-def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, tol=1e-4, cg_iter=40, chunk=4096,
-                        lambda0=1e-2, callback=None):
-    """Minimise :math:`\\Phi` from ``u0`` (H, W, P).
+SETTLED = 0.05
+"""Decrease of a texel's share of :math:`\\Phi` (its data chi-square and its share of the priors) over a
+round of iterations below which it counts as settled: near a minimum a Gauss-Newton step lowers the
+chi-square by the squared distance to it in posterior standard deviations, so a settled texel is within
+about sqrt(0.05) = 0.22 of its standard deviations of where further iterations would take it."""
+
+
+def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, round_iter=2, settle=SETTLED, cg_iter=40,
+                        chunk=4096, lambda0=1e-2, callback=None):
+    """Minimise :math:`\\Phi` from ``u0`` (H, W, P), freezing texels as they settle.
+
+    The iterations run in rounds of ``round_iter``; after each round, texels
+    whose share of the objective fell by less than :data:`SETTLED` (and whose
+    damping did not grow twice, i.e. not stalled on rejected steps) are frozen, and
+    the next round solves only for the others, with the frozen texels'
+    prior terms as constants. Easy texels (most of a level started from a good
+    upsampled guess) then cost one round instead of the whole budget.
 
     Parameters
     ----------
@@ -65,32 +80,92 @@ def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, tol=1e
         The priors (:func:`server.fourier._priors.prior_system`).
     free : (P,) bool ndarray
         Parameters that are fitted.
-    max_iter, tol, cg_iter, lambda0
-        Iterations, relative decrease that counts as converged, CG iterations
-        per step, starting damping.
+    max_iter : int
+        Iteration budget (of the texels that stay active longest).
+    round_iter : int
+        Iterations between settling checks.
+    cg_iter, lambda0
+        CG iterations per step, starting damping (each texel's then carries over from round to round).
     chunk : int
         Texels per Jacobian evaluation.
     callback : callable, optional
-        ``callback(iteration, cost, accepted_fraction)`` (1-based iteration).
+        ``callback(iteration, cost, accepted_fraction)`` (1-based iteration;
+        cost and fraction of the texels active in that round).
 
     Returns
     -------
     u : (H, W, P) ndarray
     info : dict
-        ``status`` (a key of :data:`server.lm.STATUS_MESSAGES`), ``iterations``,
-        ``cost`` (history of :math:`\\Phi`) and ``accepted_steps``.
+        ``status`` ("converged": every texel settled; "budget": the budget ran out first;
+        "stalled": no active texel could improve at the largest damping), ``iterations``,
+        ``active`` (texels solved for in each round), ``unsettled`` (texels still active at the end),
+        ``max_decrease`` (the largest decrease of a texel's share of :math:`\\Phi` in the last round),
+        ``cost`` (:math:`\\Phi` of the active texels at the start and after every iteration
+        of each round, one list per round) and ``accepted_steps``.
     """
     shape = u0.shape[:2]
     count, npar = shape[0] * shape[1], u0.shape[2]
-    residuals = _residuals(prep, z.reshape(count, *z.shape[2:]), weight.reshape(count, *weight.shape[2:]), free,
-                           chunk)
-    report = None if callback is None else (lambda it, cost, accepted: callback(it, 2.0 * cost, accepted))
-    result = lm.levenberg_marquardt(residuals, u0.reshape(count, npar), prior=prior, damping="per_block",
-                                    damping0=lambda0, project=lambda x: np.clip(x, BOUNDS[:, 0], BOUNDS[:, 1]),
-                                    max_iter=int(max_iter), tol=tol, cg_maxiter=cg_iter, cg_rtol=1e-3,
-                                    callback=report)
-    return result.x.reshape(u0.shape), {"status": result.status, "iterations": result.iterations,
-                                        "cost": [2.0 * c for c in result.cost], "accepted_steps": result.accepted}
+    z = z.reshape(count, *z.shape[2:])
+    weight = weight.reshape(count, *weight.shape[2:])
+    x = u0.reshape(count, npar).copy()
+    idx = np.arange(count)                        # the active texels
+    sub_prep, sub_prior = prep, prior
+    columns = None                                # sub_prior's matrix in CSC form, once it is needed
+    damping = np.full(count, float(lambda0))
+    data = None                                   # per-texel data cost (E units) of the active texels
+    info = {"status": "budget", "iterations": 0, "active": [], "cost": [], "accepted_steps": 0,
+            "max_decrease": 0.0}
+    while info["iterations"] < max_iter:
+        residuals = _residuals(sub_prep, z[idx], weight[idx], free, chunk)
+        if data is None:
+            data = lm.normal_equations(residuals, x[idx], jacobian=False)[0]
+        before = data + sub_prior.local_cost(x[idx])
+        base = info["iterations"]
+        report = None if callback is None else (
+            lambda it, cost, accepted, base=base: callback(base + it, 2.0 * cost, accepted))
+        result = lm.levenberg_marquardt(residuals, x[idx], prior=sub_prior, damping="per_block",
+                                        damping0=damping[idx], project=lambda v: np.clip(v, BOUNDS[:, 0], BOUNDS[:, 1]),
+                                        max_iter=min(int(round_iter), int(max_iter) - base), tol=0.0,
+                                        cg_maxiter=cg_iter, cg_rtol=1e-3, callback=report)
+        x[idx] = result.x
+        grew = result.damping >= 4 * damping[idx]
+        damping[idx] = result.damping
+        data = lm.normal_equations(residuals, result.x, jacobian=False)[0]
+        decrease = 2.0 * (before - data - sub_prior.local_cost(result.x))
+        info["iterations"] += result.iterations
+        info["active"].append(int(idx.size))
+        info["cost"].append([2.0 * c for c in result.cost])
+        info["accepted_steps"] += int(result.accepted)
+        info["max_decrease"] = float(decrease.max())
+        if result.status == 2:
+            info["status"] = "stalled"
+            break
+        dof = max(weight.shape[1] * weight.shape[2] * 2 - int(np.count_nonzero(free)), 1)
+        moving = (decrease >= settle * np.maximum(1.0, 2.0 * data / dof)) | grew
+        if not moving.any():
+            info["status"] = "converged"
+            idx = idx[:0]
+            break
+        if not moving.all():
+            columns = sub_prior.matrix.tocsc() if columns is None else columns
+            columns, target = _restricted_prior(columns, sub_prior.target, x[idx], moving, npar)
+            sub_prior = lm.PriorSystem(columns, target, (int(moving.sum()), npar))
+            idx, data = idx[moving], data[moving]
+            sub_prep = prep.take(idx)
+    info["unsettled"] = int(idx.size)
+    return x.reshape(u0.shape), info
+
+
+def _restricted_prior(columns, target, x, keep, npar):
+    """Prior rows (CSC) and targets on the blocks ``keep`` of ``x`` (N, P), the others held at their values.
+
+    Their terms are folded into the targets; rows touching no kept block are constant and dropped.
+    """
+    mask = np.repeat(keep, npar)
+    inner, rest = columns[:, mask], columns[:, ~mask]
+    shifted = target - rest @ x[~keep].ravel()
+    rows = np.flatnonzero(np.diff(inner.tocsr().indptr) > 0)
+    return inner[rows].tocsc(), shifted[rows]
 
 
 def covariance_blocks(prep, u, z, weight, prior, *, free, chunk=4096):

@@ -1,4 +1,5 @@
-"""Non-stationary test samples for the rig: printed label, tape on paper, embossed foil, and a mix.
+"""Non-stationary test samples for the rig: printed label, tape on paper, embossed foil, a mix,
+a bumpy dielectric with a coloured metal stripe, and glossy dots on a bumpy dielectric.
 
 Each is ``sample(shape, *, rng=None) -> SVBRDF`` (isotropic GGX maps) in
 :data:`SAMPLES`, built from :mod:`server.synth`'s noise and height-field
@@ -29,6 +30,11 @@ PAPER = {"diffuse": (0.80, 0.78, 0.72), "specular": 0.03, "roughness": 0.70}
 INK = {"diffuse": (0.06, 0.10, 0.35), "specular": 0.05, "roughness": 0.35}
 TAPE = {"transmission": 0.92, "specular": 0.05, "roughness": 0.10}
 FOIL = {"diffuse": (0.02, 0.02, 0.015), "specular": (0.90, 0.68, 0.30), "roughness": 0.22}
+SLATE = {"diffuse": (0.22, 0.27, 0.34), "specular": 0.04, "roughness": 0.60}
+COPPER = {"diffuse": (0.02, 0.015, 0.01), "specular": (0.95, 0.64, 0.54), "roughness": 0.25}
+CERAMIC = {"diffuse": (0.62, 0.60, 0.52), "specular": 0.04, "roughness": 0.50}
+STEEL = {"diffuse": (0.02, 0.02, 0.02), "specular": (0.56, 0.57, 0.58), "roughness": 0.15}
+LACQUER = {"diffuse": (0.50, 0.04, 0.03), "specular": 0.05, "roughness": 0.08}
 
 
 def _text_mask(shape, rng, *, lines=3):
@@ -139,6 +145,66 @@ def mix(shape, *, rng=None):
     return SVBRDF(**maps, model="ggx", metadata={"family": "fourier_mix"})
 
 
+def _bumps(shape, rng):
+    """A dielectric's bump relief: fBm heights with rms slopes of about 0.12-0.14 at any resolution."""
+    return _relief_scale(shape) * fbm_noise(shape, min(shape) / 6.0, rng, octaves=3)
+
+
+def _paint(maps, mask, material):
+    """Blend ``material`` (diffuse, specular, roughness) into ``maps`` with the weights ``mask`` (rows, cols)."""
+    w = mask[..., None]
+    diffuse, specular, rough = maps
+    diffuse = diffuse * (1 - w) + np.asarray(material["diffuse"]) * w
+    specular = specular * (1 - w) + np.asarray(material["specular"]) * w
+    rough = rough * (1 - mask) + material["roughness"] * mask
+    return diffuse, specular, rough
+
+
+def _base(shape, material, rng):
+    """Maps of a uniform bumpy dielectric: height, diffuse, specular, roughness."""
+    return (_bumps(shape, rng), np.broadcast_to(material["diffuse"], shape + (3,)).astype(np.float64),
+            np.full(shape + (3,), material["specular"]), np.full(shape, material["roughness"]))
+
+
+def metal_stripe(shape, *, rng=None):
+    """A bumpy blue-grey dielectric (F0 0.04, roughness 0.6) crossed by a smooth-edged vertical copper stripe.
+
+    The stripe is a quarter of the width, a little to the right of the centre,
+    with gentler bumps than the dielectric (half their slope).
+    """
+    shape = _check(shape)
+    rng = as_generator(rng)
+    rows, cols = shape
+    height, diffuse, specular, rough = _base(shape, SLATE, rng)
+    c = np.arange(cols)[None, :] + 0.5
+    stripe = np.clip(0.125 * cols - np.abs(c - 0.6 * cols) + 0.5, 0, 1) * np.ones((rows, 1))
+    diffuse, specular, rough = _paint((diffuse, specular, rough), stripe, COPPER)
+    height = height * (1 - 0.5 * stripe)
+    return _assemble(height, diffuse, specular, rough)
+
+
+def glossy_dots(shape, *, rng=None):
+    """Small raised glossy dots, steel and red lacquer alternating, on a bumpy off-white ceramic (F0 0.04).
+
+    A 4 x 4 lattice of dots about 1/10 of the side across (6 texels at 64 x 64),
+    each a low dome (edge slopes about 0.3) that hides the bumps beneath it.
+    """
+    shape = _check(shape)
+    rng = as_generator(rng)
+    rows, cols = shape
+    height, diffuse, specular, rough = _base(shape, CERAMIC, rng)
+    r, c = np.mgrid[0:rows, 0:cols] + 0.5
+    radius = 0.05 * min(rows, cols)
+    for i in range(4):
+        for j in range(4):
+            d = np.hypot(r - (i + 0.5) * rows / 4, c - (j + 0.5) * cols / 4)
+            dot = np.clip(radius - d + 0.5, 0, 1)
+            dome = 0.15 * radius * np.clip(1 - (d / (radius + 0.5)) ** 2, 0, None)
+            height = height * (1 - dot) + dome
+            diffuse, specular, rough = _paint((diffuse, specular, rough), dot, STEEL if (i + j) % 2 else LACQUER)
+    return _assemble(height, diffuse, specular, rough)
+
+
 SAMPLES = {"printed_label": printed_label, "tape_on_paper": tape_on_paper, "embossed_foil": embossed_foil,
-           "mix": mix}
+           "mix": mix, "metal_stripe": metal_stripe, "glossy_dots": glossy_dots}
 """Non-stationary rig test samples by name."""

@@ -115,11 +115,17 @@ class Prepared(typing.NamedTuple):
     wo: np.ndarray               # (N, 3) unit direction to the eye
     points: np.ndarray           # (N, 3)
     plane_dist: np.ndarray       # (N,) N_m . (c - p), negative
-    kd: np.ndarray               # (N, J, 3) complex diffuse basis K_c (includes R / pi)
+    kd: np.ndarray               # (N, J, 3) complex64 diffuse basis K_c (includes R / pi)
     env_mu: np.ndarray           # (N, 2) envelope centre
     env_var: np.ndarray          # (N, 2) envelope variances (diagonal)
     env_z: np.ndarray            # (N,) envelope peak
     rig: Rig
+
+    def take(self, texels):
+        """The same quantities for some of the texels (an index array)."""
+        return self._replace(wo=self.wo[texels], points=self.points[texels], plane_dist=self.plane_dist[texels],
+                             kd=self.kd[texels], env_mu=self.env_mu[texels], env_var=self.env_var[texels],
+                             env_z=self.env_z[texels])
 
 
 def fit_radial(func, t_max, n_gauss, *, samples=400):
@@ -182,6 +188,7 @@ def prepare(rig, points, frequencies):
     norm = rig.radiance / (np.pi * s * s * d_p ** 3)
     g0, g1, g2 = (g * norm[:, None] for g in (g0, g1, g2))
     kd = ((centre - p)[:, None, :] * g0[..., None] + (u_ax * g1[..., None] + v_ax * g2[..., None]) / s)
+    kd = kd.astype(np.complex64)
     # specular envelope: the window (the emission is taken at the lobe's centre, in specular())
     env_var = np.broadcast_to(var_w, (len(p), 2)).copy()
     return Prepared(freq, wo, p, plane, kd, np.zeros((len(p), 2)), env_var, np.full(len(p), rig.radiance), rig)
@@ -205,7 +212,12 @@ def normals(slopes):
     """Unit normals (..., 3) of slopes (..., 2): n = (q1, q2, 1) / |(q1, q2, 1)|."""
     q = np.asarray(slopes, np.float64)
     m = np.concatenate([q, np.ones(q.shape[:-1] + (1,))], axis=-1)
-    return m / np.linalg.norm(m, axis=-1, keepdims=True)
+    return m / np.sqrt(_dot(m, m))[..., None]
+
+
+def _dot(a, b):
+    """Dot products over the last axis of length 3 (written out: much faster than a reduction there)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
@@ -237,7 +249,7 @@ def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
                               np.asarray(rig.monitor_v), rig.normal)
     wo, p, plane = prep.wo[index], prep.points[index], prep.plane_dist[index]
     n = normals(slopes)
-    cos_o = np.sum(n * wo, axis=-1)
+    cos_o = _dot(n, wo)
     refl = 2 * cos_o[..., None] * n - wo
     nd = refl @ nm
     ok = (cos_o > 1e-6) & (nd < -1e-6) & (refl[..., 2] > 1e-6)
@@ -249,11 +261,11 @@ def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
     t = np.zeros_like(n)
     t[..., 0] = 1.0
     t = t - n[..., :1] * n
-    t /= np.linalg.norm(t, axis=-1, keepdims=True)
+    t /= np.sqrt(_dot(t, t))[..., None]
     b = np.cross(n, t)
     cols = []
     for axis in (t, b):
-        dwi = 2 * (cos_o[..., None] * axis + np.sum(wo * axis, axis=-1)[..., None] * n)
+        dwi = 2 * (cos_o[..., None] * axis + _dot(wo, axis)[..., None] * n)
         dx = tau[..., None] * (dwi - refl * ((dwi @ nm) / nd)[..., None])
         cols.append(np.stack([dx @ u_ax, dx @ v_ax], axis=-1) * s)
     j00, j10 = cols[0][..., 0], cols[0][..., 1]
@@ -282,11 +294,16 @@ def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
 
 
 def _waves(amp, mean, cov, freq):
-    """amp exp(-i mean.w - w^T C w / 2): (..., K, N, J) complex."""
-    f1, f2 = freq[:, 0], freq[:, 1]
-    decay = np.log(np.maximum(amp, 1e-300))[..., None] - 0.5 * (
-        cov[..., 0:1] * (f1 * f1) + cov[..., 1:2] * (2 * f1 * f2) + cov[..., 2:3] * (f2 * f2))
-    angle = mean[..., 0:1] * f1 + mean[..., 1:2] * f2
+    """amp exp(-i mean.w - w^T C w / 2): (..., K, N, J) complex64.
+
+    Single precision is ample: the model's own error is ~1e-3, float32's 1e-7, and it halves the
+    memory traffic of the solver's inner loop.
+    """
+    f1, f2 = (freq[:, k].astype(np.float32) for k in (0, 1))
+    single = (lambda a: a.astype(np.float32))
+    decay = single(np.log(np.maximum(amp, 1e-300)))[..., None] - 0.5 * (
+        single(cov[..., 0:1]) * (f1 * f1) + single(cov[..., 1:2]) * (2 * f1 * f2) + single(cov[..., 2:3]) * (f2 * f2))
+    angle = single(mean[..., 0:1]) * f1 + single(mean[..., 1:2]) * f2
     return _cis(decay, angle)
 
 
@@ -300,8 +317,8 @@ def specular(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
 
 
 def _cis(log_mag, angle):
-    """exp(log_mag - i angle), skipping the trigonometry where the magnitude is below e^-30."""
-    out = np.zeros(log_mag.shape, np.complex128)
+    """exp(log_mag - i angle) as complex64, skipping the trigonometry where the magnitude is below e^-30."""
+    out = np.zeros(log_mag.shape, np.complex64)
     live = log_mag > -30.0
     if live.all():
         mag = np.exp(log_mag)
@@ -326,11 +343,11 @@ def _lobe_factor(n, t, b, wo, cos_o, sd, alpha):
     lam_o = smith_lambda_isotropic(cos_o, alpha)
     for axis in (t, -t, b, -b):
         h = n + sd[..., None] * axis
-        h = h / np.linalg.norm(h, axis=-1, keepdims=True)
-        hw = np.sum(h * wo, axis=-1)
+        h = h / np.sqrt(_dot(h, h))[..., None]
+        hw = _dot(h, wo)
         wi = 2 * hw[..., None] * h - wo
-        cos_i = np.sum(wi * n, axis=-1)
-        cos_h = np.sum(h * n, axis=-1)
+        cos_i = _dot(wi, n)
+        cos_h = _dot(h, n)
         g2 = 1.0 / (1 + smith_lambda_isotropic(cos_i, alpha) + lam_o)
         up = (cos_i > 1e-6) & (wi[..., 2] > 1e-6) & (hw > 0)
         total = total + np.where(up, g2 * hw / (cos_o * cos_h), 0.0)
@@ -368,7 +385,7 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
     count = len(u)
     free = np.ones(len(PARAMS), bool) if free is None else np.asarray(free, bool)
     freq = prep.frequencies
-    f1, f2 = freq[:, 0], freq[:, 1]
+    f1, f2 = freq[:, 0].astype(np.float32), freq[:, 1].astype(np.float32)
     kd = prep.kd[index]
     q = u[:, SLOPES]
     n = normals(q)
@@ -398,7 +415,7 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
     part_a = spec * (1 - w5[0])[:, None]                              # multiplies F0
     part_b = spec * w5[0][:, None]
     pred = diffuse[..., None] * u[:, None, DIFFUSE] + part_a[..., None] * f0[:, None, :] + part_b[..., None]
-    jac = np.zeros((count, len(PARAMS), len(freq), 3), np.complex128)   # parameter axis second
+    jac = np.zeros((count, len(PARAMS), len(freq), 3), np.complex64)    # parameter axis second
     for c in range(3):
         if free[c]:
             jac[:, c, :, c] = diffuse
@@ -408,11 +425,13 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
     live = amp[0] > 0
     for slot, (k, axis) in enumerate(active):
         scale = signs[slot] / step
-        dlog = np.where(live, (amp[slot + 1] - amp[0]) / np.where(live, amp[0], 1.0), 0.0) * scale   # (K, N)
-        dm = (mean[slot + 1] - mean[0]) * scale
-        dc = (cov[slot + 1] - cov[0]) * scale
-        dphase = (dlog[..., None] - 1j * (dm[..., 0:1] * f1 + dm[..., 1:2] * f2)
-                  - 0.5 * (dc[..., 0:1] * (f1 * f1) + dc[..., 1:2] * (2 * f1 * f2) + dc[..., 2:3] * (f2 * f2)))
+        dlog = (np.where(live, (amp[slot + 1] - amp[0]) / np.where(live, amp[0], 1.0), 0.0) * scale).astype(np.float32)
+        dm = ((mean[slot + 1] - mean[0]) * scale).astype(np.float32)                              # (K, N, 2)
+        dc = ((cov[slot + 1] - cov[0]) * scale).astype(np.float32)
+        dphase = np.empty(waves.shape, np.complex64)
+        dphase.real = dlog[..., None] - 0.5 * (dc[..., 0:1] * (f1 * f1) + dc[..., 1:2] * (2 * f1 * f2)
+                                               + dc[..., 2:3] * (f2 * f2))
+        dphase.imag = -(dm[..., 0:1] * f1 + dm[..., 1:2] * f2)
         d_spec = np.einsum("knj,knj->nj", waves, dphase)
         d_w5 = ((w5[slot + 1] - w5[0]) * scale)[:, None]
         d_a = (1 - w5[0])[:, None] * d_spec - d_w5 * spec

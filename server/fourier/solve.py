@@ -52,19 +52,21 @@ from .model import DIFFUSE, KURTOSIS, PARAMS, ROUGHNESS, SLOPES, SPECULAR
 from .rig import Rig
 
 STATUS_MESSAGES = {
-    0: "converged: the objective's relative decrease fell below the tolerance",
-    1: "iteration limit reached at the finest level",
-    2: "no texel could improve further (every step rejected at maximal damping)",
+    0: "converged",
+    1: "stopped at the iteration budget",
+    2: "stopped: no texel could improve further (every step rejected at the largest damping)",
 }
-"""Meaning of the solve's ``info["status"]``."""
+"""Meaning of the solve's ``info["status"]``, which the finest level's last stage decides: 0, every texel
+settled (its chi-square fell by less than :data:`server.fourier._lm.SETTLED` in a round of iterations);
+1, some were still improving when that stage's iterations ran out (``info["message"]`` says how much)."""
 
-DEFAULT_STAGES = ((4, 6), (10, 6), (None, 10))
+DEFAULT_STAGES = ((4, 20), (10, 20), (None, 40))
 """(max frequency in infinity norm or None for all, LM iterations) per stage at the coarsest level."""
 
-DEFAULT_FINE_STAGES = ((4, 2), (10, 3), (None, 6))
+DEFAULT_FINE_STAGES = ((4, 10), (10, 10), (None, 40))
 """Stages at the intermediate levels (their start is already close)."""
 
-DEFAULT_FINAL_STAGES = ((10, 2), (None, 8))
+DEFAULT_FINAL_STAGES = ((10, 10), (None, 80))
 """Stages at the finest level (normals are already within the basin of frequency 10)."""
 
 CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "roughness": 0.05}
@@ -156,7 +158,6 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
                                        "model_error": float(model_error), "priors": dataclasses.asdict(priors)},
             "saturated_fraction": saturated, "warnings": []}
     u = None
-    status = 1
     for depth, meas in enumerate(levels):
         t0 = time.perf_counter()
         prep_all = model.prepare(rig, meas.points, meas.frequencies)
@@ -187,7 +188,6 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
             u, lm_info = _lm.levenberg_marquardt(prep, meas.z[:, :, idx], weight_all[:, :, idx], u, prior,
                                                  free=free, max_iter=int(iters), chunk=chunk, callback=callback)
             done[0] += 1
-            status = lm_info["status"]
             level_info["stages"].append({"max_frequency": cap, "frequencies": int(len(idx)),
                                          "time_s": time.perf_counter() - ts, **lm_info})
         level_info["time_s"] = time.perf_counter() - t0
@@ -203,9 +203,20 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
     images = {"confidence": confidence}
     if fit_kurtosis:
         images["kurtosis"] = np.clip(np.exp(u[..., KURTOSIS]) / 2, 0, 1).astype(np.float32)
-    info.update(status=status, message=STATUS_MESSAGES[status],
+    status, message = _status(lm_info, meas.shape)
+    info.update(status=status, message=message,
                 confidence={"mean": float(confidence.mean()), "median": float(np.median(confidence))})
     return FitResult(svbrdf, extra_images=images, info=info)
+
+
+def _status(lm_info, shape):
+    """(code, plain-words message) of the solve from the finest level's last stage (``_lm`` info)."""
+    code = {"converged": 0, "budget": 1, "stalled": 2}[lm_info["status"]]
+    if code != 1:
+        return code, STATUS_MESSAGES[code]
+    return code, (f"{STATUS_MESSAGES[1]}, change below {lm_info['max_decrease']:.2g} in any texel's chi-square "
+                  f"in the last round of iterations ({lm_info['unsettled']} of {shape[0] * shape[1]} texels "
+                  f"still above the settling threshold {_lm.SETTLED})")
 
 
 def to_svbrdf(params):

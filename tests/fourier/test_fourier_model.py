@@ -60,8 +60,8 @@ def test_jacobian_matches_central_differences(rig):
     scale = np.max(np.abs(jac), axis=(1, 2))
     for p in range(len(model.PARAMS)):
         du = np.zeros_like(u)
-        du[:, p] = 1e-5
-        numeric = (model.predict(prep, u + du) - model.predict(prep, u - du)) / 2e-5
+        du[:, p] = 1e-3        # the model computes in single precision: smaller steps resolve its rounding
+        numeric = (model.predict(prep, u + du) - model.predict(prep, u - du)) / 2e-3
         err = np.max(np.abs(numeric - jac[..., p]), axis=(1, 2))
         assert np.all(err <= 1e-3 * np.maximum(scale[:, p], 1e-12) + 1e-9), model.PARAMS[p]
 
