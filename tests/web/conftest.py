@@ -43,7 +43,7 @@ PHONE = {"viewport": {"width": 390, "height": 844}, "device_scale_factor": 2, "i
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-fake-device-for-media-stream",
                   "--use-fake-ui-for-media-stream", "--disable-background-networking", "--disable-component-update",
                   "--disable-sync"]
-BROWSER_TIMEOUT_MS = 120_000
+BROWSER_TIMEOUT_MS = int(os.environ.get("SVBRDF_TEST_BROWSER_TIMEOUT_MS", 120_000))
 VIDEO_FPS = 4
 """Frame rate of the fake camera; each photo is shown for VIDEO_FPS frames (one second)."""
 
@@ -161,24 +161,29 @@ def page(browser, server):
     page.context.close()
 
 
+_JOB_OPTIONS_JS = """(() => {
+    const options = OPTIONS;
+    const open = XMLHttpRequest.prototype.open, send = XMLHttpRequest.prototype.send;
+    XMLHttpRequest.prototype.open = function (method, url, ...rest) {
+        this.jobPost = method === 'POST' && /\\/api\\/v1\\/jobs$/.test(url);
+        return open.call(this, method, url, ...rest);
+    };
+    XMLHttpRequest.prototype.send = function (body) {
+        if (this.jobPost && body instanceof FormData && !body.has('options')) body.append('options', options);
+        return send.call(this, body);
+    };
+})();"""
+
+
 def with_job_options(page, options):
     """Make the page's job submissions carry ``options`` (a dict; the page itself sends none).
 
-    The multipart body of ``POST /api/v1/jobs`` gets an ``options`` field
-    before its closing boundary.
+    An init script (so call it before ``page.goto``) adds an ``options``
+    field to the FormData the page posts to ``/api/v1/jobs``. (Rewriting the
+    request in a Playwright route does not work: its body lacks the parts
+    of files chosen through a file input.)
     """
-    def add(route):
-        request = route.request
-        if request.method != "POST":
-            route.continue_()
-            return
-        boundary = request.headers["content-type"].split("boundary=", 1)[1].encode()
-        body = request.post_data_buffer
-        end = body.rindex(b"--" + boundary + b"--")
-        part = (b"--" + boundary + b'\r\nContent-Disposition: form-data; name="options"\r\n\r\n'
-                + json.dumps(options).encode() + b"\r\n")
-        route.continue_(post_data=body[:end] + part + body[end:])
-    page.route("**/api/v1/jobs", add)
+    page.add_init_script(_JOB_OPTIONS_JS.replace("OPTIONS", json.dumps(json.dumps(options))))
 
 
 def shoot_live(page, role):
