@@ -47,6 +47,19 @@ def register(subparsers):
     p.add_argument("--truth", help="also export the true maps into this folder")
     p.add_argument("--session", action="store_true",
                    help="write OUTPUT as a session folder (session.json + photos/, what the rig app records)")
+    p.add_argument("--read-noise", type=float, help="photo read noise, std in units of white (default: the "
+                                                    "benchmark's, server.fourier.bench.NOISE)")
+    p.add_argument("--shot-noise", type=float, help="photon noise: variance per unit photo value (default: the "
+                                                    "benchmark's)")
+    p.add_argument("--ambient", type=float, help="ambient radiance in every photo (default: the benchmark's)")
+    p.add_argument("--frames", type=int, default=0,
+                   help="show each part as this many dithered black/white frames (the app shows 120); "
+                        "default 0: ideal grey levels")
+    p.add_argument("--pixel-hold", type=float, nargs=2, default=(0.0, 0.0), metavar=("RISE", "FALL"),
+                   help="panel pixel response time constants in frames (with --frames)")
+    p.add_argument("--off-axis", action="store_true",
+                   help="with --session: photos from a perspective camera at the rig's eye (a texel -> photo "
+                        "homography that 'rig solve' rectifies), not rectified photos")
     p.set_defaults(run=_simulate)
 
     p = sub.add_parser("solve", help="solve a measurement file or a session folder and export the maps")
@@ -97,12 +110,19 @@ def _simulate(args):
     from .bench import NOISE
     from .rig import default_rig, sample_points
     from .session import write_session
-    from .simulate import capture, simulate, simulate_measurements
+    from .simulate import display_error, expose, off_axis_view, part_photos, photograph, simulate, simulate_measurements
 
+    noise = {key: NOISE[key] if getattr(args, key) is None else getattr(args, key) for key in NOISE}
     if args.sample not in SAMPLES:
         raise ValueError(f"unknown sample {args.sample!r}; choose one of: {', '.join(SAMPLES)}")
     if args.size < 8:
         raise ValueError(f"--size must be at least 8, got {args.size}")
+    if args.off_axis and not args.session:
+        raise ValueError("--off-axis needs --session (a measurement file is rectified by definition)")
+    if args.frames < 0 or (any(args.pixel_hold) and not args.frames):
+        raise ValueError("--frames must be >= 0, and --pixel-hold needs --frames")
+    if min(*noise.values(), *args.pixel_hold) < 0:
+        raise ValueError("--read-noise, --shot-noise, --ambient and --pixel-hold must be >= 0")
     if args.session:
         out = check_output_folder(args.output, name="session folder", exist_ok=False)
     else:
@@ -113,15 +133,24 @@ def _simulate(args):
     rig = default_rig(radiance_calibrated=True)           # the simulator's radiance is exact
     truth = SAMPLES[args.sample]((args.size, args.size), rng=args.seed)
     points = sample_points(truth.shape, 0.05)
+    display = {"n_frames": args.frames, "pixel_hold": args.pixel_hold}
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.session:
         z, dc = simulate(truth, rig, points)
-        *_, photos = capture(z, dc, rng=args.seed, white_level=1.0, return_photos=True, **NOISE)
-        write_session(out, photos, rig, shape=truth.shape, size_m=0.05, white_level=1.0,
-                      read_noise=NOISE["read_noise"], extra={"camera": {"backend": "simulated", "sample": args.sample}})
+        error = display_error(truth, rig, points, **display) if args.frames else None
+        photos = part_photos(z, dc, ambient=noise["ambient"], photo_error=error)
+        homography = None
+        if args.off_axis:
+            homography, size = off_axis_view(rig, truth.shape, 0.05)
+            photos = photograph(photos, homography, size)
+        photos, _ = expose(photos, rng=args.seed, read_noise=noise["read_noise"], shot_noise=noise["shot_noise"],
+                           white_level=1.0)
+        write_session(out, photos, rig, shape=truth.shape, size_m=0.05, homography=homography, white_level=1.0,
+                      read_noise=noise["read_noise"], shot_noise=noise["shot_noise"], extra={"camera": {"backend": "simulated", "sample": args.sample,
+                                                                       "off_axis": args.off_axis, **display}})
         written = f"the session folder {out}"
     else:
-        meas = simulate_measurements(truth, rig, points, rng=args.seed, **NOISE)
+        meas = simulate_measurements(truth, rig, points, rng=args.seed, **noise, **(display if args.frames else {}))
         meas.save(out)
         (out.with_name("rig.json")).write_text(json.dumps(rig.to_dict(), indent=2))
         written = f"{out} and {out.with_name('rig.json')}"

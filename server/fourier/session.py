@@ -17,12 +17,15 @@ A session is one folder::
      "white_level": 65535,               # photo code at which pixels saturate
      "black_level": 1024,                # photo code of no light
      "read_noise": 0.00025,              # photo noise standard deviation, in units of white - black
+     "shot_noise": 0.000025,             # photon noise: variance per unit photo value (same units; optional)
      "photos": {"0": ["photos/f00_p0.png", ... 4 names], ...}}
 
 **Photo values.** Reading turns a photo's codes into linear values
 ``(code - black_level) / (white_level - black_level)``, so 1 is the
 saturation level, and flags codes at or above ``white_level`` as saturated;
-the rig's ``radiance`` and ``read_noise`` are in these units.
+the rig's ``radiance``, ``read_noise`` and ``shot_noise`` are in these units
+(the noise of Re z and Im z is ``sqrt(2 read_noise^2 + shot_noise (I1 + I2))``
+per texel).
 :class:`SessionWriter` takes linear photos in the camera's units with the
 camera's saturation level ``white_level`` and stores them so: as 16-bit
 PNG codes (black level 1024, so read noise below black is kept, white level
@@ -122,9 +125,10 @@ class SessionWriter:
         Width of the texel grid on the sample (metres).
     homography : (3, 3) array_like, optional
         Texel (col, row) -> photo (x, y); identity when photos are already rectified.
-    white_level, read_noise : float
-        The camera's saturation level and photo noise standard deviation, in
-        the units of the photos given to :meth:`add` (and of ``rig.radiance``).
+    white_level, read_noise, shot_noise : float
+        The camera's saturation level, photo noise standard deviation and
+        photon noise (variance per unit photo value), in the units of the
+        photos given to :meth:`add` (and of ``rig.radiance``).
     photo_format : {"png16", "npy"}
         16-bit linear PNG (default) or float32 ``.npy`` files (see the module notes).
     extra : dict, optional
@@ -132,7 +136,7 @@ class SessionWriter:
     """
 
     def __init__(self, folder, rig, *, frequencies=FREQUENCIES, shape, size_m, homography=None, white_level=1.0,
-                 read_noise=0.0, photo_format="png16", extra=None):
+                 read_noise=0.0, shot_noise=0.0, photo_format="png16", extra=None):
         self.folder = pathlib.Path(folder)
         if self.folder.exists():
             raise ValueError(f"session folder {self.folder} already exists")
@@ -155,6 +159,7 @@ class SessionWriter:
                          "texels": {"shape": [int(shape[0]), int(shape[1])], "size_m": float(size_m)},
                          "homography": (np.eye(3) if homography is None else np.asarray(homography)).tolist(),
                          "white_level": white, "black_level": black, "read_noise": float(read_noise) / self.white,
+                         "shot_noise": float(shot_noise) / self.white,
                          "photos": {}, **(extra or {})}
 
     def add(self, j, k, photo):
@@ -284,6 +289,7 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
         white = float(manifest.get("white_level", np.inf))
         black = float(manifest.get("black_level", 0.0))
         read_noise = float(manifest.get("read_noise", 0.0))
+        shot_noise = float(manifest.get("shot_noise", 0.0))
     except (ValueError, TypeError, KeyError) as exc:
         raise RigDataError("bad_manifest", f"{MANIFEST}: {exc}") from None
     if len(shape) != 2 or min(shape) < 1 or not (np.isfinite(size_m) and size_m > 0):
@@ -312,9 +318,9 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
         z[:, :, j] = recombine(parts.astype(np.float32))
         dc_sum += parts.sum(0)
     meas_dc = dc_sum / len(freq) / 2                      # mean of I1 + I2: DC plus twice the ambient
-    sigma = np.sqrt(np.maximum(2 * read_noise ** 2, 1e-4 * max(float(meas_dc.mean()), 1e-12) ** 2))
-    meas = Measurements(z, freq, sample_points(shape, size_m), np.full(shape + (3,), sigma, np.float32),
-                        ~saturated)
+    var = 2 * read_noise ** 2 + shot_noise * np.maximum(meas_dc, 0.0)
+    sigma = np.sqrt(np.maximum(var, 1e-4 * max(float(meas_dc.mean()), 1e-12) ** 2))     # floor: 1% of the mean DC
+    meas = Measurements(z, freq, sample_points(shape, size_m), sigma.astype(np.float32), ~saturated)
     check_frequencies(meas, required=required)
     return meas, rig
 

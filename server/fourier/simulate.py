@@ -51,21 +51,27 @@ coefficient* (each coefficient of at least 1 % of DC; smaller ones within
 roughness >= 0.1 (tests; docs/fourier.md, "Simulator convergence", has
 the table and a comparison with the former uniform midpoint scheme).
 
-Noise (:func:`capture`): each of the four part photos of a frequency gets
-Gaussian read noise and shot noise (variance ``shot * I``), plus a constant
-ambient term that cancels in the recombination; values at or above
-``white_level`` are clipped and flagged.
+Photos (:func:`capture`): :func:`part_photos` makes the four part photos of
+each frequency, with a constant ambient term (it cancels in the
+recombination) and, optionally, the display's own error
+(:func:`display_error`: frame dither and pixel hold of the binary frames);
+:func:`expose` adds read noise and shot noise (variance
+``read_noise**2 + shot_noise * I``) and clips at ``white_level``, flagging
+what saturated. For a session photographed off axis, :func:`off_axis_view`
+gives a perspective camera's homography and :func:`photograph` the photos it
+takes (noise is added after, per photo pixel).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from server.material import SVBRDF, brdf
 from server.material.microfacet import COS_EPS, roughness_to_alpha
 
 from .data import Measurements
-from .patterns import FREQUENCIES, PART_SIGNS
+from .patterns import FREQUENCIES, PART_SIGNS, on_counts, pattern_parts
 from .rig import Rig
 
 
@@ -129,8 +135,60 @@ def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fi
     return out[:, :, :-1], out[:, :, -1].real
 
 
+def part_photos(z, dc, *, ambient=0.0, photo_error=None):
+    """Noise-free part photos of every frequency: what the camera sees under the four parts (module notes).
+
+    Parameters
+    ----------
+    z : (H, W, J, 3) complex ndarray
+        Noise-free measurements (:func:`simulate`).
+    dc : (H, W, 3) ndarray
+        The window-only measurement.
+    ambient : float or (H, W, 3) array_like
+        Constant ambient radiance added to every photo (it cancels in the recombination).
+    photo_error : (J, 4, H, W, 3) array_like, optional
+        Added to the photos: the display's deviation from the ideal parts (:func:`display_error`).
+
+    Returns
+    -------
+    (J, 4, H, W, 3) float64 ndarray
+        ``I1..I4`` per frequency, with ``I1 - I2 = Re z`` and ``I3 - I4 = -Im z`` (without ``photo_error``).
+    """
+    z = np.asarray(z)
+    dc = np.asarray(dc, np.float64)
+    if z.ndim != 4 or dc.shape != z.shape[:2] + (3,):
+        raise ValueError(f"z must be (H, W, J, 3) and dc (H, W, 3), got {z.shape} and {dc.shape}")
+    amb = np.broadcast_to(np.asarray(ambient, np.float64), dc.shape)
+    c, s = z.real, -z.imag
+    half = 0.5 * dc[:, :, None]
+    photos = np.stack([half + 0.5 * c, half - 0.5 * c, half + 0.5 * s, half - 0.5 * s]) + amb[None, :, :, None]
+    photos = np.moveaxis(photos, 3, 0)                                            # (J, 4, H, W, 3)
+    if photo_error is not None:
+        err = np.asarray(photo_error, np.float64)
+        if err.shape != photos.shape:
+            raise ValueError(f"photo_error must have shape {photos.shape}, got {err.shape}")
+        photos = photos + err
+    return np.maximum(photos, 0.0)
+
+
+def expose(photos, *, rng=None, read_noise=0.0, shot_noise=0.0, white_level=np.inf):
+    """Camera noise and clipping of linear photos (any shape): ``(noisy, saturated)``.
+
+    Each value I gets Gaussian noise of variance ``read_noise**2 + shot_noise * I``
+    and is clipped at ``white_level``; ``saturated`` marks values that reached it.
+    """
+    photos = np.asarray(photos, np.float64)
+    if not (read_noise >= 0 and shot_noise >= 0 and white_level > 0):
+        raise ValueError(f"read_noise and shot_noise must be >= 0 and white_level > 0, got {read_noise!r}, "
+                         f"{shot_noise!r}, {white_level!r}")
+    rng = np.random.default_rng(rng)
+    noisy = photos + rng.standard_normal(photos.shape) * np.sqrt(read_noise ** 2 + shot_noise * photos)
+    saturated = noisy >= white_level
+    return np.minimum(noisy, white_level), saturated
+
+
 def capture(z, dc, *, rng=None, read_noise=0.0, shot_noise=0.0, ambient=0.0, white_level=np.inf,
-            return_photos=False):
+            photo_error=None, return_photos=False):
     """Simulated part photos of every frequency, recombined as the rig software does.
 
     Parameters
@@ -148,6 +206,8 @@ def capture(z, dc, *, rng=None, read_noise=0.0, shot_noise=0.0, ambient=0.0, whi
         Constant ambient radiance added to every photo (it cancels).
     white_level : float
         Photos are clipped here; texels at or above it are flagged invalid.
+    photo_error : (J, 4, H, W, 3) array_like, optional
+        The display's deviation from the ideal parts (:func:`display_error`).
     return_photos : bool
         Also return the (J, 4, H, W, 3) float32 photos.
 
@@ -157,39 +217,211 @@ def capture(z, dc, *, rng=None, read_noise=0.0, shot_noise=0.0, ambient=0.0, whi
         Noisy complex measurements (complex64), the per-texel noise standard
         deviation of Re z and Im z (H, W, 3) and the (H, W, J) validity mask.
     """
-    z = np.asarray(z)
-    dc = np.asarray(dc, np.float64)
-    if z.ndim != 4 or dc.shape != z.shape[:2] + (3,):
-        raise ValueError(f"z must be (H, W, J, 3) and dc (H, W, 3), got {z.shape} and {dc.shape}")
-    rng = np.random.default_rng(rng)
-    amb = np.broadcast_to(np.asarray(ambient, np.float64), dc.shape)
-    c, s = z.real, -z.imag
-    half = 0.5 * dc[:, :, None]
-    photos = np.stack([half + 0.5 * c, half - 0.5 * c, half + 0.5 * s, half - 0.5 * s]) + amb[None, :, :, None]
-    photos = np.maximum(photos, 0.0)
-    noisy = photos + rng.standard_normal(photos.shape) * np.sqrt(read_noise ** 2 + shot_noise * photos)
-    saturated = np.any(noisy >= white_level, axis=(0, 4))                        # (H, W, J)
-    noisy = np.minimum(noisy, white_level)
-    recombined = np.tensordot(PART_SIGNS, noisy, axes=(0, 0)).astype(np.complex64)
-    var = 2 * read_noise ** 2 + shot_noise * (dc + 2 * amb)
+    photos = part_photos(z, dc, ambient=ambient, photo_error=photo_error)
+    noisy, saturated = expose(photos, rng=rng, read_noise=read_noise, shot_noise=shot_noise,
+                              white_level=white_level)
+    recombined = np.moveaxis(np.tensordot(PART_SIGNS, noisy, axes=(0, 1)), 0, 2).astype(np.complex64)
+    amb = np.broadcast_to(np.asarray(ambient, np.float64), photos.shape[2:])
+    var = 2 * read_noise ** 2 + shot_noise * (np.asarray(dc, np.float64) + 2 * amb)
     sigma = np.sqrt(np.maximum(var, 1e-30)).astype(np.float32)
-    result = (recombined, sigma, ~saturated)
+    result = (recombined, sigma, ~np.moveaxis(np.any(saturated, axis=(1, 4)), 0, 2))
     if return_photos:
-        result += (np.moveaxis(noisy, 3, 0).astype(np.float32),)
+        result += (noisy.astype(np.float32),)
     return result
 
 
+def display_error(material, rig, points, *, n_frames, frequencies=FREQUENCIES, pixel_hold=(0.0, 0.0),
+                  block_px=16, chunk=64):
+    """The change of every part photo from showing the parts as timed binary frames on a real panel.
+
+    The rig shows a part of grey levels g as ``n_frames`` black/white frames,
+    pixel by pixel white in the first ``floor(g n + u)`` of them with a fixed
+    per-pixel dither u (:func:`~server.fourier.patterns.on_counts`, seeded
+    ``4 j + k`` as the app seeds it), so each pixel emits ``count / n``
+    instead of g (*frame dither*). With ``pixel_hold = (rise, fall)`` the
+    panel's pixels follow their commanded value with first-order lags of
+    those time constants (frames), starting from the last frame of the part
+    shown before (the panel holds it while the camera saves), and light
+    emitted after the exposure is lost (*pixel hold*). The deviation from g
+    is averaged over blocks of ``block_px`` x ``block_px`` pixels and
+    integrated against each texel's radiance kernel at the block centres (a
+    midpoint rule: the deviation is small, so the rule's error is second
+    order).
+
+    Parameters
+    ----------
+    material, rig, points
+        As :func:`simulate`.
+    n_frames : int
+        Frames per exposure (the app's default is 120).
+    frequencies : (J, 2) array_like
+    pixel_hold : (float, float)
+        Rise (black to white) and fall time constants in frames; 0 is instant.
+    block_px : int
+        Monitor pixels per block side.
+    chunk : int
+        Texels at a time.
+
+    Returns
+    -------
+    (J, 4, H, W, 3) float64 ndarray
+        To add to the part photos (:func:`part_photos`, :func:`capture`).
+    """
+    if not isinstance(material, SVBRDF) or not isinstance(rig, Rig):
+        raise ValueError("material must be an SVBRDF and rig a Rig")
+    pts = np.asarray(points, np.float64)
+    if pts.shape != material.shape + (3,):
+        raise ValueError(f"points must have shape {material.shape + (3,)}, got {pts.shape}")
+    if int(n_frames) != n_frames or n_frames < 1 or int(block_px) < 1:
+        raise ValueError(f"n_frames and block_px must be positive integers, got {n_frames!r}, {block_px!r}")
+    rise, fall = (float(t) for t in pixel_hold)
+    if not (rise >= 0 and fall >= 0):
+        raise ValueError(f"pixel_hold must be two non-negative time constants, got {pixel_hold!r}")
+    freq = np.asarray(frequencies, np.float64).reshape(-1, 2)
+    cols, rows = rig.monitor_px
+    b = int(block_px)
+    edges_r, edges_c = np.arange(0, rows, b), np.arange(0, cols, b)
+    count = np.add.reduceat(np.add.reduceat(np.ones((rows, cols)), edges_r, 0), edges_c, 1)
+    deviation = np.zeros((len(freq), 4, len(edges_r), len(edges_c)))
+    last = np.zeros((rows, cols))                                                 # the panel starts black
+    for j, omega in enumerate(freq):
+        parts = pattern_parts(omega, (rows, cols), sigma=rig.window_sigma).astype(np.float64)
+        for k in range(4):
+            on = on_counts(parts[k], int(n_frames), rng=4 * j + k)
+            shown = _held_level(on, int(n_frames), last, rise, fall)
+            last = (on == n_frames).astype(np.float64)
+            deviation[j, k] = np.add.reduceat(np.add.reduceat(shown - parts[k], edges_r, 0), edges_c, 1) / count
+    # block centres on the monitor (metres) and areas
+    pitch = rig.monitor_size_m[0] / cols
+    col_c = np.add.reduceat(np.arange(cols) + 0.5, edges_c) / np.diff(np.append(edges_c, cols))
+    row_c = np.add.reduceat(np.arange(rows) + 0.5, edges_r) / np.diff(np.append(edges_r, rows))
+    u = (col_c - cols / 2) * pitch
+    v = (rows / 2 - row_c) * pitch
+    uu, vv = np.meshgrid(u, v)                                                    # (R, C), row-major like deviation
+    centres = (np.asarray(rig.monitor_centre) + uu.reshape(-1, 1) * np.asarray(rig.monitor_u)
+               + vv.reshape(-1, 1) * np.asarray(rig.monitor_v))
+    area = count.reshape(-1) * pitch ** 2
+    dev = deviation.reshape(len(freq) * 4, -1).T                                  # (blocks, 4J)
+    rows_t, cols_t = material.shape
+    n = rows_t * cols_t
+    flat = {name: arr.reshape(n, -1) for name, arr in material.maps().items()}
+    p = pts.reshape(n, 3)
+    normal = _unit(flat["normal"].astype(np.float64))
+    alpha = roughness_to_alpha(flat["roughness"][:, 0]).b
+    fast = material.model == "ggx" and not material.is_anisotropic
+    out = np.zeros((n, 3, len(freq) * 4))
+    for start in range(0, n, int(chunk)):
+        sl = slice(start, min(n, start + int(chunk)))
+        m = sl.stop - sl.start
+        wo = _unit(np.asarray(rig.eye) - p[sl])
+        wi, cos_i, cos_o, emit, lit = _transport(rig, p[sl], normal[sl], wo, np.broadcast_to(centres, (m,) + centres.shape),
+                                                 1.0)
+        emit = emit * area
+        if fast:
+            s1, s2 = _ggx_terms(wi, wo, cos_i, cos_o, alpha[sl])
+            y = (np.stack([np.where(lit, cos_i, 0.0) / np.pi, s1, s2], 1) * emit[:, None]) @ dev   # (m, 3, 4J)
+            rho_d, f0 = flat["diffuse"][sl].astype(np.float64), flat["specular"][sl].astype(np.float64)
+            out[sl] = rho_d[..., None] * y[:, :1] + f0[..., None] * y[:, 1:2] + y[:, 2:3]
+        else:
+            sub = {k: v[sl] for k, v in flat.items()}
+            terms = np.moveaxis(_brdf_terms(material, sub, wi, wo, cos_i, alpha[sl]) * emit[..., None], 2, 1)
+            out[sl] = terms @ dev
+    out = out.reshape(rows_t, cols_t, 3, len(freq), 4) * rig.radiance
+    return np.transpose(out, (3, 4, 0, 1, 2))
+
+
+def _held_level(on, n, start, rise, fall):
+    """Mean emitted level over n frames of pixels commanded white for the first ``on`` frames, then black.
+
+    First-order response per frame (factor ``q = exp(-1 / tau)`` of the remaining gap), from the level ``start``.
+    """
+    q_on = np.exp(-1.0 / rise) if rise > 0 else 0.0
+    q_off = np.exp(-1.0 / fall) if fall > 0 else 0.0
+    steps = np.arange(n + 1)
+    pow_on, pow_off = (q_on ** steps)[on], (q_off ** steps)[n - on]               # tables: on is 0..n
+    lit = on - (1 - start) * q_on * (1 - pow_on) / (1 - q_on)                    # sum of levels while commanded on
+    top = np.where(on > 0, 1 - (1 - start) * pow_on, start)                      # level at the end of that phase
+    dark = top * q_off * (1 - pow_off) / (1 - q_off)                              # sum while commanded off
+    return (lit + dark) / n
+
+
+def off_axis_view(rig, shape, size_m, *, oversample=3.0, roll_deg=10.0):
+    """A camera at the rig's eye photographing the texel grid in perspective: (homography, photo size).
+
+    A pinhole at ``rig.eye`` looking at the origin, rolled by ``roll_deg``,
+    with the focal length at which the texel grid's smallest footprint is
+    ``oversample`` photo pixels across.
+
+    Returns
+    -------
+    homography : (3, 3) ndarray
+        Texel (col, row) -> photo pixel (x, y), the session's ``homography``.
+    size : (int, int)
+        Photo (width, height) holding the whole grid with a margin.
+    """
+    rows, cols = (int(v) for v in shape)
+    eye = np.asarray(rig.eye, np.float64)
+    zc = -eye / np.linalg.norm(eye)
+    xc = np.cross(zc, [0.0, 0.0, 1.0])
+    if np.linalg.norm(xc) < 1e-9:
+        xc = np.array([1.0, 0.0, 0.0])
+    xc /= np.linalg.norm(xc)
+    yc = np.cross(zc, xc)
+    a = np.radians(roll_deg)
+    rot = np.stack([np.cos(a) * xc + np.sin(a) * yc, -np.sin(a) * xc + np.cos(a) * yc, zc])   # world -> camera
+    h = size_m / cols
+    plane = np.array([[h, 0, -(cols - 1) / 2 * h], [0, -h, (rows - 1) / 2 * h], [0, 0, 0], [0, 0, 1.0]])
+    project = np.column_stack([rot, -rot @ eye]) @ plane                          # texel -> camera (unit focal)
+    corners = np.array([[c, r, 1.0] for c in (-0.5, cols - 0.5) for r in (-0.5, rows - 0.5)])
+    cam = corners @ project.T
+    xy = cam[:, :2] / cam[:, 2:]
+    # the smallest texel footprint (at the far side) in unit-focal image units, from the Jacobian at the corners
+    step = []
+    for c, r, _ in corners:
+        for d in ((1, 0), (0, 1)):
+            q0, q1 = project @ [c, r, 1.0], project @ [c + d[0], r + d[1], 1.0]
+            step.append(np.linalg.norm(q1[:2] / q1[2] - q0[:2] / q0[2]))
+    focal = oversample / min(step)
+    margin = 4.0
+    lo = xy.min(0) * focal - margin
+    size = tuple(int(np.ceil(v)) for v in (xy.max(0) - xy.min(0)) * focal + 2 * margin)
+    k = np.array([[focal, 0, -lo[0]], [0, focal, -lo[1]], [0, 0, 1.0]])
+    hom = k @ project
+    return hom / hom[2, 2], size
+
+
+def photograph(photos, homography, size):
+    """Texel-grid photos (..., H, W, 3) as the camera of ``homography`` sees them: (..., h, w, 3) float32.
+
+    Each photo pixel shows the texel it sees (nearest texel: a texel's value is
+    uniform over its footprint), black outside the grid; ``read_session``
+    rectifies them back.
+    """
+    photos = np.asarray(photos, np.float32)
+    lead, (rows, cols) = photos.shape[:-3], photos.shape[-3:-1]
+    flat = photos.reshape((-1, rows, cols, 3))
+    out = np.stack([cv2.warpPerspective(img, np.asarray(homography, np.float64), tuple(size),
+                                        flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT) for img in flat])
+    return out.reshape(lead + out.shape[1:])
+
+
 def simulate_measurements(material, rig, points, *, rng=None, frequencies=FREQUENCIES, read_noise=0.0,
-                          shot_noise=0.0, ambient=0.0, white_level=np.inf, **quadrature):
+                          shot_noise=0.0, ambient=0.0, white_level=np.inf, n_frames=None, pixel_hold=(0.0, 0.0),
+                          **quadrature):
     """:func:`simulate` then :func:`capture`: a ready :class:`~server.fourier.data.Measurements`.
 
     ``quadrature`` passes ``cell_m``, ``fine_cells``, ``fine_sub`` and ``chunk`` on.
+    ``n_frames`` (and ``pixel_hold``) adds the display's error (:func:`display_error`).
     A zero ``read_noise`` and ``shot_noise`` gives sigma = 1e-4 of the DC level
     (the solver needs a positive noise scale).
     """
     z, dc = simulate(material, rig, points, frequencies=frequencies, **quadrature)
+    error = None
+    if n_frames:
+        error = display_error(material, rig, points, n_frames=n_frames, frequencies=frequencies,
+                              pixel_hold=pixel_hold)
     noisy, sigma, valid = capture(z, dc, rng=rng, read_noise=read_noise, shot_noise=shot_noise,
-                                  ambient=ambient, white_level=white_level)
+                                  ambient=ambient, white_level=white_level, photo_error=error)
     if read_noise == 0 and shot_noise == 0:
         sigma = np.full(sigma.shape, max(1e-4 * float(np.mean(dc)), 1e-12), np.float32)
     return Measurements(noisy, frequencies, points, sigma, valid)

@@ -105,7 +105,7 @@ BAD_UPLOADS = {
     "missing frequency file": (lambda a: rezip(a, drop={"photos/f05_p2.png"}), 422, "missing_file", "f05_p2"),
     "missing frequency": (lambda a: rezip(a, manifest=lambda m: (m["frequencies"].pop(), m["photos"].pop("36"))),
                           422, "missing_frequencies", "(40, -40)"),
-    "saturated": (lambda a: rezip(a, manifest=lambda m: m.update(white_level=1e-6)), 422, "saturated",
+    "saturated": (lambda a: rezip(a, manifest=lambda m: m.update(white_level=2000)), 422, "saturated",
                   "shorten the exposure"),
     "calibration": (lambda a: rezip(a, manifest=lambda m: m["rig"].update(eye=[0, 0, -0.5])), 422,
                     "calibration", "above the sample plane"),
@@ -264,7 +264,7 @@ def test_upload_command_errors_are_one_line(rig_server, session_folder, tmp_path
     saturated.mkdir()
     (saturated / "photos").symlink_to(session_folder / "photos")
     manifest = json.loads((session_folder / "session.json").read_text())
-    (saturated / "session.json").write_text(json.dumps({**manifest, "white_level": 1e-6}))
+    (saturated / "session.json").write_text(json.dumps({**manifest, "white_level": 2000}))
     cases = [
         ([str(saturated), "--server", rig_server.url, "--token", TOKEN], "422 saturated"),
         ([str(session_folder), "--server", rig_server.url, "--token", "x" * 24], "401 unauthorized"),
