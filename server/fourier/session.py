@@ -125,6 +125,8 @@ class SessionWriter:
         Width of the texel grid on the sample (metres).
     homography : (3, 3) array_like, optional
         Texel (col, row) -> photo (x, y); identity when photos are already rectified.
+        Photos are stored cropped to the texel grid's bounding box in the photo
+        (plus 2 pixels), and the manifest's homography says so.
     white_level, read_noise, shot_noise : float
         The camera's saturation level, photo noise standard deviation and
         photon noise (variance per unit photo value), in the units of the
@@ -154,10 +156,13 @@ class SessionWriter:
         (self.tmp / "photos").mkdir(parents=True)
         self.frequencies = np.asarray(frequencies, np.float64).reshape(-1, 2)
         self.levels = (black, white)
+        self.homography = np.eye(3) if homography is None else np.asarray(homography, np.float64).reshape(3, 3)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.window = None                               # (row slice, col slice) of the photos kept, from the first
         self.manifest = {"version": VERSION, "rig": rig.replace(radiance=rig.radiance / self.white).to_dict(),
                          "frequencies": self.frequencies.tolist(),
                          "texels": {"shape": [int(shape[0]), int(shape[1])], "size_m": float(size_m)},
-                         "homography": (np.eye(3) if homography is None else np.asarray(homography)).tolist(),
+                         "homography": self.homography.tolist(),
                          "white_level": white, "black_level": black, "read_noise": float(read_noise) / self.white,
                          "shot_noise": float(shot_noise) / self.white,
                          "photos": {}, **(extra or {})}
@@ -169,6 +174,11 @@ class SessionWriter:
             raise ValueError(f"photo must be (h, w, 3), got {photo.shape}")
         if not (0 <= j < len(self.frequencies) and 0 <= k < 4):
             raise ValueError(f"no part ({j}, {k}) in this session")
+        if self.window is None:
+            self.window = self._crop(photo.shape[:2])
+        elif photo.shape[:2] != self.photo_size:
+            raise ValueError(f"photo must be {self.photo_size} like the first one, got {photo.shape[:2]}")
+        photo = photo[self.window]
         name = photo_name(j, k, self.ext)
         black, white = self.levels
         if self.ext == ".npy":
@@ -180,6 +190,20 @@ class SessionWriter:
                 raise OSError(f"cannot write {self.tmp / name}")
         names = self.manifest["photos"].setdefault(str(j), [None] * 4)
         names[k] = name
+
+    def _crop(self, size):
+        """The window of the photos around the texel grid; records the cropped photos' homography."""
+        self.photo_size = size
+        rows, cols = self.shape
+        corners = np.array([[c, r, 1.0] for c in (-0.5, cols - 0.5) for r in (-0.5, rows - 0.5)]) @ self.homography.T
+        xy = corners[:, :2] / corners[:, 2:]
+        x0, y0 = (int(max(0, np.floor(v) - 2)) for v in xy.min(0))
+        x1, y1 = (int(min(n, np.ceil(v) + 3)) for v, n in zip(xy.max(0), (size[1], size[0])))
+        if x1 <= x0 or y1 <= y0:
+            raise ValueError("the homography maps the texel grid outside the photo")
+        shift = np.array([[1.0, 0, -x0], [0, 1, -y0], [0, 0, 1]])
+        self.manifest["homography"] = (shift @ self.homography).tolist()
+        return slice(y0, y1), slice(x0, x1)
 
     def finish(self):
         """Write the manifest and move the folder into place; returns its Path."""

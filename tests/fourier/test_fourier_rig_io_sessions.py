@@ -112,3 +112,19 @@ def test_writer_rejects_bad_options(tmp_path):
     with pytest.raises(ValueError, match="white_level"):
         write_session(tmp_path / "y", _photos(), default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05,
                       white_level=0)
+
+
+def test_photos_are_cropped_to_the_texel_grid(tmp_path):
+    """A 4 x 4 grid seen at 3x in the middle of a 40 x 30 photo: stored as its 18 x 18 window, read the same."""
+    hom = np.array([[3.0, 0, 11], [0, 3, 9], [0, 0, 1]])
+    texel = _photos()
+    photos = np.zeros(texel.shape[:2] + (30, 40, 3), np.float32)
+    photos[..., 8:8 + 12, 10:10 + 12, :] = np.repeat(np.repeat(texel, 3, -3), 3, -2)
+    folder = write_session(tmp_path / "s", photos, default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05,
+                           homography=hom)
+    stored = cv2.imread(str(folder / "photos" / "f00_p0.png"), cv2.IMREAD_UNCHANGED)
+    assert stored.shape == (18, 18, 3)
+    assert json.loads((folder / "session.json").read_text())["homography"][0][2] == 4
+    flat = write_session(tmp_path / "t", texel, default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05)
+    np.testing.assert_allclose(read_session(folder, required=FREQ)[0].z, read_session(flat, required=FREQ)[0].z,
+                               atol=1e-6)
