@@ -18,7 +18,14 @@ rig)::
 
 with ``session`` what :func:`Method.load_session` of the method's module
 returns. ``progress(stage, fraction, **details)`` reports the fraction of
-the method's own work done, in [0, 1].
+the method's own work done, in [0, 1]; the stage names it uses are listed,
+with their words for people, in :attr:`Method.stages` (the job's and the
+pipeline's in :data:`STAGE_LABELS`).
+
+Besides its own options, every method takes the export's
+(:data:`EXPORT_OPTIONS`: ``full_resolution``, ``exr``), which
+:func:`server.reconstruct.reconstruct` splits off
+(:meth:`Method.split_options`) and hands to the export.
 
 Options are declared once, here, as JSON Schema (:class:`Option`). The schema
 is an allowlist: a name that is not declared, or a value outside its type,

@@ -7,8 +7,14 @@ owns the job store, the Huey queue and the data directory::
     <data_dir>/queue.sqlite3         the Huey queue (embedded mode)
     <data_dir>/jobs/<id>/flash.jpg   the uploaded photos, under server-chosen names
     <data_dir>/jobs/<id>/session/    or an uploaded rig session (manifest and photos/)
-    <data_dir>/jobs/<id>/result/     the result folder (server.export layout), once done
-    <data_dir>/jobs/<id>/textures/   8-bit viewer copies of the maps, made on request
+    <data_dir>/jobs/<id>/result/     the result folder (server.export layout), once done: maps at
+                                     2048 px, material.glb, result.zip (and result_full.zip)
+    <data_dir>/jobs/<id>/textures/   8-bit viewer copies and thumbnails of the maps, made on request
+
+A job keeps nothing else: the scratch folder of a run becomes ``result/``,
+and full-resolution maps exist only inside ``result_full.zip``, so its disk
+use stays within 2.5 times its downloads (:meth:`Jobs.disk_bytes`,
+:meth:`Jobs.downloads`; measured by ``python -m tools.bench --downloads``).
 
 Life of a job: :meth:`Jobs.submit` (photos) or :meth:`Jobs.submit_session`
 (a zip of a rig session folder) checks the request against the method

@@ -15,6 +15,7 @@ One module per concern:
 - :mod:`tools.bench.evaluate` -- quality figures and error maps of one result (under a fitted flash where the method has one);
 - :mod:`tools.bench.report` -- ``bench.json``, ``bench.md`` (with the ratios to the baselines) and the error-map images;
 - :mod:`tools.bench.runner` -- :func:`run_bench`, the whole run;
+- :mod:`tools.bench.downloads` -- the download-size case (``--downloads``): result.zip, material.glb and a job's disk use for a 12 MP pair through the job runner;
 - :mod:`tools.bench.cli` -- the command line.
 
 Sizes on the command line are ``WIDTHxHEIGHT`` (:func:`server.cli.parse_size`);

@@ -9,6 +9,7 @@ from pathlib import Path
 from server.cli import parse_size
 from server.synth import standard_benchmark_set
 
+from tools.bench.downloads import DOWNLOADS_SIZE, download_sizes, markdown_line, write_downloads_report
 from tools.bench.inputs import DEFAULT_REAL
 from tools.bench.registry import METHODS
 from tools.bench.runner import DEFAULT_OUT, DEFAULT_SIZE, run_bench
@@ -49,6 +50,10 @@ def build_parser():
     parser.add_argument("--no-real", action="store_true", help="skip the real inputs")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--list", action="store_true", help="list the methods and synthetic cases, and exit")
+    parser.add_argument("--downloads", action="store_true",
+                        help="only the download-size case (tools.bench.downloads): result.zip, material.glb and "
+                             "disk use of one two-shot job on a 12 MP synthetic pair at default settings; writes "
+                             "downloads.json and downloads.md")
     return parser
 
 
@@ -62,6 +67,12 @@ def main(argv=None):
         for case in standard_benchmark_set(size if args.size else DEFAULT_SIZE):
             print(f"material {case.name:20s} {case.material_fn.__name__} seed {case.seed}")
         return 0
+    if args.downloads:
+        report = download_sizes(args.out, size=args.size[::-1] if args.size else DOWNLOADS_SIZE)
+        json_path, md_path = write_downloads_report(args.out, report)
+        print(markdown_line(report), end="")
+        print(f"wrote {json_path} and {md_path}")
+        return 0 if report["state"] == "succeeded" else 1
     materials = args.materials or (list(QUICK_MATERIALS) if args.quick else None)
     if materials == ["none"]:
         materials = []
