@@ -97,3 +97,18 @@ def test_an_off_axis_session_rectifies_and_solves_like_the_rectified_one(tmp_pat
     maps_o = reconstruct("fourier", off_axis, options=options)[0].svbrdf
     for name in ("diffuse", "specular", "roughness", "normal"):
         np.testing.assert_allclose(getattr(maps_o, name), getattr(maps_r, name), atol=0.01, err_msg=name)
+
+
+def test_photo_helpers_reject_bad_input():
+    from server.fourier.simulate import expose, part_photos
+
+    z, dc = np.zeros((2, 2, 3, 3), complex), np.ones((2, 2, 3))
+    with pytest.raises(ValueError, match="photo_error"):
+        part_photos(z, dc, photo_error=np.zeros((3, 4, 2, 2)))
+    with pytest.raises(ValueError, match="read_noise"):
+        expose(np.ones(3), read_noise=-1)
+    with pytest.raises(ValueError, match="cell_m"):
+        simulate(SVBRDF.constant((1, 1)), default_rig(), sample_points((1, 1), 0.05), cell_m=0)
+    noisy, saturated = expose(np.array([0.5, 2.0]), white_level=1.0)
+    np.testing.assert_array_equal(noisy, [0.5, 1.0])
+    np.testing.assert_array_equal(saturated, [False, True])
