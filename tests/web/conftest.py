@@ -121,13 +121,17 @@ def towel_frames():
             for role, name in (("flash", "point.jpg"), ("noflash", "ambient.jpg"))}
 
 
-@pytest.fixture(scope="session")
-def towel_video(tmp_path_factory):
-    """A Y4M of the towel pair for the fake camera: the flash photo for 1 s, then the no-flash photo for 1 s."""
+def write_towel_video(path):
+    """Write the fake camera's video: the towel flash photo for 1 s, then the no-flash photo for 1 s."""
     frames = towel_frames()
-    path = tmp_path_factory.mktemp("camera") / "towel.y4m"
     write_y4m(path, [frames["flash"]] * VIDEO_FPS + [frames["noflash"]] * VIDEO_FPS)
     return path
+
+
+@pytest.fixture(scope="session")
+def towel_video(tmp_path_factory):
+    """The fake camera's Y4M of the towel pair (:func:`write_towel_video`)."""
+    return write_towel_video(tmp_path_factory.mktemp("camera") / "towel.y4m")
 
 
 @pytest.fixture(scope="module")

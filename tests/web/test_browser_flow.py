@@ -9,7 +9,7 @@ import json
 import shutil
 import subprocess
 
-import pytest
+import pygltflib
 
 from .conftest import ARTIFACTS, FLASH_CONTROL_JS, NO_CAMERA_JS, TOWEL, shoot_live, with_job_options
 
@@ -64,7 +64,6 @@ def canvas_mean(page):
 
 def check_glb(path, *, blender=False):
     """The downloaded material.glb loads in pygltflib with its textures embedded (and in Blender if asked)."""
-    pygltflib = pytest.importorskip("pygltflib")
     glb = pygltflib.GLTF2().load(str(path))
     assert path.read_bytes()[:4] == b"glTF"
     assert glb.materials and glb.meshes and len(glb.images) >= 3

@@ -1,8 +1,11 @@
 """Run the ``svbrdf`` command with the test-only methods registered (for server and worker processes).
 
 Usage: ``python tests/web/web_launch.py serve --port 0 ...`` (same arguments as ``svbrdf``).
+With ``SVBRDF_TEST_METHODS=0`` in the environment the test methods stay out
+(tools/screenshots.py: the page as a user sees it).
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -33,7 +36,8 @@ def register():
 
 
 if __name__ == "__main__":
-    register()
+    if os.environ.get("SVBRDF_TEST_METHODS", "1") != "0":
+        register()
     from server.cli import main
 
     sys.exit(main(sys.argv[1:]))
