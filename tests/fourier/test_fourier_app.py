@@ -8,6 +8,7 @@ import os
 import pathlib
 import sys
 
+import cv2
 import numpy as np
 import pytest
 
@@ -36,6 +37,10 @@ def test_full_simulated_session(tmp_path, capsys):
     assert report["calibration"]["intrinsics_rms_px"] < 0.5 and abs(report["calibration"]["radiance"] - 1) < 0.05
     manifest = json.loads((out / "session" / "session.json").read_text())
     assert len(manifest["photos"]) == 37 and manifest["camera"]["backend"] == "simulated"
+    assert manifest["version"] == 2 and manifest["white_level"] == 65535 and manifest["black_level"] == 1024
+    photo = cv2.imread(str(out / "session" / manifest["photos"]["0"][0]), cv2.IMREAD_UNCHANGED)
+    assert photo.dtype == np.uint16 and photo.shape[0] * photo.shape[1] < 800 * 600 / 4   # cropped to the sample
+    assert json.loads((out / "result" / "svbrdf.json").read_text())["conventions"]["albedo_scale"]["calibrated"]
     assert (out / "result" / "material.gltf").is_file() and (out / "result" / "confidence.png").is_file()
     names = {p.stem.split("_", 1)[1] for p in shots.glob("*.png")}
     assert set(SCREENS) <= names

@@ -179,7 +179,7 @@ class SimulatedCamera:
         rows, cols = self.material.shape
         if self._measured is None:
             z, dc = simulate(self.material, self.rig, sample_points((rows, cols), self.size_m),
-                             frequencies=self.frequencies, cell_m=0.01, fine_cells=4, fine_sub=4)
+                             frequencies=self.frequencies)
             self._measured = (z, dc)
         z, dc = self._measured
         c, s = z[:, :, j].real, -z[:, :, j].imag
