@@ -100,8 +100,10 @@ def photo_name(j, k, ext=".png"):
     return f"photos/f{j:02d}_p{k}{ext}"
 
 
-def upload_advice(nbytes, *, limit=DEFAULT_UPLOAD_LIMIT):
-    """None if an archive of ``nbytes`` fits the upload limit, else a message saying how to raise it."""
+def upload_advice(nbytes, *, limit=None):
+    """None if an archive of ``nbytes`` fits the upload limit (default :data:`DEFAULT_UPLOAD_LIMIT`), else a
+    message saying how to raise it."""
+    limit = DEFAULT_UPLOAD_LIMIT if limit is None else limit
     if nbytes <= limit:
         return None
     need = 2 ** int(np.ceil(np.log2(nbytes)))

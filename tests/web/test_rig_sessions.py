@@ -242,12 +242,16 @@ def test_a_solver_option_out_of_range_is_refused_at_upload(rig_server, archive):
 
 # ---------------------------------------------------------------- svbrdf rig upload
 
-def test_upload_command(rig_server, session_folder, tmp_path, capsys):
+def test_upload_command(rig_server, session_folder, tmp_path, capsys, monkeypatch):
+    """Also: an archive over the default upload limit (made small here) is sent with a warning saying how to
+    raise the limit."""
+    monkeypatch.setattr("server.fourier.session.DEFAULT_UPLOAD_LIMIT", 1000)
     out = tmp_path / "result.zip"
     assert cli.main(["rig", "upload", str(session_folder), "--server", rig_server.url + "/", "--token", TOKEN,
                      "-o", str(out), "--options", json.dumps(SOLVE)]) == 0
     printed = capsys.readouterr()
     assert "succeeded" in printed.out and "fourier:" in printed.err and "100%" in printed.err
+    assert "warning: the session archive is" in printed.err and "SVBRDF_MAX_CONTENT_LENGTH=" in printed.err
     with zipfile.ZipFile(out) as zf:
         assert MAPS <= set(zf.namelist())
     assert not list(tmp_path.glob("*.part"))
