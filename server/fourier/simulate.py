@@ -91,8 +91,9 @@ def simulate(material, rig, points, *, frequencies=FREQUENCIES, cell_m=0.006, fi
     cell_m : float
         Largest node spacing on the monitor (metres), far from the specular peak.
     fine_cells : float
-        The spacing grows back from the peak's to ``cell_m`` over about
-        ``fine_cells / 2`` spacings of ``cell_m`` on either side (grading 2 / fine_cells).
+        Grading ``2 / fine_cells``: the spacing grows as that fraction of the
+        distance from the peak, reaching ``cell_m`` about ``fine_cells / 2``
+        cells of ``cell_m`` away.
     fine_sub : float
         The spacing at the mirror point is at most ``cell_m / fine_sub`` (finer for glossy texels).
     chunk : int
