@@ -128,3 +128,19 @@ def test_photos_are_cropped_to_the_texel_grid(tmp_path):
     flat = write_session(tmp_path / "t", texel, default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05)
     np.testing.assert_allclose(read_session(folder, required=FREQ)[0].z, read_session(flat, required=FREQ)[0].z,
                                atol=1e-6)
+
+
+def test_writer_rejects_photos_that_do_not_fit(tmp_path):
+    from server.fourier.session import SessionWriter
+
+    writer = SessionWriter(tmp_path / "s", default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05)
+    writer.add(0, 0, np.zeros((4, 4, 3)))
+    with pytest.raises(ValueError, match="like the first one"):
+        writer.add(0, 1, np.zeros((5, 4, 3)))
+    writer.abort()
+    far = SessionWriter(tmp_path / "t", default_rig(), frequencies=FREQ, shape=(4, 4), size_m=0.05,
+                        homography=[[1, 0, 500], [0, 1, 0], [0, 0, 1]])
+    with pytest.raises(ValueError, match="outside the photo"):
+        far.add(0, 0, np.zeros((4, 4, 3)))
+    far.abort()
+    assert not list(tmp_path.iterdir())
