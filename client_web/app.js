@@ -572,8 +572,10 @@ async function showResult(job) {
     ? "The tile repeats as it would on a surface. Tap or drag sideways to move the light."
     : "Tap the image, or drag sideways, to move the light. Arrow keys move it too.";
   const canvas = $("viewer");
-  const viewer = new Viewer(canvas);
-  state.viewer = viewer;
+  if (!state.viewer) state.viewer = new Viewer(canvas);  // one viewer for the page's canvas, loaded per result
+  const viewer = state.viewer;
+  viewer.setExposure(Number($("exposure").value));
+  viewer.setShowConfidence(false);
   const textures = {};
   for (const [k, v] of Object.entries(links.textures)) textures[k] = withToken(v);
   if (links.confidence) textures.confidence = withToken(links.confidence);

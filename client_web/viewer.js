@@ -139,15 +139,19 @@ export class Viewer {
   async load(maps, geometry, { repeat = 1 } = {}) {
     const gl = this.gl;
     if (!gl) throw new Error("WebGL2 is not available");
+    if (this.program) gl.deleteProgram(this.program);  // loading again (another result) replaces everything
+    this.program = null;
+    for (const tex of this.textures || []) gl.deleteTexture(tex);
+    if (this.quad) gl.deleteBuffer(this.quad);
+    this.textures = [];
     const program = gl.createProgram();
     gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, VERT));
     gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, FRAG));
     gl.bindAttribLocation(program, 0, "aPos");
     gl.linkProgram(program);
     if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(program));
-    this.program = program;
-    const quad = gl.createBuffer();
-    gl.bindBuffer(gl.ARRAY_BUFFER, quad);
+    this.quad = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quad);
     gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 1, -1, -1, 1, 1, 1]), gl.STATIC_DRAW);
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
@@ -163,6 +167,7 @@ export class Viewer {
     const wrap = repeat === 1 ? gl.CLAMP_TO_EDGE : gl.REPEAT;
     names.forEach((name, unit) => {
       const tex = gl.createTexture();
+      this.textures.push(tex);
       gl.activeTexture(gl.TEXTURE0 + unit);
       gl.bindTexture(gl.TEXTURE_2D, tex);
       gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, images[unit]);
@@ -188,7 +193,9 @@ export class Viewer {
     const scale = Math.min(1, 1024 / Math.max(geometry.width, geometry.height));
     this.canvas.width = Math.round(geometry.width * scale);
     this.canvas.height = Math.round(geometry.height * scale);
-    this.bindPointer();
+    if (!this.bound) { this.bindPointer(); this.bound = true; }
+    this.light = [0, 0, 1];
+    this.program = program;
     this.draw();
   }
 
@@ -244,6 +251,7 @@ export class Viewer {
   }
 
   draw() {
+    if (!this.program) return;  // nothing loaded yet
     const gl = this.gl;
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);
     gl.useProgram(this.program);
