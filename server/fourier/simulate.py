@@ -319,7 +319,7 @@ def display_error(material, rig, points, *, n_frames, frequencies=FREQUENCIES, p
                                                  1.0)
         emit = emit * area
         if fast:
-            s1, s2 = _ggx_terms(wi, wo, cos_i, cos_o, alpha[sl])
+            s1, s2 = _ggx_terms(np.einsum("nmk,nk->nm", wi, wo), cos_i, cos_o, alpha[sl])
             y = (np.stack([np.where(lit, cos_i, 0.0) / np.pi, s1, s2], 1) * emit[:, None]) @ dev   # (m, 3, 4J)
             rho_d, f0 = flat["diffuse"][sl].astype(np.float64), flat["specular"][sl].astype(np.float64)
             out[sl] = rho_d[..., None] * y[:, :1] + f0[..., None] * y[:, 1:2] + y[:, 2:3]
@@ -516,10 +516,6 @@ def _hat_weights(nodes, k, phase):
     return w
 
 
-def _window(x, sigma):
-    return np.exp(-0.5 * ((x[..., 0] / sigma[0]) ** 2 + (x[..., 1] / sigma[1]) ** 2))
-
-
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -537,9 +533,41 @@ def _transport(rig, p, normal, wo, positions, area):
     return wi, cos_i, cos_o, emit, lit
 
 
-def _ggx_terms(wi, wo, cos_i, cos_o, alpha):
-    """Isotropic GGX: (1 - w5) K and w5 K times cos_i, per (texel, point) (the renderer's formulas)."""
-    wiwo = np.einsum("nmk,nk->nm", wi, wo)
+def _grid_transport(rig, p, normal, wo, u, v):
+    """:func:`_transport` on per-texel tensor grids of monitor points (u (n, Nu), v (n, Nv), metres).
+
+    Every dot product with ``d = X - p = (C - p) + u U + v V`` is affine in
+    (u, v) (U, V orthonormal, both normal to N), so no (n, m, 3) arrays are
+    formed. Returns ``cos_i, cos_o, wi.wo, emit, lit`` flattened to (n, Nu Nv)
+    (u major), emit without the area.
+    """
+    c0 = np.asarray(rig.monitor_centre) - p                                       # (n, 3)
+    mu, mv = np.asarray(rig.monitor_u), np.asarray(rig.monitor_v)
+    uu, vv = u[:, :, None], v[:, None, :]
+
+    def dot(a):                                                                   # d . a for a (n, 3) or (3,)
+        a = np.broadcast_to(a, c0.shape)
+        return ((c0 * a).sum(-1)[:, None, None] + uu * (a @ mu)[:, None, None] + vv * (a @ mv)[:, None, None])
+
+    r2 = ((c0 * c0).sum(-1)[:, None, None] + uu * uu + vv * vv + 2 * uu * (c0 @ mu)[:, None, None]
+          + 2 * vv * (c0 @ mv)[:, None, None])
+    inv_r = 1 / np.sqrt(r2)
+    cos_m = -(c0 @ rig.normal)[:, None, None] * inv_r
+    cos_i = dot(normal) * inv_r
+    wiwo = dot(wo) * inv_r
+    cos_o = (normal * wo).sum(-1)[:, None]
+    lit = ((cos_m > 0) & (dot(np.array([0.0, 0.0, 1.0])) * inv_r > COS_EPS) & (cos_i > COS_EPS)
+           & (cos_o[:, :, None] > COS_EPS) & (wo[:, 2, None, None] > COS_EPS))
+    emit = np.where(lit, rig.emission(cos_m) * np.maximum(cos_m, 0) / r2, 0.0)
+    n = len(p)
+    return cos_i.reshape(n, -1), cos_o, wiwo.reshape(n, -1), emit.reshape(n, -1), lit.reshape(n, -1)
+
+
+def _ggx_terms(wiwo, cos_i, cos_o, alpha):
+    """Isotropic GGX: (1 - w5) K and w5 K times cos_i, per (texel, point) (the renderer's formulas).
+
+    ``wiwo`` is wi . wo, ``cos_i`` and ``cos_o`` the cosines with the normal (n, m); ``alpha`` (n,).
+    """
     hlen = np.sqrt(np.maximum(2 + 2 * wiwo, 1e-300))
     cos_h = (cos_i + cos_o) / hlen
     dot_ih = np.clip((1 + wiwo) / hlen, 0.0, 1.0)
@@ -573,23 +601,26 @@ def _integrate(material, sub, p, normal, alpha, rig, nodes, freq, fast):
     u, v = nodes                                                                  # (n, Nu), (n, Nv)
     nu, nv = u.shape[1], v.shape[1]
     wo = _unit(np.asarray(rig.eye) - p)
-    uu = np.broadcast_to(u[:, :, None], (n, nu, nv)).reshape(n, -1)
-    vv = np.broadcast_to(v[:, None, :], (n, nu, nv)).reshape(n, -1)
-    positions = (np.asarray(rig.monitor_centre) + uu[..., None] * np.asarray(rig.monitor_u)
-                 + vv[..., None] * np.asarray(rig.monitor_v))
-    wi, cos_i, cos_o, emit, lit = _transport(rig, p, normal, wo, positions, 1.0)
-    emit = emit * _window(rig.scale * np.stack([uu, vv], -1), rig.window_sigma)
+    sigma = rig.window_sigma / rig.scale                                          # window, metres
+    window = (np.exp(-0.5 * (u / sigma[0]) ** 2)[:, :, None] * np.exp(-0.5 * (v / sigma[1]) ** 2)[:, None, :])
     if fast:
-        s1, s2 = _ggx_terms(wi, wo, cos_i, cos_o, alpha)
+        cos_i, cos_o, wiwo, emit, lit = _grid_transport(rig, p, normal, wo, u, v)
+        emit = emit * window.reshape(n, -1)
+        s1, s2 = _ggx_terms(wiwo, cos_i, cos_o, alpha)
         terms = np.stack([np.where(lit, cos_i, 0.0) / np.pi, s1, s2], 1) * emit[:, None]   # (n, 3, m)
     else:
+        uu = np.broadcast_to(u[:, :, None], (n, nu, nv)).reshape(n, -1, 1)
+        vv = np.broadcast_to(v[:, None, :], (n, nu, nv)).reshape(n, -1, 1)
+        positions = np.asarray(rig.monitor_centre) + uu * np.asarray(rig.monitor_u) + vv * np.asarray(rig.monitor_v)
+        wi, cos_i, cos_o, emit, lit = _transport(rig, p, normal, wo, positions, 1.0)
+        emit = emit * window.reshape(n, -1)
         terms = np.moveaxis(_brdf_terms(material, sub, wi, wo, cos_i, alpha) * emit[..., None], 2, 1)
     k = rig.scale * freq                                                          # (J, 2) wavenumbers (1/m)
     w1, w2 = _richardson_weights(u, k[:, 0]), _richardson_weights(v, k[:, 1])     # (n, Nu, J), (n, Nv, J)
-    # the sum over v as real float32 matrix products per texel (BLAS; float32 is ~1e-6 relative here)
+    # the sum over v as real float32 matrix products, one per texel (float32 is ~1e-6 relative here)
     g = terms.reshape(n, -1, nv).astype(np.float32)                               # (n, C Nu, Nv)
     w2_real = np.concatenate([w2.real, w2.imag], -1).astype(np.float32)           # (n, Nv, 2J)
-    q = np.stack([g[i] @ w2_real[i] for i in range(n)]).reshape(n, -1, nu, 2, len(k)).astype(np.float64)
+    q = (g @ w2_real).reshape(n, -1, nu, 2, len(k)).astype(np.float64)
     y = np.einsum("ncaj,naj->njc", q[..., 0, :] + 1j * q[..., 1, :], w1)         # (n, J, C)
     if fast:
         rho_d, f0 = sub["diffuse"].astype(np.float64), sub["specular"].astype(np.float64)
