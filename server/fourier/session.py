@@ -264,7 +264,7 @@ def _photo_names(folder, manifest, n_freq):
         raise RigDataError("bad_manifest", f"{MANIFEST}: 'photos' must map frequency indices to lists")
     bad = [name for v in names.values() for name in v if not (isinstance(name, str) and _PHOTO_NAME.fullmatch(name))]
     if bad:
-        raise RigDataError("bad_manifest", f"{MANIFEST}: photo names must look like photos/f00_p0.npy, "
+        raise RigDataError("bad_manifest", f"{MANIFEST}: photo names must look like photos/f00_p0.png, "
                            f"got {str(bad[0])[:60]!r}")
     missing = [f"frequency {j}" for j in range(n_freq) if str(j) not in names or len(names[str(j)]) != 4]
     missing += [name for j in range(n_freq) for name in names.get(str(j), []) if not (folder / name).is_file()]
