@@ -443,11 +443,10 @@ ONESHOT_OPTIONS = (
 
 FOURIER_OPTIONS = (
     Option("coarse_size", _int(4, 4096), 32, "largest side of the coarsest pyramid level (texels)"),
-    Option("stages", _STAGES, ((4, 6), (10, 6), (None, 10)), "frequency stages of the coarsest level: "
-           "[max |omega| (null = all), LM iterations]", syntax="json"),
-    Option("fine_stages", _STAGES, ((4, 2), (10, 3), (None, 6)), "frequency stages of the intermediate levels",
-           syntax="json"),
-    Option("final_stages", _STAGES, ((10, 2), (None, 8)), "frequency stages of the finest level", syntax="json"),
+    Option("stages", _STAGES, ((4, 20), (10, 20), (None, 40)), "frequency stages of the coarsest level: "
+           "[max |omega| (null = all), LM iteration budget]", syntax="json"),
+    Option("fine_stages", _STAGES, ((None, 60),), "frequency stages of the intermediate levels", syntax="json"),
+    Option("final_stages", _STAGES, ((None, 120),), "frequency stages of the finest level", syntax="json"),
     Option("fit_kurtosis", _BOOL, False, "fit the lobe kurtosis per texel"),
     Option("model_error", _number(0, 1), 0.02, "relative accuracy assumed for the model"),
     Option("max_saturated", _number(0, 1), 0.25, "largest tolerated fraction of saturated measurements"),

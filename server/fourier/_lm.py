@@ -96,8 +96,8 @@ def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, round_
     -------
     u : (H, W, P) ndarray
     info : dict
-        ``status`` ("converged": every texel settled; "budget": the budget ran out first;
-        "stalled": no active texel could improve at the largest damping), ``iterations``,
+        ``status`` ("converged": every texel settled, or those left could not improve at the
+        largest damping; "budget": the budget ran out first), ``iterations``,
         ``active`` (texels solved for in each round), ``unsettled`` (texels still active at the end),
         ``max_decrease`` (the largest decrease of a texel's share of :math:`\\Phi` in the last round),
         ``cost`` (:math:`\\Phi` of the active texels at the start and after every iteration
@@ -137,11 +137,10 @@ def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, round_
         info["cost"].append([2.0 * c for c in result.cost])
         info["accepted_steps"] += int(result.accepted)
         info["max_decrease"] = float(decrease.max())
-        if result.status == 2:
-            info["status"] = "stalled"
-            break
+        # settled: a decrease below ``settle`` times the reduced chi-square (the model error inflates every
+        # texel's chi-square alike); texels that cannot improve at the largest damping (status 2) are settled too
         dof = max(weight.shape[1] * weight.shape[2] * 2 - int(np.count_nonzero(free)), 1)
-        moving = (decrease >= settle * np.maximum(1.0, 2.0 * data / dof)) | grew
+        moving = ((decrease >= settle * np.maximum(1.0, 2.0 * data / dof)) | grew) & (result.status != 2)
         if not moving.any():
             info["status"] = "converged"
             idx = idx[:0]

@@ -17,7 +17,9 @@ Pipeline (the thesis, 5.2 and 5.3):
 4. **Levenberg-Marquardt** (:mod:`server.fourier._lm`) at each level, in
    *frequency stages*: first only frequencies up to ``stages[0]`` (infinity
    norm), then more (``stages`` at the coarsest level, ``fine_stages`` at the
-   intermediate ones, ``final_stages`` at the finest). The phase of a glossy texel's response moves by
+   intermediate ones, ``final_stages`` at the finest). Each texel is frozen
+   once it settles, so a stage ends when every texel has (converged) or at
+   its iteration budget. The phase of a glossy texel's response moves by
    :math:`|\\omega|` times the shift of its mirror point, so a normal off by
    half a degree already wraps the phase of frequency 40; adding frequencies
    gradually keeps every stage inside the basin of the next.
@@ -54,20 +56,22 @@ from .rig import Rig
 STATUS_MESSAGES = {
     0: "converged",
     1: "stopped at the iteration budget",
-    2: "stopped: no texel could improve further (every step rejected at the largest damping)",
 }
 """Meaning of the solve's ``info["status"]``, which the finest level's last stage decides: 0, every texel
 settled (its chi-square fell by less than :data:`server.fourier._lm.SETTLED` in a round of iterations);
 1, some were still improving when that stage's iterations ran out (``info["message"]`` says how much)."""
 
 DEFAULT_STAGES = ((4, 20), (10, 20), (None, 40))
-"""(max frequency in infinity norm or None for all, LM iterations) per stage at the coarsest level."""
+"""(max frequency in infinity norm or None for all, LM iteration budget) per stage at the coarsest level.
+Texels freeze as they settle (:func:`server.fourier._lm.levenberg_marquardt`), so the budgets are
+generous: the few slow texels use them, the others stop after a few iterations."""
 
-DEFAULT_FINE_STAGES = ((4, 10), (10, 10), (None, 40))
-"""Stages at the intermediate levels (their start is already close)."""
+DEFAULT_FINE_STAGES = ((None, 60),)
+"""Stages at the intermediate levels (their start, upsampled from a converged level, is close enough
+for every frequency at once)."""
 
-DEFAULT_FINAL_STAGES = ((10, 10), (None, 80))
-"""Stages at the finest level (normals are already within the basin of frequency 10)."""
+DEFAULT_FINAL_STAGES = ((None, 120),)
+"""Stages at the finest level; with these budgets the simulator's samples converge (status 0)."""
 
 CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "roughness": 0.05}
 """Posterior standard deviations that bring the confidence to 1/sqrt(2), per quantity."""
@@ -164,7 +168,7 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
         weight_all = _weights(meas, model_error)
         wh, wv = edge_weights(meas.z[:, :, _dc_first(meas.frequencies, 10)], edge_scale=priors.edge_scale)
         prior = prior_system(priors, meas.shape, wh, wv, free=free)
-        level_info = {"shape": list(meas.shape), "stages": []}
+        level_info = {"shape": list(meas.shape), "stages": [], "prepare_s": time.perf_counter() - t0}
         if u is None:
             t_init = time.perf_counter()
             u = _initialise(prep_all, meas, weight_all)
@@ -211,8 +215,8 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
 
 def _status(lm_info, shape):
     """(code, plain-words message) of the solve from the finest level's last stage (``_lm`` info)."""
-    code = {"converged": 0, "budget": 1, "stalled": 2}[lm_info["status"]]
-    if code != 1:
+    code = {"converged": 0, "budget": 1}[lm_info["status"]]
+    if code == 0:
         return code, STATUS_MESSAGES[code]
     return code, (f"{STATUS_MESSAGES[1]}, change below {lm_info['max_decrease']:.2g} in any texel's chi-square "
                   f"in the last round of iterations ({lm_info['unsettled']} of {shape[0] * shape[1]} texels "
