@@ -446,7 +446,7 @@ FOURIER_OPTIONS = (
     Option("stages", _STAGES, ((4, 20), (10, 20), (None, 40)), "frequency stages of the coarsest level: "
            "[max |omega| (null = all), LM iteration budget]", syntax="json"),
     Option("fine_stages", _STAGES, ((None, 60),), "frequency stages of the intermediate levels", syntax="json"),
-    Option("final_stages", _STAGES, ((None, 120),), "frequency stages of the finest level", syntax="json"),
+    Option("final_stages", _STAGES, ((None, 100),), "frequency stages of the finest level", syntax="json"),
     Option("fit_kurtosis", _BOOL, False, "fit the lobe kurtosis per texel"),
     Option("model_error", _number(0, 1), 0.02, "relative accuracy assumed for the model"),
     Option("max_saturated", _number(0, 1), 0.25, "largest tolerated fraction of saturated measurements"),
