@@ -179,6 +179,9 @@ def tab_to(page, element_id, limit=12):
 def test_keyboard_only_completion_of_the_camera_app_path(page):
     """Without a camera: the method by arrow keys, then Tab and Enter only, photos from the camera app."""
     page.add_init_script(NO_CAMERA_JS)
+    # Playwright turns on its file-chooser interception when a listener is added, without waiting for it:
+    # a key press right after expect_file_chooser() could open the (headless, unseen) native chooser instead.
+    page.on("filechooser", lambda chooser: None)
     page.goto("/")
     page.wait_for_selector(".choice input:checked")
     page.keyboard.press("Tab")
