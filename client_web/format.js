@@ -4,8 +4,8 @@
 export function timeLeft(seconds) {
   if (seconds === null || seconds === undefined || !Number.isFinite(seconds)) return "";
   if (seconds < 10) return "a few seconds left";
-  if (seconds < 60) return `about ${Math.round(seconds / 5) * 5} s left`;
-  return `about ${Math.round(seconds / 60)} min left`;
+  if (seconds < 55) return `about ${Math.round(seconds / 5) * 5} s left`;
+  return `about ${Math.max(1, Math.round(seconds / 60))} min left`;
 }
 
 // "4.2 MB", "830 kB", "512 B" (decimal units, as phones show file sizes); "" when unknown.

@@ -110,3 +110,20 @@ def test_viewer_repeats_a_tile_as_a_material(page):
     tiled = {k: np.tile(v, (3, 3, 1)) for k, v in tile.items()}
     difference = np.abs(shown - server_render(tiled, 192, 144, focal, light))
     assert np.percentile(difference, 99) <= 2 and difference.mean() < 0.5, (difference.mean(), difference.max())
+
+
+def test_time_left_and_sizes_in_words(page):
+    """client_web/format.js: the progress line's time left and the downloads' sizes."""
+    page.goto("/")
+    page.wait_for_selector(".choice")
+    words = page.evaluate("""async () => {
+        const { timeLeft, formatBytes } = await import('/format.js');
+        return {
+            left: [null, undefined, NaN, 0, 4, 12, 38, 59, 60, 150, 3600].map(timeLeft),
+            bytes: [null, 0, 999, 1000, 830_000, 2_400_000, 17_049_000, 150_000_000, 2.5e9].map(formatBytes),
+        };
+    }""")
+    assert words["left"] == ["", "", "", "a few seconds left", "a few seconds left", "about 10 s left",
+                             "about 40 s left", "about 1 min left", "about 1 min left", "about 3 min left",
+                             "about 60 min left"]
+    assert words["bytes"] == ["", "0 B", "999 B", "1.0 kB", "830 kB", "2.4 MB", "17.0 MB", "150 MB", "2.5 GB"]
