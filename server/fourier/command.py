@@ -74,6 +74,7 @@ def register(subparsers):
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--sample", default="mix")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--simulate-size", type=int, help="simulate at this size and upsample to --size (timing runs)")
     p.set_defaults(run=_bench)
 
     p = sub.add_parser("upload", help="upload a session folder to a server, follow the solve, download the result")
@@ -190,11 +191,16 @@ def _bench(args):
     if args.size < 8:
         raise ValueError(f"--size must be at least 8, got {args.size}")
     check_output_folder(args.output, name="-o/--output")
-    report = round_trip(size=args.size, sample=args.sample, seed=args.seed, out=args.output)
+    report = round_trip(size=args.size, sample=args.sample, seed=args.seed, simulate_size=args.simulate_size,
+                        out=args.output)
     f = report["figures"]
     print(f"normal {f['normal_angle_mean_deg']:.2f} deg, diffuse RMSE {f['diffuse_rmse']:.4f}, "
           f"roughness MAE (specular visible) {f.get('roughness_mae_specular_visible', float('nan')):.4f}, "
-          f"relighting RMSE {f['relighting_rmse']:.4f}; solve {report['solve_s']:.0f} s; report in {args.output}")
+          f"relighting RMSE {f['relighting_rmse']:.4f}; solve {report['solve_s']:.0f} s wall, "
+          f"{report['solve_cpu_s']:.0f} s CPU (load {report['load_average'][0]:.1f}); {report['message']}; "
+          f"report in {args.output}")
+    for name, seconds in report["stages"]:
+        print(f"  {name}: {seconds:.1f} s")
 
 
 def _upload(args):

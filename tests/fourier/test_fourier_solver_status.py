@@ -105,3 +105,14 @@ def test_trivial_answers_and_stage_split(tmp_path):
     assert names[0] == "prepare" and names[-3:] == ["covariance and confidence", "export", "total solve"]
     assert "level 16x16: LM" in names and "| stage | wall (s) |" in (tmp_path / "bench.md").read_text()
     assert set(report["figures"]["trivial"]) == {"flat_normals", "homogeneous"}
+
+
+def test_bench_command_prints_the_stage_split(tmp_path, capsys):
+    from server import cli
+
+    out = tmp_path / "bench"
+    assert cli.main(["rig", "bench", "-o", str(out), "--size", "16", "--simulate-size", "8",
+                     "--sample", "glossy_dots"]) == 0
+    printed = capsys.readouterr().out
+    assert "s CPU (load" in printed and "  prepare: " in printed and "  level 16x16: LM: " in printed
+    assert (out / "bench.md").is_file()
