@@ -8,7 +8,10 @@ It is twice the objective ``E`` of :mod:`server.lm`, which minimises it
 with its per-block damping rule (the thesis, eq. 3.37): per texel, the
 Jacobian (:func:`server.fourier.model.predict_jacobian`) in chunks; each
 texel keeps its step if its own share of :math:`\\Phi` decreased, so easy
-texels converge fast without waiting for hard ones. Candidates are clipped
+texels converge fast without waiting for hard ones; once a texel has settled
+(:data:`SETTLED`) it is frozen and the rounds that follow solve only for the
+others (:func:`levenberg_marquardt`), so the cost follows the texels still
+moving. Candidates are clipped
 to :data:`server.fourier.model.BOUNDS`; frozen parameters have zero
 Jacobian columns and no prior rows, so their steps are zero.
 

@@ -105,6 +105,7 @@ def test_trivial_answers_and_stage_split(tmp_path):
     assert names[0] == "prepare" and names[-3:] == ["covariance and confidence", "export", "total solve"]
     assert "level 16x16: LM" in names and "| stage | wall (s) |" in (tmp_path / "bench.md").read_text()
     assert set(report["figures"]["trivial"]) == {"flat_normals", "homogeneous"}
+    assert stage_split(report["solve"]) == [row for row in report["stages"] if row[0] != "export"]
 
 
 def test_bench_command_prints_the_stage_split(tmp_path, capsys):
