@@ -8,6 +8,7 @@ import zipfile
 import numpy as np
 import pygltflib
 import pytest
+from PIL import Image
 
 from server.jobs import DOWNLOADS, Jobs, Settings, eta_s, stage_label
 from server.jobs.run import estimate_end
@@ -119,3 +120,53 @@ def test_a_requeued_attempt_keeps_the_progress(jobs, capture_pair):
     jobs.reap()
     again = jobs.get(record["id"])
     assert again["state"] == "queued" and again["attempt"] == 2 and again["progress"] == 0.7
+
+
+@pytest.fixture
+def client(tmp_path, monkeypatch):
+    from server.web import create_app
+
+    for name, spec in {**web_launch.TEST_METHODS, "backwards": BACKWARDS}.items():
+        monkeypatch.setitem(METHODS, name, spec)
+    app = create_app({"DATA_DIR": str(tmp_path / "web"), "BACKGROUND": False})
+    yield app.test_client(), app.extensions["svbrdf.jobs"]
+    app.extensions["svbrdf.jobs"].close()
+
+
+def _fetch(http, url):
+    """(status, headers, body) of a GET, the response closed (send_file answers hold the file open)."""
+    with http.get(url) as answer:
+        return answer.status_code, answer.headers, answer.data
+
+
+def _submit(client, capture_pair, **fields):
+    data = {"flash": (io.BytesIO(capture_pair["flash"]), "f.jpg"), **fields}
+    return client.post("/api/v1/jobs", data=data, content_type="multipart/form-data").get_json()
+
+
+def test_the_job_view_lists_downloads_links_and_words(client, capture_pair):
+    http, jobs = client
+    queued = _submit(http, capture_pair, method="backwards", options='{"full_resolution": true}')
+    assert queued["stage_label"] == "Waiting for a free worker" and queued["eta_s"] is None
+    assert "downloads" not in queued and "tiled" not in queued
+    jobs.run(queued["id"], 1)
+    job = http.get(queued["links"]["self"]).get_json()
+    assert job["state"] == "succeeded" and job["tiled"] is True and job["eta_s"] == 0
+    assert [d["name"] for d in job["downloads"]] == ["material.glb", "result.zip", "result_full.zip"]
+    links = job["links"]
+    assert [d["url"] for d in job["downloads"]] == [links["glb"], links["zip"], links["zip_full"]]
+    for entry in job["downloads"]:
+        status, headers, body = _fetch(http, entry["url"])
+        assert status == 200 and len(body) == entry["bytes"] and "attachment" in headers["Content-Disposition"]
+    confidence = Image.open(io.BytesIO(_fetch(http, links["confidence"])[2]))
+    assert confidence.mode == "L" and confidence.size == (512, 384)
+    assert set(links["thumbnails"]) == {"diffuse", "specular", "roughness", "normal"}
+    assert _fetch(http, links["glb"])[1]["Content-Type"] == "model/gltf-binary"
+
+
+def test_a_job_without_full_resolution_has_no_full_zip_link(client, capture_pair):
+    http, jobs = client
+    queued = _submit(http, capture_pair, method="fake_flash", options='{"steps": 1}')
+    jobs.run(queued["id"], 1)
+    job = http.get(queued["links"]["self"]).get_json()
+    assert "zip_full" not in job["links"] and "confidence" not in job["links"] and job["tiled"] is False
