@@ -94,10 +94,12 @@ function fail(error, { retake = true } = {}) {
 
 // ---------------------------------------------------------------- 1. method and recent captures
 
-async function home() {
+// The first screen; `note` (optional) says why the page came back here.
+async function home(note = "") {
   show("method");
+  $("recent-note").textContent = note;
   if (!state.methods.length) await loadMethods();
-  renderRecent();
+  await renderRecent(note);
 }
 
 async function loadMethods() {
@@ -152,8 +154,9 @@ function methodLabel(name) {
   return (LABELS[name] || [name])[0];
 }
 
-// The recent captures of this phone, with their state from the server; deleted jobs are dropped.
-async function renderRecent() {
+// The recent captures of this phone, with their state from the server; deleted jobs are dropped,
+// with a word after `note`.
+async function renderRecent(note) {
   const kept = recentJobs();
   const list = $("recent-list");
   $("recent").hidden = !kept.length;
@@ -191,11 +194,10 @@ async function renderRecent() {
     list.append(li);
   });
   $("recent").hidden = !list.children.length;
-  if (dropped) {
-    $("recent-note").textContent = dropped === 1
-      ? "One capture was deleted on the server (or expired), so it is no longer listed."
-      : `${dropped} captures were deleted on the server (or expired), so they are no longer listed.`;
-  }
+  const word = !dropped ? ""
+    : dropped === 1 ? "One capture was deleted on the server (or expired), so it is no longer listed."
+    : `${dropped} captures were deleted on the server (or expired), so they are no longer listed.`;
+  $("recent-note").textContent = [note, word].filter(Boolean).join(" ");
 }
 
 // ---------------------------------------------------------------- 2./3. camera
@@ -490,8 +492,7 @@ function showFailure(job) {
 function jobGone() {
   state.jobId = null;
   history.replaceState(null, "", "#/");
-  home();
-  $("recent-note").textContent = "That capture was deleted on the server (or it expired), so it cannot be shown.";
+  home("That capture was deleted on the server (or it expired), so it cannot be shown.");
 }
 
 // ---------------------------------------------------------------- result
