@@ -108,8 +108,7 @@ def test_a_deleted_job_is_dropped_with_a_word(browser, server, api, capture_pair
             page.goto(f"/#/job/{job_id}")
             wait_for_result(page)
         assert api.delete(f"/jobs/{ids[0]}").status_code == 204
-        page.goto("/#/")
-        page.reload()
+        page.goto("/")  # a fresh load (no fragment) of the first screen
         page.wait_for_selector(f"#recent-list a[data-job='{ids[1]}']")
         assert page.query_selector(f"#recent-list a[data-job='{ids[0]}']") is None
         assert "deleted" in page.inner_text("#recent-note")
