@@ -82,13 +82,15 @@ export function submitJob(form, onProgress) {
   });
 }
 
-// POST /checks: the server's capture checks on one photo (the same code path as a job submission).
+// POST /checks: the server's capture checks on one photo for `method` (the same code path as a job
+// submission; the smallest side depends on the method).
 // Resolves with {ok, errors: [{code, message}], warnings: [{code, message}], measures}; rejects with an
 // ApiError when the server gives no verdict (network, an older server without the endpoint).
-export async function checkPhotoOnServer(blob, role) {
+export async function checkPhotoOnServer(blob, role, method) {
   const form = new FormData();
   form.append("photo", blob, "photo.jpg");
   form.append("role", role);
+  form.append("method", method);
   let response;
   try {
     response = await fetch(`${BASE}/checks`, { method: "POST", headers: headers(), body: form });

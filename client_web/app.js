@@ -329,7 +329,7 @@ async function review(blob) {
   $("accept").disabled = true;
   $("accept").hidden = false;
   show("review");
-  const verdict = await checkPhoto(blob, state.role);
+  const verdict = await checkPhoto(blob, state.role, state.method.name);
   if (seq !== state.reviewSeq) return; // retaken meanwhile
   list.textContent = "";
   for (const e of verdict.errors) list.append(checkItem("error", e.code, e.message));

@@ -15,11 +15,12 @@ export async function decodable(blob) {
   }
 }
 
-// The verdict on a photo: {ok, errors: [{code, message}], warnings: [{code, message}], checked}.
+// The verdict on a photo (role "flash" or "noflash") for a method:
+// {ok, errors: [{code, message}], warnings: [{code, message}], checked}.
 // checked is false when the server gave no verdict: then only the decoding was checked here.
-export async function checkPhoto(blob, role) {
+export async function checkPhoto(blob, role, method) {
   try {
-    const verdict = await checkPhotoOnServer(blob, role);
+    const verdict = await checkPhotoOnServer(blob, role, method);
     return { ok: verdict.ok, errors: verdict.errors || [], warnings: verdict.warnings || [], checked: true };
   } catch {
     if (!(await decodable(blob))) {

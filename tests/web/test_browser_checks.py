@@ -20,11 +20,11 @@ def server_verdict(api, data, role="flash"):
     return answer.json()
 
 
-def review(page, path):
+def review(page, path, method="fake_pair"):
     """Pick ``path`` as the flash photo through the camera-app path; returns the review's [(code, class)]."""
     page.add_init_script(NO_CAMERA_JS)
     page.goto("/")
-    page.click(".choice[data-method='fake_pair']")
+    page.click(f".choice[data-method='{method}']")
     page.click("#start")
     page.wait_for_selector("#camera-app.primary")
     page.set_input_files("#file-input", str(path))
@@ -57,6 +57,15 @@ def test_a_tiny_photo_is_refused_with_the_servers_message(page, api, capture_pai
     assert page.inner_text("#review-checks") == expected["errors"][0]["message"]
     assert blocked(page)
     assert page.errors == []
+
+
+@pytest.mark.parametrize("method, refused", [("fake_pair", True), ("fake_flash", False)])
+def test_the_smallest_side_is_the_methods(page, capture_pair, tmp_path, method, refused):
+    """A 256 x 192 photo is too small for a pair method (384 px) and large enough for a flash-only one (128 px)."""
+    path = tmp_path / "small.jpg"
+    path.write_bytes(jpeg_bytes(np.ascontiguousarray(capture_pair["flash_linear"][::2, ::2])))
+    checks = dict(review(page, path, method))
+    assert (checks.get("too_small") == "error") is refused, checks
 
 
 def test_random_bytes_named_jpg_are_refused(page, api, tmp_path):
