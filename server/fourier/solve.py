@@ -303,12 +303,15 @@ def _upsample(u, shape):
                      for c in range(u.shape[-1])], axis=-1)
 
 
-def _guided_upsample(u, prep_all, meas, weight_all, anchor, *, cap=10):
+def _guided_upsample(u, prep_all, meas, weight_all, anchor, *, cap=4):
     """Upsample the parameters; near coarse edges each texel takes the best-fitting of its 3 x 3 coarse neighbours.
 
     Every candidate's albedos are re-fitted in closed form (:func:`_albedo_fit`)
     on the frequencies up to ``cap``, so a texel next to a material edge picks
-    the side it belongs to instead of a bilinear blend of both. The re-fit is
+    the side it belongs to instead of a bilinear blend of both (``cap`` 4, 17
+    frequencies, chooses as well as 10, 29 frequencies, at 60% of the cost: on the
+    64 x 64 mix with noise, diffuse RMSE 0.054 / 0.053, relighting 0.031 / 0.042,
+    now that the level runs to convergence; plain bilinear upsampling: 0.108). The re-fit is
     anchored to the candidate's own albedos with the precisions ``anchor``
     (H, W, P), the diagonal of the prior Hessian: the texel is held as its
     priors would hold it if its neighbours had the candidate's values, so the
