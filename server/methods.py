@@ -359,7 +359,7 @@ _BOOL = {"type": "boolean"}
 _SEED = _int(0, 2**32 - 1)
 _STAGES = {"type": "array", "minItems": 1, "maxItems": 8,
            "items": {"type": "array", "minItems": 2, "maxItems": 2,
-                     "prefixItems": [_int(1, 64, nullable=True), _int(0, 100)]}}
+                     "prefixItems": [_int(1, 64, nullable=True), _int(0, 400)]}}
 
 TWOSHOT_OPTIONS = (
     Option("tile_px", _int(16, 4096, nullable=True), None, "tile side at the working resolution (px); default: "
@@ -446,7 +446,7 @@ FOURIER_OPTIONS = (
     Option("stages", _STAGES, ((4, 20), (10, 20), (None, 40)), "frequency stages of the coarsest level: "
            "[max |omega| (null = all), LM iteration budget]", syntax="json"),
     Option("fine_stages", _STAGES, ((None, 60),), "frequency stages of the intermediate levels", syntax="json"),
-    Option("final_stages", _STAGES, ((None, 100),), "frequency stages of the finest level", syntax="json"),
+    Option("final_stages", _STAGES, ((None, 200),), "frequency stages of the finest level", syntax="json"),
     Option("fit_kurtosis", _BOOL, False, "fit the lobe kurtosis per texel"),
     Option("model_error", _number(0, 1), 0.02, "relative accuracy assumed for the model"),
     Option("max_saturated", _number(0, 1), 0.25, "largest tolerated fraction of saturated measurements"),

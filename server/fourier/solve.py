@@ -70,7 +70,7 @@ DEFAULT_FINE_STAGES = ((None, 60),)
 """Stages at the intermediate levels (their start, upsampled from a converged level, is close enough
 for every frequency at once)."""
 
-DEFAULT_FINAL_STAGES = ((None, 100),)
+DEFAULT_FINAL_STAGES = ((None, 200),)
 """Stages at the finest level; with these budgets the simulator's samples converge (status 0)."""
 
 CONFIDENCE_TOLERANCES = {"diffuse": 0.02, "specular": 0.02, "slope": 0.035, "roughness": 0.05}
