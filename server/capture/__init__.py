@@ -21,7 +21,7 @@ from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
                       check_flash_photo, check_pair, check_photo, validate_capture)
 from ._colour import linear_to_srgb, luminance, srgb_to_linear
-from ._decode import DEFAULT_MAX_PIXELS, heif_supported, load_photo
+from ._decode import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT, heif_supported, load_photo
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
 from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
@@ -36,6 +36,7 @@ __all__ = [
     "heif_supported",
     "COLORSPACES",
     "DEFAULT_MAX_PIXELS",
+    "DEFAULT_UPLOAD_LIMIT",
     # colour
     "srgb_to_linear",
     "linear_to_srgb",

@@ -35,10 +35,12 @@ from ._errors import CorruptImage, ImageTooLarge, UnsupportedFormat
 from ._exif import read_exif
 from ._photo import Photo, check_colorspace
 
-__all__ = ["load_photo", "DEFAULT_MAX_PIXELS", "heif_supported"]
+__all__ = ["load_photo", "DEFAULT_MAX_PIXELS", "DEFAULT_UPLOAD_LIMIT", "heif_supported"]
 
 DEFAULT_MAX_PIXELS = 40_000_000
 """Largest accepted image, in pixels (40 megapixels; phones shoot 12 to 50)."""
+DEFAULT_UPLOAD_LIMIT = 64 * 2**20
+"""The service's default upload limit, bytes (its ``MAX_CONTENT_LENGTH``, raised with ``SVBRDF_MAX_CONTENT_LENGTH``)."""
 
 _FORMATS = ("JPEG", "PNG")  # the JPEG opener also yields "MPO", the multi-picture JPEGs of many phones
 _HEIF_BRANDS = (b"heic", b"heix", b"heim", b"heis", b"hevc", b"hevx", b"hevm", b"hevs", b"mif1", b"msf1")

@@ -75,6 +75,8 @@ import cv2
 import numpy as np
 import PIL.Image
 
+from server.capture import DEFAULT_UPLOAD_LIMIT
+
 from .data import Measurements, RigDataError, check_frequencies
 from .patterns import FREQUENCIES, recombine
 from .rig import Rig, sample_points
@@ -87,8 +89,6 @@ READ_VERSIONS = (1, 2)
 """Session versions :func:`read_session` reads (1: no black level, white level as a photo value)."""
 PHOTO_FORMATS = {"png16": (".png", 1024, 65535), "npy": (".npy", 0.0, 1.0)}
 """Photo formats :class:`SessionWriter` writes: file suffix, black level and white level (codes)."""
-DEFAULT_UPLOAD_LIMIT = 64 * 2**20
-"""The service's default upload limit (bytes; ``MAX_CONTENT_LENGTH``, raised with ``SVBRDF_MAX_CONTENT_LENGTH``)."""
 MAX_ARCHIVE_MEMBERS = 10_000
 """Most entries :func:`unpack_session` reads from an archive (a session of 37 frequencies has 149)."""
 _ZIP_METHODS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)

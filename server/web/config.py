@@ -38,7 +38,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from server.capture import DEFAULT_MAX_PIXELS
+from server.capture import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT
 
 ENV_PREFIX = "SVBRDF"
 
@@ -48,7 +48,7 @@ DEFAULTS = {
     "QUEUE_NAME": "svbrdf",
     "WORKERS": 1,
     "BACKGROUND": True,
-    "MAX_CONTENT_LENGTH": 64 * 1024 * 1024,
+    "MAX_CONTENT_LENGTH": DEFAULT_UPLOAD_LIMIT,
     "MAX_PIXELS": DEFAULT_MAX_PIXELS,
     "MAX_SESSION_BYTES": None,
     "MAX_SESSION_TEXELS": 512 * 512,

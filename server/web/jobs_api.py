@@ -272,26 +272,26 @@ def get_file(job_id, name):
                      as_attachment=name.endswith((".glb", ".zip")))
 
 
-@bp.get("/<job_id>/textures/<name>")
-def get_texture(job_id, name):
-    """A map as an 8-bit PNG of at most ``TEXTURE_MAX_SIDE`` pixels (for the viewer and thumbnails)."""
+def _small_map(job_id, name, max_side):
+    """A map of a succeeded job as an 8-bit PNG of at most ``max_side`` pixels."""
     record = _succeeded(job_id)
-    path = _jobs().texture(record, name, max_side=current_app.config["TEXTURE_MAX_SIDE"])
+    path = _jobs().texture(record, name, max_side=max_side)
     if path is None:
         api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
                                          f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")
     return send_file(path, mimetype="image/png", max_age=3600, conditional=True)
+
+
+@bp.get("/<job_id>/textures/<name>")
+def get_texture(job_id, name):
+    """A map as an 8-bit PNG of at most ``TEXTURE_MAX_SIDE`` pixels (for the viewer)."""
+    return _small_map(job_id, name, current_app.config["TEXTURE_MAX_SIDE"])
 
 
 @bp.get("/<job_id>/thumbnails/<name>")
 def get_thumbnail(job_id, name):
     """A map as an 8-bit PNG of at most ``THUMBNAIL_MAX_SIDE`` pixels (the result view's thumbnails)."""
-    record = _succeeded(job_id)
-    path = _jobs().texture(record, name, max_side=current_app.config["THUMBNAIL_MAX_SIDE"])
-    if path is None:
-        api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
-                                         f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")
-    return send_file(path, mimetype="image/png", max_age=3600, conditional=True)
+    return _small_map(job_id, name, current_app.config["THUMBNAIL_MAX_SIDE"])
 
 
 @bp.get("/<job_id>/result.zip")
