@@ -412,36 +412,39 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
     waves = _waves(amp[0], mean[0], cov[0], freq)                     # (K, N, J)
     spec = waves.sum(axis=0)
     f0 = u[:, SPECULAR]
+    single = (lambda a: np.asarray(a, np.float32))                  # per-texel factors of complex64 columns
     part_a = spec * (1 - w5[0])[:, None]                              # multiplies F0
     part_b = spec * w5[0][:, None]
     pred = diffuse[..., None] * u[:, None, DIFFUSE] + part_a[..., None] * f0[:, None, :] + part_b[..., None]
+    w5_0 = single(w5[0])[:, None]
     jac = np.zeros((count, len(PARAMS), len(freq), 3), np.complex64)    # parameter axis second
     for c in range(3):
         if free[c]:
             jac[:, c, :, c] = diffuse
         if free[3 + c]:
             jac[:, 3 + c, :, c] = part_a
+    f0, albedo = single(f0), single(u[:, DIFFUSE])
     m_norm = np.sqrt(1 + np.sum(q * q, axis=1))
     live = amp[0] > 0
     for slot, (k, axis) in enumerate(active):
         scale = signs[slot] / step
-        dlog = (np.where(live, (amp[slot + 1] - amp[0]) / np.where(live, amp[0], 1.0), 0.0) * scale).astype(np.float32)
-        dm = ((mean[slot + 1] - mean[0]) * scale).astype(np.float32)                              # (K, N, 2)
-        dc = ((cov[slot + 1] - cov[0]) * scale).astype(np.float32)
+        dlog = single(np.where(live, (amp[slot + 1] - amp[0]) / np.where(live, amp[0], 1.0), 0.0) * scale)
+        dm = single((mean[slot + 1] - mean[0]) * scale)                                             # (K, N, 2)
+        dc = single((cov[slot + 1] - cov[0]) * scale)
         dphase = np.empty(waves.shape, np.complex64)
         dphase.real = dlog[..., None] - 0.5 * (dc[..., 0:1] * (f1 * f1) + dc[..., 1:2] * (2 * f1 * f2)
                                                + dc[..., 2:3] * (f2 * f2))
         dphase.imag = -(dm[..., 0:1] * f1 + dm[..., 1:2] * f2)
         d_spec = np.einsum("knj,knj->nj", waves, dphase)
-        d_w5 = ((w5[slot + 1] - w5[0]) * scale)[:, None]
-        d_a = (1 - w5[0])[:, None] * d_spec - d_w5 * spec
-        d_b = w5[0][:, None] * d_spec + d_w5 * spec
+        d_w5 = single((w5[slot + 1] - w5[0]) * scale)[:, None]
+        d_a = (1 - w5_0) * d_spec - d_w5 * spec
+        d_b = w5_0 * d_spec + d_w5 * spec
         col = d_a[..., None] * f0[:, None, :] + d_b[..., None]
         if axis is not None:
             # analytic diffuse normal derivative: dn/dq_j = (e_j - n n_j) / |m|
             dn = -n * n[:, axis:axis + 1]
             dn[:, axis] += 1.0
             dn /= m_norm[:, None]
-            col = col + np.einsum("njc,nc->nj", kd, dn)[..., None] * u[:, None, DIFFUSE]
+            col += np.einsum("njc,nc->nj", kd, single(dn))[..., None] * albedo[:, None, :]
         jac[:, k] = col
     return pred, np.moveaxis(jac, 1, -1)

@@ -43,6 +43,7 @@ import time
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from server.material import SVBRDF
 from server.methods import FitResult
@@ -80,6 +81,7 @@ _INIT_ROUGHNESS = (0.06, 0.1, 0.15, 0.22, 0.32, 0.45, 0.65, 0.9)
 _INIT_SLOPES = np.linspace(-0.24, 0.24, 7)
 
 
+@threadpool_limits.wrap(limits=1, user_api="blas")
 def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAGES, fine_stages=DEFAULT_FINE_STAGES,
           final_stages=DEFAULT_FINAL_STAGES, fit_kurtosis=False, model_error=0.02, max_saturated=0.25, chunk=4096, progress=None):
     """Recover per-texel GGX maps from rig measurements.
@@ -127,6 +129,13 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
         For missing DC, too many saturated measurements or bad arrays (a ValueError).
     ValueError
         For bad options.
+
+    Notes
+    -----
+    BLAS runs single-threaded inside the solve: its calls here are small
+    (per-texel 10 x 10 blocks, vectors of a few MB), and a second BLAS
+    thread spinning between them cost more than it gave (the 128 x 128 mix:
+    44 s of CPU with two threads, 25 s with one, on this 2-core machine).
     """
     start = time.perf_counter()
     if not isinstance(measurements, Measurements):
