@@ -150,6 +150,9 @@ class LMResult:
         :func:`block_covariance` at ``x`` when asked for.
     chi2 : (N,) ndarray or None
         The per-block scale :math:`s_i` of the covariance, when asked for.
+    data_cost : (N,) ndarray or None
+        Per-block data cost at ``x`` (:func:`normal_equations`' ``cost``) with the per-block rule
+        (which tracks it); None with the global rule.
     """
 
     x: np.ndarray
@@ -162,6 +165,7 @@ class LMResult:
     cg_iterations: list
     covariance: np.ndarray | None = None
     chi2: np.ndarray | None = None
+    data_cost: np.ndarray | None = None
 
 
 class PriorSystem:
@@ -453,7 +457,8 @@ def levenberg_marquardt(residuals, x0, *, prior=None, prior_target=None, loss="l
             break
         data, hess, grad = normal_equations(residuals, x, loss=loss, loss_scale=loss_scale)
         r = system.residual(x)
-    result = LMResult(x, status, STATUS_MESSAGES[status], history, it, accepted, lam, cg_counts)
+    result = LMResult(x, status, STATUS_MESSAGES[status], history, it, accepted, lam, cg_counts,
+                      data_cost=data if per_block else None)
     if covariance:
         result.covariance, result.chi2, _ = block_covariance(residuals, x, prior=system, loss=loss,
                                                              loss_scale=loss_scale)

@@ -98,6 +98,9 @@ def test_per_block_damping_lets_each_block_keep_its_own_factor():
     assert not np.allclose(easy, hard)                  # the blocks were judged one by one
     assert np.array_equal(per_block.x[: count // 2], x0[: count // 2])
     assert per_block.accepted > glob.accepted           # counted per block
+    cost, _, _ = lm.normal_equations(_rosenbrock, per_block.x, jacobian=False)
+    np.testing.assert_allclose(per_block.data_cost, cost, rtol=1e-12)   # tracked at the solution
+    assert glob.data_cost is None
 
 
 def test_cauchy_loss_downweights_outliers():

@@ -133,7 +133,7 @@ def levenberg_marquardt(prep, z, weight, u0, prior, *, free, max_iter=20, round_
         x[idx] = result.x
         grew = result.damping >= 4 * damping[idx]
         damping[idx] = result.damping
-        data = lm.normal_equations(residuals, result.x, jacobian=False)[0]
+        data = result.data_cost
         decrease = 2.0 * (before - data - sub_prior.local_cost(result.x))
         info["iterations"] += result.iterations
         info["active"].append(int(idx.size))
