@@ -318,15 +318,16 @@ def specular(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
 
 def _cis(log_mag, angle):
     """exp(log_mag - i angle) as complex64, skipping the trigonometry where the magnitude is below e^-30."""
-    out = np.zeros(log_mag.shape, np.complex64)
     live = log_mag > -30.0
-    if live.all():
-        mag = np.exp(log_mag)
-        out.real, out.imag = mag * np.cos(angle), -mag * np.sin(angle)
-        return out
-    mag = np.exp(log_mag[live])
-    a = angle[live]
-    out[live] = mag * np.cos(a) - 1j * (mag * np.sin(a))
+    every = bool(live.all())
+    mag, angle = (np.exp(log_mag), angle) if every else (np.exp(log_mag[live]), angle[live])
+    values = np.empty(mag.shape, np.complex64)
+    np.multiply(mag, np.cos(angle), out=values.real)                  # written in place: no complex temporaries
+    np.multiply(mag, np.sin(-angle), out=values.imag)
+    if every:
+        return values
+    out = np.zeros(log_mag.shape, np.complex64)
+    out[live] = values
     return out
 
 
