@@ -67,6 +67,12 @@ def write_png(path, image, *, bits=16):
     return path
 
 
+_PNG_PARAMS = (cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_DEFAULT)
+"""Fast deflate with its default strategy, which finds repeats. OpenCV's default run-length strategy does
+not: a 64 px tile repeated to 2048 x 2048 (one-shot's ``expanded/``) was 24.5 MB as 16-bit RGB, 1.0 MB with
+these, while a photograph-like map grows by about 1 %."""
+
+
 def encode_png(image, *, bits=16):
     """The PNG file bytes of a [0, 1] float image (what :func:`write_png` writes).
 
@@ -89,7 +95,7 @@ def encode_png(image, *, bits=16):
     codes = quantise(image, bits)
     if codes.ndim == 3:
         codes = codes[..., ::-1]
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(codes))
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(codes), _PNG_PARAMS)
     if not ok:
         raise OSError("could not encode the image as PNG")
     return data.tobytes()
