@@ -95,3 +95,10 @@ def test_read_png_rejects_non_png(tmp_path):
     (tmp_path / "x.png").write_bytes(b"not a png")
     with pytest.raises(ValueError, match="not a readable PNG"):
         png.read_png(tmp_path / "x.png")
+
+
+def test_repeated_tile_compresses():
+    """A tile repeated 16 x 16 (one-shot's expansion) costs little more than the tile itself."""
+    tile = np.random.default_rng(0).uniform(0, 1, (64, 64, 3))
+    tiled = np.tile(tile, (16, 16, 1))
+    assert len(png.encode_png(tiled, bits=16)) < 0.1 * tiled.size * 2
