@@ -40,7 +40,8 @@ Public API
   :func:`recombine`, :func:`on_counts`, :func:`binary_frames`, :func:`window_sigma`
 - :mod:`~server.fourier.rig`: :class:`Rig`, :class:`Emission`, :func:`default_rig`, :func:`sample_points`
 - :mod:`~server.fourier.data`: :class:`Measurements`, :class:`RigDataError`
-- :mod:`~server.fourier.simulate`: :func:`simulate`, :func:`capture`, :func:`simulate_measurements`
+- :mod:`~server.fourier.simulate`: :func:`simulate`, :func:`capture`, :func:`simulate_measurements`, and the
+  steps of a simulated capture (``part_photos``, ``expose``, ``display_error``, ``off_axis_view``, ``photograph``)
 - :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
 - :mod:`~server.fourier.solve`: :func:`solve` -> :class:`server.methods.FitResult`, :class:`Priors`
 - :mod:`~server.fourier.method`: the rig as a method of :mod:`server.methods`: :func:`load_session`
@@ -50,7 +51,8 @@ Public API
   (:func:`pack_session`, :func:`unpack_session`)
 - :mod:`~server.fourier.bench`: the simulator round trip (``svbrdf rig bench``)
 - :mod:`~server.fourier.command`: the ``svbrdf rig`` subcommands
-- :data:`SAMPLES`: non-stationary test materials (printed label, tape on paper, embossed foil, mix)
+- :data:`SAMPLES`: non-stationary test materials (printed label, tape on paper, embossed foil, mix, metal
+  stripe, glossy dots)
 """
 
 from ._priors import Priors
