@@ -60,7 +60,8 @@ def _token_query():
     return {"access_token": token} if token else {}
 
 
-_MAP_STEMS = ("diffuse", "specular", "roughness", "normal", "anisotropy")
+_MAP_STEMS = tuple(name for name in TEXTURE_MAPS if name != "confidence")
+"""The maps the viewer and the thumbnails show (the confidence map is an overlay, ``links.confidence``)."""
 
 
 def job_view(record):
