@@ -47,6 +47,11 @@ window.svbrdf = state; // for the browser tests and for curious users
 
 // ---------------------------------------------------------------- steps and navigation
 
+/** Whether a method (an entry of GET /api/v1/methods) takes the no-flash guide photo: its photos.guide. */
+function needsGuide(method) {
+  return Boolean(method.photos) && method.photos.guide === "required";
+}
+
 function show(step) {
   for (const s of document.querySelectorAll(".step")) s.classList.toggle("active", s.dataset.step === step);
   const order = ["method", "flash", "noflash", "upload", "result"];
@@ -54,7 +59,7 @@ function show(step) {
   const at = order.indexOf(current);
   for (const li of document.querySelectorAll(".steps li")) {
     const i = order.indexOf(li.dataset.for);
-    const skipped = li.dataset.for === "noflash" && state.method && !state.method.needs_noflash;
+    const skipped = li.dataset.for === "noflash" && state.method && !needsGuide(state.method);
     li.classList.toggle("current", i === at);
     li.classList.toggle("done", i < at && !skipped);
     if (i === at) li.setAttribute("aria-current", "step"); else li.removeAttribute("aria-current");
@@ -206,7 +211,7 @@ async function openCamera(role) {
   state.role = role;
   state.capturing = true;
   if (location.hash !== "#/capture") history.pushState(null, "", "#/capture");
-  const pair = state.method.needs_noflash;
+  const pair = needsGuide(state.method);
   $("camera-title").textContent = role === "flash"
     ? (pair ? "Photo 1 of 2: with the flash" : "Photo with the flash")
     : "Photo 2 of 2: without the flash";
@@ -348,7 +353,7 @@ async function review(blob) {
 function accept() {
   state.photos[state.role] = state.pendingBlob;
   state.pendingBlob = null;
-  if (state.role === "flash" && state.method.needs_noflash) openCamera("noflash");
+  if (state.role === "flash" && needsGuide(state.method)) openCamera("noflash");
   else upload();
 }
 
@@ -411,7 +416,7 @@ async function upload() {
   const form = new FormData();
   form.append("method", state.method.name);
   form.append("flash", state.photos.flash, "flash.jpg");
-  if (state.method.needs_noflash) form.append("noflash", state.photos.noflash, "noflash.jpg");
+  if (needsGuide(state.method)) form.append("noflash", state.photos.noflash, "noflash.jpg");
   let job;
   try {
     job = await submitJob(form, (f) => { $("upload-bar").value = f; });

@@ -1,38 +1,52 @@
-"""The method contract: what a reconstruction method takes, accepts and returns.
+"""The method contract: what a reconstruction method takes, accepts and returns, and the registry.
 
 A leaf module (it imports nothing of :mod:`server`): the pipeline
-(:mod:`server.reconstruct`), the command line, the jobs and the web layer all
-read it, and the methods import :class:`FitResult` and their option schemas
-from it.
+(:mod:`server.reconstruct`), the command line, the jobs, the web layer and
+the benchmark all read it, and the methods import :class:`FitResult`,
+:class:`Option` and the schema helpers from it.
 
-A method is a module with a ``fit`` function. Photo methods (``inputs =
-"photos"``)::
+Every method is a package with the same skeleton:
 
-    fit(flash, noflash, *, camera, progress, **options) -> FitResult
+- ``options.py``: what the method accepts, as module constants: ``INPUTS``
+  ("photos" or "session"), ``PHOTOS`` (a :class:`PhotoNeeds`, photo methods
+  only), ``KIND`` ("pixel" or "tile"), ``DESCRIPTION``, ``OPTIONS`` (a tuple
+  of :class:`Option`, JSON Schema) and ``STAGES`` (the stage names its ``fit``
+  reports, in order, with their words for people);
+- ``method.py``: ``fit``, the one entry point. Photo methods::
 
-with ``flash`` and ``noflash`` :class:`server.capture.Photo` (``noflash`` None
-for flash-only methods). Session methods (``inputs = "session"``, the monitor
-rig)::
+      fit(capture, *, progress, **options) -> FitResult
 
-    fit(session, *, progress, **options) -> FitResult
+  with ``capture`` a :class:`server.capture.Capture` (the flash photos in
+  order, the optional no-flash guide, optional known geometry, the camera
+  and what the checks found). Session methods (the monitor rig)::
 
-with ``session`` what :func:`Method.load_session` of the method's module
-returns. ``progress(stage, fraction, **details)`` reports the fraction of
-the method's own work done, in [0, 1]; the stage names it uses are listed,
-with their words for people, in :attr:`Method.stages` (the job's and the
-pipeline's in :data:`STAGE_LABELS`).
+      fit(session, *, progress, **options) -> FitResult
+
+  with ``session`` what the ``load_session`` of ``method.py`` returns.
+  ``progress(stage, fraction, **details)`` reports the fraction of the
+  method's own work done, in [0, 1];
+- ``command.py``: its ``svbrdf`` verb (``register(subparsers)``), generated
+  from ``options.py`` by :mod:`server.cli`;
+- private ``_step.py`` modules, one step each.
+
+The registry (:data:`METHODS`) maps a method's name to its package: the
+built-in methods (:data:`BUILTIN_METHODS`) and those that installed
+distributions declare in the entry-point group :data:`ENTRY_POINT_GROUP`
+(``name = "package"``). It reads each package's ``options.py`` on first use
+(:meth:`Method.from_package`), never its ``method.py``, so listing the
+methods costs no heavy import and a method whose dependencies are missing is
+still listed (:meth:`Method.load` raises ImportError).
 
 Besides its own options, every method takes the export's
 (:data:`EXPORT_OPTIONS`: ``full_resolution``, ``exr``), which
 :func:`server.reconstruct.reconstruct` splits off
 (:meth:`Method.split_options`) and hands to the export.
 
-Options are declared once, here, as JSON Schema (:class:`Option`). The schema
-is an allowlist: a name that is not declared, or a value outside its type,
-range or choices, raises :class:`OptionError` naming the option and what it
-accepts. Settings that only the operator may choose (threads, model or data
-paths) are never options; they are keyword parameters of the method's own
-``fit``.
+The option schema is an allowlist: a name that is not declared, or a value
+outside its type, range or choices, raises :class:`OptionError` naming the
+option and what it accepts. Settings that only the operator may choose
+(threads, model or data paths) are never options; they are keyword
+parameters of the method's own ``fit``.
 
 >>> METHODS["twoshot"].check_options({"tile_px": 256})
 {'tile_px': 256}
@@ -41,24 +55,32 @@ paths) are never options; they are keyword parameters of the method's own
 ... except OptionError as error:
 ...     print(error)
 option 'tile_px': 8 is less than the minimum of 16 (allowed: an integer from 16 to 4096 or null)
+>>> METHODS["twoshot"].photos.as_dict()
+{'flash': {'min': 1, 'max': 1}, 'guide': 'required'}
 """
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 import importlib
+import importlib.metadata
 import numbers
 
 import jsonschema
 
-__all__ = ["FitResult", "Option", "OptionError", "Method", "METHODS", "INPUTS", "KINDS", "EXPORT_OPTIONS",
-           "STAGE_LABELS"]
+__all__ = ["FitResult", "Option", "OptionError", "PhotoNeeds", "PhotoCountError", "Method", "METHODS",
+           "BUILTIN_METHODS", "ENTRY_POINT_GROUP", "INPUTS", "KINDS", "GUIDE", "EXPORT_OPTIONS", "STAGE_LABELS",
+           "integer", "number", "pair", "BOOLEAN", "SEED"]
 
 INPUTS = ("photos", "session")
-"""What a method reconstructs from: a flash (and no-flash) photo, or a rig session folder."""
+"""What a method reconstructs from: flash photos (and a no-flash guide), or a rig session folder."""
 
 KINDS = ("pixel", "tile")
 """What a method's maps are: aligned with the input ("pixel") or a stationary, tileable tile ("tile")."""
+
+GUIDE = ("required", "optional", "unused")
+"""Whether a photo method needs the no-flash guide photo."""
 
 
 @dataclasses.dataclass
@@ -203,6 +225,101 @@ def _describe(schema):
     return "any JSON value"
 
 
+class PhotoCountError(ValueError):
+    """Photos a method cannot take: too few or too many flash photos, or a missing guide.
+
+    Attributes
+    ----------
+    field : {"flash", "noflash"}
+        The upload field at fault (the API's names: ``noflash`` is the guide).
+    """
+
+    def __init__(self, field, message):
+        super().__init__(message)
+        self.field = field
+
+
+@dataclasses.dataclass(frozen=True)
+class PhotoNeeds:
+    """The photos a photo method takes.
+
+    Parameters
+    ----------
+    flash_min, flash_max : int
+        How many flash photos, at least and at most (1 <= min <= max).
+    guide : {"required", "optional", "unused"}
+        Whether it needs the no-flash guide photo (:data:`GUIDE`).
+
+    Examples
+    --------
+    >>> PhotoNeeds(1, 1, "required").check(1, True)
+    []
+    >>> PhotoNeeds(1, 1, "unused").check(1, True)[0]["code"]
+    'noflash_ignored'
+    """
+
+    flash_min: int = 1
+    flash_max: int = 1
+    guide: str = "unused"
+
+    def __post_init__(self):
+        if not 1 <= self.flash_min <= self.flash_max:
+            raise ValueError(f"flash photo counts must satisfy 1 <= min <= max, got {self.flash_min}, "
+                             f"{self.flash_max}")
+        if self.guide not in GUIDE:
+            raise ValueError(f"guide must be one of {GUIDE}, got {self.guide!r}")
+
+    def as_dict(self):
+        """``{"flash": {"min", "max"}, "guide"}``, the API's form."""
+        return {"flash": {"min": self.flash_min, "max": self.flash_max}, "guide": self.guide}
+
+    def describe(self):
+        """The photos in a few words, e.g. ``"one flash photo and a no-flash photo"``."""
+        low, high = self.flash_min, self.flash_max
+        count = ("one flash photo" if high == 1 else f"{low} flash photos" if low == high
+                 else f"{low} to {high} flash photos")
+        guide = {"required": " and a no-flash photo", "optional": " (and optionally a no-flash photo)",
+                 "unused": ""}[self.guide]
+        return count + guide
+
+    def check(self, n_flash, has_guide, *, method="this method"):
+        """Check the photo counts of a capture.
+
+        Parameters
+        ----------
+        n_flash : int
+            Number of flash photos.
+        has_guide : bool
+            Whether a no-flash guide photo came with them.
+        method : str
+            The method's name, for the messages.
+
+        Returns
+        -------
+        list of dict
+            Warnings ``{"code", "severity", "message"}``: a guide the method
+            does not use (``noflash_ignored``; the caller drops it).
+
+        Raises
+        ------
+        PhotoCountError
+            Too few or too many flash photos, or no guide where one is required.
+        """
+        if n_flash < self.flash_min:
+            raise PhotoCountError("flash", f"Method {method!r} takes {self.describe()}; got {n_flash} flash "
+                                           f"photo{'s' if n_flash != 1 else ''}: upload each as a 'flash' part.")
+        if n_flash > self.flash_max:
+            raise PhotoCountError("flash", f"Method {method!r} takes {self.describe()}; got {n_flash} flash "
+                                           "photos: leave out the extra ones.")
+        if self.guide == "required" and not has_guide:
+            raise PhotoCountError("noflash", f"Method {method!r} needs the no-flash photo too: without moving, "
+                                             "take a second photo with the flash off and upload it as 'noflash'.")
+        if self.guide == "unused" and has_guide:
+            return [{"code": "noflash_ignored", "severity": "warning",
+                     "message": f"Method {method!r} uses flash photos only; the no-flash photo was not used."}]
+        return []
+
+
 @dataclasses.dataclass(frozen=True)
 class Method:
     """A registered reconstruction method.
@@ -212,16 +329,16 @@ class Method:
     name : str
         Its key in :data:`METHODS`, the API's ``method`` and the manifest's.
     module : str
-        Importable module with ``fit`` (imported on first use; session
-        methods also have ``load_session``).
+        Importable module with ``fit`` (imported on first use, :meth:`load`;
+        session methods also have ``load_session``): the package's ``method``.
     inputs : {"photos", "session"}
         What it reconstructs from (:data:`INPUTS`).
-    needs_noflash : bool
-        Whether a photo method needs the no-flash guide photo.
     kind : {"pixel", "tile"}
         :data:`KINDS`.
     description : str
         One line for users.
+    photos : PhotoNeeds or None
+        The photos a photo method takes (None for session methods).
     options : tuple of Option
         The keyword options of the method's ``fit``. A user may also set
         the :data:`EXPORT_OPTIONS` (:attr:`user_options`).
@@ -229,22 +346,54 @@ class Method:
         The stage names the method's ``fit`` reports through ``progress``,
         in order, -> the stage in plain words for a person
         (:meth:`stage_label`).
+    command : str or None
+        Module whose ``register(subparsers)`` adds the method's ``svbrdf``
+        verb (the package's ``command``); None: no verb.
     """
 
     name: str
     module: str
     inputs: str
-    needs_noflash: bool
     kind: str
     description: str
+    photos: PhotoNeeds | None = None
     options: tuple = ()
     stages: dict = dataclasses.field(default_factory=dict)
+    command: str | None = None
 
     def __post_init__(self):
         if self.inputs not in INPUTS:
             raise ValueError(f"inputs must be one of {INPUTS}, got {self.inputs!r}")
         if self.kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+        if (self.inputs == "photos") != isinstance(self.photos, PhotoNeeds):
+            raise ValueError("photos must be a PhotoNeeds for a photo method and None for a session method, "
+                             f"got {self.photos!r} for inputs {self.inputs!r}")
+
+    @classmethod
+    def from_package(cls, name, package):
+        """The method declared by ``package.options`` (module docstring), with ``package.method`` and
+        ``package.command``.
+
+        Raises
+        ------
+        ValueError
+            If ``options.py`` lacks one of the constants or declares bad values.
+        """
+        declared = importlib.import_module(f"{package}.options")
+        missing = [k for k in ("INPUTS", "KIND", "DESCRIPTION", "OPTIONS", "STAGES") if not hasattr(declared, k)]
+        if missing:
+            raise ValueError(f"{package}.options must declare {', '.join(missing)}")
+        return cls(name, f"{package}.method", inputs=declared.INPUTS, kind=declared.KIND,
+                   description=declared.DESCRIPTION, photos=getattr(declared, "PHOTOS", None),
+                   options=tuple(declared.OPTIONS), stages=dict(declared.STAGES), command=f"{package}.command")
+
+    def catalogue_entry(self):
+        """The method as the API lists it: ``name``, ``description``, ``inputs``, ``kind``, ``photos``
+        (:meth:`PhotoNeeds.as_dict`, None for session methods) and ``options`` (:meth:`json_schema`)."""
+        return {"name": self.name, "description": self.description, "inputs": self.inputs, "kind": self.kind,
+                "photos": self.photos.as_dict() if self.photos is not None else None,
+                "options": self.json_schema()}
 
     @property
     def option_names(self):
@@ -330,7 +479,9 @@ class Method:
         return importlib.import_module(self.module)
 
 
-def _int(low=None, high=None, *, nullable=False):
+
+def integer(low=None, high=None, *, nullable=False):
+    """JSON Schema of an integer in [low, high] (either bound optional), or null with ``nullable``."""
     schema = {"type": ["integer", "null"] if nullable else "integer"}
     if low is not None:
         schema["minimum"] = low
@@ -339,7 +490,8 @@ def _int(low=None, high=None, *, nullable=False):
     return schema
 
 
-def _number(low=None, high=None, *, above=None, nullable=False):
+def number(low=None, high=None, *, above=None, nullable=False):
+    """JSON Schema of a number in [low, high] (or above ``above``, exclusive), or null with ``nullable``."""
     schema = {"type": ["number", "null"] if nullable else "number"}
     if low is not None:
         schema["minimum"] = low
@@ -350,113 +502,22 @@ def _number(low=None, high=None, *, above=None, nullable=False):
     return schema
 
 
-def _pair(item, *, nullable=False):
-    pair = {"type": "array", "items": item, "minItems": 2, "maxItems": 2}
-    return {"anyOf": [pair, {"type": "null"}]} if nullable else pair
+def pair(item, *, nullable=False):
+    """JSON Schema of a list of two ``item`` values, or null with ``nullable``."""
+    two = {"type": "array", "items": item, "minItems": 2, "maxItems": 2}
+    return {"anyOf": [two, {"type": "null"}]} if nullable else two
 
 
-_BOOL = {"type": "boolean"}
-_SEED = _int(0, 2**32 - 1)
-_STAGES = {"type": "array", "minItems": 1, "maxItems": 8,
-           "items": {"type": "array", "minItems": 2, "maxItems": 2,
-                     "prefixItems": [_int(1, 64, nullable=True), _int(0, 400)]}}
+BOOLEAN = {"type": "boolean"}
+"""JSON Schema of true or false."""
 
-TWOSHOT_OPTIONS = (
-    Option("tile_px", _int(16, 4096, nullable=True), None, "tile side at the working resolution (px); default: "
-           "measured from the guide, at least 192 and two repeats of the texture", flag="--tile"),
-    Option("working_side", _int(64, 8192), 1024, "long side the photos are processed at (px); maps come out at "
-           "the photo size"),
-    Option("master", _pair(_int(0), nullable=True), None, "grid (row, col) of the master tile (default: the "
-           "tile whose colours and structure best cover the photo's)", syntax="json"),
-    Option("model", {"enum": ["ggx", "model_a", "blinn_phong"]}, "ggx", "BRDF model of the fit: anisotropic GGX, "
-           "the paper's Model A lobe or Blinn-Phong (both converted to GGX on export)"),
-    Option("anisotropic", _BOOL, True, "fit anisotropy"),
-    Option("model_a_exponent", _number(above=0, high=16), 2.0, "kurtosis exponent of the model_a lobe"),
-    Option("refine", _BOOL, True, "run the Heeger-Bergen refinement step"),
-    Option("priors", _number(0, 100), 1.0, "scale of the smoothness, curl and pointwise prior weights (0 = none)"),
-    Option("initial_iterations", _int(0, 200), 10, "Levenberg-Marquardt iterations of the initial fit"),
-    Option("final_iterations", _int(0, 200), 6, "Levenberg-Marquardt iterations of the final fit"),
-    Option("initial_binning", _int(1, 8), 2, "binning factor of the initial fit's stack"),
-    Option("match_iterations", _int(0, 32), 4, "PatchMatch iterations of both transports"),
-    Option("refine_iterations", _int(0, 32), 4, "Heeger-Bergen refinement rounds"),
-    Option("screen", _number(above=0, high=100), 0.05, "screened Poisson weight of the reverse transport"),
-    Option("clip_level", _number(above=0, high=1), 0.98, "flash values at or above this (linear) count as clipped"),
-    Option("rng", _SEED, 0, "random seed of the matching and of the BRIEF pattern", flag="--seed"),
-    Option("flash_position", {"enum": ["fit", "lens"]}, "fit", "where the flash was: 'fit' (its offset from the "
-           "lens fitted to the highlight and fall-off) or 'lens' (at the camera)"),
-    Option("photometric", _BOOL, True, "refine the maps per pixel against both photos at the photo's resolution"),
-    Option("photometric_iterations", _int(1, 100), 4, "Levenberg-Marquardt iterations of the photometric "
-           "refinement's first round (later rounds take half)"),
-    Option("fit_pixels", _int(4096, 40_000_000), 1_050_000, "most pixels the photometric refinement fits at (the "
-           "photo's own resolution up to this; larger maps are upsampled from it)"),
-)
-"""Options of :func:`server.twoshot.fit`."""
-
-ONESHOT_OPTIONS = (
-    Option("preset", {"enum": ["default", "quick"]}, "default", "named option set: 'quick' uses 9 tiles and "
-           "a 40 s optimisation budget (under a minute on 2 cores); explicit options win"),
-    Option("n_tiles", _int(1, 64), 15, "number of photo tiles around the highlight", flag="--tiles"),
-    Option("tile", _int(16, 1024, nullable=True), None, "tile side at the working resolution (px), a multiple "
-           "of 16 at every level; default: from the texture's scale in the photo (two repeats, 64 to 128 px)"),
-    Option("working_side", _int(16, 4096, nullable=True), None, "long side the photo is reduced to (px); "
-           "default: 256, smaller for a pattern too large for a 128 px tile, adjusted so that a tile holds whole repeats "
-           "of a periodic pattern"),
-    Option("spacing", _number(above=0, high=4), 0.75, "least distance between tile centres, in tiles"),
-    Option("levels", _int(1, 4), 2, "coarse-to-fine scales, each halving the tile"),
-    Option("iterations", {"anyOf": [_int(0, 5000), {"type": "array", "items": _int(0, 5000), "minItems": 1,
-                                                    "maxItems": 4}]},
-           (300, 300), "most L-BFGS iterations per level, coarse to fine, or one number for all (the fit "
-           "stops earlier on a loss plateau or at max_seconds)", syntax="integers"),
-    Option("model", {"enum": ["ggx", "blinn_phong"]}, "ggx", "BRDF model of the fit: isotropic GGX or the "
-           "paper's Blinn-Phong (converted to GGX on export)"),
-    Option("specular", {"enum": ["auto", "grey", "rgb"]}, "auto", "specular albedo: grey (dielectrics), RGB "
-           "(coloured metals), or auto: RGB where the photo's highlight is coloured"),
-    Option("highlight", {"anyOf": [{"enum": ["fit", "centre"]}, _pair(_number())]}, "fit",
-           "the flash highlight: 'fit' (found by a homogeneous fit), 'centre', or a (row, col) pixel",
-           syntax="pixel"),
-    Option("preconditioner", {"enum": ["fourier", "none", "pyramid"]}, "fourier",
-           "variables of the optimiser (the others than fourier are ablations)"),
-    Option("descriptor", {"enum": ["gram", "spectrum"]}, "gram",
-           "texture descriptor: VGG Gram matrices, or the power spectrum (an ablation)"),
-    Option("prior_weight", _number(0, 100), 0.05, "weight of the stationarity prior (0 = none)", flag="--prior"),
-    Option("colour_weight", _number(0, 100), 0.2, "weight of the colour-distribution and low-frequency terms "
-           "(0 = texture statistics only)"),
-    Option("prior_terms", {"type": ["object", "null"], "additionalProperties": _number(0, 100),
-                           "propertyNames": {"enum": ["mean", "variance", "skewness", "kurtosis", "correlation"]}}, None,
-           "weights of the stationarity prior's terms", syntax="json"),
-    Option("prior_cutoff", _number(above=0, high=64), 2.0, "cut-off of the stationarity prior (cycles per tile)"),
-    Option("low_cut", _number(above=0, high=64), 2.0, "low cut of the texture loss (cycles per tile)"),
-    Option("spectrum_power", _number(0, 4), 1.0, "photo spectrum weighting power (0 = none)"),
-    Option("step_scales", {"type": ["object", "null"], "additionalProperties": _number(above=0, high=10),
-                           "propertyNames": {"enum": ["diffuse", "specular", "roughness", "height"]}}, None,
-           "per-group optimiser step scales", syntax="json"),
-    Option("init_noise", _number(above=0, high=10), 0.5, "amplitude of the starting noise"),
-    Option("patience", _int(1, 1000), 15, "iterations over which the loss must fall by rel_tol to go on"),
-    Option("rel_tol", _number(above=0, high=100), 1e-3, "early stop: least relative loss decrease per iteration"),
-    Option("max_seconds", _number(above=0, high=86400, nullable=True), 240.0, "time limit of the optimisation "
-           "(s; null = none), shared between the levels by their cost"),
-    Option("expand", _pair(_int(1, 16384), nullable=True), (2048, 2048), "(rows, cols) of the tiled maps in "
-           "expanded/ (null: the working photo's size)", syntax="size"),
-    Option("rng", _SEED, 0, "random seed of the starting noise", flag="--seed"),
-)
-"""Options of :func:`server.oneshot.fit`."""
-
-FOURIER_OPTIONS = (
-    Option("coarse_size", _int(4, 4096), 32, "largest side of the coarsest pyramid level (texels)"),
-    Option("stages", _STAGES, ((4, 20), (10, 20), (None, 40)), "frequency stages of the coarsest level: "
-           "[max |omega| (null = all), LM iteration budget]", syntax="json"),
-    Option("fine_stages", _STAGES, ((None, 60),), "frequency stages of the intermediate levels", syntax="json"),
-    Option("final_stages", _STAGES, ((None, 200),), "frequency stages of the finest level", syntax="json"),
-    Option("fit_kurtosis", _BOOL, False, "fit the lobe kurtosis per texel"),
-    Option("model_error", _number(0, 1), 0.02, "relative accuracy assumed for the model"),
-    Option("max_saturated", _number(0, 1), 0.25, "largest tolerated fraction of saturated measurements"),
-)
-"""Options of :func:`server.fourier.fit`."""
+SEED = integer(0, 2**32 - 1)
+"""JSON Schema of a random seed."""
 
 EXPORT_OPTIONS = (
-    Option("full_resolution", _BOOL, False, "also export the maps at the photo's full resolution, as "
+    Option("full_resolution", BOOLEAN, False, "also export the maps at the photo's full resolution, as "
            "result_full.zip (the result folder and result.zip hold them at 2048 px on the long side)"),
-    Option("exr", _BOOL, False, "also write float EXR maps (linear)"),
+    Option("exr", BOOLEAN, False, "also write float EXR maps (linear)"),
 )
 """Options of the export (:func:`server.export.export_result`), the same for every method."""
 
@@ -471,37 +532,58 @@ STAGE_LABELS = {
 """Stages of every job in plain words: the queue's, the pipeline's (:func:`server.reconstruct.reconstruct`)
 and the end; a method's own are its :attr:`Method.stages`."""
 
-TWOSHOT_STAGES = {
-    "align": "Aligning the two photos",
-    "transport": "Matching the two photos",
-    "initial_fit": "Fitting the material",
-    "refine": "Refining the texture",
-    "final_fit": "Fitting the material in detail",
-    "reverse": "Spreading the material over the photo",
-    "photometric": "Refining the maps pixel by pixel",
-    "output": "Finishing the maps",
-}
-"""Stages of :func:`server.twoshot.fit`, in order."""
 
-ONESHOT_STAGES = {
-    "setup": "Finding the highlight and the texture's scale",
-    "fit": "Fitting the material",
-    "result": "Finishing the tile",
-}
-"""Stages of :func:`server.oneshot.fit`, in order."""
 
-FOURIER_STAGES = {"solve": "Solving the rig's measurements"}
-"""Stages of :func:`server.fourier.fit`."""
+BUILTIN_METHODS = {"twoshot": "server.twoshot", "oneshot": "server.oneshot", "fourier": "server.fourier"}
+"""The methods of this package: name -> package (with ``options.py``, ``method.py``, ``command.py``)."""
 
-METHODS = {
-    "twoshot": Method("twoshot", "server.twoshot", inputs="photos", needs_noflash=True, kind="pixel",
-                      description="two-shot capture (flash + no-flash guide, stationary material; Publication II)",
-                      options=TWOSHOT_OPTIONS, stages=TWOSHOT_STAGES),
-    "oneshot": Method("oneshot", "server.oneshot", inputs="photos", needs_noflash=False, kind="tile",
-                      description="one-shot capture (one flash photo, neural texture descriptor, tileable tile; "
-                                  "Publication III)", options=ONESHOT_OPTIONS, stages=ONESHOT_STAGES),
-    "fourier": Method("fourier", "server.fourier", inputs="session", needs_noflash=False, kind="pixel",
-                      description="monitor rig (a session of Fourier-pattern photos, any flat sample; "
-                                  "Publication I)", options=FOURIER_OPTIONS, stages=FOURIER_STAGES),
-}
-"""Reconstruction methods by name."""
+ENTRY_POINT_GROUP = "svbrdf.methods"
+"""Entry-point group of the methods other distributions add: ``name = "package"``."""
+
+
+class _Registry(collections.abc.MutableMapping):
+    """Method name -> :class:`Method`: :data:`BUILTIN_METHODS` and the :data:`ENTRY_POINT_GROUP` entry points,
+    read on first use; ``registry[name] = method`` adds one in this process (tests, embedding), and
+    :meth:`refresh` reads the entry points again (dropping such additions)."""
+
+    def __init__(self):
+        self._methods = None
+
+    def _loaded(self):
+        if self._methods is None:
+            packages = dict(BUILTIN_METHODS)
+            for entry in sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+                if packages.get(entry.name, entry.value) != entry.value:
+                    raise ValueError(f"method {entry.name!r} of entry point {entry.value!r} is already "
+                                     f"registered as {packages[entry.name]!r}")
+                packages[entry.name] = entry.value
+            self._methods = {name: Method.from_package(name, package) for name, package in packages.items()}
+        return self._methods
+
+    def refresh(self):
+        """Read the built-in methods and the entry points again on next use."""
+        self._methods = None
+
+    def __getitem__(self, name):
+        return self._loaded()[name]
+
+    def __setitem__(self, name, method):
+        if not isinstance(method, Method) or method.name != name:
+            raise ValueError(f"registry[{name!r}] must be a Method named {name!r}")
+        self._loaded()[name] = method
+
+    def __delitem__(self, name):
+        del self._loaded()[name]
+
+    def __iter__(self):
+        return iter(self._loaded())
+
+    def __len__(self):
+        return len(self._loaded())
+
+    def __repr__(self):
+        return f"<methods {', '.join(self)}>"
+
+
+METHODS = _Registry()
+"""Reconstruction methods by name (:class:`_Registry`)."""

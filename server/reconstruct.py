@@ -6,15 +6,17 @@ and front the user came through (the method contract: :mod:`server.methods`):
 
 1. check the options against the method's schema
    (:meth:`server.methods.Method.check_options`);
-2. read and check the input. Photo methods: decode the photos
-   (:func:`server.capture.load_photo`, sRGB linearised unless the caller says
-   they are already linear), check them (:func:`server.capture.validate_capture`;
-   errors raise a :class:`server.capture.CaptureError` with a message the user
-   can act on) and build the camera from EXIF (35 mm-equivalent focal length,
+2. read and check the input. Photo methods: the photo counts against the
+   method's needs (:meth:`server.methods.PhotoNeeds.check`; a guide the
+   method does not use is dropped with a warning), then
+   :func:`server.capture.read_capture` decodes the photos (sRGB linearised
+   unless the caller says they are already linear), checks them (errors
+   raise a :class:`server.capture.CaptureError` with a message the user can
+   act on) and builds the camera from EXIF (35 mm-equivalent focal length,
    else 28 mm). Session methods: the method module's ``load_session``
    (missing photos or frequencies, calibration, saturation; errors raise a
    :class:`server.fourier.RigDataError`). Warnings travel with the result;
-3. run the method's ``fit``;
+3. run the method's ``fit`` on the :class:`server.capture.Capture` (or the session);
 4. export (:func:`server.export.export_result`) with the method's extra
    images (e.g. a confidence map) and sub-results (e.g. a master tile):
    maps at 2048 px on the long side, ``material.glb``, ``result.zip``, and
@@ -24,32 +26,36 @@ and front the user came through (the method contract: :mod:`server.methods`):
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from pathlib import Path
 
-from server.capture import Photo, focal_px, load_photo, validate_capture
+from server.capture import Capture, read_capture
 from server.export import export_result
-from server.material import Camera
 from server.methods import METHODS
 
 __all__ = ["reconstruct"]
 
 
-def reconstruct(method, capture, noflash=None, output=None, *, options=None, colorspace="srgb", focal_35mm=None,
-                max_pixels=None, max_texels=None, progress=None):
+def reconstruct(method, inputs, output=None, *, guide=None, geometry=None, options=None, colorspace="srgb",
+                focal_35mm=None, max_pixels=None, max_texels=None, progress=None):
     """Run one reconstruction method end to end.
 
     Parameters
     ----------
     method : str
         A key of :data:`server.methods.METHODS`.
-    capture : Photo, path, bytes, file object, or a session
-        Photo methods: the flash photo. Session methods: the session folder
-        (or what the method's ``load_session`` accepts).
-    noflash : Photo, path, bytes or file object, optional
-        The no-flash guide photo (required by methods with ``needs_noflash``).
+    inputs : Capture, photo, sequence of photos, or a session
+        Photo methods: a :class:`server.capture.Capture`, or the flash
+        photo(s) in the order taken, each a Photo, path, bytes or file
+        object. Session methods: the session folder (or what the method's
+        ``load_session`` accepts).
     output : str or Path, optional
         Result folder to write; None skips the export.
+    guide : Photo, path, bytes or file object, optional
+        The no-flash guide photo (photo methods; not with a Capture, which
+        holds its own).
+    geometry : dict, optional
+        Known geometry of the photos (:attr:`server.capture.Capture.geometry`).
     options : dict, optional
         The method's options and the export options
         (:attr:`server.methods.Method.user_options`: ``exr``,
@@ -76,8 +82,8 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
     Raises
     ------
     ValueError
-        Unknown method, missing no-flash photo;
-        :class:`server.methods.OptionError` for bad options.
+        Unknown method; :class:`server.methods.PhotoCountError` for photos the
+        method does not take; :class:`server.methods.OptionError` for bad options.
     server.capture.CaptureError
         Input photos that cannot be used, with the reason.
     server.fourier.RigDataError
@@ -87,9 +93,7 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(METHODS)}")
     spec = METHODS[method]
     options, export_options = spec.split_options(options)
-    if spec.needs_noflash and noflash is None:
-        raise ValueError(f"method {method!r} needs a no-flash photo as well as the flash photo")
-    if spec.inputs == "session" and noflash is not None:
+    if spec.inputs == "session" and guide is not None:
         raise ValueError(f"method {method!r} reconstructs a rig session; it takes no no-flash photo")
     report = progress or (lambda stage, fraction, **details: None)
     timings = {}
@@ -98,26 +102,18 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
 
     report("checks", 0.0)
     if spec.inputs == "session":
-        session, warnings = module.load_session(capture, max_saturated=options.get("max_saturated"),
+        capture, warnings = module.load_session(inputs, max_saturated=options.get("max_saturated"),
                                                 max_texels=max_texels, max_pixels=max_pixels)
-        arguments, keywords = (session,), {}
-        record, photo, camera = session.record(), None, None
+        photo, camera = None, None
     else:
-        flash = _as_photo(capture, colorspace, "flash", max_pixels)
-        guide = _as_photo(noflash, colorspace, "no-flash", max_pixels) if spec.needs_noflash else None
-        warnings = [issue.as_dict() for issue in validate_capture(flash, guide, strict=True)]
-        focal = focal_px(flash) if focal_35mm is None else None
-        camera = (Camera(flash.width, flash.height, focal.px) if focal is not None
-                  else Camera.from_focal_35mm(flash.width, flash.height, focal_35mm))
-        arguments, keywords = (flash, guide), {"camera": camera}
-        record = {"flash": _photo_record(flash), "noflash": _photo_record(guide) if guide else None,
-                  "focal_35mm": focal.focal_35mm if focal is not None else focal_35mm,
-                  "focal_from_exif": bool(focal.from_exif) if focal is not None else False}
-        photo = flash.linear
+        capture, warnings = _photo_capture(spec, inputs, guide=guide, geometry=geometry, colorspace=colorspace,
+                                           focal_35mm=focal_35mm, max_pixels=max_pixels)
+        photo, camera = capture.photo.linear, capture.camera
+    record = capture.record()
     timings["checks_s"] = time.perf_counter() - started
 
     fit_started = time.perf_counter()
-    result = module.fit(*arguments, **keywords, **options,
+    result = module.fit(capture, **options,
                         progress=lambda stage, fraction, **d: report(stage, 0.05 + 0.85 * fraction, **d))
     timings["fit_s"] = time.perf_counter() - fit_started
 
@@ -141,16 +137,17 @@ def reconstruct(method, capture, noflash=None, output=None, *, options=None, col
     return result, written
 
 
-def _as_photo(source, colorspace, role, max_pixels):
-    if isinstance(source, Photo):
-        return source
-    if source is None:
-        raise ValueError(f"the {role} photo is missing")
-    name = str(source) if isinstance(source, (str, Path)) else role
-    limit = {} if max_pixels is None else {"max_pixels": max_pixels}
-    return load_photo(source, colorspace=colorspace, name=name, **limit)
-
-
-def _photo_record(photo):
-    return {"name": photo.source_name, "size": list(photo.size), "colorspace": photo.colorspace,
-            "exif": photo.exif}
+def _photo_capture(spec, inputs, *, guide, geometry, **reading):
+    """The checked :class:`Capture` of a photo method's inputs (a guide it does not use dropped), and its warnings."""
+    given = inputs if isinstance(inputs, Capture) else None
+    if given is not None and (guide is not None or geometry is not None):
+        raise ValueError("a Capture holds its own guide photo and geometry; pass neither beside it")
+    n_flash = len(given.flash) if given else len(inputs) if isinstance(inputs, (list, tuple)) else 1
+    has_guide = (given.guide if given else guide) is not None
+    warnings = spec.photos.check(n_flash, has_guide, method=spec.name)
+    unused = spec.photos.guide == "unused"
+    if given is None:
+        capture = read_capture(inputs, None if unused else guide, geometry=geometry, **reading)
+    else:
+        capture = dataclasses.replace(given, guide=None) if unused and has_guide else given
+    return capture, warnings + list(capture.issues)

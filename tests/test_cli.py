@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from server.cli import main, parse_size
+from server.cli import main
+from server.command_line import parse_size
 from server.export import read_maps
 from server.synth import read_capture
 

@@ -11,8 +11,8 @@ import importlib
 import pytest
 
 import server.cli
-import server.texsynth._cli
-from server.cli import CommandError, check_input_file, check_output_file, check_output_folder, run_command
+import server.texsynth.command
+from server.command_line import CommandError, check_input_file, check_output_file, check_output_folder, run_command
 
 SUBCOMMAND_MODULES = {"texture-synth": "server.texsynth.command", "export-models": "server.descriptor.command",
                       "rig": "server.fourier.command"}
@@ -36,8 +36,8 @@ def _forbid(monkeypatch, target, name):
     monkeypatch.setattr(target, name, called)
 
 
-WORK = [("server.synth", "synth_capture"), ("server.synth", "write_capture"), ("server.cli", "_load_maps"),
-        ("server.export", "export_result"), ("server.texsynth._cli", "_load"), ("server.texsynth._cli", "synthesize"),
+WORK = [("server.synth", "synth_capture"), ("server.synth", "write_capture"), ("server.commands", "_load_maps"),
+        ("server.export", "export_result"), ("server.texsynth.command", "_load"), ("server.texsynth.command", "synthesize"),
         ("server.descriptor._export", "export_models"), ("server.fourier.simulate", "simulate"),
         ("server.fourier.simulate", "simulate_measurements"), ("server.fourier.bench", "round_trip"),
         ("server.fourier.session", "pack_session"), ("server.fourier.command", "_request")]
@@ -131,7 +131,7 @@ def test_bad_inputs_fail_before_any_work(argv, message, inputs, tmp_path, no_com
 
 
 def test_texture_synth_standalone_front_reports_a_bad_output(inputs, tmp_path, no_compute, capsys):
-    assert server.texsynth._cli.main([str(inputs["exemplar"]), "-o", str(tmp_path / "texture")]) == 2
+    assert server.texsynth.command.main([str(inputs["exemplar"]), "-o", str(tmp_path / "texture")]) == 2
     assert capsys.readouterr().err.strip() == (f"texture-synth: -o/--output {tmp_path / 'texture'}: "
                                                "unknown file extension '' (expected .png)")
 

@@ -7,7 +7,7 @@ import jsonschema
 import numpy as np
 import pytest
 
-from server.methods import INPUTS, KINDS, METHODS, FitResult, Method, Option, OptionError
+from server.methods import INPUTS, KINDS, METHODS, FitResult, Method, Option, OptionError, PhotoNeeds
 
 
 def test_every_method_is_registered_under_its_name_and_loads():
@@ -33,11 +33,11 @@ def test_defaults_satisfy_their_own_schema_and_the_schema_is_valid(name):
     assert len(set(spec.option_names)) == len(spec.options)
 
 
-@pytest.mark.parametrize("name", ["twoshot", "oneshot"])
-def test_photo_methods_take_the_contracts_arguments(name):
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_takes_the_contracts_arguments(name):
     parameters = inspect.signature(METHODS[name].load().fit).parameters
-    assert list(parameters)[:2] == ["flash", "noflash"]
-    assert parameters["camera"].kind is inspect.Parameter.KEYWORD_ONLY and "progress" in parameters
+    assert list(parameters)[0] == ("capture" if METHODS[name].inputs == "photos" else "session")
+    assert parameters["progress"].kind is inspect.Parameter.KEYWORD_ONLY
 
 
 def test_check_options_returns_the_given_options_and_resolve_fills_defaults():
@@ -75,9 +75,11 @@ def test_option_json_schema_carries_default_and_description():
 
 def test_method_rejects_unknown_inputs_and_kinds():
     with pytest.raises(ValueError, match="inputs"):
-        Method("m", "mod", inputs="video", needs_noflash=False, kind="pixel", description="d")
+        Method("m", "mod", inputs="video", kind="pixel", description="d")
     with pytest.raises(ValueError, match="kind"):
-        Method("m", "mod", inputs="photos", needs_noflash=False, kind="voxel", description="d")
+        Method("m", "mod", inputs="photos", photos=PhotoNeeds(), kind="voxel", description="d")
+    with pytest.raises(ValueError, match="photos must be a PhotoNeeds"):
+        Method("m", "mod", inputs="photos", kind="pixel", description="d")
 
 
 def test_fit_result_defaults_are_independent():

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from server.descriptor._cli import main  # noqa: E402
+from server.descriptor.command import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -2,7 +2,9 @@
 
 The front door of every reconstruction method::
 
-    from server.capture import load_photo, align_pair, validate_capture
+    from server.capture import load_photo, align_pair, validate_capture, read_capture
+
+    capture = read_capture(["flash.jpg"], "noflash.jpg")   # Capture: photos, camera, warnings
 
     flash = load_photo("flash.jpg")              # Photo: linear float32 (H, W, 3) in [0, 1]
     noflash = load_photo("noflash.jpg")
@@ -17,6 +19,7 @@ the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 ``code`` and a message the user can act on.
 """
 
+from ._capture import Capture, read_capture
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
                       check_flash_photo, check_pair, check_photo, validate_capture)
@@ -30,6 +33,9 @@ from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Texture
                      structure_image, texture_scale)
 
 __all__ = [
+    # the capture of one reconstruction
+    "Capture",
+    "read_capture",
     # decoding
     "Photo",
     "load_photo",

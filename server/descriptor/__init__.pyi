@@ -4,7 +4,6 @@ __all__ = [
     "PADDINGS",
     "VGGWeights",
     "WeightsError",
-    "add_export_arguments",
     "build_gram",
     "build_gram_loss_grad",
     "build_lpips",
@@ -19,11 +18,9 @@ __all__ = [
     "load_user_weights",
     "lpips_distance",
     "model_info",
-    "run_export",
 ]
 
 from ._build import PADDINGS, build_gram, build_gram_loss_grad, build_lpips
-from ._cli import add_export_arguments, run_export
 from ._export import default_model_dir, export_models
 from ._session import get_session, gram_layers, gram_loss_grad, gram_matrices, lpips_distance, model_info
 from ._vgg import DEFAULT_LAYERS, LPIPS_LAYERS, VGGWeights, layer_sequence

@@ -44,6 +44,7 @@ Public API
   steps of a simulated capture (``part_photos``, ``expose``, ``display_error``, ``off_axis_view``, ``photograph``)
 - :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
 - :mod:`~server.fourier.solve`: :func:`solve` -> :class:`server.methods.FitResult`, :class:`Priors`
+- :mod:`~server.fourier.options`: what the method accepts (its options, JSON Schema)
 - :mod:`~server.fourier.method`: the rig as a method of :mod:`server.methods`: :func:`load_session`
   -> :class:`Session`, :func:`fit` -> :class:`server.methods.FitResult`
 - :mod:`~server.fourier.session`: session folders (manifest, photos) -> measurements
@@ -55,18 +56,15 @@ Public API
   stripe, glossy dots)
 """
 
-from ._priors import Priors
-from ._samples import SAMPLES
-from .data import Measurements, RigDataError, check_frequencies, check_saturation
-from .patterns import FREQUENCIES, binary_frames, on_counts, pattern_parts, recombine, window_sigma
-from .rig import Emission, Rig, default_rig, sample_points
-from .simulate import capture, simulate, simulate_measurements
-from .solve import STATUS_MESSAGES, solve
-from .method import Session, fit, load_session
+import lazy_loader as _lazy
 
-__all__ = [
-    "FREQUENCIES", "SAMPLES", "STATUS_MESSAGES", "Emission", "Measurements", "Priors", "Rig",
-    "RigDataError", "Session", "binary_frames", "capture", "check_frequencies", "check_saturation", "default_rig",
-    "fit", "load_session", "on_counts", "pattern_parts", "recombine", "sample_points", "simulate", "simulate_measurements", "solve",
-    "window_sigma",
-]
+__getattr__, __dir__, __all__ = _lazy.attach(__name__, submod_attrs={
+    "_priors": ["Priors"],
+    "_samples": ["SAMPLES"],
+    "data": ["Measurements", "RigDataError", "check_frequencies", "check_saturation"],
+    "patterns": ["FREQUENCIES", "binary_frames", "on_counts", "pattern_parts", "recombine", "window_sigma"],
+    "rig": ["Emission", "Rig", "default_rig", "sample_points"],
+    "simulate": ["capture", "simulate", "simulate_measurements"],
+    "solve": ["STATUS_MESSAGES", "solve"],
+    "method": ["Session", "fit", "load_session"],
+})

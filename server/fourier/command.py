@@ -22,7 +22,8 @@ import sys
 import urllib.error
 import urllib.request
 
-from server.cli import add_reconstruction_arguments, check_output_file, check_output_folder, run_reconstruction
+from server.command_line import (add_reconstruction_arguments, check_output_file, check_output_folder,
+                                 run_reconstruction)
 
 UPLOAD_TIMEOUT_S = 600
 """Seconds the upload may take (the server reads and checks the session before it answers)."""
@@ -32,7 +33,7 @@ EVENTS_TIMEOUT_S = 120
 
 RIG_COMMAND_GROUP = "svbrdf.rig_commands"
 """Entry-point group of the ``svbrdf rig`` verbs defined outside this module (the desktop app's ``app``),
-added by :func:`server.cli.register_commands`."""
+added by :func:`server.command_line.register_commands`."""
 
 
 def register(subparsers):
@@ -85,7 +86,7 @@ def register(subparsers):
     p.add_argument("--options", help="solver options as a JSON object, e.g. '{\"fit_kurtosis\": true}'")
     p.set_defaults(run=_upload)
 
-    from server.cli import register_commands
+    from server.command_line import register_commands
 
     register_commands(sub, RIG_COMMAND_GROUP)
 
@@ -174,11 +175,11 @@ def _solve(args):
             raise FileNotFoundError(f"the measurement file {source} does not exist")
         session = Session(Measurements.load(source), _rig_for(source, args.rig), source.name)
 
-    def summary(result, written):
+    def summary(result, written, output):
         return (f"{result.info['message']}; solved in {result.info['time_s']:.1f} s; wrote {args.output} "
                 f"({len(written)} files); mean confidence {result.info['confidence']['mean']:.2f}")
 
-    run_reconstruction("fourier", args, capture=session, stage_text=lambda stage, details: details.get("message", stage),
+    run_reconstruction("fourier", args, inputs=session, stage_text=lambda stage, details: details.get("message", stage),
                        summary=summary)
 
 

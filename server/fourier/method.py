@@ -102,7 +102,7 @@ def fit(session, *, progress=None, priors=None, chunk=4096, **options):
     chunk : int
         Texels per vectorised Jacobian block (memory, not a user option).
     **options
-        :data:`server.methods.FOURIER_OPTIONS`.
+        :data:`server.fourier.options.OPTIONS`.
 
     Returns
     -------

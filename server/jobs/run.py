@@ -29,8 +29,6 @@ from server.fourier import RigDataError
 from server.methods import METHODS
 from server.reconstruct import reconstruct
 
-from .submit import PHOTO_ROLES
-
 __all__ = ["JobCancelled", "run_job", "eta_s", "stage_label", "estimate_end", "ETA_FROM", "ETA_SMOOTHING"]
 
 log = logging.getLogger(__name__)
@@ -44,14 +42,12 @@ ETA_FROM = 0.1
 ETA_SMOOTHING = 0.3
 """Weight of the newest estimate of the end time against the previous one."""
 
-
 class JobCancelled(BaseException):
     """Raised inside a running job whose record was deleted or handed to another worker.
 
     A BaseException, like :class:`asyncio.CancelledError`, so that a method's
     broad ``except Exception`` does not swallow it.
     """
-
 
 def run_job(jobs, job_id, attempt):
     """Run one attempt of a job (the Huey task's work, :meth:`server.jobs.Jobs.run`).
@@ -91,7 +87,6 @@ def run_job(jobs, job_id, attempt):
     if store.get(job_id) is None:
         shutil.rmtree(folder, ignore_errors=True)
 
-
 def _reconstruct(jobs, record, folder, scratch, beat):
     inputs = record["inputs"]
     job_id, attempt = record["id"], record["attempt"]
@@ -118,12 +113,13 @@ def _reconstruct(jobs, record, folder, scratch, beat):
     spec = METHODS.get(record["method"])
     session = spec is not None and spec.inputs == "session"
     if session:
-        capture, noflash, photo_options = folder / "session", None, {}
+        sources, photo_options = folder / "session", {}
     else:
-        capture, noflash = (folder / inputs[role]["file"] if role in inputs else None for role in PHOTO_ROLES)
-        photo_options = {"colorspace": inputs["colorspace"], "focal_35mm": inputs["focal_35mm"]}
+        sources = [folder / photo["file"] for photo in inputs["flash"]]
+        guide = folder / inputs["noflash"]["file"] if inputs.get("noflash") else None
+        photo_options = {"guide": guide, "colorspace": inputs["colorspace"], "focal_35mm": inputs["focal_35mm"]}
     try:
-        result, written = reconstruct(record["method"], capture, noflash, scratch, options=record["options"],
+        result, written = reconstruct(record["method"], sources, scratch, options=record["options"],
                                       max_pixels=settings.max_pixels, max_texels=settings.max_session_texels,
                                       progress=progress, **photo_options)
     except (CaptureError, RigDataError) as error:
@@ -147,7 +143,6 @@ def _reconstruct(jobs, record, folder, scratch, beat):
     return {"state": "succeeded", "stage": "done", "progress": 1.0, "expected_end_at": None, "files": sorted(written),
             "warnings": info.get("warnings", record["warnings"]), "timings": info.get("timings", {}),
             "detail": None}
-
 
 def estimate_end(started_at, progress, now, previous=None):
     """The estimated end time of a run (UNIX seconds), or None before :data:`ETA_FROM`.
@@ -181,7 +176,6 @@ def estimate_end(started_at, progress, now, previous=None):
     raw = started_at + (now - started_at) / progress
     return round(raw if previous is None else previous + ETA_SMOOTHING * (raw - previous), 3)
 
-
 def eta_s(record, now=None):
     """Estimated seconds left of a job: 0 once it succeeded, None when unknown (queued, failed, too early).
 
@@ -194,21 +188,17 @@ def eta_s(record, now=None):
         return None
     return round(max(0.0, end - (time.time() if now is None else now)), 1)
 
-
 def stage_label(record):
     """The job's stage in plain words (:meth:`server.methods.Method.stage_label` of its method)."""
     spec = METHODS.get(record["method"])
     stage = record["stage"] or "queued"
     return spec.stage_label(stage) if spec is not None else str(stage).replace("_", " ").capitalize()
 
-
 def _json_scalar(value):
     return value is None or isinstance(value, (bool, int, float, str))
 
-
 def _failed(error):
     return {"state": "failed", "stage": "failed", "error": error, "detail": None, "expected_end_at": None}
-
 
 class _Heartbeat:
     """Writes ``heartbeat_at`` every ``interval`` seconds; sets ``lost`` when the record is gone or handed on."""

@@ -97,10 +97,11 @@ class Jobs:
 
         Parameters
         ----------
-        flash : bytes
-            The flash photo file (JPEG, PNG or HEIC).
+        flash : bytes or list of bytes
+            The flash photo file(s) (JPEG, PNG or HEIC), in the order taken;
+            how many the method takes is its :class:`server.methods.PhotoNeeds`.
         noflash : bytes, optional
-            The no-flash photo file; ignored (with a warning) by flash-only methods.
+            The no-flash guide photo file; ignored (with a warning) by methods that do not use it.
         method : str, optional
             A photo method of :data:`server.methods.METHODS`; default
             :func:`server.jobs.submit.default_method`.
@@ -119,7 +120,8 @@ class Jobs:
         Raises
         ------
         server.jobs.SubmitError
-            Unknown method, missing photo, options the schema does not allow.
+            Unknown method, missing photo, more or fewer flash photos than
+            the method takes, options the schema does not allow.
         server.capture.CaptureError
             A photo that cannot be used (``.field`` names which, where known).
         """

@@ -11,9 +11,9 @@ from __future__ import annotations
 import secrets
 import shutil
 
-from server.capture import DEFAULT_LIMITS, ROLES, CaptureError, check_photo, load_photo, validate_capture
+from server.capture import DEFAULT_LIMITS, ROLES, CaptureError, check_photo, load_photo, read_capture
 from server.fourier.session import unpack_session
-from server.methods import METHODS, OptionError
+from server.methods import METHODS, OptionError, PhotoCountError
 
 from .store import new_record
 
@@ -32,7 +32,8 @@ class SubmitError(ValueError):
     Attributes
     ----------
     code : str
-        ``unknown_method``, ``missing_photo``, ``missing_session`` or ``bad_options``.
+        ``unknown_method``, ``missing_photo``, ``photo_count`` (more or fewer
+        flash photos than the method takes), ``missing_session`` or ``bad_options``.
     message : str
         What to change, in words for the user.
     field : str or None
@@ -57,15 +58,17 @@ def method_catalogue():
     Returns
     -------
     list of dict
-        ``name``, ``description``, ``inputs`` ("photos" or "session"),
-        ``needs_noflash``, ``kind`` and ``options`` (a JSON Schema object
-        of the method's options, :meth:`server.methods.Method.json_schema`);
-        ``unavailable`` with the reason where the method cannot load here.
+        :meth:`server.methods.Method.catalogue_entry`: ``name``,
+        ``description``, ``inputs`` ("photos" or "session"), ``kind``,
+        ``photos`` (how many flash photos, ``{"min", "max"}``, and whether the
+        no-flash guide is ``required``, ``optional`` or ``unused``; None for
+        session methods) and ``options`` (a JSON Schema object of the
+        method's options); ``unavailable`` with the reason where the method
+        cannot load here.
     """
     out = []
-    for name, spec in METHODS.items():
-        entry = {"name": name, "description": spec.description, "inputs": spec.inputs,
-                 "needs_noflash": spec.needs_noflash, "kind": spec.kind, "options": spec.json_schema()}
+    for spec in METHODS.values():
+        entry = spec.catalogue_entry()
         try:
             spec.load()
         except ImportError as error:
@@ -102,7 +105,12 @@ def _options(spec, options):
 
 
 def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, colorspace="srgb", focal_35mm=None):
-    """Check a photo capture and queue its reconstruction (:meth:`server.jobs.Jobs.submit`)."""
+    """Check a photo capture and queue its reconstruction (:meth:`server.jobs.Jobs.submit`).
+
+    ``flash`` is the list of flash photo files in the order taken (one
+    ``bytes`` is a list of one); their count and the guide are checked
+    against the method's :class:`server.methods.PhotoNeeds`.
+    """
     spec = _method(default_method() if method is None else method, "photos")
     options = _options(spec, options)
     if focal_35mm is not None and not (isinstance(focal_35mm, (int, float)) and 4 <= focal_35mm <= 1000):
@@ -111,33 +119,37 @@ def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, color
     if colorspace not in ("srgb", "linear"):
         raise SubmitError("bad_options", f"colorspace must be 'srgb' or 'linear', got {colorspace!r}.",
                           field="colorspace")
+    flash = [flash] if isinstance(flash, (bytes, bytearray)) else [data for data in (flash or []) if data]
     if not flash:
         raise SubmitError("missing_photo", "The flash photo is missing: take a photo with the flash on "
                                            "and upload it as 'flash'.", field="flash")
-    warnings = []
-    if spec.needs_noflash and not noflash:
-        raise SubmitError("missing_photo", f"Method {spec.name!r} needs the no-flash photo too: without moving, "
-                                           "take a second photo with the flash off and upload it as 'noflash'.",
-                          field="noflash")
-    if noflash and not spec.needs_noflash:
-        warnings.append({"code": "noflash_ignored", "severity": "warning",
-                         "message": f"Method {spec.name!r} uses the flash photo only; the no-flash photo was "
-                                    "not used."})
+    try:
+        warnings = spec.photos.check(len(flash), bool(noflash), method=spec.name)
+    except PhotoCountError as error:
+        raise SubmitError("missing_photo" if error.field == "noflash" else "photo_count", str(error),
+                          field=error.field) from None
+    if noflash and spec.photos.guide == "unused":
         noflash = None
-    files = {"flash": flash, "noflash": noflash} if noflash else {"flash": flash}
+    many = len(flash) > 1
+    files = [(f"flash{index + 1}" if many else "flash", "flash", data) for index, data in enumerate(flash)]
+    if noflash:
+        files.append(("noflash", "noflash", noflash))
     with jobs.check_slots:
-        photos = {role: decode_photo(data, role, colorspace, jobs.settings.max_pixels) for role, data in files.items()}
-        issues = validate_capture(photos["flash"], photos.get("noflash"), strict=True)
-    warnings += [issue.as_dict() for issue in issues]
+        photos = [decode_photo(data, role, colorspace, jobs.settings.max_pixels) for _, role, data in files]
+        capture = read_capture(photos[:len(flash)], photos[-1] if noflash else None, focal_35mm=focal_35mm)
+    warnings += list(capture.issues)
     job_id = secrets.token_urlsafe(18)
     folder = jobs.jobs_dir / job_id
     folder.mkdir()
-    inputs = {"colorspace": colorspace, "focal_35mm": focal_35mm}
-    for role, data in files.items():
-        photo = photos[role]
-        name = f"{role}.{_EXTENSIONS.get(photo.format, 'img')}"
+    inputs = {"colorspace": colorspace, "focal_35mm": focal_35mm, "flash": []}
+    for (stem, role, data), photo in zip(files, photos):
+        name = f"{stem}.{_EXTENSIONS.get(photo.format, 'img')}"
         (folder / name).write_bytes(data)
-        inputs[role] = {"file": name, "format": photo.format, "size": list(photo.size), "bytes": len(data)}
+        entry = {"file": name, "format": photo.format, "size": list(photo.size), "bytes": len(data)}
+        if role == "flash":
+            inputs["flash"].append(entry)
+        else:
+            inputs["noflash"] = entry
     record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
     jobs.store.create(record)
     jobs.tasks.run_job(job_id, 1)
@@ -215,7 +227,7 @@ def check_upload(jobs, data, *, role="flash", method=None, colorspace="srgb"):
     if not data:
         raise SubmitError("missing_photo", "The photo is missing: send it as the 'photo' file.", field="photo")
     limits = DEFAULT_LIMITS
-    min_side = limits.min_side_pair if spec.needs_noflash else limits.min_side_flash_only
+    min_side = limits.min_side_pair if spec.photos.guide == "required" else limits.min_side_flash_only
     with jobs.check_slots:
         try:
             photo = decode_photo(data, role, colorspace, jobs.settings.max_pixels)

@@ -18,6 +18,7 @@ Public API
 from . import blinn_phong, ggx, model_a
 from .convert import to_ggx
 from .geometry import DEFAULT_FOCAL_35MM, Camera, PointLight, flash_light
+from .resample import resample_tile
 from .render import brdf, render, render_flash, render_jacobian, render_vjp, render_with_vjp
 from .svbrdf import MAP_NAMES, SVBRDF, plausible_albedo
 
@@ -31,7 +32,7 @@ BRDF_MODELS = {
 alpha_b, *, params, grad=False)``."""
 
 __all__ = [
-    "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight",
+    "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight", "resample_tile",
     "brdf", "flash_light", "plausible_albedo", "render", "render_flash", "render_jacobian", "render_vjp",
     "render_with_vjp", "to_ggx",
 ]

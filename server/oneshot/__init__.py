@@ -15,7 +15,9 @@ Blinn-Phong selectable) under tile k's near-field flash lighting l_k, Q the
 stationarity priors and P the Fourier-domain preconditioner, solved by L-BFGS
 coarse to fine. Because P is periodic the tile tiles seamlessly.
 
-Modules, in the order of the pipeline:
+The method's skeleton: ``options`` (what it accepts, the presets),
+``method`` (:func:`fit`, the one entry point), ``command`` (``svbrdf
+oneshot``), and its steps, in the order of the pipeline:
 
 - ``_setup``: working photo, homogeneous fit, highlight, tile placement and
   the input checks (:class:`NoHighlight`, clipped highlight, too small, not
@@ -27,19 +29,21 @@ Modules, in the order of the pipeline:
   descriptors;
 - ``_priors``: the stationarity priors;
 - ``_fit``: the objective (descriptor gradient chained through
-  :func:`server.material.render_with_vjp`: one shading pass per evaluation), L-BFGS with early stop, the result.
+  :func:`server.material.render_with_vjp`: one shading pass per evaluation) and L-BFGS with early stop;
+- ``method``: the levels coarse to fine and the result.
 
-Public API: :func:`fit` (a :mod:`server.reconstruct` method), :func:`bench_run`
-(the ``tools.bench`` adapter), :data:`DEFAULTS`, :data:`PRESETS`,
+Public API (loaded on first use): :func:`fit` (a :mod:`server.reconstruct`
+method), :data:`DEFAULTS`, :data:`PRESETS`, :data:`STEP_SCALES`,
 :class:`NoHighlight`.
 
 Examples
 --------
 >>> from server.reconstruct import reconstruct
->>> result, files = reconstruct("oneshot", "flash.jpg", output="out/")   # doctest: +SKIP
+>>> result, files = reconstruct("oneshot", "flash.jpg", "out/")   # doctest: +SKIP
 """
 
-from ._fit import DEFAULTS, PRESETS, STEP_SCALES, bench_run, fit
-from ._setup import NoHighlight
+import lazy_loader as _lazy
 
-__all__ = ["DEFAULTS", "PRESETS", "STEP_SCALES", "NoHighlight", "bench_run", "fit"]
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__, submod_attrs={"method": ["DEFAULTS", "fit"], "options": ["PRESETS", "STEP_SCALES"],
+                            "_setup": ["NoHighlight"]})

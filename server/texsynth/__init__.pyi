@@ -1,4 +1,3 @@
-__all__ = ["DEFAULT_ITERATIONS", "add_arguments", "main", "run", "synthesize", "tile_preview"]
+__all__ = ["DEFAULT_ITERATIONS", "synthesize", "tile_preview"]
 
-from ._cli import add_arguments, main, run
 from ._synth import DEFAULT_ITERATIONS, synthesize, tile_preview

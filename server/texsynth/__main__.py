@@ -2,6 +2,6 @@
 
 import sys
 
-from server.texsynth._cli import main
+from server.texsynth.command import main
 
 sys.exit(main())

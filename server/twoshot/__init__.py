@@ -29,21 +29,24 @@ Conventions: images and maps are float32 linear RGB; pixel coordinates are
 Albedos are relative (the flash power and the exposure are unknown): the
 flash is given intensity 1.
 
-Public API
-----------
-- :func:`fit` -- the method's front door for :func:`server.reconstruct.reconstruct`
-  (``"twoshot"``), also usable directly;
-- :data:`DEFAULTS` -- its options;
-- :func:`bench_run` -- the adapter for ``tools.bench``;
+The method's skeleton: :mod:`~server.twoshot.options` (what it accepts),
+:mod:`~server.twoshot.method` (:func:`fit`, the one entry point),
+:mod:`~server.twoshot.command` (``svbrdf twoshot``), and one module per step.
+
+Public API (loaded on first use)
+--------------------------------
+- :func:`fit` -- the method's entry point for :func:`server.reconstruct.reconstruct`
+  (``"twoshot"``), also usable directly on a :class:`server.capture.Capture`;
+- :data:`DEFAULTS` -- its options' defaults;
 - :class:`NoHighlight`, :class:`TooFewTiles` -- its own capture errors.
 
 Examples
 --------
 >>> from server.reconstruct import reconstruct
->>> result, files = reconstruct("twoshot", "flash.jpg", "noflash.jpg", "out/")   # doctest: +SKIP
+>>> result, files = reconstruct("twoshot", "flash.jpg", "out/", guide="noflash.jpg")   # doctest: +SKIP
 """
 
-from ._pipeline import DEFAULTS, bench_run, fit
-from .tiling import NoHighlight, TooFewTiles
+import lazy_loader as _lazy
 
-__all__ = ["DEFAULTS", "bench_run", "fit", "NoHighlight", "TooFewTiles"]
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__, submod_attrs={"method": ["DEFAULTS", "fit"], "tiling": ["NoHighlight", "TooFewTiles"]})

@@ -3,8 +3,8 @@
 =====================================  ======  ================================================
 raised                                 status  ``code``
 =====================================  ======  ================================================
-:class:`server.jobs.SubmitError`       400     ``unknown_method``, ``missing_photo``, ``missing_session``,
-                                               ``bad_options``
+:class:`server.jobs.SubmitError`       400     ``unknown_method``, ``missing_photo``, ``photo_count``,
+                                               ``missing_session``, ``bad_options``
 ``CaptureError`` unsupported_format    415     the photo is not a JPEG, PNG or HEIC
 ``CaptureError`` image_too_large       413     too many pixels (decompression bomb guard)
 other ``CaptureError``                 422     corrupt, too small, too dark, clipped, blurred,

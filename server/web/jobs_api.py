@@ -77,8 +77,7 @@ def job_view(record):
     view["stage_label"] = stage_label(record)
     view["eta_s"] = eta_s(record)
     view.update({k: _iso(record[k]) for k in _TIME_FIELDS})
-    view["inputs"] = {role: {k: v for k, v in spec.items() if k != "file"} if isinstance(spec, dict) else spec
-                      for role, spec in record["inputs"].items()}
+    view["inputs"] = {role: _without_file_names(spec) for role, spec in record["inputs"].items()}
     q = _token_query()
     job_id = record["id"]
     links = {"self": url_for("jobs.get_job", job_id=job_id),
@@ -119,11 +118,23 @@ def _record(job_id):
     return record
 
 
+def _without_file_names(spec):
+    """An ``inputs`` entry (a photo's dict, a list of them, or a value) without the server-side file names."""
+    if isinstance(spec, list):
+        return [_without_file_names(item) for item in spec]
+    return {k: v for k, v in spec.items() if k != "file"} if isinstance(spec, dict) else spec
+
+
 def _form_photo(name):
     upload = request.files.get(name)
     if upload is None:
         return None
     return upload.read()
+
+
+def _form_photos(name):
+    """Every file part called ``name``, read, in the order sent."""
+    return [upload.read() for upload in request.files.getlist(name)]
 
 
 def parse_form(accepted, what):
@@ -153,9 +164,10 @@ def parse_form(accepted, what):
 
 @bp.post("")
 def create_job():
-    """Accept a capture: multipart ``flash`` (file), ``noflash`` (file), ``method``, ``options`` (JSON)."""
-    options = parse_form(_FORM_FIELDS, "the photos as multipart/form-data with a 'flash' file (and a 'noflash' "
-                                       "file for two-shot)")
+    """Accept a capture: multipart ``flash`` (file, repeated for several flash photos, in the order taken),
+    ``noflash`` (file), ``method``, ``options`` (JSON)."""
+    options = parse_form(_FORM_FIELDS, "the photos as multipart/form-data with a 'flash' file per flash photo "
+                                       "(and a 'noflash' file where the method needs the guide)")
     focal = request.form.get("focal_35mm")
     if focal is not None and focal != "":
         try:
@@ -165,7 +177,7 @@ def create_job():
                       field="focal_35mm")
     else:
         focal = None
-    record = _jobs().submit(flash=_form_photo("flash"), noflash=_form_photo("noflash"),
+    record = _jobs().submit(flash=_form_photos("flash"), noflash=_form_photo("noflash"),
                             method=request.form.get("method") or None, options=options,
                             colorspace=request.form.get("colorspace") or "srgb", focal_35mm=focal)
     view = job_view(record)

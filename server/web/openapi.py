@@ -88,7 +88,8 @@ _SCHEMAS = {
             "attempt": {"type": "integer", "minimum": 1},
             "created_at": _TIME, "updated_at": _TIME, "started_at": _TIME, "finished_at": _TIME,
             "inputs": {"type": "object", "properties": {
-                "flash": {"$ref": "#/components/schemas/Photo"},
+                "flash": {"type": "array", "items": {"$ref": "#/components/schemas/Photo"},
+                          "description": "The flash photos, in the order taken."},
                 "noflash": {"$ref": "#/components/schemas/Photo"},
                 "colorspace": {"type": "string", "enum": ["srgb", "linear"]},
                 "focal_35mm": _NULLABLE_NUMBER,
@@ -111,11 +112,20 @@ _SCHEMAS = {
         },
     },
     "Method": {
-        "type": "object", "required": ["name", "description", "inputs", "needs_noflash", "kind", "options"],
+        "type": "object", "required": ["name", "description", "inputs", "photos", "kind", "options"],
         "properties": {"name": {"type": "string"}, "description": {"type": "string"},
                        "inputs": {"type": "string", "enum": ["photos", "session"],
                                   "description": "`photos`: POST /jobs; `session`: POST /rig-sessions."},
-                       "needs_noflash": {"type": "boolean"}, "kind": {"type": "string", "enum": ["pixel", "tile"]},
+                       "photos": {"type": "object", "nullable": True,
+                                  "description": "The photos a photo method takes (null for session methods): "
+                                                 "how many `flash` parts, and whether the `noflash` guide is "
+                                                 "required, optional or unused.",
+                                  "required": ["flash", "guide"], "properties": {
+                                      "flash": {"type": "object", "required": ["min", "max"], "properties": {
+                                          "min": {"type": "integer", "minimum": 1},
+                                          "max": {"type": "integer", "minimum": 1}}},
+                                      "guide": {"type": "string", "enum": ["required", "optional", "unused"]}}},
+                       "kind": {"type": "string", "enum": ["pixel", "tile"]},
                        "options": {"type": "object", "additionalProperties": True,
                                    "description": "JSON Schema (draft 2020-12) of the method's options: "
                                                   "`properties` gives each option's type, range, `default` "
@@ -238,10 +248,13 @@ def _paths(max_bytes, session_bytes, session_texels):
                            f"not by name. The whole request may be at most {max_bytes} bytes.",
             "requestBody": {"required": True, "content": {"multipart/form-data": {
                 "schema": {"type": "object", "required": ["flash"], "properties": {
-                    "flash": {"type": "string", "format": "binary",
-                              "description": "The photo taken with the flash (JPEG, PNG or HEIC)."},
+                    "flash": {"type": "array", "items": {"type": "string", "format": "binary"},
+                              "description": "The photos taken with the flash (JPEG, PNG or HEIC), one part each, "
+                                             "in the order taken; how many the method takes: its `photos` in "
+                                             "/methods."},
                     "noflash": {"type": "string", "format": "binary",
-                                "description": "The same view without the flash (two-shot)."},
+                                "description": "The same view without the flash (the guide photo, where the "
+                                               "method's `photos.guide` is not `unused`)."},
                     "method": {"type": "string", "description": "A name from /methods; default: its `default`."},
                     "options": {"type": "string", "description": "JSON object of the method's options (their "
                                                               "schema: /methods), including the export's "

@@ -143,7 +143,7 @@ def test_export_without_the_weights_package(tmp_path, tiny_archive):
 
 
 def test_export_command_line(tmp_path, tiny_archive, capsys):
-    from server.descriptor._cli import main
+    from server.descriptor.command import main
 
     path, _ = tiny_archive  # not the pinned archive: the real command must refuse it
     assert main(["-o", str(tmp_path), "--weights-archive", str(path)]) == 2

@@ -7,7 +7,8 @@ import pytest
 from PIL import Image
 
 from server.descriptor import gram_matrices
-from server.texsynth import add_arguments, main, synthesize, tile_preview
+from server.texsynth import synthesize, tile_preview
+from server.texsynth.command import add_arguments, main
 
 
 @pytest.fixture

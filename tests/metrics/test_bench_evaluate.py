@@ -20,9 +20,8 @@ def offset_capture(bench):
 
 def test_evaluate_uses_a_fitted_flash_when_the_info_has_one(bench, offset_capture):
     inputs, material, true_light = offset_capture
-    method = bench.METHODS["best-homogeneous"]
-    nominal, _ = bench.evaluate(method, material, inputs)
-    fitted, maps = bench.evaluate(method, material, inputs, info={"flash": {"light_position": list(true_light.position)}})
+    nominal, _ = bench.evaluate("pixel", material, inputs)
+    fitted, maps = bench.evaluate("pixel", material, inputs, info={"flash": {"light_position": list(true_light.position)}})
     assert nominal["input_rerender"]["flash"] == "nominal" and fitted["input_rerender"]["flash"] == "fitted"
     assert fitted["input_rerender"]["light_position"] == pytest.approx([0.0, 0.3, 1.0])
     assert fitted["input_rerender"]["eye_position"] == pytest.approx([0.0, 0.0, 1.0])
@@ -39,7 +38,7 @@ def test_evaluate_fitted_eye_and_tile_methods(bench, offset_capture):
     assert bench.input_flash(inputs, {"flash": {"offset": [0, 0.3]}})[2] == "nominal"
     assert bench.input_flash(inputs, None)[2] == "nominal"
     tile = material.crop(slice(0, 24), slice(0, 24))
-    figures, _ = bench.evaluate(bench.METHODS["flash-crop-tile"], tile, inputs, info=info)
+    figures, _ = bench.evaluate("tile", tile, inputs, info=info)
     assert figures["input_rerender"]["flash"] == "fitted"
     with pytest.raises(ValueError, match="eye_position"):
         bench.input_flash(inputs, {"flash": {"light_position": [0, 0, 1], "eye_position": [0, 1]}})

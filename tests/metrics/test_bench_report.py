@@ -14,8 +14,8 @@ def _report(runs):
             "machine": {"platform": "Linux", "cpus": 2, "python": "3.11", "numpy": "2"},
             "settings": {"size": [96, 128], "materials": ["plastic_red"], "methods": ["m", "idle"],
                          "real_dir": None, "real_limit": None, "real_max_side": None},
-            "methods": {"m": {"kind": "pixel", "needs": ["flash"], "description": "a method"},
-                        "idle": {"kind": "tile", "needs": ["flash", "noflash"], "description": "never run"}},
+            "methods": {"m": {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "a method"},
+                        "idle": {"kind": "tile", "photos": {"flash": {"min": 1, "max": 1}, "guide": "required"}, "description": "never run"}},
             "runs": runs}
 
 
@@ -37,7 +37,7 @@ def test_markdown_tables_means_failures_and_idle_methods(bench):
     failed = {"method": "m", "input": "leather_brown", "source": "synthetic", "size": [96, 128],
               "status": "error", "error": "ValueError: boom"}
     text = bench.markdown(_report([_run("plastic_red", 0.2, 1.0), _run("fabric_red_plain", 0.4, 3.0), failed]))
-    assert "## m" in text and "pixel method, needs flash: a method." in text
+    assert "## m" in text and "pixel method, takes one flash photo: a method." in text
     assert "| plastic_red | 0.2 / 0.1 |" in text and "| fabric_red_plain | 0.4 / 0.2 |" in text
     assert "| **mean** | 0.3 / 0.15 |" in text and "| 2 | 100 (+20) |" in text   # mean time, memory
     assert "- **failed** on `leather_brown`: ValueError: boom" in text
@@ -90,7 +90,7 @@ def test_baseline_ratios_and_their_columns(bench):
                                        "normal_vs_flat": 1.25})
     assert ratios[3] == {"relit_vs_photo_as_albedo": None, "relit_vs_best_homogeneous": None, "normal_vs_flat": None}
     report = _report(runs)
-    report["methods"] = {name: {"kind": "pixel", "needs": ["flash"], "description": name}
+    report["methods"] = {name: {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": name}
                          for name in ("photo-as-albedo", "best-homogeneous", "m")}
     text = bench.markdown(report)
     header = next(line for line in text.splitlines() if line.startswith("| input |"))
@@ -132,9 +132,9 @@ def test_tile_methods_get_low_pass_ratios_and_columns(bench):
     assert ratios[4] is None
     assert ratios[0] == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25, "normal_vs_flat": 1.0}
     report = _report(runs[:4])
-    report["methods"] = {"photo-as-albedo": {"kind": "pixel", "needs": ["flash"], "description": "photo"},
-                         "best-homogeneous": {"kind": "pixel", "needs": ["flash"], "description": "homog"},
-                         "t": {"kind": "tile", "needs": ["flash"], "description": "a tile method"}}
+    report["methods"] = {"photo-as-albedo": {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "photo"},
+                         "best-homogeneous": {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "homog"},
+                         "t": {"kind": "tile", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "a tile method"}}
     text = bench.markdown(report)
     own = text.split("## t\n")[1].splitlines()
     header = next(line for line in own if line.startswith("| input |"))

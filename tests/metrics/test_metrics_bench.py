@@ -11,11 +11,11 @@ REPO = Path(__file__).resolve().parents[2]
 
 def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
     report = bench.run_bench(tmp_path, methods=["photo-as-albedo", "flash-crop-tile", "best-homogeneous"],
-                             materials=["plastic_red"], size=(96, 128), real_dir=None, progress=False)
+                             materials=["plastic_red"], size=(384, 512), real_dir=None, progress=False)
     saved = json.loads((tmp_path / "bench.json").read_text())
     assert saved == report
     assert {"format", "version", "created", "settings", "machine", "methods", "runs"} <= set(saved)
-    assert saved["settings"]["materials"] == ["plastic_red"] and saved["settings"]["size"] == [96, 128]
+    assert saved["settings"]["materials"] == ["plastic_red"] and saved["settings"]["size"] == [384, 512]
     runs = {run["method"]: run for run in saved["runs"]}
     assert set(runs) == {"photo-as-albedo", "flash-crop-tile", "best-homogeneous"}
     for run in runs.values():
@@ -27,18 +27,18 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
     assert {"diffuse_rmse", "specular_rmse", "roughness_mae", "normal_angle_mean_deg", "normal_angle_p95_deg",
             "albedo_scale", "diffuse_rmse_scaled"} <= set(pixel["metrics"]["maps"])
     assert len(pixel["metrics"]["relighting"]["per_light"]) == 4
-    assert pixel["result_size"] == [96, 128] and "alignment" in pixel["info"]
+    assert pixel["result_size"] == [384, 512] and "alignment" in pixel["info"]
     for entry in pixel["error_maps"].values():
         assert (tmp_path / entry["file"]).is_file()
     assert {"diffuse", "normal_angle_deg", "relighting", "input_rerender"} <= set(pixel["error_maps"])
-    assert runs["flash-crop-tile"]["result_size"] == [48, 48]
+    assert runs["flash-crop-tile"]["result_size"] == [192, 192]
     assert pixel["ratios"]["relit_vs_photo_as_albedo"] == 1.0 and pixel["ratios"]["normal_vs_flat"] == 1.0
     homogeneous = runs["best-homogeneous"]
     assert homogeneous["ratios"]["relit_vs_best_homogeneous"] == 1.0 and homogeneous["info"]["fit_size"] == [48, 64]
     tile = runs["flash-crop-tile"]
     for run in runs.values():   # pixel and tile methods alike
         lowpass = run["metrics"]["lowpass_relighting"]
-        assert lowpass["sigma_px"] == 8.0 and lowpass["tiled"] == (run is tile) and len(lowpass["per_light"]) == 4
+        assert lowpass["sigma_px"] == 32.0 and lowpass["tiled"] == (run is tile) and len(lowpass["per_light"]) == 4
         assert 0 <= lowpass["lowpass_rel_rmse_scaled"] <= lowpass["lowpass_rel_rmse"] + 1e-12   # s is least squares
     assert set(tile["ratios"]) == {"lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous"}
     assert tile["ratios"]["lowpass_vs_best_homogeneous"] == pytest.approx(
@@ -46,13 +46,13 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
         / homogeneous["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"])
     assert set(pixel["ratios"]) == {"relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat"}
     assert pixel["metrics"]["input_rerender"]["flash"] == "nominal"
-    assert (tmp_path / "captures" / "plastic_red_96x128" / "capture.json").is_file()
+    assert (tmp_path / "captures" / "plastic_red_512x384" / "capture.json").is_file()
     text = (tmp_path / "bench.md").read_text()
     assert "## photo-as-albedo" in text and "## flash-crop-tile" in text
     assert "| plastic_red |" in text and "diffuse RMSE" in text and "relit spectrum log-RMSE" in text
     assert "low-pass relit rel. RMSE" in text.split("## flash-crop-tile")[1] and "low-pass / homog." in text
     assert "low-pass relit rel. RMSE" in text.split("## photo-as-albedo")[1].split("## flash-crop-tile")[0]
-    assert "at 128x96 (width x height)" in text
+    assert "at 512x384 (width x height)" in text
 
 
 def test_bench_reuses_cached_captures(bench, tmp_path):

@@ -3,10 +3,17 @@
 import numpy as np
 import pytest
 
+from server.capture import Capture, Photo
 from server.material import SVBRDF
-from server.oneshot import DEFAULTS, PRESETS, bench_run, fit
-from server.oneshot import _fit
+from server.oneshot import DEFAULTS, PRESETS, fit
+from server.oneshot import _fit, method
 from server.oneshot._setup import build_problem
+
+
+def _capture(photo, camera):
+    """The Capture a photo method gets: one flash photo (an array or a Photo) and its camera."""
+    return Capture(photo if isinstance(photo, Photo) else Photo.from_array(photo), camera=camera)
+
 
 SMALL = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 4, "working_side": 96}
 
@@ -21,7 +28,7 @@ def small(tiny_models):
                                                         ("fourier", "spectrum")])
 def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_models, preconditioner, descriptor):
     photo, camera, _ = synthetic_capture
-    settings = _fit._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor, prior_weight=0.5))
+    settings = method._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor, prior_weight=0.5))
     extra = {"model_dir": tiny_models}
     problem = build_problem(photo, camera, tile=32, n_tiles=4, spacing=0.75, working_side=96, model="ggx",
                             highlight="fit", descriptor_options={"model_dir": tiny_models})
@@ -39,7 +46,7 @@ def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_m
 def test_fit_returns_a_tileable_tile_with_expanded_maps_and_a_report(synthetic_capture, small):
     photo, camera, _ = synthetic_capture
     stages = []
-    result = fit(photo, camera=camera, progress=lambda stage, fraction, **d: stages.append((stage, fraction)),
+    result = fit(_capture(photo, camera), progress=lambda stage, fraction, **d: stages.append((stage, fraction)),
                  expand=(40, 70), **small)
     tile = result.svbrdf
     assert tile.shape == (32, 32) and tile.model == "ggx" and tile.metadata["tileable"] is True
@@ -65,7 +72,7 @@ def test_fit_returns_a_tileable_tile_with_expanded_maps_and_a_report(synthetic_c
 
 def test_coarse_to_fine_and_blinn_phong(synthetic_capture, small):
     photo, camera, _ = synthetic_capture
-    result = fit(photo, camera=camera, **dict(small, levels=2, iterations=(3, 2), model="blinn_phong",
+    result = fit(_capture(photo, camera), **dict(small, levels=2, iterations=(3, 2), model="blinn_phong",
                                               specular="rgb", highlight="centre"))
     assert result.svbrdf.model == "blinn_phong" and result.svbrdf.shape == (32, 32)
     assert [level["tile"] for level in result.info["levels"]] == [16, 32]
@@ -76,15 +83,15 @@ def test_coarse_to_fine_and_blinn_phong(synthetic_capture, small):
                                      {"preconditioner": "pyramid"}, {"descriptor": "spectrum"}])
 def test_ablations_run(synthetic_capture, small, options):
     photo, camera, _ = synthetic_capture
-    result = fit(photo, camera=camera, **dict(small, iterations=2, **options))
+    result = fit(_capture(photo, camera), **dict(small, iterations=2, **options))
     assert result.info["loss_curve"][-1] <= result.info["loss_curve"][0]
 
 
 def test_early_stop_and_time_limit(synthetic_capture, small):
     photo, camera, _ = synthetic_capture
-    stopped = fit(photo, camera=camera, **dict(small, iterations=50, patience=1, rel_tol=10.0))
+    stopped = fit(_capture(photo, camera), **dict(small, iterations=50, patience=1, rel_tol=10.0))
     assert stopped.info["levels"][0]["stopped"] == "converged" and stopped.info["iterations"] == 1
-    limited = fit(photo, camera=camera, **dict(small, iterations=50, max_seconds=1e-6))
+    limited = fit(_capture(photo, camera), **dict(small, iterations=50, max_seconds=1e-6))
     assert limited.info["levels"][0]["stopped"] == "time limit"
 
 
@@ -101,41 +108,9 @@ def test_tile_shifts_spread_the_seams_and_fold_is_the_adjoint_of_stack():
 
 def test_the_same_seed_gives_the_same_tile(synthetic_capture, small):
     photo, camera, _ = synthetic_capture
-    a = fit(photo, camera=camera, rng=5, **dict(small, iterations=1)).svbrdf
-    b = fit(photo, camera=camera, rng=5, **dict(small, iterations=1)).svbrdf
+    a = fit(_capture(photo, camera), rng=5, **dict(small, iterations=1)).svbrdf
+    b = fit(_capture(photo, camera), rng=5, **dict(small, iterations=1)).svbrdf
     np.testing.assert_array_equal(a.diffuse, b.diffuse)
-
-
-def test_bench_run_converts_to_ggx(synthetic_capture, small):
-    photo, camera, _ = synthetic_capture
-
-    class Inputs:
-        flash = photo
-
-    Inputs.camera = camera
-    tile, info = bench_run(Inputs, **dict(small, iterations=1, model="blinn_phong"))
-    assert isinstance(tile, SVBRDF) and tile.model == "ggx" and "conversion" in info
-    side = round(info["tile_size"] / info["working_scale"])     # at the photo's texel size
-    assert tile.shape == (side, side)
-    assert "loss_curve" not in info and info["loss_curve_every_10"]
-
-
-def test_bench_run_takes_options_from_the_environment(synthetic_capture, small, monkeypatch):
-    import json
-
-    photo, camera, _ = synthetic_capture
-
-    class Inputs:
-        flash = photo
-
-    Inputs.camera = camera
-    monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", json.dumps({"iterations": 1, "n_tiles": 4, "tile": 64}))
-    own = {k: v for k, v in small.items() if k not in ("n_tiles", "iterations")}
-    tile, info = bench_run(Inputs, **own)
-    assert info["tile_size"] == 32 and len(info["tiles"]) == 4 and info["iterations"] == 1
-    monkeypatch.setenv("SVBRDF_BENCH_ONESHOT", "[1]")
-    with pytest.raises(ValueError, match="JSON object"):
-        bench_run(Inputs, **small)
 
 
 @pytest.mark.parametrize("options, match", [
@@ -150,22 +125,22 @@ def test_bench_run_takes_options_from_the_environment(synthetic_capture, small, 
 def test_bad_options_are_rejected(synthetic_capture, options, match):
     photo, camera, _ = synthetic_capture
     with pytest.raises(ValueError, match=match):
-        fit(photo, camera=camera, **options)
+        fit(_capture(photo, camera), **options)
 
 
 def test_bad_photo_and_camera_are_rejected(synthetic_capture):
     photo, camera, _ = synthetic_capture
-    with pytest.raises(ValueError, match="camera must be a Camera"):
-        fit(photo, camera=None)
+    with pytest.raises(ValueError, match="camera must be a server.material.Camera"):
+        fit(_capture(photo, None))
     with pytest.raises(ValueError, match="camera is"):
-        fit(photo[:50], camera=camera)
-    with pytest.raises(ValueError, match="flash must be"):
-        fit(photo[..., 0], camera=camera)
+        fit(_capture(photo[:50], camera))
+    with pytest.raises(ValueError, match="flash photos, each a server.capture.Photo"):
+        fit(Capture(photo, camera=camera))
 
 
 def test_presets_are_consistent():
     assert set(PRESETS["quick"]) <= set(DEFAULTS)
     quick = dict(DEFAULTS, **PRESETS["quick"])
     assert quick["max_seconds"] < DEFAULTS["max_seconds"] and quick["n_tiles"] < DEFAULTS["n_tiles"]
-    given = _fit._check_options({"preset": "quick", "n_tiles": 5, "max_seconds": 10})     # explicit options win
+    given = method._check_options({"preset": "quick", "n_tiles": 5, "max_seconds": 10})     # explicit options win
     assert (given["n_tiles"], given["max_seconds"]) == (5, 10)

@@ -3,10 +3,16 @@
 import numpy as np
 import pytest
 
-from server.capture import CaptureError, ImageTooSmall, OverExposed
+from server.capture import Capture, CaptureError, ImageTooSmall, OverExposed, Photo
 from server.material import SVBRDF, Camera, flash_light, render
 from server.oneshot import NoHighlight, fit
 from server.oneshot._setup import STATIONARITY_WARNING, build_problem, place_tiles, stationarity_measure
+
+
+def _capture(photo, camera):
+    """The Capture a photo method gets: one flash photo (an array or a Photo) and its camera."""
+    return Capture(photo if isinstance(photo, Photo) else Photo.from_array(photo), camera=camera)
+
 
 FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 2, "working_side": 96}
 
@@ -25,7 +31,7 @@ def test_an_evenly_lit_photo_has_no_highlight(tiny_models):
     camera = Camera.from_fov(96, 96, 50.0)
     photo = _texture((96, 96), 0)
     with pytest.raises(NoHighlight, match="no flash highlight") as error:
-        fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+        fit(_capture(photo, camera), model_dir=tiny_models, **FAST)
     assert error.value.code == "no_highlight" and isinstance(error.value, CaptureError)
 
 
@@ -35,7 +41,7 @@ def test_a_clipped_highlight_is_an_error(tiny_models):
     photo = _flash_photo(shiny, camera, gain=6.0)
     assert 0.05 < np.mean(photo.max(axis=2) >= 0.98) < 0.5
     with pytest.raises(OverExposed, match="overexposed"):
-        fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+        fit(_capture(photo, camera), model_dir=tiny_models, **FAST)
 
 
 def test_a_slightly_clipped_highlight_warns_and_delivers(tiny_models):
@@ -46,7 +52,7 @@ def test_a_slightly_clipped_highlight_warns_and_delivers(tiny_models):
     photo = _flash_photo(material, camera, gain=2.0)
     clipped = np.mean(photo.max(axis=2) >= 0.98)
     assert 0.0 < clipped < 0.1
-    result = fit(photo, camera=camera, model_dir=tiny_models, **FAST)
+    result = fit(_capture(photo, camera), model_dir=tiny_models, **FAST)
     assert "clipped_highlight" in [w["code"] for w in result.info["warnings"]]
     assert np.all(np.isfinite(result.svbrdf.diffuse))
 
@@ -58,7 +64,7 @@ def test_a_photo_too_small_for_the_tiles(tiny_models, size, tile, match):
     photo = _flash_photo(SVBRDF(diffuse=_texture((size, size), 3), specular=np.full((size, size, 3), 0.04),
                                 roughness=np.full((size, size), 0.4)), camera)
     with pytest.raises(ImageTooSmall, match=match) as error:
-        fit(photo, camera=camera, model_dir=tiny_models, **dict(FAST, tile=tile))
+        fit(_capture(photo, camera), model_dir=tiny_models, **dict(FAST, tile=tile))
     assert error.value.code == "too_small"
 
 
@@ -90,7 +96,7 @@ def test_a_stationary_synthetic_photo_does_not_warn(real_models):
 def test_two_materials_side_by_side_warn_and_the_result_is_delivered(real_models):
     photo, camera = _benchmark_flash("paint_blue", "plastic_red")
     # the check runs the real network; the cheap spectrum descriptor keeps the fit itself short
-    result = fit(photo, camera=camera, model_dir=real_models, descriptor="spectrum", levels=1, iterations=1,
+    result = fit(_capture(photo, camera), model_dir=real_models, descriptor="spectrum", levels=1, iterations=1,
                  **{k: DEFAULT_SETUP[k] for k in ("tile", "n_tiles", "working_side")})
     warning = [w for w in result.info["warnings"] if w["code"] == "not_stationary"]
     assert warning and "does not look the same everywhere" in warning[0]["message"]
@@ -126,7 +132,7 @@ def test_a_highlight_far_from_the_centre_warns(tiny_models):
     camera = Camera.from_fov(96, 96, 50.0)
     material = SVBRDF(diffuse=_texture((96, 96), 6), specular=np.full((96, 96, 3), 0.04),
                       roughness=np.full((96, 96), 0.4))
-    result = fit(_flash_photo(material, camera), camera=camera, model_dir=tiny_models,
+    result = fit(_capture(_flash_photo(material, camera), camera), model_dir=tiny_models,
                  **dict(FAST, highlight=(10.0, 85.0)))
     assert "highlight_off_centre" in [w["code"] for w in result.info["warnings"]]
     highlight = result.info["highlight"]

@@ -5,11 +5,17 @@ import json
 import cv2
 import numpy as np
 
-from server.capture import Photo
+from server.capture import Capture, Photo
 from server.cli import main
 from server.export import read_maps
 from server.methods import METHODS
 from server.reconstruct import reconstruct
+
+
+def _capture(photo, camera):
+    """The Capture a photo method gets: one flash photo (an array or a Photo) and its camera."""
+    return Capture(photo if isinstance(photo, Photo) else Photo.from_array(photo), camera=camera)
+
 
 FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 3, "working_side": 96}
 
@@ -22,7 +28,7 @@ def _write_linear_png(path, image):
 
 def test_registered_as_a_tile_method():
     spec = METHODS["oneshot"]
-    assert spec.module == "server.oneshot" and spec.kind == "tile" and not spec.needs_noflash
+    assert spec.module == "server.oneshot.method" and spec.kind == "tile" and spec.photos.guide == "unused"
 
 
 def test_reconstruct_writes_the_tile_the_expansion_and_the_overlay(synthetic_capture, tiny_models, tmp_path,
@@ -76,7 +82,7 @@ def test_short_fit_with_the_real_network(real_photo, real_models):
     from server.oneshot import fit
 
     photo, camera = real_photo
-    result = fit(photo, camera=camera, tile=32, n_tiles=4, levels=1, iterations=6, working_side=128,
+    result = fit(_capture(photo, camera), tile=32, n_tiles=4, levels=1, iterations=6, working_side=128,
                  model_dir=real_models)
     curve = result.info["loss_curve"]
     assert curve[-1] < 0.8 * curve[0]

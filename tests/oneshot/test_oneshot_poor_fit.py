@@ -1,6 +1,6 @@
 """The poor_fit warning of server.oneshot: flagged from the final relative data loss."""
 
-from server.oneshot._fit import POOR_FIT_LOSS, _fit_warnings
+from server.oneshot.method import POOR_FIT_LOSS, _fit_warnings
 
 
 def test_good_fits_carry_no_warning():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.capture import Photo
+from server.capture import Capture, Photo
 from server.material import Camera
 from server.synth import MATERIALS, synth_capture
 
@@ -37,8 +37,8 @@ def run(capture, photos):
     from server import twoshot
 
     stages = []
-    out = twoshot.fit(*photos, camera=capture.camera, progress=lambda stage, fraction: stages.append((stage, fraction)),
-                      **FAST)
+    out = twoshot.fit(Capture(*photos, camera=capture.camera),
+                      progress=lambda stage, fraction: stages.append((stage, fraction)), **FAST)
     return out, stages
 
 

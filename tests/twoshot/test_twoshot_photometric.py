@@ -91,9 +91,10 @@ def test_ambient_field_recovers_a_smooth_light():
 
 def test_refinement_lowers_the_relighting_error(capture, photos, run):
     """The whole method with and without step 6, on the shared degraded leather pair."""
+    from server.capture import Capture
     from server.twoshot import fit
 
-    without = fit(*photos, camera=capture.camera, **dict(FAST, photometric=False))
+    without = fit(Capture(*photos, camera=capture.camera), **dict(FAST, photometric=False))
     points = capture.camera.surface_points()
     geometries = [(np.asarray(s.eye, np.float32), s.light) for s in capture.heldout]
     relit = lambda maps: metrics.relighting_errors(maps, capture.material, points, geometries)["relative_rmse_scaled"]

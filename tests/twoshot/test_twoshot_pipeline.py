@@ -7,7 +7,7 @@ import pytest
 
 from conftest import FAST, SHAPE, TILE, make_capture
 from server import metrics
-from server.capture import AlignmentError, CaptureError, Photo
+from server.capture import AlignmentError, Capture, CaptureError, Photo
 from server.material import SVBRDF, Camera
 from server.synth import MATERIALS, standard_benchmark_set, synth_capture
 from server.twoshot import DEFAULTS, NoHighlight, TooFewTiles, fit
@@ -52,7 +52,7 @@ def test_extras_and_report(run):
 def test_pair_of_different_scenes_is_refused(capture):
     other = make_capture("ceramic_tiles", seed=2)
     with pytest.raises(AlignmentError, match="do not show the same spot"):
-        fit(Photo.from_array(capture.flash), Photo.from_array(other.noflash), camera=capture.camera, **FAST)
+        fit(Capture(Photo.from_array(capture.flash), Photo.from_array(other.noflash), camera=capture.camera), **FAST)
 
 
 def test_pair_that_cannot_be_aligned_is_refused():
@@ -61,8 +61,8 @@ def test_pair_that_cannot_be_aligned_is_refused():
     shot = synth_capture(wide, camera=Camera.from_focal_35mm(2 * SHAPE[1], SHAPE[0]), rng=1, n_heldout=0)
     camera = Camera.from_focal_35mm(SHAPE[1], SHAPE[0])
     with pytest.raises(AlignmentError) as info:
-        fit(Photo.from_array(shot.flash[:, :SHAPE[1]]), Photo.from_array(shot.noflash[:, SHAPE[1]:]),
-            camera=camera, **FAST)
+        fit(Capture(Photo.from_array(shot.flash[:, :SHAPE[1]]), Photo.from_array(shot.noflash[:, SHAPE[1]:]),
+            camera=camera), **FAST)
     assert info.value.code == "not_aligned"
 
 
@@ -71,7 +71,7 @@ def test_brushed_metal_is_aligned_across_its_streaks_and_fitted():
     # on the scratches both show (the benchmark's gold, brushed at 35 degrees, texture scaled to 192 rows)
     case = {c.name: c for c in standard_benchmark_set(SHAPE)}["metal_gold_diagonal"]
     capture = make_capture("brushed_metal", seed=case.seed, **case.params)
-    result = fit(Photo.from_array(capture.flash), Photo.from_array(capture.noflash), camera=capture.camera, **FAST)
+    result = fit(Capture(Photo.from_array(capture.flash), Photo.from_array(capture.noflash), camera=capture.camera), **FAST)
     alignment = result.info["alignment"]
     assert abs(alignment["streak_deg"] - 35.0) < 3 and alignment["residual_px"] < 1
     maps = result.svbrdf
@@ -86,7 +86,7 @@ def test_brushed_metal_is_aligned_across_its_streaks_and_fitted():
 def test_photo_without_flash_light_is_refused(capture):
     fake = Photo.from_array(np.clip(capture.noflash * 1.7, 0, 1))
     with pytest.raises(NoHighlight, match="no light from the flash"):
-        fit(fake, Photo.from_array(capture.noflash), camera=capture.camera, **FAST)
+        fit(Capture(fake, Photo.from_array(capture.noflash), camera=capture.camera), **FAST)
 
 
 def test_non_stationary_photo_warns_and_still_delivers():
@@ -96,7 +96,7 @@ def test_non_stationary_photo_warns_and_still_delivers():
     mixed = SVBRDF(**{k: np.concatenate([getattr(left, k)[:, :half], getattr(right, k)[:, half:]], axis=1)
                       for k in ("diffuse", "specular", "roughness", "normal")})
     shot = synth_capture(mixed, camera=Camera.from_focal_35mm(SHAPE[1], SHAPE[0]), rng=3, n_heldout=0)
-    result = fit(Photo.from_array(shot.flash), Photo.from_array(shot.noflash), camera=shot.camera,
+    result = fit(Capture(Photo.from_array(shot.flash), Photo.from_array(shot.noflash), camera=shot.camera),
                  **dict(FAST, initial_iterations=2, final_iterations=1, refine=False))
     assert result.svbrdf.shape == SHAPE
     (warning,) = result.info["warnings"]
@@ -109,7 +109,7 @@ def test_non_stationary_photo_warns_and_still_delivers():
 
 def test_too_small_for_the_tiles(photos, capture):
     with pytest.raises(TooFewTiles, match="Only 2 tiles"):
-        fit(*photos, camera=capture.camera, tile_px=64, working_side=128)
+        fit(Capture(*photos, camera=capture.camera), tile_px=64, working_side=128)
 
 
 @pytest.mark.parametrize("options, word", [({"tile": 64}, "unknown option .tile."), ({"tile_px": 8}, "tile_px"),
@@ -117,19 +117,19 @@ def test_too_small_for_the_tiles(photos, capture):
                                            ({"screen": 0.0}, "screen")])
 def test_bad_options(photos, capture, options, word):
     with pytest.raises(ValueError, match=word) as info:
-        fit(*photos, camera=capture.camera, **options)
+        fit(Capture(*photos, camera=capture.camera), **options)
     assert not isinstance(info.value, CaptureError)
 
 
 def test_bad_arguments(photos, capture):
     with pytest.raises(ValueError, match="Photo"):
-        fit(capture.flash, photos[1], camera=capture.camera)
+        fit(Capture(capture.flash, photos[1], camera=capture.camera))
     with pytest.raises(ValueError, match="camera"):
-        fit(*photos, camera=Camera.from_focal_35mm(100, 100))
+        fit(Capture(*photos, camera=Camera.from_focal_35mm(100, 100)))
     assert DEFAULTS["tile_px"] is None and DEFAULTS["model"] == "ggx" and DEFAULTS["anisotropic"]
 
 
 def test_model_a_is_selectable(photos, capture):
-    result = fit(*photos, camera=capture.camera, model="model_a", model_a_exponent=1.5,
+    result = fit(Capture(*photos, camera=capture.camera), model="model_a", model_a_exponent=1.5,
                  **dict(FAST, initial_iterations=2, final_iterations=1, refine=False))
     assert result.svbrdf.model == "model_a" and result.svbrdf.metadata["model_a_exponent"] == 1.5

@@ -13,20 +13,23 @@ from PIL import Image
 from server.jobs import DOWNLOADS, Jobs, Settings, eta_s, stage_label
 from server.jobs.run import estimate_end
 from server.material import SVBRDF
-from server.methods import METHODS, ONESHOT_STAGES, STAGE_LABELS, TWOSHOT_STAGES, FitResult, Method
+from server.methods import METHODS, STAGE_LABELS, FitResult, Method, PhotoNeeds
+from server.oneshot.options import STAGES as ONESHOT_STAGES
+from server.twoshot.options import STAGES as TWOSHOT_STAGES
 
 from . import web_launch
 
 
-def fit(flash, noflash, *, camera, progress):
+def fit(capture, *, progress):
     """A test method whose own progress goes back (0.6 then 0.3), as a second level's restart would."""
+    flash = capture.photo
     for stage, fraction in (("first", 0.2), ("second", 0.6), ("third", 0.3), ("fourth", 0.8)):
         progress(stage, fraction)
     return FitResult(SVBRDF.constant((flash.height, flash.width), diffuse=0.4),
                      extra_images={"confidence": np.full((flash.height, flash.width), 0.75, np.float32)})
 
 
-BACKWARDS = Method("backwards", sys.modules[__name__].__name__, inputs="photos", needs_noflash=False, kind="tile",
+BACKWARDS = Method("backwards", sys.modules[__name__].__name__, inputs="photos", photos=PhotoNeeds(1, 1, "unused"), kind="tile",
                    description="test only: progress that goes back", stages={"second": "The second step"})
 
 
@@ -40,7 +43,7 @@ def jobs(tmp_path, monkeypatch):
 
 
 def test_every_stage_a_method_or_the_pipeline_reports_has_words():
-    from server.twoshot._pipeline import _STAGES
+    from server.twoshot.method import _STAGES
 
     assert [name for name, _ in _STAGES] == list(TWOSHOT_STAGES)
     assert list(ONESHOT_STAGES) == ["setup", "fit", "result"]

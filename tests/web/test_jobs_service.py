@@ -62,7 +62,7 @@ def test_catalogue_lists_every_method_with_a_json_schema_of_its_options(methods)
     assert entry["options"]["additionalProperties"] is False
     assert {k: v["default"] for k, v in entry["options"]["properties"].items()} == {
         "steps": 4, "delay": 0.0, "fail": None, "roughness": 0.4, "full_resolution": False, "exr": False}
-    assert entry["needs_noflash"] is False and entry["inputs"] == "photos"
+    assert entry["photos"] == {"flash": {"min": 1, "max": 1}, "guide": "unused"} and entry["inputs"] == "photos"
     assert catalogue["fourier"]["inputs"] == "session"
     iterations = catalogue["oneshot"]["options"]["properties"]["iterations"]
     assert iterations["default"] == [300, 300] and iterations["description"]

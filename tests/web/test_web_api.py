@@ -72,7 +72,7 @@ def test_methods_lists_every_registered_method(api):
     assert {"fake_pair", "fake_flash"} <= set(names)
     assert set(METHODS) <= set(names) and {"twoshot", "oneshot", "fourier"} <= set(names)
     fake = next(m for m in answer["methods"] if m["name"] == "fake_pair")
-    assert fake["needs_noflash"] is True and fake["options"]["properties"]["steps"]["default"] == 4
+    assert fake["photos"]["guide"] == "required" and fake["options"]["properties"]["steps"]["default"] == 4
     assert answer["default"] == "twoshot"
 
 
@@ -98,7 +98,7 @@ def test_job_end_to_end(api, capture_pair):
     assert response.status_code == 202, response.text
     job = response.json()
     assert response.headers["Location"] == job["links"]["self"]
-    assert job["state"] == "queued" and job["inputs"]["flash"]["size"] == [512, 384]
+    assert job["state"] == "queued" and job["inputs"]["flash"][0]["size"] == [512, 384]
     assert len(job["id"]) == 24
     job = api.wait(job["id"])
     assert job["state"] == "succeeded", job

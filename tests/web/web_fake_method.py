@@ -13,11 +13,12 @@ from server.material import SVBRDF
 from server.methods import FitResult
 
 
-def fit(flash, noflash, *, camera, progress, steps=4, delay=0.0, fail=None, roughness=0.4):
+def fit(capture, *, progress, steps=4, delay=0.0, fail=None, roughness=0.4):
     """Report ``steps`` iterations ``delay`` seconds apart, then return maps shaped like the photo.
 
     ``fail``: None, ``"value"`` (a bad option: ValueError) or ``"crash"`` (an unexpected RuntimeError).
     """
+    flash = capture.photo
     if not 0 <= roughness <= 1:
         raise ValueError(f"roughness must be in [0, 1], got {roughness}")
     for i in range(steps):

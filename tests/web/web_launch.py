@@ -11,7 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from server.methods import METHODS, Method, Option  # noqa: E402
+from server.methods import METHODS, Method, Option, PhotoNeeds  # noqa: E402
 
 FAKE_OPTIONS = (
     Option("steps", {"type": "integer", "minimum": 0, "maximum": 1000}, 4, "progress reports before the result"),
@@ -22,9 +22,9 @@ FAKE_OPTIONS = (
 """The fake method's options (roughness unbounded in the schema, so the method's own check is exercised)."""
 
 TEST_METHODS = {
-    "fake_pair": Method("fake_pair", "web_fake_method", inputs="photos", needs_noflash=True, kind="pixel",
+    "fake_pair": Method("fake_pair", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 1, "required"), kind="pixel",
                         description="test only: constant maps from a flash/no-flash pair", options=FAKE_OPTIONS),
-    "fake_flash": Method("fake_flash", "web_fake_method", inputs="photos", needs_noflash=False, kind="pixel",
+    "fake_flash": Method("fake_flash", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 1, "unused"), kind="pixel",
                          description="test only: constant maps from a flash photo", options=FAKE_OPTIONS),
 }
 

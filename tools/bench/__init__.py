@@ -7,7 +7,7 @@ captures, generated once and reused (:mod:`tools.bench.cache`).
 
 One module per concern:
 
-- :mod:`tools.bench.registry` -- the methods it can run (:data:`METHODS`), and how to plug one in;
+- :mod:`tools.bench.registry` -- what it runs: the product's methods (through :func:`server.reconstruct.reconstruct`), their ablations (:data:`ABLATIONS`) and the trivial answers (:data:`BASELINES`);
 - :mod:`tools.bench.baselines` -- the photos as the albedo and the best homogeneous material, the figures a real method must beat;
 - :mod:`tools.bench.inputs` -- the synthetic cases and the real photos (``tests/data/real``);
 - :mod:`tools.bench.cache` -- the cache of synthetic captures;
@@ -18,14 +18,14 @@ One module per concern:
 - :mod:`tools.bench.downloads` -- the download-size case (``--downloads``): result.zip, material.glb and a job's disk use for a 12 MP pair through the job runner;
 - :mod:`tools.bench.cli` -- the command line.
 
-Sizes on the command line are ``WIDTHxHEIGHT`` (:func:`server.cli.parse_size`);
+Sizes on the command line are ``WIDTHxHEIGHT`` (:func:`server.command_line.parse_size`);
 the Python API takes ``size`` as (rows, cols).
 """
 
 from tools.bench.cli import QUICK_MATERIALS, QUICK_REAL_MAX_SIDE, QUICK_SIZE, build_parser, main
-from tools.bench.evaluate import ERROR_MAP_VMAX, evaluate, input_flash
+from tools.bench.evaluate import ERROR_MAP_VMAX, comparable, evaluate, input_flash
 from tools.bench.inputs import CLIPPED, DEFAULT_REAL, PHOTOS, Inputs, real_inputs, synthetic_inputs
-from tools.bench.registry import KINDS, METHODS, Method
+from tools.bench.registry import ABLATIONS, BASELINES, Baseline, add_ablation, describe, names, run
 from tools.bench.report import markdown, write_report
 from tools.bench.runner import DEFAULT_OUT, DEFAULT_SIZE, run_bench
 
@@ -35,20 +35,25 @@ __all__ = [
     "DEFAULT_REAL",
     "DEFAULT_SIZE",
     "ERROR_MAP_VMAX",
+    "ABLATIONS",
+    "BASELINES",
+    "Baseline",
     "Inputs",
-    "KINDS",
-    "METHODS",
-    "Method",
     "PHOTOS",
     "QUICK_MATERIALS",
     "QUICK_REAL_MAX_SIDE",
     "QUICK_SIZE",
+    "add_ablation",
     "build_parser",
+    "comparable",
+    "describe",
     "evaluate",
     "input_flash",
     "main",
     "markdown",
+    "names",
     "real_inputs",
+    "run",
     "run_bench",
     "synthetic_inputs",
     "write_report",

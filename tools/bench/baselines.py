@@ -1,7 +1,10 @@
 """The baselines a real method must beat: the photos themselves as the diffuse albedo, and one homogeneous material.
 
-Every baseline has flat normals and takes an :class:`~tools.bench.inputs.Inputs`;
-it returns ``(SVBRDF, info)``. The photo baselines have constant specular F0
+Every baseline has the signature of a method's ``fit`` (:mod:`server.methods`):
+it takes the :class:`server.capture.Capture` that :func:`server.capture.read_capture`
+makes of the benchmark's photos and returns a :class:`server.methods.FitResult`
+with flat normals, its report as ``info``. The flash is nominal (at the camera,
+:func:`server.material.flash_light`), as a method sees it. The photo baselines have constant specular F0
 :data:`BASELINE_SPECULAR` and roughness :data:`BASELINE_ROUGHNESS`;
 :func:`best_homogeneous` fits its constant F0 and roughness. The flash
 intensity is nominal and the photos auto-exposed, so a raw albedo estimate has
@@ -16,7 +19,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from server.capture import AlignmentError, align_pair
-from server.material import SVBRDF, Camera, plausible_albedo, render
+from server.material import SVBRDF, Camera, flash_light, plausible_albedo, render
+from server.methods import FitResult
 from server.material.microfacet import MIN_ROUGHNESS
 
 from tools.bench.inputs import CLIPPED
@@ -31,7 +35,7 @@ HOMOGENEOUS_STARTS = ((0.04, 0.2), (0.04, 0.5), (0.04, 0.8), (0.5, 0.2), (0.5, 0
 """(grey F0, roughness) starts of :func:`best_homogeneous`'s grey fit."""
 
 
-def flash_shading(inputs):
+def flash_shading(capture):
     """Flash renderings of the baseline's constant specular alone and of a unit diffuse albedo alone.
 
     The renderer is affine in the diffuse albedo, so a baseline with diffuse D
@@ -45,16 +49,16 @@ def flash_shading(inputs):
         The flash renderings (linear radiance) of ``base`` and of a unit
         diffuse albedo without the specular.
     """
-    camera = inputs.camera
+    camera = capture.camera
     points, eye = camera.surface_points(), camera.position
     base = SVBRDF.constant((camera.height, camera.width), diffuse=0.0, specular=BASELINE_SPECULAR,
                            roughness=BASELINE_ROUGHNESS)
-    specular = render(base, points, eye, inputs.flash_light)
-    unit_diffuse = render(base.replace(diffuse=np.ones_like(base.diffuse)), points, eye, inputs.flash_light) - specular
+    specular = render(base, points, eye, flash_light(capture.camera))
+    unit_diffuse = render(base.replace(diffuse=np.ones_like(base.diffuse)), points, eye, flash_light(capture.camera)) - specular
     return base, specular, unit_diffuse
 
 
-def photo_as_albedo(inputs):
+def photo_as_albedo(capture, *, progress=None):
     """Baseline: the aligned no-flash photo as the diffuse albedo.
 
     The no-flash photo is aligned to the flash photo (:func:`server.capture.align_pair`;
@@ -64,62 +68,63 @@ def photo_as_albedo(inputs):
     brought to a plausible albedo scale (:func:`plausible_albedo`), uncovered
     pixels get the mean. This is the "just use the photo" approach.
     """
-    flash = inputs.flash.linear
+    flash = capture.photo.linear
     try:
-        alignment = align_pair(inputs.flash, inputs.noflash)
+        alignment = align_pair(capture.photo, capture.guide)
         guide, covered = alignment.warped.astype(np.float64), alignment.mask
         report = {"method": alignment.method, "n_inliers": alignment.n_inliers,
                   "residual_px": alignment.residual_px, "correlation": alignment.correlation,
                   "overlap": alignment.overlap}
     except AlignmentError as exc:
-        if inputs.noflash.linear.shape != flash.shape:
+        if capture.guide.linear.shape != flash.shape:
             raise
-        guide, covered = np.asarray(inputs.noflash.linear, np.float64), np.ones(flash.shape[:2], bool)
+        guide, covered = np.asarray(capture.guide.linear, np.float64), np.ones(flash.shape[:2], bool)
         report = {"method": "none (unaligned photo used)", "error": str(exc)}
-    base, specular, unit_diffuse = flash_shading(inputs)
+    base, specular, unit_diffuse = flash_shading(capture)
     valid = covered & np.all(flash < CLIPPED, axis=-1)
     shading = guide * unit_diffuse
     scale = float(np.sum(shading[valid] * (flash - specular)[valid]) / max(np.sum(shading[valid] ** 2), 1e-30))
     diffuse, factor = plausible_albedo(scale * guide)
     diffuse[~covered] = diffuse[covered].mean(axis=0)
     info = {"guide_scale": scale, "albedo_normalisation": factor, "alignment": report}
-    return base.replace(diffuse=diffuse, metadata={"method": "photo-as-albedo"}), info
+    return FitResult(base.replace(diffuse=diffuse, metadata={"method": "photo-as-albedo"}), info=info)
 
 
-def flash_as_albedo(inputs):
+def flash_as_albedo(capture, *, progress=None):
     """Baseline: the flash photo with its shading divided out, as the diffuse albedo.
 
     ``(flash - S) / U`` at a plausible albedo scale (:func:`plausible_albedo`),
     with S and U the renderings of :func:`flash_shading`: the highlight and
     any shading stay baked in.
     """
-    base, specular, unit_diffuse = flash_shading(inputs)
-    flash = inputs.flash.linear
+    base, specular, unit_diffuse = flash_shading(capture)
+    flash = capture.photo.linear
     diffuse = np.where(unit_diffuse > 0, (flash - specular) / np.maximum(unit_diffuse, 1e-12), 0.0)
     diffuse, factor = plausible_albedo(np.maximum(diffuse, 0.0))
     info = {"albedo_normalisation": factor, "clipped_fraction": float(np.mean(np.any(flash >= CLIPPED, axis=-1)))}
-    return base.replace(diffuse=diffuse, metadata={"method": "flash-as-albedo"}), info
+    return FitResult(base.replace(diffuse=diffuse, metadata={"method": "flash-as-albedo"}), info=info)
 
 
-def flash_crop_tile(inputs):
+def flash_crop_tile(capture, *, progress=None):
     """Tile baseline: the centred square crop (half the short side) of :func:`flash_as_albedo`."""
-    maps, info = flash_as_albedo(inputs)
+    result = flash_as_albedo(capture)
+    maps, info = result.svbrdf, result.info
     rows, cols = maps.shape
     side = max(min(rows, cols) // 2, 1)
     top, left = (rows - side) // 2, (cols - side) // 2
     tile = maps.crop(slice(top, top + side), slice(left, left + side))
-    return tile.replace(metadata={"method": "flash-crop-tile"}), info
+    return FitResult(tile.replace(metadata={"method": "flash-crop-tile"}), info=info)
 
 
-def _small_flash(inputs, side):
+def _small_flash(capture, side):
     """The flash photo area-averaged to ``side`` px on its long side, its camera, and its unclipped pixels.
 
     A small pixel is unclipped when none of the photo's pixels it averages is
     clipped (:data:`~tools.bench.inputs.CLIPPED`).
     """
-    flash = np.asarray(inputs.flash.linear, np.float32)
+    flash = np.asarray(capture.photo.linear, np.float32)
     rows, cols = flash.shape[:2]
-    camera = inputs.camera
+    camera = capture.camera
     factor = min(1.0, side / max(rows, cols))
     width, height = max(1, round(cols * factor)), max(1, round(rows * factor))
     clipped = np.any(flash >= CLIPPED, axis=-1).astype(np.float32)
@@ -130,12 +135,12 @@ def _small_flash(inputs, side):
     return flash.astype(np.float64), small, clipped == 0
 
 
-def best_homogeneous(inputs):
+def best_homogeneous(capture, *, progress=None):
     """Baseline: the best single homogeneous GGX material for the flash photo.
 
     Constant diffuse RGB, constant F0 and roughness, flat normals, fitted by
     least squares (``scipy.optimize.least_squares``, bounded) of its flash
-    rendering (:func:`server.material.render`, ``inputs.flash_light``)
+    rendering (:func:`server.material.render`, ``flash_light(capture.camera)``)
     against the flash photo, on a copy :data:`HOMOGENEOUS_FIT_SIDE` px on the
     long side (camera scaled with it) over its unclipped pixels. F0 is first
     grey, from each of :data:`HOMOGENEOUS_STARTS` (the diffuse of a start
@@ -145,10 +150,10 @@ def best_homogeneous(inputs):
     everywhere" answer: a method that does not beat it has learnt nothing
     spatial.
     """
-    photo, camera, valid = _small_flash(inputs, HOMOGENEOUS_FIT_SIDE)
+    photo, camera, valid = _small_flash(capture, HOMOGENEOUS_FIT_SIDE)
     if not valid.any():
         valid = np.ones(valid.shape, bool)
-    points, eye, light = camera.surface_points(), camera.position, inputs.flash_light
+    points, eye, light = camera.surface_points(), camera.position, flash_light(capture.camera)
     target = photo[valid]
     shape = (camera.height, camera.width)
 
@@ -186,7 +191,7 @@ def best_homogeneous(inputs):
     x = rgb_x if use_rgb else grey[0]
     diffuse, specular, roughness = x[:3], (x[3:6] if use_rgb else np.repeat(x[3], 3)), float(x[-1])
     diffuse, specular, factor = plausible_albedo(diffuse, specular)
-    rows, cols = inputs.flash.height, inputs.flash.width
+    rows, cols = capture.photo.height, capture.photo.width
     maps = SVBRDF.constant((rows, cols), diffuse=diffuse, specular=specular, roughness=roughness)
     level = max(float(np.sqrt(np.mean(target**2))), 1e-12)
     info = {"diffuse": diffuse.tolist(), "specular": specular.tolist(), "roughness": roughness,
@@ -194,4 +199,4 @@ def best_homogeneous(inputs):
             "relative_rms_residual": float(np.sqrt(min(grey[1], rgb_cost) / target.size)) / level,
             "albedo_normalisation": factor, "fit_size": [camera.height, camera.width],
             "fit_pixels": int(valid.sum()), "evaluations": int(evaluations)}
-    return maps.replace(metadata={"method": "best-homogeneous"}), info
+    return FitResult(maps.replace(metadata={"method": "best-homogeneous"}), info=info)

@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
-from server.cli import parse_size
+from server.command_line import parse_size
 from server.synth import standard_benchmark_set
 
 from tools.bench.downloads import DOWNLOADS_SIZE, download_sizes, markdown_line, write_downloads_report
 from tools.bench.inputs import DEFAULT_REAL
-from tools.bench.registry import METHODS
+from tools.bench.registry import add_ablation, describe, names
 from tools.bench.runner import DEFAULT_OUT, DEFAULT_SIZE, run_bench
 
-QUICK_SIZE = (96, 128)
-"""(rows, cols) of ``--quick``: the smallest at which server.capture.align_pair aligns most synthetic pairs."""
+QUICK_SIZE = (384, 512)
+"""(rows, cols) of ``--quick``: the smallest pair the product's checks accept (384 px on the short side)."""
 QUICK_MATERIALS = ("plastic_red", "fabric_red_plain")
 """Synthetic cases of ``--quick``."""
 QUICK_REAL_MAX_SIDE = 128
@@ -26,6 +27,19 @@ def _names(text):
     return [n.strip() for n in text.split(",") if n.strip()]
 
 
+def _ablation(text):
+    """``NAME=METHOD:JSON`` -> (name, method, options)."""
+    name, _, rest = text.partition("=")
+    method, _, options = rest.partition(":")
+    try:
+        options = json.loads(options) if options.strip() else {}
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"expected NAME=METHOD:JSON ({error}; got {text!r})") from None
+    if not name or not method or not isinstance(options, dict):
+        raise argparse.ArgumentTypeError(f"expected NAME=METHOD:JSON with a JSON object (got {text!r})")
+    return name.strip(), method.strip(), options
+
+
 def build_parser():
     """The argument parser of :func:`main`."""
     parser = argparse.ArgumentParser(
@@ -33,13 +47,16 @@ def build_parser():
         description="Run every registered SVBRDF method on the seeded synthetic benchmark captures "
                     "(server.synth.standard_benchmark_set) and on the real photos in tests/data/real/, "
                     "and write bench.json, bench.md and error-map images.",
-        epilog=f"Methods: {', '.join(METHODS)}. Example: python -m tools.bench --quick")
+        epilog=f"Methods: {', '.join(names())}. Example: python -m tools.bench --quick")
     parser.add_argument("--quick", action="store_true",
                         help=f"tiny smoke run: {QUICK_SIZE[1]}x{QUICK_SIZE[0]} captures of {', '.join(QUICK_MATERIALS)}, "
                              f"the first real photo of each folder at <= {QUICK_REAL_MAX_SIDE} px "
                              "(explicit --size/--materials win)")
     parser.add_argument("--methods", type=_names, default=None, metavar="M[,M...]",
-                        help="methods to run (default: all registered)")
+                        help="methods to run (default: all registered; see --list)")
+    parser.add_argument("--ablation", type=_ablation, action="append", default=[], metavar="NAME=METHOD:JSON",
+                        help="also run METHOD with the options of the JSON object under NAME (repeatable), e.g. "
+                             "oneshot-short=oneshot:'{\"iterations\": 40}'; NAME joins --methods")
     parser.add_argument("--materials", type=_names, default=None, metavar="NAME[,NAME...]",
                         help="synthetic cases to use (default: all; see --list); 'none' for real inputs only")
     parser.add_argument("--size", type=parse_size, default=None, metavar="WIDTHxHEIGHT",
@@ -61,9 +78,12 @@ def main(argv=None):
     """Command-line entry; returns the exit status (1 if any run failed)."""
     args = build_parser().parse_args(argv)
     size = args.size[::-1] if args.size else (QUICK_SIZE if args.quick else DEFAULT_SIZE)   # (rows, cols)
+    for name, method, options in args.ablation:
+        add_ablation(name, method, options)
     if args.list:
-        for name, method in METHODS.items():
-            print(f"method   {name:20s} {method.kind:5s} needs {'+'.join(method.needs):14s} {method.description}")
+        for name in names():
+            meta = describe(name)
+            print(f"method   {name:22s} {meta['kind']:5s} {meta['description']}")
         for case in standard_benchmark_set(size if args.size else DEFAULT_SIZE):
             print(f"material {case.name:20s} {case.material_fn.__name__} seed {case.seed}")
         return 0
@@ -76,7 +96,10 @@ def main(argv=None):
     materials = args.materials or (list(QUICK_MATERIALS) if args.quick else None)
     if materials == ["none"]:
         materials = []
-    report = run_bench(args.out, methods=args.methods, materials=materials, size=size,
+    methods = args.methods
+    if methods is not None:
+        methods += [name for name, _, _ in args.ablation if name not in methods]
+    report = run_bench(args.out, methods=methods, materials=materials, size=size,
                        real_dir=None if args.no_real else args.real,
                        real_limit=1 if args.quick else None,
                        real_max_side=QUICK_REAL_MAX_SIDE if args.quick else None,

@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from server import metrics
-from server.material import PointLight, render
+from server.material import PointLight, render, resample_tile, to_ggx
 
 from tools.bench.inputs import CLIPPED
 
@@ -48,6 +48,35 @@ ERROR_MAP_VMAX = {"diffuse": 0.25, "specular": 0.25, "roughness": 0.5, "normal_a
                   "anisotropy": 0.5}
 """Top of the colour scale of each error map; relighting and re-rendering maps
 use the mean true (or photo) radiance, i.e. 100% relative error."""
+
+
+def comparable(svbrdf, info, kind):
+    """A method's result made comparable with the truth: GGX maps, a tile at the photo's texel size.
+
+    Maps of another model are converted to GGX (:func:`server.material.to_ggx`,
+    its report without the table in ``info["conversion"]``); a tile whose
+    method reports ``info["working_scale"]`` (its texels per photo pixel) is
+    resampled to the photo's texel size (:func:`server.material.resample_tile`),
+    so that texture statistics compare like with like. List-valued
+    ``*_curve`` entries of ``info`` are dropped, the loss curve kept every
+    10th value as ``loss_curve_every_10``.
+
+    Returns
+    -------
+    svbrdf : SVBRDF
+    info : dict
+    """
+    info = dict(info)
+    scale = info.get("working_scale", 1.0)
+    if kind == "tile" and scale != 1.0:
+        svbrdf = resample_tile(svbrdf, tuple(round(n / scale) for n in svbrdf.shape))
+    if svbrdf.model != "ggx":
+        svbrdf, report = to_ggx(svbrdf)
+        info["conversion"] = {k: v for k, v in report.items() if k != "table"}
+    curves = {k for k, v in info.items() if k.endswith("_curve") and isinstance(v, list)}
+    if "loss_curve" in curves:
+        info["loss_curve_every_10"] = info["loss_curve"][::10]
+    return svbrdf, {k: v for k, v in info.items() if k not in curves}
 
 
 def input_flash(inputs, info=None):
@@ -86,13 +115,13 @@ def input_flash(inputs, info=None):
     return light, eye.astype(np.float32), "fitted"
 
 
-def evaluate(method, result, inputs, capture=None, *, info=None):
+def evaluate(kind, result, inputs, capture=None, *, info=None):
     """Quality figures and error maps of one result.
 
     Parameters
     ----------
-    method : Method
-        The registry entry that made ``result`` (its ``kind`` matters).
+    kind : {"pixel", "tile"}
+        What ``result`` is (:data:`server.methods.KINDS`).
     result : SVBRDF
         The method's maps (pixel) or tile.
     inputs : Inputs
@@ -123,7 +152,7 @@ def evaluate(method, result, inputs, capture=None, *, info=None):
     photo = np.asarray(inputs.flash.linear)
     unclipped = np.all(photo < CLIPPED, axis=-1)
     figures, maps = {}, {}
-    if method.kind == "pixel":
+    if kind == "pixel":
         if result.shape != photo.shape[:2]:
             raise ValueError(f"pixel method returned {result.shape} maps for a {photo.shape[:2]} photo")
         rerendered = render(result, points, eye, light)
@@ -143,7 +172,7 @@ def evaluate(method, result, inputs, capture=None, *, info=None):
     figures["statistics"] = metrics.statistics_errors(result, truth, points, geometries,
                                                       min_period=min(64, *truth.shape))
     figures["lowpass_relighting"] = metrics.lowpass_relighting_errors(result, truth, points, geometries)
-    if method.kind == "pixel":
+    if kind == "pixel":
         figures["maps"] = metrics.map_errors(result, truth)
         figures["relighting"] = metrics.relighting_errors(result, truth, points, geometries)
         level = float(np.mean([shot.image.mean() for shot in capture.heldout]))

@@ -19,9 +19,8 @@ import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from server.material import SVBRDF
-
-from tools.bench.registry import METHODS
+from tools.bench.evaluate import comparable
+from tools.bench.registry import ABLATIONS, describe, run
 
 
 def status_mib(field):
@@ -71,26 +70,24 @@ def measured_call(function, *args):
                     "peak_rss_source": "VmHWM" if exact else "ru_maxrss"}
 
 
-def _run_method(name, inputs):
-    """Child-process side: run method ``name`` under :func:`measured_call`."""
-    output, measures = measured_call(METHODS[name].run, inputs)
-    svbrdf, info = output if isinstance(output, tuple) else (output, {})
-    if not isinstance(svbrdf, SVBRDF):
-        raise TypeError(f"method {name!r} returned {type(svbrdf).__name__}, not an SVBRDF")
-    return svbrdf, dict(info), measures
+def _run_method(name, inputs, ablation, kind):
+    """Child-process side: run ``name`` (:func:`tools.bench.registry.run`) under :func:`measured_call`."""
+    result, measures = measured_call(lambda: run(name, inputs, ablation=ablation))
+    svbrdf, info = comparable(result.svbrdf, result.info, kind)
+    return svbrdf, info, measures
 
 
 def run_isolated(name, inputs):
-    """Run method ``name`` of :data:`~tools.bench.registry.METHODS` on ``inputs`` in a fresh child process.
+    """Run a benchmark name (:func:`tools.bench.registry.names`) on ``inputs`` in a fresh child process.
 
     Returns
     -------
     svbrdf : SVBRDF
-        The method's result.
+        The result maps, made comparable with the truth (:func:`tools.bench.evaluate.comparable`).
     info : dict
-        The method's own ``info`` (empty where it returns none).
+        The method's ``info`` (long curves thinned).
     measures : dict
         As :func:`measured_call`.
     """
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return pool.submit(_run_method, name, inputs).result()
+        return pool.submit(_run_method, name, inputs, ABLATIONS.get(name), describe(name)["kind"]).result()

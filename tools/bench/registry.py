@@ -1,12 +1,19 @@
-"""The methods the benchmark runs: name -> :class:`Method`, in :data:`METHODS`.
+"""What the benchmark runs: the product's methods, their ablations and the trivial answers.
 
-Plugging in a method: add one entry to :data:`METHODS`, a :class:`Method`
-whose ``run`` takes an :class:`~tools.bench.inputs.Inputs` and returns an
-``SVBRDF`` or ``(SVBRDF, info)`` (``info`` a JSON-serialisable dict),
-declaring its ``kind`` ("pixel": maps aligned with the flash photo, same
-size; "tile": a stationary tile of any size) and the photos it ``needs``
-("flash", "noflash"). Each run happens in a fresh child process that looks the
-method up here by name, so ``run`` needs no pickling.
+Three tables, one name space (:func:`names`):
+
+- every photo method of :data:`server.methods.METHODS`, under its own name
+  and with its default options, a method another distribution registers
+  included;
+- :data:`ABLATIONS`: name -> ``(method, options)``, a method with some options set;
+- :data:`BASELINES`: the trivial answers a method must beat, name ->
+  :class:`Baseline`, whose function has the signature of a method's ``fit``.
+
+A method or an ablation runs exactly as the command line and the jobs run it,
+through :func:`server.reconstruct.reconstruct` (checks, camera, the
+method's own option checks; no export); a baseline gets the
+:class:`server.capture.Capture` that :func:`server.capture.read_capture`
+makes of the same photos (:func:`run`).
 """
 
 from __future__ import annotations
@@ -14,64 +21,124 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-from server.methods import KINDS
-from server.oneshot import bench_run as oneshot_run
-from server.twoshot import bench_run as twoshot_run
+from server.capture import read_capture
+from server.methods import METHODS, PhotoNeeds
+from server.reconstruct import reconstruct
 
 from tools.bench.baselines import best_homogeneous, flash_as_albedo, flash_crop_tile, photo_as_albedo
-from tools.bench.inputs import PHOTOS
+
+__all__ = ["ABLATIONS", "BASELINES", "Baseline", "names", "describe", "add_ablation", "run"]
+
 
 @dataclasses.dataclass(frozen=True)
-class Method:
-    """A registered reconstruction method (see the module docstring).
+class Baseline:
+    """A trivial answer: ``function(capture, *, progress=None) -> FitResult``, its kind, photos and words."""
+
+    function: Callable
+    kind: str
+    photos: PhotoNeeds
+    description: str
+
+
+ABLATIONS = {
+    "twoshot-norefine": ("twoshot", {"refine": False}),
+    "twoshot-nopriors": ("twoshot", {"priors": 0.0}),
+    "twoshot-nophotometric": ("twoshot", {"photometric": False}),
+    "twoshot-lensflash": ("twoshot", {"flash_position": "lens"}),
+    "twoshot-tile192": ("twoshot", {"tile_px": 192}),
+    "oneshot-quick": ("oneshot", {"preset": "quick"}),
+    "oneshot-noprior": ("oneshot", {"prior_weight": 0.0}),
+    "oneshot-noprecond": ("oneshot", {"preconditioner": "none"}),
+    "oneshot-pyramid": ("oneshot", {"preconditioner": "pyramid"}),
+    "oneshot-spectrum": ("oneshot", {"descriptor": "spectrum"}),
+    "oneshot-greyspec": ("oneshot", {"specular": "grey"}),
+    "oneshot-tile64": ("oneshot", {"tile": 64}),
+    "oneshot-nocolour": ("oneshot", {"colour_weight": 0.0}),
+}
+"""Ablations: name -> (method, options over its defaults)."""
+
+_PAIR, _FLASH = PhotoNeeds(1, 1, "required"), PhotoNeeds(1, 1, "unused")
+
+BASELINES = {
+    "photo-as-albedo": Baseline(photo_as_albedo, "pixel", _PAIR,
+                                "aligned no-flash photo, scaled to explain the flash photo, as diffuse; "
+                                "specular 0.04, roughness 0.5, flat normals"),
+    "flash-as-albedo": Baseline(flash_as_albedo, "pixel", _FLASH,
+                                "flash photo divided by the flash shading as diffuse; "
+                                "specular 0.04, roughness 0.5, flat normals"),
+    "flash-crop-tile": Baseline(flash_crop_tile, "tile", _FLASH, "centre crop of flash-as-albedo as the tile"),
+    "best-homogeneous": Baseline(best_homogeneous, "pixel", _FLASH,
+                                 "the best single homogeneous GGX material for the flash photo (constant diffuse "
+                                 "RGB, F0 grey or RGB, roughness; flat normals), least squares on a 64 px copy"),
+}
+"""The trivial answers: name -> :class:`Baseline`."""
+
+
+def names():
+    """Every name the benchmark can run: the baselines, the photo methods, then the ablations."""
+    methods = [name for name, spec in METHODS.items() if spec.inputs == "photos"]
+    return list(BASELINES) + methods + [name for name in ABLATIONS if ABLATIONS[name][0] in METHODS]
+
+
+def add_ablation(name, method, options):
+    """Add an ablation (e.g. from the command line): ``name`` runs ``method`` with ``options``.
 
     Raises
     ------
     ValueError
-        If ``kind`` is not in :data:`server.methods.KINDS` or ``needs`` is not a non-empty
-        subset of :data:`~tools.bench.inputs.PHOTOS`.
+        A name already taken, an unknown photo method;
+        :class:`server.methods.OptionError` for options the method does not accept.
     """
-
-    run: Callable
-    kind: str
-    needs: tuple
-    description: str
-
-    def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
-        if not self.needs or set(self.needs) - set(PHOTOS):
-            raise ValueError(f"needs must be a non-empty subset of {PHOTOS}, got {self.needs!r}")
+    if name in BASELINES or name in METHODS or name in ABLATIONS:
+        raise ValueError(f"benchmark name {name!r} is taken")
+    if method not in METHODS or METHODS[method].inputs != "photos":
+        raise ValueError(f"unknown photo method {method!r}; known: "
+                         f"{', '.join(n for n, s in METHODS.items() if s.inputs == 'photos')}")
+    ABLATIONS[name] = (method, METHODS[method].check_options(options))
 
 
-METHODS = {
-    "photo-as-albedo": Method(photo_as_albedo, "pixel", ("flash", "noflash"),
-                              "aligned no-flash photo, scaled to explain the flash photo, as diffuse; "
-                              "specular 0.04, roughness 0.5, flat normals"),
-    "flash-as-albedo": Method(flash_as_albedo, "pixel", ("flash",),
-                              "flash photo divided by the flash shading as diffuse; "
-                              "specular 0.04, roughness 0.5, flat normals"),
-    "flash-crop-tile": Method(flash_crop_tile, "tile", ("flash",),
-                              "centre crop of flash-as-albedo as the tile"),
-    "best-homogeneous": Method(best_homogeneous, "pixel", ("flash",),
-                               "the best single homogeneous GGX material for the flash photo (constant diffuse RGB, "
-                               "F0 grey or RGB, roughness; flat normals), least squares on a 64 px copy"),
-    "twoshot": Method(twoshot_run, "pixel", ("flash", "noflash"), "two-shot capture (server.twoshot), default settings"),
-    "twoshot-norefine": Method(lambda inputs: twoshot_run(inputs, refine=False), "pixel", ("flash", "noflash"), "two-shot without the Heeger-Bergen refinement"),
-    "twoshot-nopriors": Method(lambda inputs: twoshot_run(inputs, priors=0.0), "pixel", ("flash", "noflash"), "two-shot without priors (data term only)"),
-    "twoshot-nophotometric": Method(lambda inputs: twoshot_run(inputs, photometric=False), "pixel",
-                                    ("flash", "noflash"), "two-shot without the per-pixel photometric refinement"),
-    "twoshot-lensflash": Method(lambda inputs: twoshot_run(inputs, flash_position="lens"), "pixel", ("flash", "noflash"),
-                                "two-shot with the flash at the lens (no fitted offset)"),
-    "twoshot-tile192": Method(lambda inputs: twoshot_run(inputs, tile_px=192), "pixel", ("flash", "noflash"),
-                              "two-shot with the fixed 192 px tile (no scale-aware tile size)"),
-    "oneshot": Method(oneshot_run, "tile", ("flash",), "one-shot capture (server.oneshot), default settings"),
-    "oneshot-noprior": Method(lambda inputs: oneshot_run(inputs, prior_weight=0.0), "tile", ("flash",), "one-shot without the stationarity prior"),
-    "oneshot-noprecond": Method(lambda inputs: oneshot_run(inputs, preconditioner="none"), "tile", ("flash",), "one-shot with pixel variables (no preconditioner)"),
-    "oneshot-pyramid": Method(lambda inputs: oneshot_run(inputs, preconditioner="pyramid"), "tile", ("flash",), "one-shot with a Laplacian-pyramid preconditioner"),
-    "oneshot-spectrum": Method(lambda inputs: oneshot_run(inputs, descriptor="spectrum"), "tile", ("flash",), "one-shot with a power-spectrum descriptor in place of VGG"),
-    "oneshot-greyspec": Method(lambda inputs: oneshot_run(inputs, specular="grey"), "tile", ("flash",), "one-shot with a grey specular (no metal decision)"),
-    "oneshot-tile64": Method(lambda inputs: oneshot_run(inputs, tile=64), "tile", ("flash",), "one-shot with the fixed 64 px tile (no scale from the photo)"),
-    "oneshot-nocolour": Method(lambda inputs: oneshot_run(inputs, colour_weight=0.0), "tile", ("flash",), "one-shot without the colour-distribution and low-frequency terms"),
-}
-"""The registry: method name -> :class:`Method`. Later methods add one line each."""
+def _method_and_options(name, ablation=None):
+    if ablation is not None or name in ABLATIONS:
+        method, options = ablation if ablation is not None else ABLATIONS[name]
+        return method, dict(options)
+    if name in METHODS and METHODS[name].inputs == "photos":
+        return name, {}
+    raise ValueError(f"unknown benchmark method {name!r}; known: {', '.join(names())}")
+
+
+def describe(name):
+    """``{"kind", "photos", "description"}`` of a benchmark name (``photos``: :meth:`PhotoNeeds.as_dict`).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of :func:`names`.
+    """
+    if name in BASELINES:
+        baseline = BASELINES[name]
+        return {"kind": baseline.kind, "photos": baseline.photos.as_dict(), "description": baseline.description}
+    method, options = _method_and_options(name)
+    spec = METHODS[method]
+    words = spec.description if not options else f"{method} with {options}"
+    return {"kind": spec.kind, "photos": spec.photos.as_dict(), "description": words}
+
+
+def run(name, inputs, *, ablation=None):
+    """Run a benchmark name on an :class:`~tools.bench.inputs.Inputs`; returns its :class:`server.methods.FitResult`.
+
+    ``ablation`` is ``(method, options)`` where the name is an ablation this
+    process does not know (one added in the parent, :func:`add_ablation`).
+    The photos go in as decoded :class:`server.capture.Photo` objects with
+    the input camera's 35 mm-equivalent focal length; a method's guide is
+    the no-flash photo where it takes one.
+    """
+    camera = inputs.camera
+    reading = {"focal_35mm": camera.focal_px * 36.0 / max(camera.width, camera.height)}
+    if name in BASELINES:
+        baseline = BASELINES[name]
+        guide = inputs.noflash if baseline.photos.guide != "unused" else None
+        return baseline.function(read_capture([inputs.flash], guide, **reading))
+    method, options = _method_and_options(name, ablation)
+    guide = inputs.noflash if METHODS[method].photos.guide != "unused" else None
+    result, _ = reconstruct(method, [inputs.flash], guide=guide, options=options, **reading)
+    return result

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from server import metrics
+from server.methods import PhotoNeeds
 
 
 def jsonable(value):
@@ -273,6 +274,16 @@ def _table(columns, runs):
     return lines
 
 
+def photo_words(photos):
+    """The photos of a ``photos`` dict (:meth:`server.methods.PhotoNeeds.as_dict`) in a few words.
+
+    >>> photo_words({"flash": {"min": 1, "max": 1}, "guide": "required"})
+    'one flash photo and a no-flash photo'
+    """
+    flash, guide = photos["flash"], photos["guide"]
+    return PhotoNeeds(flash["min"], flash["max"], guide).describe()
+
+
 def markdown(report):
     """The markdown report (``bench.md``) of a :func:`tools.bench.run_bench` result."""
     s = report["settings"]
@@ -304,7 +315,7 @@ def markdown(report):
              "method's `fitted` one or the `nominal` one at the camera.", ""]
     for name, meta in report["methods"].items():
         runs = [r for r in runs_with_ratios if r["method"] == name]
-        lines += [f"## {name}", "", f"{meta['kind']} method, needs {' + '.join(meta['needs'])}: "
+        lines += [f"## {name}", "", f"{meta['kind']} method, takes {photo_words(meta['photos'])}: "
                   f"{meta['description']}.", ""]
         for source, title in (("synthetic", "Synthetic"), ("real", "Real (no ground truth)")):
             done = [r for r in runs if r["status"] == "ok" and r["source"] == source]

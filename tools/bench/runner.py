@@ -14,7 +14,7 @@ from tqdm import tqdm
 from tools.bench.evaluate import evaluate
 from tools.bench.inputs import DEFAULT_REAL, real_inputs, synthetic_inputs
 from tools.bench.measure import run_isolated
-from tools.bench.registry import METHODS
+from tools.bench.registry import describe, names as registered_names
 from tools.bench.report import baseline_ratios, write_error_maps, write_report
 
 DEFAULT_OUT = Path("bench_out")
@@ -32,7 +32,7 @@ def run_bench(out=DEFAULT_OUT, *, methods=None, materials=None, size=DEFAULT_SIZ
     out : path
         Output folder (created).
     methods : sequence of str, optional
-        Names in :data:`~tools.bench.registry.METHODS`; all by default.
+        Benchmark names (:func:`tools.bench.registry.names`); all by default.
     materials : sequence of str, optional
         Case names of :func:`server.synth.standard_benchmark_set`; all by
         default, none with an empty sequence.
@@ -59,10 +59,12 @@ def run_bench(out=DEFAULT_OUT, *, methods=None, materials=None, size=DEFAULT_SIZ
     ValueError
         If ``methods`` or ``materials`` holds an unknown name.
     """
-    names = list(METHODS) if methods is None else list(methods)
-    unknown = [n for n in names if n not in METHODS]
+    known = registered_names()
+    names = known if methods is None else list(methods)
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise ValueError(f"unknown methods {unknown}; known: {list(METHODS)}")
+        raise ValueError(f"unknown methods {unknown}; known: {known}")
+    described = {name: describe(name) for name in names}
     size = tuple(int(v) for v in size)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -71,10 +73,10 @@ def run_bench(out=DEFAULT_OUT, *, methods=None, materials=None, size=DEFAULT_SIZ
     if real_dir is not None and Path(real_dir).is_dir():
         real = [(inputs, None) for inputs in real_inputs(real_dir, limit=real_limit, max_side=real_max_side)]
     jobs = [(name, inputs, capture) for inputs, capture in synthetic + real for name in names
-            if set(METHODS[name].needs) <= inputs.available]
+            if inputs.noflash is not None or described[name]["photos"]["guide"] != "required"]
     runs = []
     for name, inputs, capture in tqdm(jobs, desc="bench", unit="run", disable=not progress):
-        runs.append(_one_run(out, name, inputs, capture))
+        runs.append(_one_run(out, name, described[name]["kind"], inputs, capture))
     for run, ratios in zip(runs, baseline_ratios(runs)):
         if ratios is not None:
             run["ratios"] = ratios
@@ -86,22 +88,20 @@ def run_bench(out=DEFAULT_OUT, *, methods=None, materials=None, size=DEFAULT_SIZ
                      "real_limit": real_limit, "real_max_side": real_max_side, **(settings or {})},
         "machine": {"python": platform.python_version(), "numpy": np.__version__, "platform": platform.platform(),
                     "cpus": os.cpu_count()},
-        "methods": {n: {"kind": METHODS[n].kind, "needs": list(METHODS[n].needs),
-                        "description": METHODS[n].description} for n in names},
+        "methods": described,
         "runs": runs,
     }
     return write_report(out, report)
 
 
-def _one_run(out, name, inputs, capture):
-    method = METHODS[name]
-    record = {"method": name, "kind": method.kind, "input": inputs.name,
+def _one_run(out, name, kind, inputs, capture):
+    record = {"method": name, "kind": kind, "input": inputs.name,
               "source": "real" if capture is None else "synthetic",
               "size": [inputs.flash.height, inputs.flash.width], "status": "ok", "error": None}
     try:
         result, info, measures = run_isolated(name, inputs)
         record.update(measures, info=info, result_size=list(result.shape))
-        figures, maps = evaluate(method, result, inputs, capture, info=info)
+        figures, maps = evaluate(kind, result, inputs, capture, info=info)
         record["metrics"] = figures
         record["error_maps"] = write_error_maps(out, name, inputs.name, maps)
     except Exception as exc:  # a failing method is a benchmark result, not a crash of the runner

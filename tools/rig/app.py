@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from server.cli import CommandError
+from server.command_line import CommandError
 from server.fourier import FREQUENCIES, RigDataError, Session, on_counts, pattern_parts
 from server.fourier.session import SessionWriter, read_session, upload_advice
 from server.reconstruct import reconstruct
@@ -355,7 +355,7 @@ def _import_pygame():
 
     Raises
     ------
-    server.cli.CommandError
+    server.command_line.CommandError
         One line saying how to install it, when pygame is not installed (it is the ``rig`` extra).
     """
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")

@@ -1,4 +1,4 @@
-"""The front door of the two-shot method: :func:`fit` runs the five steps on a photo pair."""
+"""The two-shot method's one entry point: :func:`fit` runs the steps on a flash photo and its no-flash guide."""
 
 from __future__ import annotations
 
@@ -23,10 +23,10 @@ from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, c
                      plan_tiles, stationarity_issue, working_scale, working_side_for)
 from .transport import brief_descriptors, default_patch_size, forward_transport, match_quality
 
-__all__ = ["fit", "bench_run", "DEFAULTS"]
+__all__ = ["fit", "DEFAULTS"]
 
 DEFAULTS = METHODS["twoshot"].defaults()
-"""Default options of :func:`fit` (the schema: :data:`server.methods.TWOSHOT_OPTIONS`)."""
+"""Default options of :func:`fit` (the schema: :data:`server.twoshot.options.OPTIONS`)."""
 
 _STAGES = (("align", 0.03), ("transport", 0.08), ("initial_fit", 0.15), ("refine", 0.08), ("final_fit", 0.2),
            ("reverse", 0.06), ("photometric", 0.36), ("output", 0.04))
@@ -91,16 +91,15 @@ def _upsample(svbrdf, shape):
     return channels_to_svbrdf(channels, model=svbrdf.model, metadata=svbrdf.metadata)
 
 
-def fit(flash, noflash, *, camera, progress=None, **options):
+def fit(capture, *, progress=None, **options):
     """Two-shot SVBRDF capture: a flash photo and a no-flash guide photo to full-size maps.
 
     Parameters
     ----------
-    flash, noflash : Photo
-        The flash photo and the no-flash guide of the same spot, taken from
-        (nearly) the same place; the guide is aligned to the flash photo here.
-    camera : Camera
-        The flash photo's camera (its size and focal length).
+    capture : server.capture.Capture
+        One flash photo and its no-flash guide of the same spot, taken from
+        (nearly) the same place (the guide is aligned to the flash photo
+        here), and the flash photo's camera (its size and focal length).
     progress : callable, optional
         ``progress(stage, fraction)``: stages ``align``, ``transport``,
         ``initial_fit``, ``refine``, ``final_fit``, ``reverse``,
@@ -176,6 +175,7 @@ def fit(flash, noflash, *, camera, progress=None, **options):
         :class:`TooFewTiles`, and the errors of
         :func:`server.capture.validate_capture`.
     """
+    flash, noflash, camera = capture.photo, capture.guide, capture.camera
     for name, photo in (("flash", flash), ("noflash", noflash)):
         if not isinstance(photo, Photo):
             raise ValueError(f"{name} must be a server.capture.Photo, got {type(photo).__name__}")
@@ -338,9 +338,3 @@ def fit(flash, noflash, *, camera, progress=None, **options):
     step("output", 1.0)
     return FitResult(svbrdf=maps, extra_images={"confidence": confidence},
                      extra_results={"master_tile": master_tile}, info=info)
-
-
-def bench_run(inputs, **options):
-    """:func:`fit` on a ``tools.bench`` ``Inputs`` (its camera and photos); returns ``(svbrdf, info)``."""
-    result = fit(inputs.flash, inputs.noflash, camera=inputs.camera, **options)
-    return result.svbrdf, result.info

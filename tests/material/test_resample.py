@@ -1,10 +1,10 @@
-"""server.oneshot._maps.resample_tile: periodic resampling of a tileable SVBRDF."""
+"""server.material.resample_tile: periodic resampling of a tileable SVBRDF."""
 
 import numpy as np
 import pytest
 
-from server.material import SVBRDF
-from server.oneshot._maps import R_MIN, resample_tile
+from server.material import SVBRDF, resample_tile
+from server.material.microfacet import MIN_ROUGHNESS as R_MIN
 
 
 def _band_limited_tile(size=16):
