@@ -46,7 +46,7 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
         / homogeneous["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"])
     assert set(pixel["ratios"]) == {"relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat"}
     assert pixel["metrics"]["input_rerender"]["flash"] == "nominal"
-    assert (tmp_path / "captures" / "plastic_red_512x384" / "capture.json").is_file()
+    assert (tmp_path / "captures" / "plastic_red_384x512" / "capture.json").is_file()
     text = (tmp_path / "bench.md").read_text()
     assert "## photo-as-albedo" in text and "## flash-crop-tile" in text
     assert "| plastic_red |" in text and "diffuse RMSE" in text and "relit spectrum log-RMSE" in text
