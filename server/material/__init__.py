@@ -8,27 +8,18 @@ Public API
   :data:`DEFAULT_FOCAL_35MM` -- capture geometry (``geometry.py``)
 - :func:`render`, :func:`render_jacobian`, :func:`render_vjp`, :func:`render_with_vjp`,
   :func:`render_flash`, :func:`brdf` -- the renderer (``render.py``)
-- :data:`BRDF_MODELS` -- the model registry, name -> module (one file per
-  model: ``ggx.py``, ``blinn_phong.py``, ``model_a.py``); shared maths in
+- :data:`BRDF_MODELS` -- the model registry, name -> module (``registry.py``; one
+  file per model: ``ggx.py``, ``blinn_phong.py``, ``model_a.py``); shared maths in
   ``microfacet.py``, which also states the frame convention (f_r excludes the
   cosine; the renderer multiplies by max(0, n.wi))
 - :func:`to_ggx` -- convert a paper-model SVBRDF to GGX maps (``convert.py``)
 """
 
-from . import blinn_phong, ggx, model_a
 from .convert import to_ggx
 from .geometry import DEFAULT_FOCAL_35MM, Camera, PointLight, flash_light
+from .registry import BRDF_MODELS
 from .render import brdf, render, render_flash, render_jacobian, render_vjp, render_with_vjp
 from .svbrdf import MAP_NAMES, SVBRDF, plausible_albedo
-
-BRDF_MODELS = {
-    "ggx": ggx,
-    "blinn_phong": blinn_phong,
-    "model_a": model_a,
-}
-"""Registered BRDF models by name (= file name). Each module provides ``NAME``,
-``ANISOTROPIC``, ``parameters(metadata)`` and ``lobe(h, wi, wo, alpha_t,
-alpha_b, *, params, grad=False)``."""
 
 __all__ = [
     "BRDF_MODELS", "DEFAULT_FOCAL_35MM", "MAP_NAMES", "SVBRDF", "Camera", "PointLight",

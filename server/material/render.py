@@ -72,6 +72,7 @@ import numpy as np
 
 from .geometry import PointLight
 from .microfacet import COS_EPS, frame_vjp, roughness_to_alpha, schlick_weight, tangent_frame
+from .registry import BRDF_MODELS
 from .svbrdf import SVBRDF
 
 
@@ -378,8 +379,6 @@ class _Shaded(typing.NamedTuple):
 
 
 def _model(svbrdf, model):
-    from . import BRDF_MODELS
-
     if not isinstance(svbrdf, SVBRDF):
         raise ValueError(f"svbrdf must be an SVBRDF, got {type(svbrdf).__name__}")
     name = svbrdf.model if model is None else model
