@@ -40,8 +40,9 @@ WORK = [("server.synth", "synth_capture"), ("server.synth", "write_capture"), ("
         ("server.export", "export_result"), ("server.texsynth._cli", "_load"), ("server.texsynth._cli", "synthesize"),
         ("server.descriptor._export", "export_models"), ("server.fourier.simulate", "simulate"),
         ("server.fourier.simulate", "simulate_measurements"), ("server.fourier.bench", "round_trip"),
-        ("server.fourier.session", "pack_session"), ("server.fourier.command", "_request")]
-"""(module, function) of the commands' work: loading, computing, writing, uploading."""
+        ("server.fourier.session", "pack_session"), ("svbrdf_rig.upload", "_request")]
+"""(module, function) of the commands' work: loading, computing, writing, uploading (the rig's verbs by the
+installed name, ``svbrdf_rig``, the one their entry points load)."""
 
 
 @pytest.fixture

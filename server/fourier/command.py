@@ -1,38 +1,27 @@
-"""``svbrdf rig ...``: simulate, solve, benchmark and upload monitor-rig datasets from the command line.
+"""``svbrdf rig ...``: simulate, solve and benchmark monitor-rig datasets from the command line.
 
 - ``svbrdf rig simulate OUT.npz --sample mix --size 64``: a simulated dataset (and its rig.json beside it);
   with ``--session``, OUT is a session folder of simulated part photos instead
 - ``svbrdf rig solve DATA.npz|SESSION/ -o RESULT/ [--rig rig.json]``: solve and export (with ``confidence.png``)
 - ``svbrdf rig bench -o REPORT/ --size 256``: the round trip of :mod:`server.fourier.bench`
-- ``svbrdf rig app -o SESSION/ [--camera simulated|opencv|gphoto2|manual] ...``: the desktop app, a verb
-  that ``tools/rig`` adds through the ``svbrdf.rig_commands`` entry points (:data:`RIG_COMMAND_GROUP`)
-- ``svbrdf rig upload SESSION/ --server URL [--token T] [-o OUT.zip]``: zip the session, upload it to
-  ``POST /api/v1/rig-sessions``, follow the job's events with a progress bar, download ``result.zip``
-  (standard library HTTP; no import of :mod:`server.web`)
+
+The desktop front (``tools/rig``, installed as ``svbrdf_rig``) adds its verbs through the
+``svbrdf.rig_commands`` entry points (:data:`RIG_COMMAND_GROUP`):
+
+- ``svbrdf rig app -o SESSION/ [--camera simulated|opencv|gphoto2|manual] ...``: the desktop app
+- ``svbrdf rig upload SESSION/ --server URL [--token T] [-o OUT.zip]``: solve a session on a server
 """
 
 from __future__ import annotations
 
-import io
 import json
-import os
 import pathlib
-import secrets
-import sys
-import urllib.error
-import urllib.request
 
 from server.cli import add_reconstruction_arguments, check_output_file, check_output_folder, run_reconstruction
 
-UPLOAD_TIMEOUT_S = 600
-"""Seconds the upload may take (the server reads and checks the session before it answers)."""
-
-EVENTS_TIMEOUT_S = 120
-"""Seconds without a byte from the event stream before the upload gives up (the server pings every 15 s)."""
-
 RIG_COMMAND_GROUP = "svbrdf.rig_commands"
-"""Entry-point group of the ``svbrdf rig`` verbs defined outside this module (the desktop app's ``app``),
-added by :func:`server.cli.register_commands`."""
+"""Entry-point group of the ``svbrdf rig`` verbs defined outside this module (the desktop front's ``app``
+and ``upload``), added by :func:`server.cli.register_commands`."""
 
 
 def register(subparsers):
@@ -76,14 +65,6 @@ def register(subparsers):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--simulate-size", type=int, help="simulate at this size and upsample to --size (timing runs)")
     p.set_defaults(run=_bench)
-
-    p = sub.add_parser("upload", help="upload a session folder to a server, follow the solve, download the result")
-    p.add_argument("session", help="the session folder (or a zip of one)")
-    p.add_argument("--server", required=True, help="the server's URL, e.g. http://192.168.1.20:8000")
-    p.add_argument("--token", help="the server's API token, if it has one")
-    p.add_argument("-o", "--output", help="result zip to write (default: SESSION-result.zip beside the session)")
-    p.add_argument("--options", help="solver options as a JSON object, e.g. '{\"fit_kurtosis\": true}'")
-    p.set_defaults(run=_upload)
 
     from server.cli import register_commands
 
@@ -201,117 +182,3 @@ def _bench(args):
           f"report in {args.output}")
     for name, seconds in report["stages"]:
         print(f"  {name}: {seconds:.1f} s")
-
-
-def _upload(args):
-    from tqdm import tqdm
-
-    from .session import pack_session, upload_advice
-
-    session = pathlib.Path(args.session)
-    if not session.exists():
-        raise ValueError(f"session {session} does not exist")
-    options = args.options
-    if options is not None:
-        try:
-            parsed = json.loads(options)
-        except ValueError:
-            parsed = None
-        if not isinstance(parsed, dict):
-            raise ValueError(f"--options must be a JSON object, got {options!r}")
-    output = check_output_file(args.output or session.with_name(session.stem + "-result.zip"), (".zip",),
-                               name="-o/--output")
-    if session.is_dir():
-        archive = io.BytesIO()
-        pack_session(session, archive)
-        archive = archive.getvalue()
-    else:
-        archive = session.read_bytes()
-    advice = upload_advice(len(archive))
-    if advice:
-        print(f"warning: {advice}", file=sys.stderr, flush=True)
-    base = args.server.rstrip("/")
-    headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
-    body, content_type = _multipart({"options": options} if options is not None else {},
-                                    {"session": (session.stem + ".zip", archive, "application/zip")})
-    job = _request(base + "/api/v1/rig-sessions", data=body, headers={**headers, "Content-Type": content_type})
-    print(f"job {job['id']}: {base}{job['links']['self']}", flush=True)
-    bar = tqdm(total=100, desc="fourier", unit="%", file=sys.stderr,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
-    try:
-        while job["state"] not in ("succeeded", "failed"):
-            job = _follow_events(base + job["links"]["events"], headers, job, bar)
-    finally:
-        bar.close()
-    if job["state"] == "failed":
-        raise ValueError(f"the server could not solve the session ({job['error']['code']}): {job['error']['message']}")
-    data = _request(base + job["links"]["zip"], headers=headers, raw=True)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    partial = output.with_name(output.name + ".part")
-    partial.write_bytes(data)
-    os.replace(partial, output)
-    for warning in job["warnings"]:
-        print(f"warning: {warning['message']}")
-    print(f"job {job['id']} succeeded in {job['timings'].get('total_s', 0):.1f} s; wrote {output}")
-
-
-def _multipart(fields, files):
-    """A multipart/form-data body and its content type: ``fields`` name -> text, ``files`` name -> (file name,
-    bytes, type)."""
-    boundary = secrets.token_hex(16)
-    parts = [f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"\r\n\r\n{value}\r\n'.encode()
-             for name, value in fields.items()]
-    for name, (filename, data, media_type) in files.items():
-        parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"; filename="{filename}"\r\n'
-                     f"Content-Type: {media_type}\r\n\r\n".encode() + data + b"\r\n")
-    parts.append(f"--{boundary}--\r\n".encode())
-    return b"".join(parts), f"multipart/form-data; boundary={boundary}"
-
-
-def _request(url, *, data=None, headers=None, raw=False):
-    """One API call: the JSON answer (or the bytes with ``raw``); the server's error message as a ValueError."""
-    try:
-        with urllib.request.urlopen(urllib.request.Request(url, data=data, headers=headers or {}),
-                                    timeout=UPLOAD_TIMEOUT_S) as response:
-            body = response.read()
-    except urllib.error.HTTPError as error:
-        raise ValueError(f"the server refused it ({_error_text(error)})") from None
-    except OSError as error:
-        raise ValueError(f"cannot reach {url}: {getattr(error, 'reason', error)}") from None
-    return body if raw else json.loads(body)
-
-
-def _error_text(error):
-    try:
-        detail = json.loads(error.read())["error"]
-        return f"{error.code} {detail['code']}: {detail['message']}"
-    except (ValueError, KeyError, TypeError):
-        return f"{error.code} {error.reason}"
-
-
-def _follow_events(url, headers, job, bar):
-    """Read the job's event stream until it ends; update the bar; return the last job seen."""
-    try:
-        with urllib.request.urlopen(urllib.request.Request(url, headers={**headers, "Accept": "text/event-stream"}),
-                                    timeout=EVENTS_TIMEOUT_S) as stream:
-            event, data = None, []
-            for raw in stream:
-                line = raw.decode("utf-8").rstrip("\r\n")
-                if line.startswith("event:"):
-                    event = line[6:].strip()
-                elif line.startswith("data:"):
-                    data.append(line[5:].strip())
-                elif line == "" and data:
-                    if event == "gone":
-                        raise ValueError(f"job {job['id']} was deleted on the server")
-                    if event == "job":
-                        job = json.loads("\n".join(data))
-                        bar.n = round(100 * job["progress"])
-                        bar.set_postfix_str(job["stage"])
-                    event, data = None, []
-    except urllib.error.HTTPError as error:
-        raise ValueError(f"the server refused the event stream ({_error_text(error)})") from None
-    except OSError as error:
-        raise ValueError(f"lost the connection to the server while job {job['id']} ran: "
-                         f"{getattr(error, 'reason', error)}") from None
-    return job

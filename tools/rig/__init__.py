@@ -1,9 +1,14 @@
-"""The desktop front of the monitor rig (``svbrdf rig app``): a thin layer over :mod:`server.fourier`.
+"""The monitor rig's desktop front (``svbrdf rig app``, ``svbrdf rig upload``), a thin layer over :mod:`server.fourier`.
 
-- :mod:`tools.rig.command`: the ``app`` verb and its options (an entry point of ``svbrdf.rig_commands``)
-- :mod:`tools.rig.app`: the pygame window and the guided session (:class:`~tools.rig.app.Workflow`)
-- :mod:`tools.rig.cameras`: camera backends (simulated, OpenCV, gphoto2, manual)
-- :mod:`tools.rig.calibration`: ChArUco intrinsics and poses, emission falloff (OpenCV contrib)
+The wheel installs this folder as the top-level package ``svbrdf_rig`` (pyproject.toml); in the source
+tree it is also ``tools.rig``. Its modules import each other relatively, so either name works.
 
-pygame is imported only when a window opens, gphoto2 only by its backend.
+- :mod:`.command`: the ``app`` and ``upload`` verbs and their options (entry points of ``svbrdf.rig_commands``)
+- :mod:`.app`: the pygame window and the guided session (:class:`~.app.Workflow`)
+- :mod:`.upload`: the HTTP client that solves a session on a server (:func:`~.upload.upload_session`)
+- :mod:`.cameras`: camera backends (simulated, OpenCV, gphoto2, manual)
+- :mod:`.calibration`: ChArUco intrinsics and poses, emission falloff (OpenCV contrib)
+
+Imports go one way: command -> app | upload, app -> cameras -> calibration. pygame is imported only
+when a window opens, gphoto2 only by its backend.
 """

@@ -19,7 +19,6 @@ and export through the one reconstruction pipeline (:func:`server.reconstruct.re
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -368,7 +367,7 @@ def _import_pygame():
 
 
 def main_args(args):
-    """Entry point for ``svbrdf rig app`` (parsed arguments, :func:`tools.rig.command.add_app_arguments`)."""
+    """Run ``svbrdf rig app``: ``args`` are the verb's parsed options (:func:`.command.register_app`); 0 on success."""
     from server.fourier import SAMPLES, default_rig
 
     from .cameras import open_camera
@@ -414,17 +413,4 @@ def main_args(args):
     return 0
 
 
-def main(argv=None):
-    """``python -m tools.rig.app ...``: the same options as ``svbrdf rig app``."""
-    from .command import add_app_arguments
-
-    parser = argparse.ArgumentParser(prog="svbrdf rig app", description=__doc__.split("\n")[0])
-    add_app_arguments(parser)
-    return main_args(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
-__all__ = ["SCREENS", "CalibrationError", "Display", "Settings", "Workflow", "main", "main_args", "run"]
+__all__ = ["SCREENS", "CalibrationError", "Display", "Settings", "Workflow", "main_args", "run"]

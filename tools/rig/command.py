@@ -1,37 +1,43 @@
-"""``svbrdf rig app``: the desktop app's verb of the ``svbrdf rig`` group.
+"""``svbrdf rig app`` and ``svbrdf rig upload``: the desktop front's verbs of the ``svbrdf rig`` group.
 
-Declared in pyproject.toml as the ``app`` entry point of the ``svbrdf.rig_commands`` group
-(:data:`server.fourier.command.RIG_COMMAND_GROUP`), so :mod:`server` adds it without naming this
-package. Light to import: the app itself (:mod:`tools.rig.app`, numpy, OpenCV, pygame) loads only when
-the verb runs.
+Declared in pyproject.toml as the ``app`` and ``upload`` entry points of the ``svbrdf.rig_commands``
+group (:data:`server.fourier.command.RIG_COMMAND_GROUP`), so :mod:`server` adds them without naming
+this package. Light to import: the app (:mod:`.app`: numpy, OpenCV, pygame) and the upload client
+(:mod:`.upload`) load only when their verb runs.
 """
 
 from __future__ import annotations
 
 
-def register(subparsers):
+def register_app(subparsers):
     """Add the ``app`` verb to the ``svbrdf rig`` subcommands ``subparsers``."""
     p = subparsers.add_parser("app", help="the desktop rig app (pygame): calibrate, capture, solve, export")
-    add_app_arguments(p)
+    p.add_argument("-o", "--output", required=True, help="folder for the session and the result")
+    p.add_argument("--camera", default="simulated", choices=("simulated", "opencv", "gphoto2", "manual"))
+    p.add_argument("--camera-index", type=int, default=0, help="OpenCV camera index")
+    p.add_argument("--import-folder", help="manual camera: folder the photos arrive in")
+    p.add_argument("--display", type=int, default=0, help="index of the rig's monitor")
+    p.add_argument("--windowed", action="store_true", help="a window instead of full screen")
+    p.add_argument("--size", type=int, default=64, help="texels per side")
+    p.add_argument("--sample", default="mix", help="simulated camera: the sample (server.fourier.SAMPLES)")
+    p.add_argument("--frames", type=int, default=120, help="black/white frames per exposure")
+    p.add_argument("--exposure", type=float, default=2.0, help="exposure per part photo (s)")
+    p.add_argument("--monitor", default="1920x1080", help="monitor resolution COLSxROWS")
+    p.add_argument("--pitch-mm", type=float, default=0.2766, help="monitor pixel pitch (mm)")
+    p.add_argument("--screenshots", help="save each screen as a PNG here")
+    p.add_argument("--auto", action="store_true", help="advance without key presses")
     p.set_defaults(run=_app)
 
 
-def add_app_arguments(parser):
-    """Add the options of the desktop app (:func:`tools.rig.app.main_args` reads them) to ``parser``."""
-    parser.add_argument("-o", "--output", required=True, help="folder for the session and the result")
-    parser.add_argument("--camera", default="simulated", choices=("simulated", "opencv", "gphoto2", "manual"))
-    parser.add_argument("--camera-index", type=int, default=0, help="OpenCV camera index")
-    parser.add_argument("--import-folder", help="manual camera: folder the photos arrive in")
-    parser.add_argument("--display", type=int, default=0, help="index of the rig's monitor")
-    parser.add_argument("--windowed", action="store_true", help="a window instead of full screen")
-    parser.add_argument("--size", type=int, default=64, help="texels per side")
-    parser.add_argument("--sample", default="mix", help="simulated camera: the sample (server.fourier.SAMPLES)")
-    parser.add_argument("--frames", type=int, default=120, help="black/white frames per exposure")
-    parser.add_argument("--exposure", type=float, default=2.0, help="exposure per part photo (s)")
-    parser.add_argument("--monitor", default="1920x1080", help="monitor resolution COLSxROWS")
-    parser.add_argument("--pitch-mm", type=float, default=0.2766, help="monitor pixel pitch (mm)")
-    parser.add_argument("--screenshots", help="save each screen as a PNG here")
-    parser.add_argument("--auto", action="store_true", help="advance without key presses")
+def register_upload(subparsers):
+    """Add the ``upload`` verb to the ``svbrdf rig`` subcommands ``subparsers``."""
+    p = subparsers.add_parser("upload", help="upload a session to a server, follow the solve, download the result")
+    p.add_argument("session", help="the session folder (or a zip of one)")
+    p.add_argument("--server", required=True, help="the server's URL, e.g. http://192.168.1.20:8000")
+    p.add_argument("--token", help="the server's API token, if it has one")
+    p.add_argument("-o", "--output", help="result zip to write (default: SESSION-result.zip beside the session)")
+    p.add_argument("--options", help="solver options as a JSON object, e.g. '{\"fit_kurtosis\": true}'")
+    p.set_defaults(run=_upload)
 
 
 def _app(args):
@@ -40,3 +46,9 @@ def _app(args):
     status = main_args(args)
     if status:
         raise SystemExit(status)
+
+
+def _upload(args):
+    from .upload import upload_session
+
+    upload_session(args.session, args.server, token=args.token, output=args.output, options=args.options)
