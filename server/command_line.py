@@ -431,7 +431,7 @@ def check_output_file(path, suffixes, *, name="output"):
     >>> check_output_file("out/texture", (".png",))
     Traceback (most recent call last):
     ...
-    server.cli.CommandError: output out/texture: unknown file extension '' (expected .png)
+    server.command_line.CommandError: output out/texture: unknown file extension '' (expected .png)
     """
     path = Path(path)
     suffix = path.suffix.lower()

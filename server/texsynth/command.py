@@ -56,7 +56,7 @@ def _load(path, scale, linear):
 
 
 def _check(args):
-    """Check the arguments before any work (:class:`~server.cli.CommandError`, one line)."""
+    """Check the arguments before any work (:class:`~server.command_line.CommandError`, one line)."""
     check_input_file(args.exemplar, name="exemplar")
     check_output_file(args.output, (".png",), name="-o/--output")
     if not 0.05 <= args.exemplar_scale <= 4.0:

@@ -19,7 +19,7 @@ import sys
 import urllib.error
 import urllib.request
 
-from server.cli import check_output_file
+from server.command_line import check_output_file
 
 UPLOAD_TIMEOUT_S = 600
 """Seconds the upload may take (the server reads and checks the session before it answers)."""
