@@ -497,10 +497,9 @@ function jobGone() {
 
 // ---------------------------------------------------------------- result
 
+// The downloads of job.downloads, as the server lists them (name, label, bytes, url, role).
 function showDownloads(job) {
-  const links = job.links;
-  const downloads = job.downloads && job.downloads.length ? job.downloads
-    : [{ name: "result.zip", label: "All maps (zip)", bytes: null, url: links.zip }];
+  const downloads = job.downloads || [];
   const list = $("downloads");
   list.textContent = "";
   downloads.forEach((d, i) => {
@@ -516,22 +515,30 @@ function showDownloads(job) {
     li.append(a);
     list.append(li);
   });
-  $("blender-help").hidden = !downloads.some((d) => d.name.endsWith(".glb"));
+  const model = downloads.find((d) => d.role === "model");
+  $("blender-help").hidden = !model;
+  if (model) for (const el of document.querySelectorAll("#blender-help .model-name")) el.textContent = model.name;
 }
 
-function showThumbnails(links) {
+// The map files of job.files (role "map", with a thumbnail): each thumbnail links to its full-size file.
+function mapFiles(job) {
+  return (job.files || []).filter((f) => f.role === "map" && f.thumbnail);
+}
+
+function showThumbnails(job) {
   const maps = $("maps");
   maps.textContent = "";
-  const small = links.thumbnails || links.textures || {};
-  for (const [name, url] of Object.entries(small)) {
+  for (const file of mapFiles(job)) {
+    const name = file.map;
     const fig = document.createElement("figure");
     const img = document.createElement("img");
-    img.src = withToken(url);
+    img.src = withToken(file.thumbnail);
     img.alt = `${name} map`;
+    img.title = file.label;
     img.loading = "lazy";
     const cap = document.createElement("figcaption");
     cap.textContent = name;
-    const full = links.maps && links.maps[name];
+    const full = file.url;
     if (full) {
       const a = document.createElement("a");
       a.href = withToken(full);
@@ -551,7 +558,7 @@ async function showResult(job) {
   const links = job.links;
   showDownloads(job);
   listWarnings($("result-warnings"), job.warnings);
-  showThumbnails(links);
+  showThumbnails(job);
   $("confidence-toggle").hidden = !links.confidence;
   $("show-confidence").checked = false;
   let manifest = null;
@@ -578,7 +585,7 @@ async function showResult(job) {
   viewer.setExposure(Number($("exposure").value));
   viewer.setShowConfidence(false);
   const textures = {};
-  for (const [k, v] of Object.entries(links.textures)) textures[k] = withToken(v);
+  for (const file of mapFiles(job)) textures[file.map] = withToken(file.texture);
   if (links.confidence) textures.confidence = withToken(links.confidence);
   try {
     await viewer.load(textures, geometry, { repeat });

@@ -103,6 +103,10 @@ void main() {
   outColor = vec4(mix(shown, vec3(1.0, 0.2, 0.6), 0.75 * guess), 1.0);
 }`;
 
+// The shader's sampler of each texture load() takes (the keys of its maps argument).
+const SAMPLERS = { diffuse: "uDiffuse", specular: "uSpecular", roughness: "uRoughness", normal: "uNormal",
+  anisotropy: "uAnisotropy", confidence: "uConfidence" };
+
 function compile(gl, type, source) {
   const shader = gl.createShader(type);
   gl.shaderSource(shader, source);
@@ -122,7 +126,7 @@ function loadImage(url) {
 
 export class Viewer {
   // canvas: the <canvas>. load() takes maps: {diffuse, specular, roughness, normal, anisotropy?,
-  // confidence?} texture URLs; geometry: {width, height, focalPx} of the view in texels (for a tile:
+  // confidence?} texture URLs (the `texture` URLs of the job's files, keyed by map; links.confidence); geometry: {width, height, focalPx} of the view in texels (for a tile:
   // the tile's size times `repeat`); repeat: how often the maps repeat across the view.
   constructor(canvas) {
     this.canvas = canvas;
@@ -156,14 +160,12 @@ export class Viewer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
 
-    const names = ["diffuse", "specular", "roughness", "normal", "anisotropy", "confidence"].filter((k) => maps[k]);
+    const names = Object.keys(SAMPLERS).filter((k) => maps[k]);
     const images = await Promise.all(names.map((k) => loadImage(maps[k])));
     gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);  // raw values: normals must not be colour-managed
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);                   // texture t = 0 is image row 0
     gl.useProgram(program);
-    const uniformName = { diffuse: "uDiffuse", specular: "uSpecular", roughness: "uRoughness", normal: "uNormal",
-      anisotropy: "uAnisotropy", confidence: "uConfidence" };
     const wrap = repeat === 1 ? gl.CLAMP_TO_EDGE : gl.REPEAT;
     names.forEach((name, unit) => {
       const tex = gl.createTexture();
@@ -175,7 +177,7 @@ export class Viewer {
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, wrap);
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, wrap);
-      gl.uniform1i(gl.getUniformLocation(program, uniformName[name]), unit);
+      gl.uniform1i(gl.getUniformLocation(program, SAMPLERS[name]), unit);
     });
     gl.uniform1i(gl.getUniformLocation(program, "uAnisotropic"), maps.anisotropy ? 1 : 0);
     gl.uniform1f(gl.getUniformLocation(program, "uRepeat"), repeat);

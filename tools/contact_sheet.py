@@ -20,6 +20,13 @@ from pathlib import Path
 
 from PIL import Image, ImageDraw, ImageFont
 
+from server.export import file_name
+
+MANIFEST, PREVIEW_MAPS, PREVIEW_RELIGHT = file_name("manifest"), file_name("preview_maps"), file_name("preview_relight")
+"""The result files a row is made of (server.export.RESULT_FILES)."""
+OVERLAY = file_name("extra_image_png", extra="overlay")
+"""The one-shot method's extra image: its photo beside the re-rendered tile."""
+
 CAPTION_PX = 14
 GAP_PX = 8
 BACKGROUND = (24, 24, 24)
@@ -29,7 +36,7 @@ CAPTION_COLOUR = (235, 235, 235)
 def caption(folder):
     """One caption line from ``folder/svbrdf.json``: name, method, seconds, warning codes."""
     folder = Path(folder)
-    manifest = json.loads((folder / "svbrdf.json").read_text())
+    manifest = json.loads((folder / MANIFEST).read_text())
     method = manifest.get("method", {})
     timings = manifest.get("timings", {})
     seconds = sum(timings.get(k, 0.0) for k in ("checks_s", "fit_s", "export_s"))
@@ -65,11 +72,11 @@ def result_row(folder, *, row_height=256):
         RGB image of height ``row_height + CAPTION_PX + GAP_PX``.
     """
     folder = Path(folder)
-    missing = [n for n in ("svbrdf.json", "preview_maps.png", "preview_relight.png") if not (folder / n).is_file()]
+    missing = [n for n in (MANIFEST, PREVIEW_MAPS, PREVIEW_RELIGHT) if not (folder / n).is_file()]
     if missing:
         raise FileNotFoundError(f"{folder} is not a result folder: missing {', '.join(missing)}")
-    relight, maps = _read(folder / "preview_relight.png"), _read(folder / "preview_maps.png")
-    lead = _read(folder / "overlay.png") if (folder / "overlay.png").is_file() else relight
+    relight, maps = _read(folder / PREVIEW_RELIGHT), _read(folder / PREVIEW_MAPS)
+    lead = _read(folder / OVERLAY) if (folder / OVERLAY).is_file() else relight
     lead = _scaled(lead, row_height)
     half = (row_height - GAP_PX) // 2
     maps, relight = _scaled(maps, half), _scaled(relight, half)

@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+from server.export import MANIFEST_NAME
+
 REPO = Path(__file__).resolve().parents[1]
 """The repository root."""
 PHOTOS = REPO / "tests" / "data" / "real" / "flash_single"
@@ -103,10 +105,10 @@ def colour_table(out_root, photo_paths):
              "|---|---|---|---|---|---|---|"]
     for photo in photo_paths:
         folder = Path(out_root) / Path(photo).stem
-        if not (folder / "svbrdf.json").is_file():
+        if not (folder / MANIFEST_NAME).is_file():
             lines.append(f"| {Path(photo).stem} | no result | - | - | - | - | - |")
             continue
-        figures = manifest_figures(json.loads((folder / "svbrdf.json").read_text()))
+        figures = manifest_figures(json.loads((folder / MANIFEST_NAME).read_text()))
         seconds = figures["fit_s"]
         cells = [f"{seconds:.1f}" if isinstance(seconds, (int, float)) else "-", _cell(figures["data_end"]),
                  _cell(figures["tile"]), _cell(figures["working_side"]), _cell(figures["specular"]),
@@ -147,7 +149,7 @@ def main(argv=None):
             print(f"oneshot_colour: {photo.stem} in {seconds:.0f} s{note}", file=sys.stderr)
     print(colour_table(args.out_root, paths))
     if args.sheet is not None:
-        folders = [args.out_root / p.stem for p in paths if (args.out_root / p.stem / "svbrdf.json").is_file()]
+        folders = [args.out_root / p.stem for p in paths if (args.out_root / p.stem / MANIFEST_NAME).is_file()]
         if not folders:
             print("oneshot_colour: no result folder for the contact sheet", file=sys.stderr)
             return 2

@@ -12,8 +12,13 @@ docs/conventions.md; :func:`read_maps` reads one back. One module per format:
 - :mod:`.previews` -- ``preview_relight.png`` and ``preview_maps.png``
 - :mod:`.archive` -- ``result.zip`` and ``result_full.zip``
 
-Texture channel layouts and the normal conventions are stated once, in
-:mod:`server.export._layout`; map sizes in :mod:`server.export._size`.
+Which format writes which file, under what name, and what each file is
+(role, media type, the label people see) is stated once, in
+:data:`RESULT_FILES` (:mod:`server.export._files`); the writers take their
+names from it, :func:`describe` tells what a file of a result is and
+:func:`result_files` which files an export writes. Texture channel layouts
+and the normal conventions are stated once, in :mod:`server.export._layout`;
+map sizes in :mod:`server.export._size`.
 
 Result folder (defaults: ``formats=("png16", "gltf")``,
 ``normal_convention="opengl"``, ``max_side=2048``; anisotropic maps)::
@@ -46,7 +51,9 @@ import numpy as np
 from server.material import SVBRDF, Camera, to_ggx
 
 from . import exr, gltf, manifest, png, previews
-from ._layout import MAP_FILE_STEMS, METALLIC_ROUGHNESS_STEM, NORMAL_CONVENTIONS, check_convention, encode_metallic_roughness
+from ._files import (RESULT_FILES, ROLES, ResultFile, describe, downloads, file_name, full_zip_members,
+                     in_table_order, map_file_name, map_names, result_file, result_files, zip_members)
+from ._layout import NORMAL_CONVENTIONS, check_convention, encode_metallic_roughness
 from ._size import DEFAULT_MAX_SIDE, reduced, reduced_shape, resized_image as reduced_image
 from .archive import FULL_ZIP_NAME, ZIP_NAME, write_members, write_zip
 from .manifest import (GENERATED_KEYS, ManifestError, build_manifest, check_extra, read_manifest,
@@ -55,15 +62,19 @@ from .manifest import (GENERATED_KEYS, ManifestError, build_manifest, check_extr
 FORMATS = ("png8", "png16", "exr", "gltf")
 """Accepted ``formats``: exactly one PNG depth, optionally EXR and glTF."""
 
-MANIFEST_NAME = "svbrdf.json"
+MANIFEST_NAME = file_name("manifest")
+"""The manifest (the ``manifest`` row of :data:`RESULT_FILES`)."""
 
-GLB_NAME = "material.glb"
+GLB_NAME = file_name("glb")
 """The self-contained binary glTF (textures embedded, 8-bit): the one-file download."""
 
 _CORE_MAPS = ("diffuse", "specular", "roughness", "normal")
 
 __all__ = [
-    "DEFAULT_MAX_SIDE", "FORMATS", "FULL_ZIP_NAME", "GLB_NAME", "MANIFEST_NAME", "ZIP_NAME", "NORMAL_CONVENTIONS", "ManifestError", "export_result", "read_manifest",
+    "DEFAULT_MAX_SIDE", "FORMATS", "FULL_ZIP_NAME", "GLB_NAME", "MANIFEST_NAME", "ZIP_NAME", "NORMAL_CONVENTIONS",
+    "RESULT_FILES", "ROLES", "ResultFile", "describe", "downloads", "file_name", "full_zip_members", "in_table_order",
+    "map_file_name", "map_names", "result_file", "result_files", "zip_members",
+    "ManifestError", "export_result", "read_manifest",
     "read_maps", "archive", "exr", "gltf", "manifest", "png", "previews",
 ]
 
@@ -129,9 +140,11 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
     dict
         File name (relative to ``folder``) -> Path of everything written, in
         writing order; ``svbrdf.json``, ``result.zip`` and
-        ``result_full.zip`` last. The manifest's ``timings.export_s`` is the
-        time spent up to writing it; its ``export`` section gives the map
-        size written, the size they were made at and the archives.
+        ``result_full.zip`` last. The names are :func:`result_files` of the
+        same arguments, each described by :data:`RESULT_FILES`. The
+        manifest's ``timings.export_s`` is the time spent up to writing it;
+        its ``export`` section gives the map size written, the size they
+        were made at and the archives.
 
     Raises
     ------
@@ -169,7 +182,7 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
     if want_gltf:
         gltf_normal = pngs["normal"]
         if normal_convention != "opengl":
-            gltf_normal = png.write_normal_png(svbrdf, folder / "normal_opengl.png", bits=bits)
+            gltf_normal = png.write_normal_png(svbrdf, folder / file_name("normal_opengl_png"), bits=bits)
             add([gltf_normal])
         textures = {
             "base_color": pngs["diffuse"].name,
@@ -208,9 +221,9 @@ def export_result(svbrdf, folder, *, photo=None, camera=None, manifest_extra=Non
                          camera=camera, extra=extra)
     written[MANIFEST_NAME] = write_manifest(doc, folder / MANIFEST_NAME)
     if zip:
-        written[ZIP_NAME] = write_zip(folder, [name for name in files if not name.endswith(".glb")])
+        written[ZIP_NAME] = write_zip(folder, zip_members(files))
     if full_resolution:
-        members = _full_members(full, images, folder, bits=bits, want_exr=want_exr, want_gltf=want_gltf,
+        members = _full_members(full, images, folder, files, bits=bits, want_exr=want_exr, want_gltf=want_gltf,
                                 normal_convention=normal_convention)
         written[FULL_ZIP_NAME] = write_members(folder / FULL_ZIP_NAME, members)
     return written
@@ -226,25 +239,29 @@ def _glb_textures(svbrdf):
     return {role: png.encode_png(image, bits=8) for role, image in textures.items()}
 
 
-def _full_members(full, images, folder, *, bits, want_exr, want_gltf, normal_convention):
-    """``(name, data)`` members of ``result_full.zip``, each encoded when the archive asks for it."""
+def _full_members(full, images, folder, names, *, bits, want_exr, want_gltf, normal_convention):
+    """``(name, data)`` members of ``result_full.zip``, each encoded when the archive asks for it.
+
+    The members are :func:`full_zip_members` of ``names`` (the folder's files), in that order: the
+    images at full size, the folder's glTF and manifest as they are.
+    """
     encode = lambda image: (lambda: png.encode_png(image, bits=bits))
+    exr_data = lambda image: _exr_bytes(folder, lambda path: exr.write_exr(path, image))
     maps = png.map_images(full, normal_convention=normal_convention)
-    members = [(f"{MAP_FILE_STEMS[name]}.png", encode(image)) for name, image in maps.items()]
+    data = {map_file_name(name, "png"): encode(image) for name, image in maps.items()}
     if want_gltf:
         if normal_convention != "opengl":
-            members.append(("normal_opengl.png", encode(png.map_images(full)["normal"])))
-        members.append((f"{METALLIC_ROUGHNESS_STEM}.png", encode(encode_metallic_roughness(full.roughness))))
-        members += [(name, (folder / name).read_bytes) for name in ("material.gltf", "material.bin")]
-    members += [(f"{name}.png", encode(np.clip(image, 0.0, 1.0))) for name, image in images.items()]
+            data[file_name("normal_opengl_png")] = encode(png.map_images(full)["normal"])
+        data[file_name("metallic_roughness_png")] = encode(encode_metallic_roughness(full.roughness))
+        data.update({file_name(key): (folder / file_name(key)).read_bytes for key in ("gltf", "gltf_bin")})
+    data.update({file_name("extra_image_png", extra=name): encode(np.clip(image, 0.0, 1.0))
+                 for name, image in images.items()})
     if want_exr:
-        stems = dict(MAP_FILE_STEMS, anisotropy_rotation=exr.ROTATION_STEM)
-        members += [(f"{stems[name]}.exr", _exr_bytes(folder, lambda path, image=image: exr.write_exr(path, image)))
-                    for name, image in exr.map_exr_images(full, normal_convention=normal_convention).items()]
-        members += [(f"{name}.exr", _exr_bytes(folder, lambda path, image=image: exr.write_exr(path, image)))
-                    for name, image in images.items()]
-    members.append((MANIFEST_NAME, (folder / MANIFEST_NAME).read_bytes))
-    return members
+        data.update({map_file_name(name, "exr"): exr_data(image)
+                     for name, image in exr.map_exr_images(full, normal_convention=normal_convention).items()})
+        data.update({file_name("extra_image_exr", extra=name): exr_data(image) for name, image in images.items()})
+    data[MANIFEST_NAME] = (folder / MANIFEST_NAME).read_bytes
+    return [(name, data[name]) for name in full_zip_members(names)]
 
 
 def _exr_bytes(folder, write):
@@ -275,9 +292,9 @@ def _write_extras(folder, images, results, written, *, formats, normal_conventio
     """Write auxiliary images and sub-results; returns their manifest entries."""
     entries = {}
     for name, image in images.items():
-        paths = [png.write_png(folder / f"{name}.png", np.clip(image, 0.0, 1.0), bits=16)]
+        paths = [png.write_png(folder / file_name("extra_image_png", extra=name), np.clip(image, 0.0, 1.0), bits=16)]
         if want_exr:
-            paths.append(exr.write_exr(folder / f"{name}.exr", image))
+            paths.append(exr.write_exr(folder / file_name("extra_image_exr", extra=name), image))
         written.update({p.name: p for p in paths})
         entries[name] = {"files": [p.name for p in paths], "min": float(image.min()), "max": float(image.max())}
     for name, result in results.items():
@@ -290,8 +307,11 @@ def _write_extras(folder, images, results, written, *, formats, normal_conventio
 
 
 def _check_extra_name(name):
-    if not (isinstance(name, str) and name.isidentifier() and name not in _CORE_MAPS):
-        raise ValueError(f"extra names must be plain identifiers other than the map names, got {name!r}")
+    """ValueError unless ``name`` is an identifier whose files are no other row of :data:`RESULT_FILES`."""
+    if not (isinstance(name, str) and name.isidentifier() and name not in _CORE_MAPS
+            and describe(file_name("extra_image_png", extra=name)).role == "extra_image"):
+        raise ValueError(f"extra names must be plain identifiers other than the map names and result files, "
+                         f"got {name!r}")
 
 
 def read_maps(folder, *, normal_convention=None):
@@ -330,7 +350,7 @@ def read_maps(folder, *, normal_convention=None):
     check_convention(normal_convention)
     maps = exr.read_map_exrs(folder, normal_convention=normal_convention)
     need_png = not set(_CORE_MAPS) <= set(maps) or (
-        (folder / "anisotropy.png").is_file() and "anisotropy" not in maps)
+        (folder / map_file_name("anisotropy", "png")).is_file() and "anisotropy" not in maps)
     if need_png:
         maps = {**png.read_map_pngs(folder, normal_convention=normal_convention), **maps}
     metadata = {}
@@ -365,8 +385,8 @@ def _map_entries(svbrdf, pngs, exrs, bits, normal_convention, written):
     for name, path in pngs.items():
         files = [{"path": path.name, "format": "png", "encoding": png_encoding[name],
                   "channels": channels.get(name, "RGB"), "bits": bits}]
-        if name == "normal" and "normal_opengl.png" in written:
-            files.append({"path": "normal_opengl.png", "format": "png", "encoding": "normal_opengl",
+        if name == "normal" and file_name("normal_opengl_png") in written:
+            files.append({"path": file_name("normal_opengl_png"), "format": "png", "encoding": "normal_opengl",
                           "channels": "RGB", "bits": bits})
         entries[name] = {"files": files, "clipped_fraction": _clipped(svbrdf, name)}
     for name, path in exrs.items():

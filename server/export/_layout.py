@@ -1,7 +1,7 @@
 """Texture layouts: how each SVBRDF map becomes image channels, and back.
 
 Conventions (docs/conventions.md), stated once here and shared by the PNG, EXR
-and glTF writers:
+and glTF writers (the files they go to: :mod:`server.export._files`):
 
 - **Colour maps** (``diffuse``, ``specular``): RGB. Integer images are
   sRGB-encoded (the curve of :mod:`server.capture`); float images are linear.
@@ -44,19 +44,6 @@ from server.capture import linear_to_srgb, srgb_to_linear
 
 NORMAL_CONVENTIONS = ("opengl", "directx")
 """Tangent-space normal conventions: +Y up (OpenGL) or +Y down (DirectX)."""
-
-MAP_FILE_STEMS = {
-    "diffuse": "diffuse",
-    "specular": "specular",
-    "roughness": "roughness",
-    "normal": "normal",
-    "anisotropy": "anisotropy",
-}
-"""File stem of each map image (anisotropy.* holds strength and rotation)."""
-
-METALLIC_ROUGHNESS_STEM = "metallicRoughness"
-"""File stem of the glTF metallic-roughness texture."""
-
 
 def check_convention(normal_convention):
     """Return ``normal_convention`` if it is one of :data:`NORMAL_CONVENTIONS`, else raise ValueError."""

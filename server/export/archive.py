@@ -1,7 +1,8 @@
 """``result.zip`` and ``result_full.zip``: result files in one archive.
 
-Members are stored flat under their names relative to the folder, in the
-order given, with a fixed timestamp so the same files give the same archive
+Which files each archive holds is the table's (``in_zip``, ``in_full_zip``
+of :data:`server.export.RESULT_FILES`). Members are stored under their names
+relative to the folder, in the order given, with a fixed timestamp so the same files give the same archive
 bytes. PNG, EXR and GLB members are stored as they are (their data is
 compressed already; deflating it again saves about 1 % for seconds of
 CPU); the others (JSON, glTF, bin) are deflated.
@@ -20,8 +21,12 @@ from __future__ import annotations
 import pathlib
 import zipfile
 
-ZIP_NAME = "result.zip"
-FULL_ZIP_NAME = "result_full.zip"
+from ._files import file_name
+
+ZIP_NAME = file_name("zip")
+"""The archive of the result folder (the ``zip`` row of :data:`server.export.RESULT_FILES`)."""
+
+FULL_ZIP_NAME = file_name("zip_full")
 """The archive of the maps at the photo's own resolution (export option ``full_resolution``)."""
 
 _EPOCH = (1980, 1, 1, 0, 0, 0)

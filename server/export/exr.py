@@ -2,7 +2,7 @@
 
 One 32-bit float, ZIP-compressed scanline file per map, with the channel
 layouts of the PNGs (:mod:`server.export._layout`) but no sRGB curve and no
-quantisation:
+quantisation (names from :data:`server.export.RESULT_FILES`):
 
 ==========================  ========  =========================================
 file                        channels  content
@@ -36,10 +36,8 @@ import pathlib
 import numpy as np
 import OpenEXR
 
-from ._layout import MAP_FILE_STEMS, check_convention, decode_anisotropy, decode_normal, encode_anisotropy
-
-ROTATION_STEM = "anisotropy_rotation"
-"""File stem of the exact anisotropy angle."""
+from ._files import map_file_name
+from ._layout import check_convention, decode_anisotropy, decode_normal, encode_anisotropy
 
 _HEADER = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
 
@@ -104,8 +102,7 @@ def write_map_exrs(svbrdf, folder, *, normal_convention="opengl"):
         only when anisotropic.
     """
     folder = pathlib.Path(folder)
-    stems = dict(MAP_FILE_STEMS, anisotropy_rotation=ROTATION_STEM)
-    return {name: write_exr(folder / f"{stems[name]}.exr", image)
+    return {name: write_exr(folder / map_file_name(name, "exr"), image)
             for name, image in map_exr_images(svbrdf, normal_convention=normal_convention).items()}
 
 
@@ -117,7 +114,7 @@ def map_exr_images(svbrdf, *, normal_convention="opengl"):
     dict
         ``diffuse``, ``specular``, ``roughness``, ``normal`` and, when
         anisotropic, ``anisotropy`` and ``anisotropy_rotation``; the file
-        stems are :data:`MAP_FILE_STEMS` and :data:`ROTATION_STEM`.
+        names are :func:`server.export.map_file_name` ``(name, "exr")``.
     """
     check_convention(normal_convention)
     normal = svbrdf.normal.copy()
@@ -149,15 +146,14 @@ def read_map_exrs(folder, *, normal_convention="opengl"):
     """
     check_convention(normal_convention)
     folder = pathlib.Path(folder)
-    path = lambda stem: folder / f"{stem}.exr"
-    maps = {name: read_exr(path(MAP_FILE_STEMS[name]))
-            for name in ("diffuse", "specular", "roughness") if path(MAP_FILE_STEMS[name]).is_file()}
+    path = lambda name: folder / map_file_name(name, "exr")
+    maps = {name: read_exr(path(name)) for name in ("diffuse", "specular", "roughness") if path(name).is_file()}
     if path("normal").is_file():
         maps["normal"] = decode_normal(read_exr(path("normal")), normal_convention)
-    if path(MAP_FILE_STEMS["anisotropy"]).is_file():
-        anisotropy = read_exr(path(MAP_FILE_STEMS["anisotropy"]))
+    if path("anisotropy").is_file():
+        anisotropy = read_exr(path("anisotropy"))
         maps["anisotropy"] = np.ascontiguousarray(anisotropy[..., 2])
-        maps["anisotropy_rotation"] = (read_exr(path(ROTATION_STEM)) if path(ROTATION_STEM).is_file()
+        maps["anisotropy_rotation"] = (read_exr(path("anisotropy_rotation")) if path("anisotropy_rotation").is_file()
                                        else decode_anisotropy(anisotropy)[1])
     return maps
 

@@ -84,6 +84,8 @@ import pygltflib
 
 import server
 
+from ._files import file_name
+
 GLTF_IOR = 1.5
 """The ior written to KHR_materials_ior (the glTF default)."""
 
@@ -125,7 +127,9 @@ def quad_vertices(shape):
 
 
 def write_gltf(folder, shape, textures, *, tileable=False, name="material"):
-    """Write ``<name>.gltf`` and ``<name>.bin`` referencing texture files in ``folder``.
+    """Write ``material.gltf`` and ``material.bin`` referencing texture files in ``folder``.
+
+    The file names are the ``gltf`` and ``gltf_bin`` rows of :data:`server.export.RESULT_FILES`.
 
     Parameters
     ----------
@@ -140,7 +144,7 @@ def write_gltf(folder, shape, textures, *, tileable=False, name="material"):
     tileable : bool
         Sampler wrap mode: REPEAT for tileable maps, else CLAMP_TO_EDGE.
     name : str
-        File stem.
+        Node, mesh and material name.
 
     Returns
     -------
@@ -158,13 +162,13 @@ def write_gltf(folder, shape, textures, *, tileable=False, name="material"):
         if not (folder / uri).is_file():
             raise ValueError(f"textures[{role!r}] = {uri!r} does not exist in {folder}")
     blob, accessors, views = _geometry(quad_vertices(shape))
-    bin_path = folder / f"{name}.bin"
+    bin_path = folder / file_name("gltf_bin")
     bin_path.write_bytes(blob)
     roles = [r for r in TEXTURE_ROLES if r in textures]
     images = [pygltflib.Image(uri=textures[r], mimeType=pygltflib.IMAGEPNG, name=r) for r in roles]
     gltf = _document(shape, roles, images, accessors, views, pygltflib.Buffer(uri=bin_path.name, byteLength=len(blob)),
                      tileable=tileable, name=name)
-    gltf_path = folder / f"{name}.gltf"
+    gltf_path = folder / file_name("gltf")
     gltf_path.write_text(gltf.to_json(indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return {"gltf": gltf_path, "bin": bin_path}
 

@@ -1,6 +1,7 @@
 """PNG map files: 8- or 16-bit, in the layouts of :mod:`server.export._layout`.
 
-Files written by :func:`write_map_pngs` (docs/conventions.md, "Result files"):
+Files written by :func:`write_map_pngs` (docs/conventions.md, "Result files";
+their names come from :data:`server.export.RESULT_FILES`):
 
 =========================  ========  ===========================================
 file                       channels  encoding
@@ -36,9 +37,10 @@ import pathlib
 import cv2
 import numpy as np
 
+from ._files import file_name, map_file_name
 from ._layout import (
-    METALLIC_ROUGHNESS_STEM, MAP_FILE_STEMS, check_convention, decode_anisotropy, decode_color,
-    decode_normal, encode_anisotropy, encode_color, encode_metallic_roughness, encode_normal, unit_float,
+    check_convention, decode_anisotropy, decode_color, decode_normal, encode_anisotropy, encode_color,
+    encode_metallic_roughness, encode_normal, unit_float,
 )
 
 PNG_BITS = (8, 16)
@@ -145,7 +147,7 @@ def write_map_pngs(svbrdf, folder, *, bits=16, normal_convention="opengl"):
         Map name -> written Path (``anisotropy`` only when anisotropic).
     """
     folder = pathlib.Path(folder)
-    return {name: write_png(folder / f"{MAP_FILE_STEMS[name]}.png", image, bits=bits)
+    return {name: write_png(folder / map_file_name(name, "png"), image, bits=bits)
             for name, image in map_images(svbrdf, normal_convention=normal_convention).items()}
 
 
@@ -178,7 +180,7 @@ def write_normal_png(svbrdf, path, *, bits=16, normal_convention="opengl"):
 
 def write_metallic_roughness_png(svbrdf, folder, *, bits=16):
     """Write ``metallicRoughness.png`` (R = 1, G = roughness, B = 0) into ``folder``; return the Path."""
-    return write_png(pathlib.Path(folder) / f"{METALLIC_ROUGHNESS_STEM}.png",
+    return write_png(pathlib.Path(folder) / file_name("metallic_roughness_png"),
                      encode_metallic_roughness(svbrdf.roughness), bits=bits)
 
 
@@ -202,18 +204,18 @@ def read_map_pngs(folder, *, normal_convention="opengl"):
     """
     check_convention(normal_convention)
     folder = pathlib.Path(folder)
-    required = [s for n, s in MAP_FILE_STEMS.items() if n != "anisotropy"]
-    missing = [s for s in required if not (folder / f"{s}.png").is_file()]
+    required = [map_file_name(name, "png") for name in ("diffuse", "specular", "roughness", "normal")]
+    missing = [name for name in required if not (folder / name).is_file()]
     if missing:
-        raise ValueError(f"folder {folder} lacks {', '.join(s + '.png' for s in missing)}")
-    read = lambda name: read_png(folder / f"{MAP_FILE_STEMS[name]}.png")
+        raise ValueError(f"folder {folder} lacks {', '.join(missing)}")
+    read = lambda name: read_png(folder / map_file_name(name, "png"))
     maps = {
         "diffuse": decode_color(_rgb(read("diffuse"), "diffuse"), srgb=True),
         "specular": decode_color(_rgb(read("specular"), "specular"), srgb=True),
         "roughness": unit_float(_grey(read("roughness"))),
         "normal": decode_normal(_rgb(read("normal"), "normal"), normal_convention),
     }
-    if (folder / f"{MAP_FILE_STEMS['anisotropy']}.png").is_file():
+    if (folder / map_file_name("anisotropy", "png")).is_file():
         strength, rotation = decode_anisotropy(_rgb(read("anisotropy"), "anisotropy"))
         maps["anisotropy"], maps["anisotropy_rotation"] = strength, rotation
     return maps
@@ -221,7 +223,7 @@ def read_map_pngs(folder, *, normal_convention="opengl"):
 
 def _rgb(codes, name):
     if codes.ndim != 3:
-        raise ValueError(f"{name}.png must be an RGB image, got shape {codes.shape}")
+        raise ValueError(f"{map_file_name(name, 'png')} must be an RGB image, got shape {codes.shape}")
     return codes
 
 

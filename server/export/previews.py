@@ -47,6 +47,7 @@ import numpy as np
 from server.capture import linear_to_srgb, luminance, srgb_to_linear
 from server.material import Camera, PointLight, flash_light, render
 
+from ._files import file_name
 from ._layout import encode_anisotropy, encode_color, encode_normal
 from ._size import reduced
 from .png import quantise, write_png
@@ -189,13 +190,14 @@ def write_previews(svbrdf, folder, *, photo=None, camera=None, max_side=PREVIEW_
     Returns
     -------
     dict
-        ``{"preview_relight": Path, "preview_maps": Path}``.
+        ``{"preview_relight": Path, "preview_maps": Path}``, keyed by their rows of
+        :data:`server.export.RESULT_FILES`.
     """
     folder = pathlib.Path(folder)
     images = {"preview_relight": relight_strip(svbrdf, photo=photo, camera=camera, max_side=max_side),
               "preview_maps": maps_sheet(svbrdf, max_side=max_side)}
-    return {name: write_png(folder / f"{name}.png", image / np.float32(255), bits=8)
-            for name, image in images.items()}
+    return {key: write_png(folder / file_name(key), image / np.float32(255), bits=8)
+            for key, image in images.items()}
 
 
 def viewer_texture(source, target, *, max_side=1024):

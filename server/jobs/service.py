@@ -8,7 +8,8 @@ owns the job store, the Huey queue and the data directory::
     <data_dir>/jobs/<id>/flash.jpg   the uploaded photos, under server-chosen names
     <data_dir>/jobs/<id>/session/    or an uploaded rig session (manifest and photos/)
     <data_dir>/jobs/<id>/result/     the result folder (server.export layout), once done: maps at
-                                     2048 px, material.glb, result.zip (and result_full.zip)
+                                     2048 px, material.glb, result.zip (and result_full.zip);
+                                     what each file is: server.export.RESULT_FILES
     <data_dir>/jobs/<id>/textures/   8-bit viewer copies and thumbnails of the maps, made on request
 
 A job keeps nothing else: the scratch folder of a run becomes ``result/``,
@@ -39,6 +40,8 @@ import shutil
 import threading
 from pathlib import Path
 
+from server.export import describe, file_name, in_table_order, map_file_name, map_names
+from server.export import downloads as download_files
 from server.export.previews import viewer_texture
 
 from . import janitor, run, submit
@@ -52,15 +55,32 @@ __all__ = ["Jobs", "ID_PATTERN", "TEXTURE_MAPS", "DOWNLOADS"]
 ID_PATTERN = re.compile(r"[A-Za-z0-9_-]{24}")
 """Job ids: 24 URL-safe characters from :func:`secrets.token_urlsafe` (144 random bits)."""
 
-TEXTURE_MAPS = ("diffuse", "specular", "roughness", "normal", "anisotropy", "confidence")
-"""Maps :meth:`Jobs.texture` serves as viewer textures (and the confidence map, white = trusted)."""
+TEXTURE_MAPS = map_names("png")
+"""Maps :meth:`Jobs.texture` serves as viewer textures: those with a PNG in :data:`server.export.RESULT_FILES`.
 
-DOWNLOADS = (
-    ("material.glb", "3D material (.glb) for Blender and glTF viewers"),
-    ("result.zip", "All maps as PNG files (.zip)"),
-    ("result_full.zip", "All maps at the photo's full resolution (.zip)"),
-)
-"""The downloads of a succeeded job, in the order offered (the first is the one-tap download): file, label."""
+It serves the result's extra images too (e.g. ``confidence``, white = trusted)."""
+
+DOWNLOADS = tuple((row.name, row.label) for row in download_files())
+"""The downloads of a succeeded job, in the order offered (the first is the one-tap download): file, label.
+
+The rows of :data:`server.export.RESULT_FILES` marked ``download``."""
+
+
+def _texture_source(name):
+    """The result file a viewer texture ``name`` is made from (:meth:`Jobs.texture`), or None.
+
+    A map of :data:`TEXTURE_MAPS` comes from its PNG (``diffuse`` ->
+    ``diffuse.png``), an extra image from its PNG (``confidence`` ->
+    ``confidence.png``); names are resolved through
+    :data:`server.export.RESULT_FILES`.
+    """
+    if name in TEXTURE_MAPS:
+        return map_file_name(name, "png")
+    if isinstance(name, str) and name.isidentifier():
+        extra = file_name("extra_image_png", extra=name)
+        info = describe(extra)
+        return extra if info is not None and info.role == "extra_image" else None
+    return None
 
 
 class Jobs:
@@ -204,14 +224,46 @@ class Jobs:
         Returns
         -------
         list of dict
-            ``{"name", "label", "bytes"}`` for each download file the result
-            holds (empty unless the job succeeded).
+            ``{"name", "label", "bytes", "key", "role"}`` for each download
+            file the result holds (empty unless the job succeeded); ``key``
+            and ``role`` are its row's in :data:`server.export.RESULT_FILES`.
         """
         out = []
-        for name, label in DOWNLOADS:
-            path = self.result_file(record, name)
+        for row in download_files():
+            path = self.result_file(record, row.name)
             if path is not None:
-                out.append({"name": name, "label": label, "bytes": path.stat().st_size})
+                out.append({"name": row.name, "label": row.label, "bytes": path.stat().st_size,
+                            "key": row.key, "role": row.role})
+        return out
+
+    def result_files(self, record):
+        """The files of a succeeded job's result, described by :data:`server.export.RESULT_FILES`.
+
+        Returns
+        -------
+        list of dict
+            For each file the result holds, in table order
+            (:func:`server.export.in_table_order`: maps, glTF, previews,
+            extras, manifest, archives): ``name`` (relative to the result),
+            ``bytes``, and from :func:`server.export.describe` ``key``,
+            ``role``, ``label``, ``type`` (media type), ``map`` (the SVBRDF
+            map of a map file, else None) and ``extra`` (the extra image or
+            sub-result it belongs to, else None). A name the table does not
+            know (a result of an older version) has role, key, map and extra
+            None, its name as label and type ``application/octet-stream``.
+            Empty unless the job succeeded.
+        """
+        out = []
+        for name in in_table_order(record["files"]):
+            path = self.result_file(record, name)
+            if path is None:
+                continue
+            info = describe(name)
+            out.append({"name": name, "bytes": path.stat().st_size,
+                        "key": info.key if info else None, "role": info.role if info else None,
+                        "label": info.label if info else name,
+                        "type": info.media_type if info else "application/octet-stream",
+                        "map": info.map if info else None, "extra": info.extra if info else None})
         return out
 
     def disk_bytes(self, job_id):
@@ -220,14 +272,15 @@ class Jobs:
         return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
 
     def texture(self, record, name, *, max_side=1024):
-        """An 8-bit PNG of a result map, long side at most ``max_side``, for viewers on phones.
+        """An 8-bit PNG of a result map or extra image, long side at most ``max_side``, for viewers on phones.
 
-        Made from ``<name>.png`` on first request (:func:`server.export.previews.viewer_texture`)
-        and kept beside the result (``textures/``). None if the job has no such map.
+        ``name`` is a map of :data:`TEXTURE_MAPS` or the name of an extra
+        image (``confidence``); the texture is made from that PNG of the
+        result on first request (:func:`server.export.previews.viewer_texture`)
+        and kept beside the result (``textures/``). None if the job has no
+        such map or image.
         """
-        if name not in TEXTURE_MAPS:
-            return None
-        source = self.result_file(record, f"{name}.png")
+        source = self.result_file(record, _texture_source(name)) if isinstance(name, str) else None
         if source is None:
             return None
         target = self.jobs_dir / record["id"] / "textures" / f"{name}-{max_side}.png"

@@ -7,15 +7,17 @@ POST     /jobs                       multipart capture -> 202, ``Location``
 GET      /jobs/{id}                  state, stage, progress, warnings, links
 DELETE   /jobs/{id}                  204; stops a running job, removes its files
 GET      /jobs/{id}/events           server-sent events: the job at each change
-GET      /jobs/{id}/files            the result files (once succeeded)
+GET      /jobs/{id}/files            the result files (once succeeded), with their roles and labels
 GET      /jobs/{id}/files/{name}     one result file (maps, glTF, previews)
-GET      /jobs/{id}/textures/{map}   a map as a small 8-bit PNG (viewer; also ``confidence``)
+GET      /jobs/{id}/textures/{map}   a map as a small 8-bit PNG (viewer; also extra images: ``confidence``)
 GET      /jobs/{id}/thumbnails/{map} a map as a thumbnail (long side ``THUMBNAIL_MAX_SIDE``)
 GET      /jobs/{id}/result.zip       the maps at the default size (2048 px long side) as a download
 =======  ==========================  ===============================================
 
 Views stay thin: parse the request, call :class:`server.jobs.Jobs`, shape the
-answer (:func:`job_view`). Rig sessions are created by ``POST /rig-sessions``
+answer (:func:`job_view`). What each result file is, and so every file
+name, link and URL of a job, comes from :data:`server.export.RESULT_FILES`.
+Rig sessions are created by ``POST /rig-sessions``
 (:mod:`.rig_api`) and are jobs of this resource like any other.
 """
 
@@ -23,11 +25,11 @@ from __future__ import annotations
 
 import datetime
 import json
-import mimetypes
 import time
 
 from flask import Blueprint, Response, current_app, request, send_file, stream_with_context, url_for
 
+from server.export import describe, file_name
 from server.jobs import FINAL_STATES, TEXTURE_MAPS, eta_s, stage_label
 from server.methods import METHODS
 
@@ -60,8 +62,43 @@ def _token_query():
     return {"access_token": token} if token else {}
 
 
-_MAP_STEMS = tuple(name for name in TEXTURE_MAPS if name != "confidence")
-"""The maps the viewer and the thumbnails show (the confidence map is an overlay, ``links.confidence``)."""
+CONFIDENCE = "confidence"
+"""The extra image a viewer overlays on the maps (white = trusted): ``links.confidence``."""
+
+_LINKED_ROLES = ("preview", "manifest")
+"""Roles of the result files that get a link of their own (``links.<key>``), beside the downloads."""
+
+
+def file_entries(record):
+    """The result files of a succeeded job as the API lists them (``files`` of the job and of ``/files``).
+
+    Each entry is :meth:`server.jobs.Jobs.result_files`'s (``name``, ``bytes``,
+    ``key``, ``role``, ``label``, ``type``, ``map``, ``extra``, from
+    :data:`server.export.RESULT_FILES`) with its ``url``; a map's PNG and an
+    extra image's PNG at the top of the result also have ``texture`` and
+    ``thumbnail``, the URLs of its small 8-bit copies.
+    """
+    q = _token_query()
+    job_id = record["id"]
+    entries = _jobs().result_files(record)
+    for entry in entries:
+        entry["url"] = url_for("jobs.get_file", job_id=job_id, name=entry["name"], **q)
+        small = _texture_name(entry)
+        if small is not None:
+            entry["texture"] = url_for("jobs.get_texture", job_id=job_id, name=small, **q)
+            entry["thumbnail"] = url_for("jobs.get_thumbnail", job_id=job_id, name=small, **q)
+    return entries
+
+
+def _texture_name(entry):
+    """The ``/textures/{name}`` name of a file entry, or None for a file without a viewer texture."""
+    if entry["type"] != "image/png":
+        return None
+    if entry["role"] == "map" and entry["map"] in TEXTURE_MAPS:
+        return entry["map"]
+    if entry["role"] == "extra_image":
+        return entry["extra"]
+    return None
 
 
 def job_view(record):
@@ -69,9 +106,11 @@ def job_view(record):
 
     ``PUBLIC_FIELDS``, times, inputs without file names, ``stage_label``
     (the stage in plain words) and ``eta_s`` (seconds left, or None); once
-    succeeded also ``downloads`` (name, label, bytes, url; the first is
-    the one-tap ``material.glb``), ``tiled`` (the maps are a tile to repeat)
-    and the result's links.
+    succeeded also ``files`` (:func:`file_entries`: every result file with
+    its role, label, media type and URLs), ``downloads`` (name, label,
+    bytes, url, key, role; the first is the one-tap ``material.glb``),
+    ``tiled`` (the maps are a tile to repeat) and the result's links, all
+    made from :data:`server.export.RESULT_FILES`.
     """
     view = {k: record[k] for k in PUBLIC_FIELDS}
     view["stage_label"] = stage_label(record)
@@ -84,29 +123,27 @@ def job_view(record):
     links = {"self": url_for("jobs.get_job", job_id=job_id),
              "events": url_for("jobs.job_events", job_id=job_id, **q)}
     if record["state"] == "succeeded":
-        files = set(record["files"])
+        files = file_entries(record)
         links["files"] = url_for("jobs.list_files", job_id=job_id)
-        links["zip"] = url_for("jobs.result_zip", job_id=job_id, **q)
-        for key, name in (("glb", "material.glb"), ("zip_full", "result_full.zip"), ("manifest", "svbrdf.json"),
-                          ("preview_relight", "preview_relight.png"), ("preview_maps", "preview_maps.png")):
-            if name in files:
-                links[key] = url_for("jobs.get_file", job_id=job_id, name=name, **q)
-        links["textures"] = {stem: url_for("jobs.get_texture", job_id=job_id, name=stem, **q)
-                             for stem in _MAP_STEMS if f"{stem}.png" in files}
-        links["thumbnails"] = {stem: url_for("jobs.get_thumbnail", job_id=job_id, name=stem, **q)
-                               for stem in _MAP_STEMS if f"{stem}.png" in files}
-        if "confidence.png" in files:
-            links["confidence"] = url_for("jobs.get_texture", job_id=job_id, name="confidence", **q)
         downloads = _jobs().downloads(record)
+        download_keys = {entry["key"] for entry in downloads}
+        for entry in files:
+            if entry["key"] in download_keys or (entry["role"] in _LINKED_ROLES and entry["extra"] is None):
+                links[entry["key"]] = entry["url"]
+        links["zip"] = url_for("jobs.result_zip", job_id=job_id, **q)
+        pngs = [entry for entry in files if entry["type"] == "image/png" and entry["extra"] is None]
+        links["textures"] = {e["map"]: e["texture"] for e in pngs if e["role"] == "map" and "texture" in e}
+        links["thumbnails"] = {e["map"]: e["thumbnail"] for e in pngs if e["role"] == "map" and "thumbnail" in e}
+        confidence = [e for e in files if e["role"] == "extra_image" and e["extra"] == CONFIDENCE and "texture" in e]
+        if confidence:
+            links["confidence"] = confidence[0]["texture"]
         for entry in downloads:
-            entry["url"] = (links["zip"] if entry["name"] == "result.zip"
-                            else url_for("jobs.get_file", job_id=job_id, name=entry["name"], **q))
+            entry["url"] = links[entry["key"]]
+        view["files"] = files
         view["downloads"] = downloads
         spec = METHODS.get(record["method"])
         view["tiled"] = spec is not None and spec.kind == "tile"
-        links["maps"] = {stem: url_for("jobs.get_file", job_id=job_id, name=f"{stem}.png", **q)
-                         for stem in ("diffuse", "specular", "roughness", "normal", "anisotropy",
-                                      "metallicRoughness") if f"{stem}.png" in files}
+        links["maps"] = {e["name"].rsplit(".", 1)[0]: e["url"] for e in pngs if e["role"] in ("map", "texture")}
     view["links"] = links
     return view
 
@@ -239,38 +276,20 @@ def _succeeded(job_id):
 
 @bp.get("/<job_id>/files")
 def list_files(job_id):
-    """The result files of a succeeded job: name, size, media type, URL."""
-    record = _succeeded(job_id)
-    jobs = _jobs()
-    q = _token_query()
-    files = []
-    for name in record["files"]:
-        path = jobs.result_file(record, name)
-        if path is not None:
-            files.append({"name": name, "bytes": path.stat().st_size, "type": _media_type(name),
-                          "url": url_for("jobs.get_file", job_id=job_id, name=name, **q)})
-    return {"id": job_id, "files": files}
-
-
-def _media_type(name):
-    if name.endswith(".gltf"):
-        return "model/gltf+json"
-    if name.endswith(".glb"):
-        return "model/gltf-binary"
-    if name.endswith(".exr"):
-        return "image/x-exr"
-    return mimetypes.guess_type(name)[0] or "application/octet-stream"
+    """The result files of a succeeded job: name, size, media type, URL, role and label (:func:`file_entries`)."""
+    return {"id": job_id, "files": file_entries(_succeeded(job_id))}
 
 
 @bp.get("/<job_id>/files/<path:name>")
 def get_file(job_id, name):
-    """One result file, by the name the result lists."""
+    """One result file, by the name the result lists; downloads (``.glb``, zips) as attachments."""
     record = _succeeded(job_id)
     path = _jobs().result_file(record, name)
     if path is None:
         api_error(404, "file_not_found", f"This job's result has no file {name!r}; see its 'files' list.")
-    return send_file(path, mimetype=_media_type(name), max_age=3600, conditional=True,
-                     as_attachment=name.endswith((".glb", ".zip")))
+    info = describe(name)
+    return send_file(path, mimetype=info.media_type if info else "application/octet-stream", max_age=3600,
+                     conditional=True, as_attachment=info is not None and info.download)
 
 
 def _small_map(job_id, name, max_side):
@@ -278,8 +297,8 @@ def _small_map(job_id, name, max_side):
     record = _succeeded(job_id)
     path = _jobs().texture(record, name, max_side=max_side)
     if path is None:
-        api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: "
-                                         f"{', '.join(m for m in TEXTURE_MAPS if f'{m}.png' in record['files'])}.")
+        names = [entry["map"] or entry["extra"] for entry in file_entries(record) if "texture" in entry]
+        api_error(404, "file_not_found", f"This job's result has no {name!r} map; maps: {', '.join(names)}.")
     return send_file(path, mimetype="image/png", max_age=3600, conditional=True)
 
 
@@ -299,7 +318,7 @@ def get_thumbnail(job_id, name):
 def result_zip(job_id):
     """Every result file in one zip, as a download."""
     record = _succeeded(job_id)
-    path = _jobs().result_file(record, "result.zip")
+    path = _jobs().result_file(record, file_name("zip"))
     if path is None:
         api_error(404, "file_not_found", "This job's result has no zip archive.")
     return send_file(path, mimetype="application/zip", as_attachment=True,

@@ -7,6 +7,7 @@ route is in it and fuzzes the server against it (schemathesis).
 from __future__ import annotations
 
 from server import __version__
+from server.export import ROLES
 from server.jobs import TEXTURE_MAPS, Settings
 
 _NULLABLE_STRING = {"type": "string", "nullable": True}
@@ -78,9 +79,16 @@ _SCHEMAS = {
             "downloads": {"type": "array", "description": "Succeeded jobs: the downloads, the one-tap "
                                                           "`material.glb` first, then `result.zip`, then "
                                                           "`result_full.zip` when full resolution was asked for.",
-                          "items": {"type": "object", "required": ["name", "label", "bytes", "url"],
+                          "items": {"type": "object", "required": ["name", "label", "bytes", "url", "key", "role"],
                                     "properties": {"name": {"type": "string"}, "label": {"type": "string"},
-                                                   "bytes": {"type": "integer"}, "url": {"type": "string"}}}},
+                                                   "bytes": {"type": "integer"}, "url": {"type": "string"},
+                                                   "key": {"type": "string", "description": "The file's row of "
+                                                           "the table of result files (`glb`, `zip`, "
+                                                           "`zip_full`)."},
+                                                   "role": {"type": "string", "enum": list(ROLES)}}}},
+            "files": {"type": "array", "items": {"$ref": "#/components/schemas/ResultFile"},
+                      "description": "Succeeded jobs: every result file with its role, label, media type and "
+                                     "URLs (as GET /jobs/{job_id}/files lists them)."},
             "detail": {"type": "object", "nullable": True, "additionalProperties": True},
             "warnings": {"type": "array", "items": {"$ref": "#/components/schemas/Issue"}},
             "timings": {"type": "object", "additionalProperties": {"type": "number"}},
@@ -104,8 +112,11 @@ _SCHEMAS = {
                 "confidence": {"type": "string", "description": "The confidence map as a grey 8-bit PNG on "
                                                                 "the textures' pixel grid (white = trusted), "
                                                                 "where the method wrote one."},
-                "maps": {"type": "object", "additionalProperties": {"type": "string"}},
-                "textures": {"type": "object", "additionalProperties": {"type": "string"}},
+                "maps": {"type": "object", "additionalProperties": {"type": "string"},
+                         "description": "File stem -> URL of each map and glTF texture PNG (`diffuse`, ..., "
+                                        "`metallicRoughness`)."},
+                "textures": {"type": "object", "additionalProperties": {"type": "string"},
+                             "description": "Map -> its small 8-bit copy for viewers."},
                 "thumbnails": {"type": "object", "additionalProperties": {"type": "string"},
                                "description": "Each map as a PNG of at most THUMBNAIL_MAX_SIDE (256) px."}}},
         },
@@ -140,12 +151,37 @@ _SCHEMAS = {
         "properties": {"code": {"type": "string"}, "message": {"type": "string"}, "value": _NULLABLE_NUMBER,
                        "threshold": _NULLABLE_NUMBER},
     },
+    "ResultFile": {
+        "type": "object", "required": ["name", "bytes", "type", "url", "key", "role", "label"],
+        "description": "A file of a job's result, described by the export's table of result files "
+                       "(server.export.RESULT_FILES).",
+        "properties": {
+            "name": {"type": "string", "description": "Path relative to the result, e.g. `diffuse.png`, "
+                                                      "`master_tile/normal.png`."},
+            "bytes": {"type": "integer"},
+            "type": {"type": "string", "description": "Media type, e.g. `image/png`, `model/gltf-binary`."},
+            "url": {"type": "string", "description": "The file (GET /jobs/{job_id}/files/{name})."},
+            "key": {**_NULLABLE_STRING, "description": "The file's row of the table, e.g. `diffuse_png`, `glb`, "
+                                                       "`extra_image_png`; null for a file it does not know."},
+            "role": {"type": "string", "nullable": True, "enum": [*ROLES, None],
+                     "description": "What the file is: `map` (one SVBRDF map), `texture` (a map re-encoded "
+                                    "for the glTF), `model` (glTF), `preview`, `extra_image` (a method's "
+                                    "per-pixel image, e.g. the confidence map), `extra_result` (a file of a "
+                                    "sub-result folder, e.g. `master_tile/`), `manifest`, `archive`."},
+            "label": {"type": "string", "description": "What the file is, in words for people."},
+            "map": {**_NULLABLE_STRING, "description": "Map files: the SVBRDF map (`diffuse`, `specular`, "
+                                                       "`roughness`, `normal`, `anisotropy`, "
+                                                       "`anisotropy_rotation`)."},
+            "extra": {**_NULLABLE_STRING, "description": "The extra image or sub-result the file belongs to."},
+            "texture": {"type": "string", "description": "Map and extra-image PNGs: the small 8-bit copy for "
+                                                         "viewers (GET /jobs/{job_id}/textures/{name})."},
+            "thumbnail": {"type": "string", "description": "Map and extra-image PNGs: the thumbnail."},
+        },
+    },
     "FileList": {
         "type": "object", "required": ["id", "files"],
-        "properties": {"id": {"type": "string"}, "files": {"type": "array", "items": {
-            "type": "object", "required": ["name", "bytes", "type", "url"],
-            "properties": {"name": {"type": "string"}, "bytes": {"type": "integer"}, "type": {"type": "string"},
-                           "url": {"type": "string"}}}}},
+        "properties": {"id": {"type": "string"},
+                       "files": {"type": "array", "items": {"$ref": "#/components/schemas/ResultFile"}}},
     },
 }
 
@@ -165,6 +201,10 @@ _TOKEN_QUERY = {"name": "access_token", "in": "query", "required": False,
                 "description": "The API token, for clients that cannot send headers (EventSource, <img>).",
                 "schema": {"type": "string"}}
 _JOB = {"$ref": "#/components/schemas/Job"}
+_TEXTURE_NAME = {"name": "name", "in": "path", "required": True,
+                 "description": f"A map ({', '.join(f'`{m}`' for m in TEXTURE_MAPS)}) or an extra image of the "
+                                "result (`confidence`, ...): the `texture` / `thumbnail` URLs of the job's `files`.",
+                 "schema": {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_]*$", "example": "diffuse"}}
 
 
 def _paths(max_bytes, session_bytes, session_texels):
@@ -327,16 +367,14 @@ def _paths(max_bytes, session_bytes, session_texels):
                         "type": "string", "format": "binary"}}}},
                         "401": unauthorized, "404": _error("No such job or file."), "409": not_finished}}},
         "/api/v1/jobs/{job_id}/textures/{name}": {
-            "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
-                                     "schema": {"type": "string", "enum": list(TEXTURE_MAPS)}}, _TOKEN_QUERY],
+            "parameters": [_JOB_ID, _TEXTURE_NAME, _TOKEN_QUERY],
             "get": {"operationId": "getTexture", "summary": "A map (or the confidence map) as a small 8-bit PNG for viewers",
                     "tags": ["results"],
                     "responses": {"200": {"description": "The PNG.", "content": {"image/png": {"schema": {
                         "type": "string", "format": "binary"}}}},
                         "401": unauthorized, "404": _error("No such job or map."), "409": not_finished}}},
         "/api/v1/jobs/{job_id}/thumbnails/{name}": {
-            "parameters": [_JOB_ID, {"name": "name", "in": "path", "required": True,
-                                     "schema": {"type": "string", "enum": list(TEXTURE_MAPS)}}, _TOKEN_QUERY],
+            "parameters": [_JOB_ID, _TEXTURE_NAME, _TOKEN_QUERY],
             "get": {"operationId": "getThumbnail", "summary": "A map as a thumbnail (8-bit PNG, long side 256)",
                     "tags": ["results"],
                     "responses": {"200": {"description": "The PNG.", "content": {"image/png": {"schema": {

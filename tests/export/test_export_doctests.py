@@ -5,7 +5,7 @@ import importlib
 
 import pytest
 
-MODULES = ["_layout", "archive", "exr", "gltf", "manifest", "png", "previews"]
+MODULES = ["_files", "_layout", "archive", "exr", "gltf", "manifest", "png", "previews"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -26,6 +26,7 @@ def test_extra_images_and_results_land_in_folder_zip_and_manifest(tmp_path):
 
 
 @pytest.mark.parametrize("images", [{"normal": np.zeros((4, 4))}, {"bad name": np.zeros((4, 4))},
+                                    {"preview_maps": np.zeros((4, 4))}, {"metallicRoughness": np.zeros((4, 4))},
                                     {"confidence": np.full((4, 4), np.nan)}, {"confidence": np.zeros((4, 4, 2))}])
 def test_bad_extras_are_rejected(tmp_path, images):
     with pytest.raises(ValueError, match="extra"):

@@ -124,6 +124,14 @@ def test_two_shot_flow_on_the_real_pipeline(page, api, tmp_path):
     for (_, text), download in zip(shown, job["downloads"]):
         assert download["bytes"] > 0 and ("kB" in text or "MB" in text), text
     assert page.is_visible("#blender-help")
+    names = page.eval_on_selector_all("#blender-help .model-name", "els => els.map(e => e.textContent)")
+    assert names == ["material.glb", "material.glb"]
+    # the map thumbnails are the job's map files, each linked to its full-size file
+    thumbnails = page.eval_on_selector_all("#maps figure", "els => els.map(e => [e.querySelector('figcaption')"
+                                                           ".textContent, e.querySelector('a').pathname])")
+    maps = [f for f in job["files"] if f["role"] == "map" and "thumbnail" in f]
+    assert thumbnails == [[f["map"], f["url"].split("?")[0]] for f in maps]
+    assert [name for name, _ in thumbnails][:4] == ["diffuse", "specular", "roughness", "normal"]
     # the confidence map as an overlay
     assert page.is_visible("#confidence-toggle")
     before = canvas_mean(page)

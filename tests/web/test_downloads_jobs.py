@@ -1,5 +1,6 @@
 """Downloads, progress words, time left and monotone progress of jobs run in process (server.jobs)."""
 
+import dataclasses
 import io
 import sys
 import time
@@ -10,6 +11,7 @@ import pygltflib
 import pytest
 from PIL import Image
 
+from server.export import ROLES, _files, describe, in_table_order
 from server.jobs import DOWNLOADS, Jobs, Settings, eta_s, stage_label
 from server.jobs.run import estimate_end
 from server.material import SVBRDF
@@ -162,6 +164,43 @@ def test_the_job_view_lists_downloads_links_and_words(client, capture_pair):
     assert confidence.mode == "L" and confidence.size == (512, 384)
     assert set(links["thumbnails"]) == {"diffuse", "specular", "roughness", "normal"}
     assert _fetch(http, links["glb"])[1]["Content-Type"] == "model/gltf-binary"
+
+
+def test_the_job_view_describes_every_file_from_the_table_of_result_files(client, capture_pair, monkeypatch):
+    http, jobs = client
+    queued = _submit(http, capture_pair, method="backwards", options='{"exr": true}')
+    jobs.run(queued["id"], 1)
+    record = jobs.get(queued["id"])
+    glb = dataclasses.replace(describe("material.glb"), label="A label only the table has")
+    rows = tuple(glb if row.key == "glb" else row for row in _files.RESULT_FILES)
+    monkeypatch.setattr(_files, "RESULT_FILES", rows)
+    monkeypatch.setitem(_files._BY_NAME, "material.glb", glb)
+    job = http.get(queued["links"]["self"]).get_json()
+    files = job["files"]
+    assert [f["name"] for f in files] == in_table_order(record["files"]) and len(files) == len(record["files"])
+    assert http.get(job["links"]["files"]).get_json()["files"] == files
+    for entry in files:
+        info = describe(entry["name"])
+        assert (entry["key"], entry["role"], entry["label"], entry["type"], entry["map"], entry["extra"]) == (
+            info.key, info.role, info.label, info.media_type, info.map, info.extra)
+        assert entry["role"] in ROLES and entry["bytes"] > 0
+        status, headers, body = _fetch(http, entry["url"])
+        assert status == 200 and headers["Content-Type"].split(";")[0] == entry["type"] and len(body) == entry["bytes"]
+    by_name = {f["name"]: f for f in files}
+    assert job["downloads"][0]["label"] == by_name["material.glb"]["label"] == "A label only the table has"
+    assert [(d["key"], d["role"]) for d in job["downloads"]] == [("glb", "model"), ("zip", "archive")]
+    assert {f["role"] for f in files} >= {"map", "texture", "model", "preview", "extra_image", "manifest"}
+    assert by_name["confidence.exr"]["role"] == "extra_image" and "texture" not in by_name["confidence.exr"]
+    assert job["links"]["confidence"] == by_name["confidence.png"]["texture"]
+    maps = {f["map"]: f for f in files if f["role"] == "map" and "thumbnail" in f}
+    assert set(maps) == {"diffuse", "specular", "roughness", "normal"}
+    assert {m: f["texture"] for m, f in maps.items()} == job["links"]["textures"]
+    assert {m: f["thumbnail"] for m, f in maps.items()} == job["links"]["thumbnails"]
+    assert {m: f["url"] for m, f in maps.items()} == {m: job["links"]["maps"][m] for m in maps}
+    assert job["links"]["manifest"] == by_name["svbrdf.json"]["url"]
+    thumbnail = Image.open(io.BytesIO(_fetch(http, by_name["confidence.png"]["thumbnail"])[2]))
+    assert thumbnail.mode == "L" and max(thumbnail.size) <= 256
+    assert http.get(f"/api/v1/jobs/{queued['id']}/textures/svbrdf").status_code == 404
 
 
 def test_a_job_without_full_resolution_has_no_full_zip_link(client, capture_pair):

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from server.export import file_name
+
 DOWNLOADS_SIZE = (3024, 4032)
 """(rows, cols) of the pair: a 12 MP phone photo."""
 
@@ -98,7 +100,7 @@ def download_sizes(out, *, size=DOWNLOADS_SIZE, options=None, data_dir=None):
         "largest_files": dict(sorted(files.items(), key=lambda kv: -kv[1])[:10]),
         "timings": done["timings"], "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
         "load": round(os.getloadavg()[0], 2),
-        "zip_within_limit": downloads.get("result.zip", 0) <= ZIP_LIMIT_BYTES,
+        "zip_within_limit": downloads.get(file_name("zip"), 0) <= ZIP_LIMIT_BYTES,
         "disk_within_limit": total > 0 and disk <= DISK_LIMIT_RATIO * total,
     }
 
@@ -107,11 +109,12 @@ def markdown_line(report):
     """One benchmark line (a markdown table row with its header) of :func:`download_sizes`."""
     mb = lambda n: f"{n / 1e6:.1f} MB" if n is not None else "-"
     d = report["downloads"]
-    header = ("| pair | options | upload | result.zip | material.glb | result_full.zip | job on disk | "
+    names = [file_name(key) for key in ("zip", "glb", "zip_full")]
+    header = (f"| pair | options | upload | {' | '.join(names)} | job on disk | "
               "disk / downloads | wall / CPU | load |\n|---|---|---|---|---|---|---|---|---|---|")
     row = (f"| {report['size']['width']}x{report['size']['height']} synthetic | "
            f"{json.dumps(report['options']) if report['options'] else 'defaults'} | {mb(report['upload_bytes'])} | "
-           f"{mb(d.get('result.zip'))} | {mb(d.get('material.glb'))} | {mb(d.get('result_full.zip'))} | "
+           f"{' | '.join(mb(d.get(name)) for name in names)} | "
            f"{mb(report['disk_bytes'])} | {report['disk_over_downloads']} | "
            f"{report['wall_s']} s / {report['cpu_s']} s | {report['load']} |")
     return f"{header}\n{row}\n"
