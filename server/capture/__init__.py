@@ -11,7 +11,9 @@ The front door of every reconstruction method::
 
 Conventions (docs/conventions.md): images are float32 linear RGB, shape
 (H, W, 3), upright (EXIF orientation applied). The sRGB curve lives here
-(:func:`srgb_to_linear`, :func:`linear_to_srgb`) and nowhere else. Focal
+(:func:`srgb_to_linear`, :func:`linear_to_srgb`) and nowhere else, and so do
+the tests for clipped and dark pixels and the flash highlight that every
+method uses (:func:`clipped_mask`, :func:`dark_mask`, :func:`find_highlight`). Focal
 length in pixels is ``f35 / 36 * long side`` (:func:`focal_px`). Problems with
 the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 ``code`` and a message the user can act on.
@@ -25,6 +27,8 @@ from ._decode import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT, heif_supported, l
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
 from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
+from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clipped_mask, dark_mask, find_highlight,
+                     off_centre_distance)
 from ._photo import COLORSPACES, Photo
 from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, TextureScale, scale_structure,
                      structure_image, texture_scale)
@@ -51,6 +55,14 @@ __all__ = [
     "align_pair",
     "DETECTORS",
     "STRATEGIES",
+    # clipped and dark pixels, the flash highlight
+    "CLIP_LEVEL",
+    "clipped_mask",
+    "dark_mask",
+    "HIGHLIGHT_SIGMA",
+    "Highlight",
+    "find_highlight",
+    "off_centre_distance",
     # texture scale
     "PATTERN_TOO_LARGE",
     "TILE_REPEATS",

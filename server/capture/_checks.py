@@ -46,8 +46,13 @@ blocking and noise in a strongly blurred photo do not read as sharpness.
 The estimate rises with the blur: on the repository's 14 real photos,
 blurred by a Gaussian of sigma 0 / 2 / 4 / 8 / 16 px and saved as JPEG, it
 is at most 3.4 px sharp and at least 6.5 px at sigma 8 (tests/capture).
-Blur effect (Crete-Roffet et al. 2007, [1]_), the measure used before, fell
-again above sigma 4 on JPEG photos and passed sigma 8 as sharp.
+Blur effect (Crete-Roffet et al. 2007, [1]_) is not used: on JPEG photos it
+falls again above sigma 4 and passes sigma 8 as sharp.
+
+Clipping and the flash highlight are found by the helpers every method
+uses: a channel at or above ``clip_level`` is clipped (:func:`clipped_mask`),
+and the highlight is the peak of a 64-pixel thumbnail of the luminance
+blurred by :data:`OFF_CENTRE_SIGMA` of its side (:func:`find_highlight`).
 
 Examples
 --------
@@ -87,6 +92,7 @@ from ._errors import (
     SizeMismatch,
     TooDark,
 )
+from ._masks import CLIP_LEVEL, clipped_mask, find_highlight, off_centre_distance
 from ._photo import Photo
 
 __all__ = ["Issue", "CheckLimits", "DEFAULT_LIMITS", "PhotoCheck", "ROLES", "BLUR_SCALES", "BLUR_FLOOR", "blur_px",
@@ -100,6 +106,9 @@ BLUR_SCALES = (2.0, 4.0)
 
 BLUR_FLOOR = 1e-6
 """Gradient energy per pixel (sRGB units squared) added to both energies of :func:`blur_px`: the no-detail floor."""
+
+OFF_CENTRE_SIGMA = 0.08
+"""Sigma of the blur that finds the highlight for ``highlight_off_centre``, a fraction of the thumbnail's side."""
 
 SEVERITIES = ("warning", "error")
 _ERRORS = {
@@ -168,7 +177,7 @@ class CheckLimits:
         (about sRGB 39/255: the brightest parts are still nearly black).
     clip_level : float
         Linear value at or above which a channel counts as saturated
-        (0.98, about sRGB 253/255).
+        (:data:`server.capture.CLIP_LEVEL`, 0.98, about sRGB 253/255).
     clip_warning, clip_error : float
         Saturated area fractions for a warning and for an error.
     off_centre_warning : float
@@ -178,9 +187,8 @@ class CheckLimits:
         ... and stands out: log(peak / median) of the blurred image at least
         this.
     blur_warning, blur_error : float
-        Blur-effect values (0 sharp, 1 fully blurred) for a warning and for
-        an error. Sharp real photos measure 0.15 to 0.45; a Gaussian blur of
-        sigma 2 px gives about 0.6, sigma 5 px about 0.85.
+        Estimated blur (:func:`blur_px`, pixels at the analysis size) for a
+        warning and for an error.
     max_aspect_difference : float
         Relative aspect-ratio difference above which a pair is mismatched.
     max_residual : float
@@ -195,7 +203,7 @@ class CheckLimits:
     min_side_flash_only: int = 128
     min_side_pair: int = 384
     dark_level: float = 0.02
-    clip_level: float = 0.98
+    clip_level: float = CLIP_LEVEL
     clip_warning: float = 0.02
     clip_error: float = 0.15
     off_centre_warning: float = 0.8
@@ -286,16 +294,10 @@ def _off_centre(lum, limits):
         lum, (max(1, round(lum.shape[1] * thumb_scale)), max(1, round(lum.shape[0] * thumb_scale))),
         interpolation=cv2.INTER_AREA,
     )
-    blurred = cv2.GaussianBlur(thumb, (0, 0), 0.08 * max(thumb.shape), borderType=cv2.BORDER_REFLECT)
-    median = float(np.median(blurred))
-    if median <= 0 or np.log(float(blurred.max()) / median) < limits.off_centre_contrast:
+    spot = find_highlight(thumb, sigma=OFF_CENTRE_SIGMA)
+    if spot.background <= 0 or spot.contrast < limits.off_centre_contrast:
         return []  # no distinct bright spot to locate
-    rows, cols = blurred.shape
-    peak_row, peak_col = np.unravel_index(int(np.argmax(blurred)), blurred.shape)
-    half_diagonal = np.hypot((rows - 1) / 2, (cols - 1) / 2)
-    if half_diagonal == 0:
-        return []
-    distance = float(np.hypot(peak_row - (rows - 1) / 2, peak_col - (cols - 1) / 2) / half_diagonal)
+    distance = off_centre_distance(spot.peak, thumb.shape)
     if distance <= limits.off_centre_warning:
         return []
     return [Issue(
@@ -426,7 +428,7 @@ def check_photo(photo, role="flash", *, min_side=None, limits=None):
         return PhotoCheck(issues, measures)
     measures["blur_px"] = _blur_measure(lum)
     if role == "flash":
-        measures["clipped_fraction"] = float((photo.linear.max(axis=2) >= limits.clip_level).mean())
+        measures["clipped_fraction"] = float(clipped_mask(photo.linear, limits.clip_level, axis=-1).mean())
         issues += _clipped(measures["clipped_fraction"], limits) + _off_centre(lum, limits)
     issues += _blurred(measures["blur_px"], limits, role) + _flash_tag(photo, role)
     return PhotoCheck(issues, measures)
