@@ -75,7 +75,7 @@ import cv2
 import numpy as np
 import PIL.Image
 
-from server.capture import DEFAULT_UPLOAD_LIMIT
+from server.capture import DEFAULT_UPLOAD_LIMIT, clipped_mask
 
 from .data import Measurements, RigDataError, check_frequencies
 from .patterns import FREQUENCIES, recombine
@@ -339,7 +339,7 @@ def read_session(folder, *, required=FREQUENCIES, max_texels=None, max_pixels=No
         if manifest["version"] == 1:                          # codes as photo values, integer images scaled to 1
             codes = [c / (np.iinfo(c.dtype).max if c.dtype.kind == "u" else 1) for c in codes]
         codes = np.stack([_rectify(c.astype(np.float32), homography, shape) for c in codes])
-        saturated[:, :, j] = np.any(codes >= white, axis=(0, 3))
+        saturated[:, :, j] = clipped_mask(codes, white, axis=(0, 3))
         parts = codes if manifest["version"] == 1 else (codes - black) / (white - black)
         z[:, :, j] = recombine(parts.astype(np.float32))
         dc_sum += parts.sum(0)

@@ -67,6 +67,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from server.capture import clipped_mask
 from server.material import SVBRDF, brdf
 from server.material.microfacet import COS_EPS, roughness_to_alpha
 
@@ -184,7 +185,7 @@ def expose(photos, *, rng=None, read_noise=0.0, shot_noise=0.0, white_level=np.i
                          f"{shot_noise!r}, {white_level!r}")
     rng = np.random.default_rng(rng)
     noisy = photos + rng.standard_normal(photos.shape) * np.sqrt(read_noise ** 2 + shot_noise * photos)
-    saturated = noisy >= white_level
+    saturated = clipped_mask(noisy, white_level)
     return np.minimum(noisy, white_level), saturated
 
 

@@ -78,17 +78,15 @@ import dataclasses
 import cv2
 import numpy as np
 
-from server.capture import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, CaptureError, ImageTooSmall, Issue,
-                            OverExposed, luminance, scale_structure, texture_scale)
+from server.capture import (CLIP_LEVEL, HIGHLIGHT_SIGMA, PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS,
+                            CaptureError, ImageTooSmall, Issue, OverExposed, clipped_mask, find_highlight, luminance,
+                            off_centre_distance, scale_structure, texture_scale)
 from server.material import SVBRDF, Camera, PointLight, render
 from server.material.microfacet import roughness_from_logit, roughness_logit
 from server.oneshot._data import TileTransform, tone
 
 MIN_TILES = 4
 """Fewest tiles a fit runs with."""
-
-CLIP_LEVEL = 0.98
-"""Photo values at or above this count as saturated (server.capture's level)."""
 
 NO_HIGHLIGHT_CONTRAST = 0.05
 WEAK_HIGHLIGHT_CONTRAST = 0.25
@@ -235,12 +233,11 @@ def working_photo(photo, camera, working_side):
 
 
 def highlight_contrast(photo):
-    """log(peak / median) of the luminance blurred by 5% of the long side: 0 for an evenly lit photo."""
-    lum = luminance(photo).astype(np.float32)
-    sigma = 0.05 * max(lum.shape)
-    blurred = cv2.GaussianBlur(lum, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
-    median = float(np.median(blurred))
-    return float(np.log(max(float(blurred.max()), 1e-12) / max(median, 1e-12)))
+    """log(peak / median) of the luminance blurred by 5% of the long side: 0 for an evenly lit photo.
+
+    :func:`server.capture.find_highlight` with its default sigma, :data:`server.capture.HIGHLIGHT_SIGMA`.
+    """
+    return find_highlight(luminance(photo), sigma=HIGHLIGHT_SIGMA).contrast
 
 
 def homogeneous_fit(photo, camera, *, model, fit_offset=True, specular="grey"):
@@ -274,7 +271,7 @@ def homogeneous_fit(photo, camera, *, model, fit_offset=True, specular="grey"):
     small, cam, _ = working_photo(photo, camera, INITIAL_FIT_SIDE)
     points = cam.surface_points()
     target = tone(small.astype(np.float64))
-    clipped = small >= CLIP_LEVEL
+    clipped = clipped_mask(small, CLIP_LEVEL)
     half = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0]) / cam.focal_px
     bound = OFFSET_BOUND * half if fit_offset else np.full(2, 1e-9)
     shape = small.shape[:2]
@@ -377,7 +374,7 @@ def highlight_colour(photo, camera, material, offset):
     small, cam, _ = working_photo(photo, camera, INITIAL_FIT_SIDE)
     lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
     lobe = lobe.sum(-1)
-    core = (lobe >= 0.05 * lobe.max()) & np.all(small < CLIP_LEVEL, axis=-1)
+    core = (lobe >= 0.05 * lobe.max()) & ~clipped_mask(small, CLIP_LEVEL, axis=-1)
     if not core.any():
         return np.zeros(3), 0.0
     excess = np.maximum((small[core] - diffuse[core]).sum(axis=0), 0.0)
@@ -573,8 +570,8 @@ def measure_texture_scale(photo, camera, material, offset):
     lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
     corrected = small / np.maximum(lobe + diffuse, 1e-6)
     strength = lobe.sum(-1)
-    valid = ((strength < HIGHLIGHT_MASK * diffuse.sum(-1)) | (strength < HIGHLIGHT_MASK * 0.2 * strength.max())) & np.all(
-        small < CLIP_LEVEL, axis=-1)
+    valid = (((strength < HIGHLIGHT_MASK * diffuse.sum(-1)) | (strength < HIGHLIGHT_MASK * 0.2 * strength.max()))
+             & ~clipped_mask(small, CLIP_LEVEL, axis=-1))
     if valid.mean() < 0.25:                 # a highlight over most of the frame: measure everywhere
         valid = np.ones(valid.shape, bool)
     scale = texture_scale(scale_structure(corrected), valid, min_strength=PERIOD_STRENGTH)
@@ -840,7 +837,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
 
     cx, cy = cam.principal_point
     centre = (cy - offset[1] * cam.focal_px / cam.distance, cx + offset[0] * cam.focal_px / cam.distance)
-    distance = np.hypot(centre[0] - cy, centre[1] - cx) / max(np.hypot(cx, cy), 1e-9)
+    distance = off_centre_distance(centre, (cam.height, cam.width))
     if distance > OFF_CENTRE_WARNING:
         warnings.append(_warning(
             "highlight_off_centre", "The flash highlight is far from the photo's centre, so the camera was "
@@ -868,7 +865,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
             "few_tiles", f"Only {len(origins)} of the {n_tiles} tiles asked for fit in the photo (overlapping); "
             "a larger photo or smaller tiles give the fit more views.", len(origins), n_tiles))
 
-    clipped = image.max(axis=2) >= CLIP_LEVEL
+    clipped = clipped_mask(image, CLIP_LEVEL, axis=-1)
     first = clipped[origins[0][0]:origins[0][0] + tile, origins[0][1]:origins[0][1] + tile].mean()
     if first > CLIPPED_TILE_ERROR:
         raise OverExposed(

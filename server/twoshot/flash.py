@@ -27,6 +27,7 @@ import dataclasses
 import cv2
 import numpy as np
 
+from server.capture import CLIP_LEVEL, clipped_mask
 from server.material import SVBRDF, PointLight, render
 from server.material.microfacet import roughness_from_logit, roughness_logit
 
@@ -67,7 +68,7 @@ class FlashFit:
                 "specular": self.specular, "roughness": self.roughness, "cost_ratio": self.cost_ratio}
 
 
-def fit_flash(flash, guide, camera, usable, *, clip_level=0.98, fit_offset=True):
+def fit_flash(flash, guide, camera, usable, *, clip_level=CLIP_LEVEL, fit_offset=True):
     """Fit the flash offset of a flash / guide pair (module docstring).
 
     Parameters
@@ -79,7 +80,7 @@ def fit_flash(flash, guide, camera, usable, *, clip_level=0.98, fit_offset=True)
     usable : (H, W) bool ndarray
         Pixels covered by both photos.
     clip_level : float
-        Flash values at or above this count as clipped.
+        Flash values at or above this count as clipped (:func:`server.capture.clipped_mask`).
     fit_offset : bool
         False keeps the flash at the lens (only the lobe is fitted).
 
@@ -95,7 +96,7 @@ def fit_flash(flash, guide, camera, usable, *, clip_level=0.98, fit_offset=True)
     small = lambda a: cv2.resize(np.asarray(a, np.float32), size, interpolation=cv2.INTER_AREA).astype(np.float64)
     image, albedo = small(flash), np.maximum(small(guide), 0.0)
     valid = small(usable.astype(np.float32)) > 0.999
-    clipped = image >= clip_level
+    clipped = clipped_mask(image, clip_level)
     scale = 1.0 / (0.01 + 0.1 * image)
     points = cam.surface_points()
     eye = cam.position.astype(np.float64)

@@ -75,6 +75,7 @@ import scipy.fft
 import scipy.sparse as sp
 
 from server import lm
+from server.capture import dark_mask
 from server.material import SVBRDF, render, render_jacobian
 from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
 
@@ -152,7 +153,7 @@ def ambient_field(guide, log_albedo, weight, *, sigma_fraction=AMBIENT_SIGMA):
     factor = min(1.0, 64.0 / max(rows, cols))
     size = (max(2, round(cols * factor)), max(2, round(rows * factor)))
     ratio = np.log(np.maximum(guide, 1e-6)) - log_albedo
-    w = np.asarray(weight, np.float64) * np.all(guide > 1e-6, axis=-1)
+    w = np.asarray(weight, np.float64) * ~dark_mask(guide, 1e-6, axis=-1)     # a black channel has no log
     small_w = cv2.resize(w, size, interpolation=cv2.INTER_AREA)
     small = cv2.resize(ratio * w[..., None], size, interpolation=cv2.INTER_AREA)
     sigma = sigma_fraction * max(size)

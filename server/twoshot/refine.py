@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from server.capture import CLIP_LEVEL, clipped_mask
+
 from .transport import Stack
 
 __all__ = ["match_histogram", "heeger_bergen", "refine_stack", "layout_points", "refined_stack"]
@@ -147,7 +149,7 @@ def layout_points(points, tiling):
     return np.stack([np.asarray(points, np.float32)[tiling.window(t)] for t in range(tiling.n_tiles)])
 
 
-def refined_stack(refined, points, *, clip_level=0.98):
+def refined_stack(refined, points, *, clip_level=CLIP_LEVEL):
     """The refined tiles as observations at their own tiles' positions.
 
     Parameters
@@ -164,5 +166,5 @@ def refined_stack(refined, points, *, clip_level=0.98):
     Stack
     """
     level = np.asarray(clip_level, np.float64).reshape(-1, 1, 1, 1) if np.ndim(clip_level) else clip_level
-    weights = np.all(refined < level, axis=-1).astype(np.float32)
+    weights = (~clipped_mask(refined, level, axis=-1)).astype(np.float32)
     return Stack(values=np.asarray(refined, np.float32), points=np.asarray(points, np.float32), weights=weights)

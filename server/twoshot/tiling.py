@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 
 from server.capture import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, CaptureError, Issue, TextureScale,
-                            luminance)
+                            dark_mask, find_highlight, luminance)
 
 __all__ = ["Tiling", "NoHighlight", "TooFewTiles", "plan_tiles", "working_scale", "highlight_contrast",
            "estimate_vignetting",
@@ -61,6 +61,12 @@ DEFAULT_TILE = 192
 
 MIN_HIGHLIGHT_CONTRAST = 0.25
 """Smallest log contrast of the blurred flash / no-flash ratio (see :func:`highlight_contrast`)."""
+
+RATIO_SIGMA = 2.0 / 64
+"""Blur of the flash / no-flash ratio in :func:`highlight_contrast`: 2 pixels of its 64-pixel thumbnail."""
+
+RATIO_PERCENTILES = (10, 99)
+"""Percentiles of the blurred ratio whose log ratio is the contrast of :func:`highlight_contrast`."""
 
 STATIONARITY_LIMITS = {"chroma": 0.2, "contrast": 0.6, "cost": 1.3}
 """When a tile counts as unlike the master (see :func:`stationarity_issue`)."""
@@ -199,7 +205,8 @@ def highlight_contrast(flash, guide, mask=None):
     -------
     contrast : float
         ``log(p99 / p10)`` of the ratio of luminances, blurred on a 64-pixel
-        thumbnail. A flash at the camera makes a bright spot: fall-off alone
+        thumbnail (:func:`server.capture.find_highlight` with
+        :data:`RATIO_SIGMA` and :data:`RATIO_PERCENTILES`). A flash at the camera makes a bright spot: fall-off alone
         gives about 0.7 at a 28 mm field of view, a highlight more; a photo
         without flash light stays near 0.
     peak : (float, float)
@@ -213,14 +220,11 @@ def highlight_contrast(flash, guide, mask=None):
     small = [cv2.resize(a, size, interpolation=cv2.INTER_AREA) for a in (lum_f * valid, lum_g * valid, valid)]
     eps = 1e-4 + 1e-3 * float(np.mean(small[1]))
     ratio = (small[0] + eps) / (small[1] + eps)
-    ratio = cv2.GaussianBlur(ratio, (0, 0), 2.0, borderType=cv2.BORDER_REFLECT)
     keep = small[2] > 0.99
     if not keep.any():
         return 0.0, (0.5, 0.5)
-    values = ratio[keep]
-    contrast = float(np.log(np.percentile(values, 99) / max(np.percentile(values, 10), 1e-12)))
-    peak = np.unravel_index(int(np.argmax(np.where(keep, ratio, -np.inf))), ratio.shape)
-    return contrast, (float(peak[0] / ratio.shape[0]), float(peak[1] / ratio.shape[1]))
+    spot = find_highlight(ratio, sigma=RATIO_SIGMA, valid=keep, percentiles=RATIO_PERCENTILES)
+    return spot.contrast, (spot.peak[0] / ratio.shape[0], spot.peak[1] / ratio.shape[1])
 
 
 def check_highlight(flash, guide, mask=None, *, min_contrast=MIN_HIGHLIGHT_CONTRAST):
@@ -275,7 +279,7 @@ def estimate_vignetting(guide, valid=None, *, max_loss=0.6):
     size = (max(4, round(cols * side)), max(4, round(rows * side)))
     small_w = cv2.resize(weight, size, interpolation=cv2.INTER_AREA)
     small = cv2.resize(lum * weight, size, interpolation=cv2.INTER_AREA) / np.maximum(small_w, 1e-6)
-    keep = (small_w > 0.99) & (small > 0)
+    keep = (small_w > 0.99) & ~dark_mask(small, 0.0)          # covered, and with a log
 
     def coordinates(n_rows, n_cols):
         """x right, y up, rho: in units of the centre-to-corner distance."""

@@ -46,6 +46,8 @@ import typing
 import numpy as np
 from skimage.feature import BRIEF
 
+from server.capture import CLIP_LEVEL, clipped_mask
+
 __all__ = ["DESCRIPTOR_BITS", "Matches", "Stack", "brief_descriptors", "match_windows",
            "brute_force_match", "match_quality", "forward_transport", "default_patch_size"]
 
@@ -347,7 +349,8 @@ def match_quality(approx, query, target, origins, window, *, n_sample=2000, rng=
             "mean_cost_approx": float(got.mean()), "mean_cost_exact": float(ref.mean()), "n_sample": int(n_sample)}
 
 
-def forward_transport(flash, descriptors, tiling, points, *, valid=None, clip_level=0.98, iterations=4, rng=None):
+def forward_transport(flash, descriptors, tiling, points, *, valid=None, clip_level=CLIP_LEVEL, iterations=4,
+                      rng=None):
     """Permute every flash tile into the master tile's structure.
 
     Parameters
@@ -386,7 +389,7 @@ def forward_transport(flash, descriptors, tiling, points, *, valid=None, clip_le
     src_r = tiling.origins[:, 0, None, None] + matches.rows
     src_c = tiling.origins[:, 1, None, None] + matches.cols
     values = flash[src_r, src_c]
-    usable = np.all(values < clip_level, axis=-1)
+    usable = ~clipped_mask(values, clip_level, axis=-1)
     if valid is not None:
         usable &= np.asarray(valid, bool)[src_r, src_c]
     stack = Stack(values=values, points=np.asarray(points, np.float32)[src_r, src_c],
