@@ -99,7 +99,7 @@ def test_the_schemas_choices_are_the_methods_own():
     from server.material import BRDF_MODELS
     from server.oneshot import PRESETS, STEP_SCALES
     from server.oneshot._data import DESCRIPTORS
-    from server.oneshot._setup import SPECULAR_CHOICES
+    from server.oneshot._specular_colour import SPECULAR_CHOICES
     from server.oneshot._precondition import PRECONDITIONERS
     from server.oneshot._priors import PRIOR_TERMS
 

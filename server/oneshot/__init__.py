@@ -40,6 +40,6 @@ Examples
 """
 
 from ._fit import DEFAULTS, PRESETS, STEP_SCALES, bench_run, fit
-from ._setup import NoHighlight
+from ._checks import NoHighlight
 
 __all__ = ["DEFAULTS", "PRESETS", "STEP_SCALES", "NoHighlight", "bench_run", "fit"]

@@ -14,7 +14,8 @@ from server.oneshot._data import ColourTerm, TileTransform, make_descriptor
 from server.oneshot._maps import Layout, resample_tile
 from server.oneshot._precondition import make_preconditioner
 from server.oneshot._priors import StationarityPrior
-from server.oneshot._setup import _warning, build_problem
+from server.oneshot._checks import _warning
+from server.oneshot._problem import build_problem
 
 DEFAULTS = METHODS["oneshot"].defaults()
 """Default options of :func:`fit` (the schema: :data:`server.methods.ONESHOT_OPTIONS`)."""

@@ -1,4 +1,4 @@
-"""Issue #13: the tile's scale from the photo, the metal decision, and the colour term's gradient."""
+"""The tile's scale from the photo, the metal decision, and the colour term's gradient."""
 
 import numpy as np
 import pytest
@@ -6,8 +6,10 @@ import pytest
 from server.capture import TextureScale
 from server.material import Camera
 from server.oneshot._data import ColourTerm, TileTransform
-from server.oneshot._setup import (MAX_TILE, MIN_TILE, REPEATS, build_problem, choose_scale, homogeneous_fit,
-                                   measure_texture_scale)
+from server.oneshot._homogeneous import homogeneous_fit
+from server.oneshot._problem import build_problem
+from server.oneshot._texture_scale import measure_texture_scale
+from server.oneshot._tiles import MAX_TILE, MIN_TILE, REPEATS, choose_scale
 
 SETUP = {"n_tiles": 9, "spacing": 0.75, "model": "ggx", "highlight": "fit"}
 

@@ -6,7 +6,7 @@ import pytest
 from server.material import SVBRDF
 from server.oneshot import DEFAULTS, PRESETS, bench_run, fit
 from server.oneshot import _fit
-from server.oneshot._setup import build_problem
+from server.oneshot._problem import build_problem
 
 SMALL = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 4, "working_side": 96}
 

@@ -6,7 +6,9 @@ import pytest
 from server.capture import CaptureError, ImageTooSmall, OverExposed
 from server.material import SVBRDF, Camera, flash_light, render
 from server.oneshot import NoHighlight, fit
-from server.oneshot._setup import STATIONARITY_WARNING, build_problem, place_tiles, stationarity_measure
+from server.oneshot._problem import build_problem
+from server.oneshot._stationarity import STATIONARITY_WARNING, stationarity_measure
+from server.oneshot._tiles import place_tiles
 
 FAST = {"tile": 32, "n_tiles": 5, "levels": 1, "iterations": 2, "working_side": 96}
 
