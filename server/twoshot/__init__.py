@@ -44,6 +44,7 @@ Examples
 """
 
 from ._pipeline import DEFAULTS, bench_run, fit
-from .tiling import NoHighlight, TooFewTiles
+from ._checks import NoHighlight
+from .tiling import TooFewTiles
 
 __all__ = ["DEFAULTS", "bench_run", "fit", "NoHighlight", "TooFewTiles"]

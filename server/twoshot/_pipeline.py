@@ -19,8 +19,11 @@ from .initial_fit import TileFit, initial_fit, render_stack
 from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
-from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, choose_tile, estimate_vignetting,
-                     plan_tiles, stationarity_issue, working_scale, working_side_for)
+from ._checks import check_highlight, stationarity_issue
+from ._master import choose_master
+from ._tile_size import TileChoice, choose_tile, working_side_for
+from ._vignetting import estimate_vignetting
+from .tiling import DEFAULT_TILE, plan_tiles, working_scale
 from .transport import brief_descriptors, default_patch_size, forward_transport, match_quality
 
 __all__ = ["fit", "bench_run", "DEFAULTS"]

@@ -14,9 +14,11 @@ from scipy.ndimage import gaussian_filter
 
 from server.capture import PATTERN_TOO_LARGE, TextureScale, scale_structure, structure_image, texture_scale
 from server.capture import _scale as scale_module
+from server.twoshot import _tile_size as tile_size_module
 from server.twoshot import tiling as tiling_module
-from server.twoshot.tiling import (MIN_TILES, choose_master, choose_tile, master_distances,
-                                   plan_tiles, working_side_for)
+from server.twoshot._master import choose_master, master_distances
+from server.twoshot._tile_size import choose_tile, working_side_for
+from server.twoshot.tiling import MIN_TILES, plan_tiles
 
 SHAPE = (768, 1024)
 COLOURS = np.array([(0.55, 0.30, 0.15), (0.08, 0.15, 0.30), (0.35, 0.55, 0.15)])
@@ -69,6 +71,7 @@ def random_texture(shape=SHAPE, *, sigma=1.5, seed=0):
 
 def test_doctests():
     assert doctest.testmod(tiling_module).failed == 0
+    assert doctest.testmod(tile_size_module).failed == 0
     assert doctest.testmod(scale_module).failed == 0
 
 

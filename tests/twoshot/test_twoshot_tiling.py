@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from server.capture import CaptureError
-from server.twoshot.tiling import (MIN_TILES, NoHighlight, TooFewTiles, check_highlight, highlight_contrast,
-                                   plan_tiles, stationarity_issue, working_scale)
+from server.twoshot._checks import NoHighlight, check_highlight, highlight_contrast, stationarity_issue
+from server.twoshot.tiling import MIN_TILES, TooFewTiles, plan_tiles, working_scale
 
 
 def test_grid_is_centred_and_master_is_nearest_the_centre():

@@ -1,0 +1,170 @@
+"""Step 1a, scale-aware: the tile side and working resolution the texture asks for.
+
+:func:`server.capture.texture_scale` measures the guide's repeat along rows
+and cols and its correlation length (pixels) from the autocorrelation of
+:func:`server.capture.scale_structure`; :func:`choose_tile` turns that into a
+tile side holding two repeats (a ``pattern_too_large`` warning when
+:data:`~server.twoshot.tiling.MIN_TILES` of those do not fit), and
+:func:`working_side_for` suggests a larger working side for textures finer
+than 4 pixels. :func:`server.twoshot.tiling.plan_tiles` lays out the grid of
+the chosen tile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Issue
+
+from .tiling import DEFAULT_TILE, MIN_TILES
+
+__all__ = ["TileChoice", "choose_tile", "working_side_for"]
+
+@dataclasses.dataclass(frozen=True)
+class TileChoice:
+    """The tile side :func:`choose_tile` picked.
+
+    Attributes
+    ----------
+    tile : int
+        Tile side, pixels (a multiple of 8).
+    needed : int
+        The side the texture asked for (``periods`` repeats, ``correlations``
+        correlation lengths, at least the default), pixels, rounded up to 8.
+    reason : str
+        One sentence saying why this side.
+    warning : Issue or None
+        ``pattern_too_large`` (severity warning) when ``needed`` does not fit
+        the frame ``min_tiles`` times.
+    """
+
+    tile: int
+    needed: int
+    reason: str
+    warning: Issue | None = None
+
+    def as_dict(self):
+        """JSON-ready description (the warning as a dict or None)."""
+        return {"tile_px": self.tile, "needed_px": self.needed, "reason": self.reason,
+                "warning": None if self.warning is None else self.warning.as_dict()}
+
+
+def _largest_tile(shape, min_tiles, max_fraction):
+    """Largest multiple of 8 (>= 16, <= max_fraction of the short side) of which min_tiles fit a grid; None if none."""
+    rows, cols = shape
+    sides = np.arange(16, int(max_fraction * min(rows, cols)) + 1, 8)
+    fits = sides[(rows // sides) * (cols // sides) >= min_tiles] if len(sides) else sides
+    return int(fits.max()) if len(fits) else None
+
+
+def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES, periods=TILE_REPEATS,
+                correlations=TILE_CORRELATIONS, max_fraction=0.5):
+    """Tile side for the texture: a few repeats of it, yet enough tiles in the frame.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the working image.
+    scale : TextureScale or None
+        The texture's size (:func:`server.capture.texture_scale` of the working image); None
+        gives the default tile.
+    default_tile : int
+        Smallest tile side, pixels (>= 16); the answer is never smaller
+        unless the frame cannot hold ``min_tiles`` of it.
+    min_tiles : int
+        Tiles (observations) that must fit the frame on a grid (>= 1).
+    periods : float
+        Repeats of the pattern a tile must hold along each axis (> 0).
+    correlations : float
+        Correlation lengths a tile must hold (>= 0).
+    max_fraction : float
+        Largest tile side as a fraction of the frame's short side, in (0, 1].
+
+    Returns
+    -------
+    TileChoice
+        ``tile`` a multiple of 8. When the texture needs more than fits
+        ``min_tiles`` times, the largest side that does, with a
+        ``pattern_too_large`` warning; it never raises for that.
+
+    Raises
+    ------
+    ValueError
+        For an argument outside the ranges above.
+
+    Examples
+    --------
+    >>> from server.capture import TextureScale
+    >>> fine = TextureScale(None, None, None, correlation_px=3.0, strength=0.0)
+    >>> choose_tile((768, 1024), fine).tile
+    192
+    >>> coarse = TextureScale(120.0, 110.0, 120.0, correlation_px=30.0, strength=0.6)
+    >>> choose_tile((768, 1024), coarse).tile
+    240
+    """
+    if isinstance(default_tile, bool) or not isinstance(default_tile, (int, np.integer)) or default_tile < 16:
+        raise ValueError(f"default_tile must be an integer of at least 16 pixels, got {default_tile!r}")
+    if isinstance(min_tiles, bool) or not isinstance(min_tiles, (int, np.integer)) or min_tiles < 1:
+        raise ValueError(f"min_tiles must be a positive integer, got {min_tiles!r}")
+    if not periods > 0:
+        raise ValueError(f"periods must be positive, got {periods!r}")
+    if not correlations >= 0:
+        raise ValueError(f"correlations must be non-negative, got {correlations!r}")
+    if not 0 < max_fraction <= 1:
+        raise ValueError(f"max_fraction must be in (0, 1], got {max_fraction!r}")
+    lengths = [] if scale is None else [periods * p for p in (scale.period_rows_px, scale.period_cols_px)
+                                        if p is not None] + [correlations * scale.correlation_px]
+    needed = int(8 * np.ceil(max([float(default_tile), *lengths]) / 8.0))
+    largest = _largest_tile(tuple(int(v) for v in shape), int(min_tiles), float(max_fraction))
+    if largest is not None and needed <= largest:
+        reason = ("the default tile holds the texture" if needed <= 8 * np.ceil(default_tile / 8.0) else
+                  f"enlarged to hold {periods:g} repeats and {correlations:g} correlation lengths of the texture")
+        return TileChoice(needed, needed, reason)
+    tile = 16 if largest is None else largest
+    if needed <= 8 * np.ceil(default_tile / 8.0):
+        return TileChoice(tile, needed, f"the frame holds fewer than {min_tiles} tiles of {default_tile} px")
+    issue = Issue("pattern_too_large", "warning", PATTERN_TOO_LARGE, float(needed), float(tile), "pair")
+    return TileChoice(tile, needed, f"the texture needs {needed} px tiles but only {tile} px tiles fit "
+                      f"{min_tiles} times", issue)
+
+
+def working_side_for(photo_shape, scale, *, working_side=1024, min_px=4.0, noise_px=1.0):
+    """A working side large enough to resolve the texture: at least ``min_px`` pixels per repeat.
+
+    Parameters
+    ----------
+    photo_shape : (int, int)
+        (rows, cols) of the photo.
+    scale : TextureScale
+        Measured on the working image of side ``working_side`` (long side
+        ``min(working_side, max(photo_shape))``), in its pixels.
+    working_side : int
+        The working side the scale was measured at.
+    min_px : float
+        Finest repeat or correlation length (pixels) worth fitting.
+    noise_px : float
+        Lengths below this (pixels) are taken for pixel noise, not texture,
+        and ignored.
+
+    Returns
+    -------
+    int
+        ``working_side`` when the texture's finest length (the repeats, else
+        the correlation length) is at least ``min_px``; else the side that
+        brings it to ``min_px``, at most the photo's long side.
+
+    Examples
+    --------
+    >>> from server.capture import TextureScale
+    >>> working_side_for((3000, 4000), TextureScale(2.0, 2.0, 2.0, 1.5, 0.5))
+    2048
+    """
+    long_side = max(int(v) for v in photo_shape)
+    measured_at = min(int(working_side), long_side)
+    periods = [p for p in (scale.period_rows_px, scale.period_cols_px) if p is not None]
+    lengths = [v for v in (periods or [scale.correlation_px]) if v >= noise_px]
+    if not lengths or min(lengths) >= min_px:
+        return int(working_side)
+    return int(min(long_side, max(int(working_side), np.ceil(measured_at * min_px / min(lengths)))))
