@@ -30,7 +30,7 @@ The per-tile normalisation hides what a texture descriptor cannot see: a
 tile that drops one of a mosaic's materials, or tints it, or puts the
 highlight's fall-off in the wrong place, can match every Gram matrix.
 :class:`ColourTerm` compares what step 3 removes, on the tone-mapped tiles
-:math:`e(\\min(x, 1))` (the tone curve of step 2) *before* it (beyond the paper, issue #13):
+:math:`e(\\min(x, 1))` (the tone curve of step 2) *before* it (beyond the paper):
 
 - the colour distribution: for each of :data:`COLOUR_AXES` (R, G, B,
   luminance, two opponent axes), the sorted projections of the rendering's
