@@ -19,9 +19,13 @@ The method's skeleton: ``options`` (what it accepts, the presets),
 ``method`` (:func:`fit`, the one entry point), ``command`` (``svbrdf
 oneshot``), and its steps, in the order of the pipeline:
 
-- ``_setup``: working photo, homogeneous fit, highlight, tile placement and
-  the input checks (:class:`NoHighlight`, clipped highlight, too small, not
-  stationary);
+- ``_working``: the working photo and its pixel <-> plane-offset conversions;
+- ``_homogeneous``: the homogeneous fit and the flash lighting over its mirror point;
+- ``_specular_colour``: grey or RGB specular, from the highlight's colour;
+- ``_texture_scale``, ``_tiles``: the texture's scale in the photo, the tile size and its placement;
+- ``_stationarity``: how alike the tiles are;
+- ``_checks``: the input checks (:class:`NoHighlight`, clipped highlight, too small, not stationary);
+- ``_problem``: all of the above as one problem (:func:`build_problem`);
 - ``_maps``: channels (log albedos, roughness variable, height) to maps;
 - ``_precondition``: the ``fourier`` preconditioner and the ``none`` and
   ``pyramid`` ablations;
@@ -46,4 +50,4 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__, submod_attrs={"method": ["DEFAULTS", "fit"], "options": ["PRESETS", "STEP_SCALES"],
-                            "_setup": ["NoHighlight"]})
+                            "_checks": ["NoHighlight"]})

@@ -10,7 +10,8 @@ from server.material import Camera, plausible_albedo
 from server.methods import METHODS, FitResult
 from server.metrics import delta_e2000
 from server.oneshot._fit import Objective, _level_deadline, _make_level, _minimise, _start, _upsample
-from server.oneshot._setup import _warning, build_problem
+from server.oneshot._checks import _warning
+from server.oneshot._problem import build_problem
 from server.oneshot.options import PRESETS, STEP_SCALES
 
 __all__ = ["fit", "DEFAULTS", "colour_check"]

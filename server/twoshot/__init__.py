@@ -5,8 +5,10 @@ same kind of texture, under a different flash light direction. It summarises
 all tiles in one master tile and copies the answer back (the thesis, 6.2;
 docs/twoshot.md). Five steps, one module each:
 
-1. :mod:`~server.twoshot.tiling` and :mod:`~server.twoshot.transport` --
-   working resolution, tile grid and master tile; BRIEF descriptors of the
+1. :mod:`~server.twoshot.tiling` (working resolution and tile grid; the
+   tile size in ``_tile_size``, the master tile in ``_master``, the input
+   checks in ``_checks``, the vignetting in ``_vignetting``) and
+   :mod:`~server.twoshot.transport` -- BRIEF descriptors of the
    blurred guide, PatchMatch matching of every master-tile pixel into every
    tile, and the flash tiles permuted into the master's structure (an
    observation stack with one light and view direction per observation);
@@ -49,4 +51,4 @@ Examples
 import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
-    __name__, submod_attrs={"method": ["DEFAULTS", "fit"], "tiling": ["NoHighlight", "TooFewTiles"]})
+    __name__, submod_attrs={"method": ["DEFAULTS", "fit"], "_checks": ["NoHighlight"], "tiling": ["TooFewTiles"]})

@@ -8,7 +8,7 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import Photo, align_pair, scale_structure, structure_image, texture_scale, validate_capture
+from server.capture import Photo, align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
 from server.material import Camera
 from server.methods import METHODS, FitResult
 
@@ -19,8 +19,11 @@ from .initial_fit import TileFit, initial_fit, render_stack
 from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
-from .tiling import (DEFAULT_TILE, TileChoice, check_highlight, choose_master, choose_tile, estimate_vignetting,
-                     plan_tiles, stationarity_issue, working_scale, working_side_for)
+from ._checks import check_highlight, stationarity_issue
+from ._master import choose_master
+from ._tile_size import TileChoice, choose_tile, working_side_for
+from ._vignetting import estimate_vignetting
+from .tiling import DEFAULT_TILE, plan_tiles, working_scale
 from .transport import brief_descriptors, default_patch_size, forward_transport, match_quality
 
 __all__ = ["fit", "DEFAULTS"]
@@ -106,7 +109,7 @@ def fit(capture, *, progress=None, **options):
         ``photometric``, ``output``; ``fraction`` of the whole method in [0, 1].
     tile_px : int, optional
         Tile side at the working resolution; default measured from the guide
-        (:func:`~server.twoshot.tiling.choose_tile`: at least 192 px and two
+        (:func:`~server.twoshot._tile_size.choose_tile`: at least 192 px and two
         repeats of the texture, with a ``pattern_too_large`` warning where the
         frame cannot hold enough such tiles).
     working_side : int
@@ -115,7 +118,7 @@ def fit(capture, *, progress=None, **options):
     master : (int, int), optional
         Grid (row, col) of the master tile; default the tile whose colour and
         structure histograms are closest to the whole guide's
-        (:func:`~server.twoshot.tiling.choose_master`).
+        (:func:`~server.twoshot._master.choose_master`).
     model : {"ggx", "model_a", "blinn_phong"}
         BRDF model of the fit (default anisotropic GGX; ``model_a`` is the
         paper's lobe, converted to GGX on export).
@@ -203,7 +206,7 @@ def fit(capture, *, progress=None, **options):
     cam, scale, guide, covered = working.camera, working.scale, working.guide, working.covered
     image = working.image
     highlight = check_highlight(image, guide, covered)
-    usable = covered & np.all(image < opts["clip_level"], axis=-1)
+    usable = covered & ~clipped_mask(image, opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
     image = image / vignetting[..., None]
     flash_fit = fit_flash(image, guide, cam, covered, clip_level=opts["clip_level"],
@@ -282,7 +285,7 @@ def fit(capture, *, progress=None, **options):
         fit_size = (fit_cam.width, fit_cam.height)
         fit_covered = _resize(alignment.mask.astype(np.float32), fit_size) > 0.999
         fit_flash_photo = _resize(flash.linear, fit_size)
-        fit_usable = fit_covered & np.all(fit_flash_photo < opts["clip_level"], axis=-1)
+        fit_usable = fit_covered & ~clipped_mask(fit_flash_photo, opts["clip_level"], axis=-1)
         fit_image = fit_flash_photo / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
         maps, pixel_confidence, photometric = photometric_refine(
             fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),

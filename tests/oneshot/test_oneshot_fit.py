@@ -7,7 +7,7 @@ from server.capture import Capture, Photo
 from server.material import SVBRDF
 from server.oneshot import DEFAULTS, PRESETS, fit
 from server.oneshot import _fit, method
-from server.oneshot._setup import build_problem
+from server.oneshot._problem import build_problem
 
 
 def _capture(photo, camera):
