@@ -114,3 +114,70 @@ def test_the_schemas_choices_are_the_methods_own():
     assert set(one["step_scales"]["propertyNames"]["enum"]) == set(STEP_SCALES)
     assert set(one["model"]["enum"]) <= set(BRDF_MODELS)
     assert set(METHODS["twoshot"].option("model").schema["enum"]) == set(BRDF_MODELS)
+
+
+# ---------------------------------------------------------------- one suite over every registered method
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_package_has_the_skeleton(name):
+    """options.py (read by the registry), method.py (fit) and command.py (register) in the method's package."""
+    import importlib
+
+    spec = METHODS[name]
+    package = spec.module.rsplit(".", 1)[0]
+    assert spec.module == f"{package}.method" and spec.command == f"{package}.command"
+    assert Method.from_package(name, package) == spec
+    assert callable(importlib.import_module(spec.command).register)
+    folder = REPO.joinpath(*package.split("."))
+    assert {"options.py", "method.py", "command.py"} <= {p.name for p in folder.glob("*.py")}
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_says_what_photos_it_takes(name):
+    spec = METHODS[name]
+    entry = spec.catalogue_entry()
+    assert {"name", "description", "inputs", "kind", "photos", "options"} == set(entry)
+    if spec.inputs == "photos":
+        assert entry["photos"]["flash"]["min"] >= 1 and entry["photos"]["guide"] in ("required", "optional", "unused")
+    else:
+        assert entry["photos"] is None and callable(spec.load().load_session)
+
+
+def test_photo_needs_check_counts_and_guides():
+    from server.methods import PhotoCountError
+
+    pair, many = PhotoNeeds(1, 1, "required"), PhotoNeeds(2, 12, "optional")
+    assert pair.check(1, True) == [] and many.check(5, False) == [] and many.check(12, True) == []
+    for needs, count, guide, field in ((pair, 1, False, "noflash"), (pair, 2, True, "flash"), (many, 1, False, "flash"),
+                                       (many, 13, False, "flash"), (pair, 0, True, "flash")):
+        with pytest.raises(PhotoCountError) as info:
+            needs.check(count, guide, method="m")
+        assert info.value.field == field and "'m'" in str(info.value)
+    assert PhotoNeeds(1, 1, "unused").check(1, True)[0]["code"] == "noflash_ignored"
+    assert many.describe() == "2 to 12 flash photos (and optionally a no-flash photo)"
+    with pytest.raises(ValueError, match="min <= max"):
+        PhotoNeeds(3, 2)
+    with pytest.raises(ValueError, match="guide"):
+        PhotoNeeds(1, 1, "sometimes")
+
+
+def test_the_registry_refuses_a_method_under_another_name():
+    spec = METHODS["oneshot"]
+    with pytest.raises(ValueError, match="must be a Method named"):
+        METHODS["other"] = spec
+
+
+def test_no_module_is_over_600_lines_and_no_docstring_tells_history():
+    """One concept per file, and code that says what it does, not which issue added it."""
+    import re
+
+    long = [str(p.relative_to(REPO)) for p in (REPO / "server").rglob("*.py")
+            if len(p.read_text().splitlines()) > 600]
+    assert long == []
+    history = re.compile(r"\bissue #?\d+", re.IGNORECASE)
+    told = [str(p.relative_to(REPO)) for folder in ("server", "tools") for p in (REPO / folder).rglob("*.py")
+            if history.search(p.read_text())]
+    assert told == []

@@ -321,11 +321,12 @@ class Api:
         return self.session.delete(self.base + path, timeout=60, **kw)
 
     def post_job(self, flash=None, noflash=None, **fields):
-        files = {}
-        if flash is not None:
-            files["flash"] = ("flash.jpg", flash, "image/jpeg")
+        """POST /jobs with ``flash`` (bytes, or a list of them: one ``flash`` part each) and ``noflash``."""
+        files = []
+        for index, data in enumerate([] if flash is None else flash if isinstance(flash, list) else [flash]):
+            files.append(("flash", (f"flash{index + 1}.jpg", data, "image/jpeg")))
         if noflash is not None:
-            files["noflash"] = ("noflash.jpg", noflash, "image/jpeg")
+            files.append(("noflash", ("noflash.jpg", noflash, "image/jpeg")))
         return self.session.post(self.base + "/jobs", files=files or None, data=fields, timeout=60)
 
     def wait(self, job_id, states=("succeeded", "failed"), timeout=JOB_TIMEOUT_S):

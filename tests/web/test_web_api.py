@@ -210,6 +210,24 @@ def test_flash_only_method_ignores_the_noflash_photo(api, capture_pair):
     assert api.wait(job["id"])["state"] == "succeeded"
 
 
+def test_several_flash_parts_reach_a_method_that_takes_them(api, capture_pair):
+    response = api.post_job([capture_pair["flash"], capture_pair["flash"]], capture_pair["noflash"],
+                            method="fake_multi")
+    assert response.status_code == 202
+    job = response.json()
+    assert [photo["size"] for photo in job["inputs"]["flash"]] == [[512, 384]] * 2 and "noflash" in job["inputs"]
+    done = api.wait(job["id"])
+    assert done["state"] == "succeeded", done
+    manifest = api.get(f"/jobs/{job['id']}/files/svbrdf.json").json()
+    assert len(manifest["capture"]["flash"]) == 2 and manifest["capture"]["guide"] is not None
+
+
+def test_more_flash_photos_than_the_method_takes_are_refused(api, capture_pair):
+    body = api.post_job([capture_pair["flash"]] * 2, capture_pair["noflash"], method="fake_pair").json()
+    assert body["error"]["code"] == "photo_count" and body["error"]["field"] == "flash"
+    assert "takes one flash photo and a no-flash photo; got 2" in body["error"]["message"]
+
+
 # ---------------------------------------------------------------- errors
 
 def _bomb():

@@ -24,6 +24,9 @@ FAKE_OPTIONS = (
 TEST_METHODS = {
     "fake_pair": Method("fake_pair", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 1, "required"), kind="pixel",
                         description="test only: constant maps from a flash/no-flash pair", options=FAKE_OPTIONS),
+    "fake_multi": Method("fake_multi", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 3, "optional"),
+                         kind="pixel", description="test only: constant maps from one to three flash photos",
+                         options=FAKE_OPTIONS),
     "fake_flash": Method("fake_flash", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 1, "unused"), kind="pixel",
                          description="test only: constant maps from a flash photo", options=FAKE_OPTIONS),
 }
