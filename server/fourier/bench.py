@@ -31,10 +31,11 @@ from server.material import PointLight
 from . import model
 from ._samples import SAMPLES
 from .data import Measurements
+from .method import Session, fit, load_session
 from .patterns import FREQUENCIES
 from .rig import default_rig, sample_points
 from .simulate import capture, simulate
-from .solve import from_svbrdf, solve
+from .solve import from_svbrdf
 
 ERROR_MAP_VMAX = {"diffuse": 0.1, "specular": 0.1, "roughness": 0.2, "normal_angle_deg": 10.0, "relighting": 0.05}
 """Top of the colour scale of each error map (map units; degrees; radiance)."""
@@ -81,7 +82,9 @@ def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None
         to ``size`` before the noise: a large solve at a fraction of the simulator's time (timing runs;
         the figures are then those of the upsampled truth).
     solve_options : dict, optional
-        Keyword arguments of :func:`~server.fourier.solve`.
+        The method's options (:data:`server.fourier.options.OPTIONS`): the solve runs through the
+        method's entry point (:func:`server.fourier.method.load_session` and ``fit``), as
+        :func:`server.reconstruct.reconstruct` runs it.
     out : str or Path, optional
         Report folder.
     measurements : str or Path, optional
@@ -123,7 +126,8 @@ def round_trip(*, size=256, sample="mix", seed=1, sample_size_m=0.05, noise=None
                               normal=normal / np.linalg.norm(normal, axis=-1, keepdims=True))
     sim_s = time.perf_counter() - t0
     cpu0 = time.process_time()
-    result = solve(meas, rig, **(solve_options or {}))
+    session, _ = load_session(Session(meas, rig, sample))
+    result = fit(session, **(solve_options or {}))
     solve_cpu = time.process_time() - cpu0
     est = result.svbrdf
     geometries = unseen_lights()
