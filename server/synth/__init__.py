@@ -3,7 +3,7 @@
 Public API
 ----------
 - :data:`MATERIALS` -- the procedural families, name -> ``fn(shape, *, rng, **params) -> SVBRDF``
-  (``materials.py``): :func:`bumpy_plastic`, :func:`leather`, :func:`woven_fabric`,
+  (``materials/``, one family per file): :func:`bumpy_plastic`, :func:`leather`, :func:`woven_fabric`,
   :func:`brushed_metal`, :func:`ceramic_tiles`, :func:`wood_grain`, :func:`paint`,
   :func:`periodic_mosaic`;
   :func:`scale_params` rescales a family's pixel lengths
