@@ -8,7 +8,8 @@ import pytest
 from server import cli
 from server.fourier import FREQUENCIES, default_rig, sample_points, simulate
 from server.fourier.session import read_session
-from server.fourier.simulate import _held_level, display_error, off_axis_view, photograph
+from server.fourier.simulate import display_error, off_axis_view, photograph
+from server.fourier.simulate._display import _held_level
 from server.material import SVBRDF
 from server.reconstruct import reconstruct
 
