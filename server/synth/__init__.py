@@ -25,8 +25,9 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
-from .capture import (DomeLight, Degradations, HeldOut, SynthCapture, heldout_geometry, read_capture,
-                      synth_capture, write_capture)
+from .capture import DomeLight, HeldOut, SynthCapture, heldout_geometry, synth_capture
+from .capture_folder import read_capture, write_capture
+from .degradations import Degradations
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 

@@ -1,5 +1,7 @@
 """Synthetic captures: flash/no-flash geometry, degradations, folder round trip."""
 
+import doctest
+import importlib
 import io
 import json
 
@@ -12,7 +14,7 @@ from server.capture import focal_px, load_photo, srgb_to_linear
 from server.material import Camera, PointLight, render
 from server.synth import (MATERIALS, Degradations, DomeLight, SynthCapture, heldout_geometry, read_capture,
                           synth_capture, write_capture)
-from server.synth.capture import develop, random_homography, vignette
+from server.synth.degradations import develop, random_homography, vignette
 
 ROWS, COLS = 96, 128
 CAMERA = Camera.from_focal_35mm(COLS, ROWS, 28.0)
@@ -250,3 +252,8 @@ def test_bad_synth_capture_arguments_raise(tiles):
         synth_capture(tiles, camera=CAMERA, n_heldout=-1)
     with pytest.raises(ValueError, match="contrast"):
         DomeLight(contrast=1.0)
+
+
+@pytest.mark.parametrize("name", ["server.synth.capture", "server.synth.capture_folder", "server.synth.degradations"])
+def test_module_examples_hold(name):
+    assert doctest.testmod(importlib.import_module(name)).failed == 0
