@@ -7,10 +7,11 @@ Public API
   :func:`brushed_metal`, :func:`ceramic_tiles`, :func:`wood_grain`, :func:`paint`,
   :func:`periodic_mosaic`;
   :func:`scale_params` rescales a family's pixel lengths
-- :func:`synth_capture` -> :class:`SynthCapture`, with :class:`Degradations`,
-  :class:`DomeLight` (the no-flash guide light), :class:`HeldOut` and
-  :func:`heldout_geometry` (``capture.py``)
-- :func:`write_capture`, :func:`read_capture` -- the capture folder format
+- :func:`synth_capture` -> :class:`SynthCapture`, with :class:`DomeLight`
+  (the no-flash guide light), :class:`HeldOut` and :func:`heldout_geometry`
+  (``capture.py``); :class:`Degradations`, the phone photo pipeline
+  (``degradations.py``)
+- :func:`write_capture`, :func:`read_capture` -- the capture folder format (``capture_folder.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
 
 Examples
