@@ -19,8 +19,8 @@ QUICK_SIZE = (384, 512)
 """(rows, cols) of ``--quick``: the smallest pair the product's checks accept (384 px on the short side)."""
 QUICK_MATERIALS = ("plastic_red", "fabric_red_plain")
 """Synthetic cases of ``--quick``."""
-QUICK_REAL_MAX_SIDE = 128
-"""Long side in pixels of the real photos of ``--quick``."""
+QUICK_REAL_MAX_SIDE = 512
+"""Long side in pixels of the real photos of ``--quick`` (4:3 photos then have the 384 px short side the checks ask of a pair)."""
 
 
 def _names(text):
