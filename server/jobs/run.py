@@ -115,7 +115,8 @@ def _reconstruct(jobs, record, folder, scratch, beat):
     if session:
         sources, photo_options = folder / "session", {}
     else:
-        sources = [folder / photo["file"] for photo in inputs["flash"]]
+        flash = inputs["flash"]                 # a job queued by an earlier version holds one photo's dict
+        sources = [folder / photo["file"] for photo in ([flash] if isinstance(flash, dict) else flash)]
         guide = folder / inputs["noflash"]["file"] if inputs.get("noflash") else None
         photo_options = {"guide": guide, "colorspace": inputs["colorspace"], "focal_35mm": inputs["focal_35mm"]}
     try:
