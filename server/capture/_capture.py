@@ -24,6 +24,7 @@ from server.material import Camera
 
 from ._checks import validate_capture
 from ._decode import load_photo
+from ._errors import CaptureError
 from ._exif import focal_px
 from ._photo import Photo
 
@@ -125,7 +126,12 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
     guide = None if guide is None else _as_photo(guide, colorspace, "no-flash", max_pixels)
     issues = []
     for index, photo in enumerate(photos):
-        found = validate_capture(photo, guide if index == 0 else None, strict=True)
+        try:
+            found = validate_capture(photo, guide if index == 0 else None, strict=True)
+        except CaptureError as error:
+            if not many:
+                raise
+            raise type(error)(f"Flash photo {index + 1} of {len(photos)}: {error.message}", issue=error.issue) from None
         issues += [dict(issue.as_dict(), photo=index) if many else issue.as_dict() for issue in found]
     first = photos[0]
     focal = focal_px(first) if focal_35mm is None else None

@@ -35,8 +35,10 @@ def test_several_flash_photos_in_order_with_a_guide_and_the_callers_focal_length
 
 def test_a_bad_photo_is_refused_with_its_place():
     small = Photo.from_array(flash_photo((64, 96)))
-    with pytest.raises(ImageTooSmall):
+    with pytest.raises(ImageTooSmall, match="^Flash photo 2 of 2: The flash photo is only 96 x 64"):
         read_capture([Photo.from_array(flash_photo((384, 512))), small])
+    with pytest.raises(ImageTooSmall, match="^The flash photo is only"):
+        read_capture(small)
 
 
 def test_a_capture_holds_photos_and_a_camera():
