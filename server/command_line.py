@@ -26,6 +26,7 @@ from pathlib import Path
 
 __all__ = ["EXIT_BAD_INPUT", "CommandError", "BAD_INPUT_ERRORS", "run_command", "register_commands",
            "add_reconstruction_arguments", "method_options", "run_reconstruction", "photo_method_command",
+           "PHOTO_SUFFIXES", "folder_photos",
            "parse_size", "check_output_file", "check_output_folder", "check_input_file"]
 
 EXIT_BAD_INPUT = 2
@@ -260,7 +261,8 @@ def photo_method_command(method, *, help, description, summary, stage_text=None,
 
     The verb is the method's name. Its photo arguments follow the method's
     :class:`server.methods.PhotoNeeds`: a positional ``FLASH`` (or
-    ``FLASH...`` for several flash photos, in the order taken), then a
+    ``FLASH...`` for several flash photos, in the order taken, or a folder of
+    them, :data:`PHOTO_SUFFIXES` in name order), then a
     positional ``NOFLASH`` where a single flash photo needs a guide, else
     ``--guide`` where a guide is optional (or needed beside several flash
     photos); then ``-o/--output`` and the options of
@@ -293,7 +295,8 @@ def photo_method_command(method, *, help, description, summary, stage_text=None,
         parser = subparsers.add_parser(method, help=help, description=description)
         many = needs.flash_max > 1
         parser.add_argument("flash", type=Path, nargs="+" if many else None,
-                            help="the flash photos, in the order taken" if many else
+                            help="the flash photos, in the order taken, or a folder of them (every photo in it, "
+                                 "in name order)" if many else
                             "the flash photo (JPEG, PNG or HEIC)")
         positional_guide = needs.guide == "required" and not many
         if positional_guide:
@@ -315,6 +318,8 @@ def _run_photo_method(method, args, summary, stage_text):
 
     flash = args.flash if isinstance(args.flash, list) else [args.flash]
     guide = getattr(args, "noflash", None)
+    if isinstance(args.flash, list) and len(flash) == 1 and flash[0].is_dir():
+        flash = folder_photos(flash[0], exclude=guide)
     for index, path in enumerate(flash):
         if not path.is_file():
             role = f"flash photo {index + 1}" if len(flash) > 1 else "flash photo"
@@ -324,6 +329,37 @@ def _run_photo_method(method, args, summary, stage_text):
     spec = METHODS[method]
     text = stage_text or (lambda stage, details: spec.stage_label(stage))
     run_reconstruction(method, args, inputs=flash, guide=guide, stage_text=text, summary=summary)
+
+
+PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".heic", ".heif")
+"""File name endings (any case) of the photos a folder given for several flash photos holds."""
+
+
+def folder_photos(folder, *, exclude=None):
+    """The photos in ``folder`` (:data:`PHOTO_SUFFIXES`, any case), in name order.
+
+    Parameters
+    ----------
+    folder : Path
+        A folder of flash photos.
+    exclude : Path, optional
+        A photo to leave out (the no-flash guide, where it sits in the same folder).
+
+    Returns
+    -------
+    list of Path
+
+    Raises
+    ------
+    CommandError
+        If the folder holds no photo.
+    """
+    left_out = None if exclude is None else Path(exclude).resolve()
+    photos = sorted(path for path in Path(folder).iterdir()
+                    if path.is_file() and path.suffix.lower() in PHOTO_SUFFIXES and path.resolve() != left_out)
+    if not photos:
+        raise CommandError(f"the folder {folder} holds no photo ({', '.join(PHOTO_SUFFIXES)})")
+    return photos
 
 
 def parse_size(text, *, minimum=16, multiple=1, square=False):

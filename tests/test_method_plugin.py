@@ -114,6 +114,16 @@ def test_the_command_line_runs_it_on_several_photos(throwaway, tmp_path, capsys)
     assert len(manifest["capture"]["flash"]) == 2
     assert main(["throwaway", *flash * 4, "-o", str(tmp_path / "more")]) == 2
     assert "takes 1 to 3 flash photos (and optionally a no-flash photo); got 4 flash photos" in capsys.readouterr().err
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    for name in ("b.JPG", "a.jpg", "notes.txt"):
+        (shots / name).write_bytes(Path(flash[0]).read_bytes())
+    assert main(["throwaway", str(shots), "-o", str(tmp_path / "folder"), "--no-progress"]) == 0
+    names = [photo["name"] for photo in json.loads((tmp_path / "folder" / "svbrdf.json").read_text())["capture"]["flash"]]
+    assert [Path(name).name for name in names] == ["a.jpg", "b.JPG"]      # every photo, in name order
+    (tmp_path / "empty").mkdir()
+    assert main(["throwaway", str(tmp_path / "empty"), "-o", str(tmp_path / "none")]) == 2
+    assert "holds no photo" in capsys.readouterr().err
 
 
 def test_the_benchmark_runs_it_through_the_pipeline(throwaway, tmp_path):
