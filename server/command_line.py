@@ -26,7 +26,7 @@ from pathlib import Path
 
 __all__ = ["EXIT_BAD_INPUT", "CommandError", "BAD_INPUT_ERRORS", "run_command", "register_commands",
            "add_reconstruction_arguments", "method_options", "run_reconstruction", "photo_method_command",
-           "PHOTO_SUFFIXES", "folder_photos",
+           "GEOMETRY_FILE", "PHOTO_SUFFIXES", "folder_photos",
            "parse_size", "check_output_file", "check_output_folder", "check_input_file"]
 
 EXIT_BAD_INPUT = 2
@@ -204,7 +204,7 @@ def _json_value(text):
         raise argparse.ArgumentTypeError(f"expected a JSON value such as [10, 6] ({error}; got {text!r})") from None
 
 
-def run_reconstruction(method, args, *, inputs, guide=None, stage_text, summary):
+def run_reconstruction(method, args, *, inputs, guide=None, geometry=None, stage_text, summary):
     """Run a reconstruction method for a subcommand, with a progress bar on stderr, and print its summary.
 
     The options (:func:`method_options`) and the output folder
@@ -223,6 +223,8 @@ def run_reconstruction(method, args, *, inputs, guide=None, stage_text, summary)
         The flash photos, or the session (folder) of a session method.
     guide : Path, optional
         The no-flash guide photo.
+    geometry : bytes, optional
+        The ``capture.json`` of the photos (:func:`server.capture.read_geometry`).
     stage_text : callable
         ``stage_text(stage, details)``: the bar's text for a progress report
         (``details`` the report's keyword arguments).
@@ -237,8 +239,8 @@ def run_reconstruction(method, args, *, inputs, guide=None, stage_text, summary)
 
     options = method_options(method, args)
     check_output_folder(args.output, name="-o/--output")
-    photo_arguments = ({"colorspace": "linear" if args.linear else "srgb", "focal_35mm": args.focal35, "guide": guide}
-                       if hasattr(args, "linear") else {})
+    photo_arguments = ({"colorspace": "linear" if args.linear else "srgb", "focal_35mm": args.focal35, "guide": guide,
+                        "geometry": geometry} if hasattr(args, "linear") else {})
     bar = tqdm(total=100, desc=method, unit="%", file=sys.stderr, disable=args.no_progress,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
 
@@ -265,7 +267,9 @@ def photo_method_command(method, *, help, description, summary, stage_text=None,
     them, :data:`PHOTO_SUFFIXES` in name order), then a
     positional ``NOFLASH`` where a single flash photo needs a guide, else
     ``--guide`` where a guide is optional (or needed beside several flash
-    photos); then ``-o/--output`` and the options of
+    photos); for several flash photos ``--geometry capture.json`` (known
+    camera and flash positions; a folder's own ``capture.json`` is used when
+    the flag is not given); then ``-o/--output`` and the options of
     :func:`add_reconstruction_arguments`. Missing photo files end the
     command before anything is computed.
 
@@ -304,6 +308,10 @@ def photo_method_command(method, *, help, description, summary, stage_text=None,
         elif needs.guide != "unused":
             parser.add_argument("--guide", dest="noflash", type=Path, required=needs.guide == "required",
                                 help="the no-flash guide photo, taken from the first flash photo's place")
+        if many:
+            parser.add_argument("--geometry", type=Path, metavar="capture.json",
+                                help="known camera and flash positions of the photos (default: the folder's "
+                                     "capture.json, where a folder is given and has one)")
         parser.add_argument("-o", "--output", required=True, type=Path, help="result folder to write")
         if extra_arguments is not None:
             extra_arguments(parser)
@@ -318,8 +326,14 @@ def _run_photo_method(method, args, summary, stage_text):
 
     flash = args.flash if isinstance(args.flash, list) else [args.flash]
     guide = getattr(args, "noflash", None)
+    geometry = getattr(args, "geometry", None)
     if isinstance(args.flash, list) and len(flash) == 1 and flash[0].is_dir():
-        flash = folder_photos(flash[0], exclude=guide)
+        folder = flash[0]
+        flash = folder_photos(folder, exclude=guide)
+        if geometry is None and (folder / GEOMETRY_FILE).is_file():
+            geometry = folder / GEOMETRY_FILE
+    if geometry is not None and not geometry.is_file():
+        raise FileNotFoundError(f"the geometry file {geometry} does not exist")
     for index, path in enumerate(flash):
         if not path.is_file():
             role = f"flash photo {index + 1}" if len(flash) > 1 else "flash photo"
@@ -328,8 +342,12 @@ def _run_photo_method(method, args, summary, stage_text):
         raise FileNotFoundError(f"the no-flash photo {guide} does not exist")
     spec = METHODS[method]
     text = stage_text or (lambda stage, details: spec.stage_label(stage))
-    run_reconstruction(method, args, inputs=flash, guide=guide, stage_text=text, summary=summary)
+    run_reconstruction(method, args, inputs=flash, guide=guide, stage_text=text, summary=summary,
+                       geometry=None if geometry is None else geometry.read_bytes())
 
+
+GEOMETRY_FILE = "capture.json"
+"""The known geometry a folder of flash photos may hold (:func:`server.capture.read_geometry`)."""
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".heic", ".heif")
 """File name endings (any case) of the photos a folder given for several flash photos holds."""

@@ -36,7 +36,9 @@ def fit(capture, *, progress=None, roughness=0.5):
         progress("fit", 0.5)
     photo = capture.photo
     maps = SVBRDF.constant((photo.height, photo.width), diffuse=0.4, specular=0.04, roughness=roughness)
-    return FitResult(maps, info={"flash_photos": len(capture.flash), "guide": capture.guide is not None})
+    cameras = None if capture.geometry is None else [list(p.camera_m) for p in capture.geometry.photos]
+    return FitResult(maps, info={"flash_photos": len(capture.flash), "guide": capture.guide is not None,
+                                 "cameras": cameras})
 '''
 
 COMMAND = '''
@@ -121,6 +123,15 @@ def test_the_command_line_runs_it_on_several_photos(throwaway, tmp_path, capsys)
     assert main(["throwaway", str(shots), "-o", str(tmp_path / "folder"), "--no-progress"]) == 0
     names = [photo["name"] for photo in json.loads((tmp_path / "folder" / "svbrdf.json").read_text())["capture"]["flash"]]
     assert [Path(name).name for name in names] == ["a.jpg", "b.JPG"]      # every photo, in name order
+    geometry = {"photos": [{"file": name, "camera_m": [0.05 * i, 0, 0.3], "light_m": [0.05 * i, 0.01, 0.3]}
+                           for i, name in enumerate(("b.JPG", "a.jpg"))]}
+    (shots / "capture.json").write_text(json.dumps(geometry))
+    assert main(["throwaway", str(shots), "-o", str(tmp_path / "known"), "--no-progress"]) == 0
+    manifest = json.loads((tmp_path / "known" / "svbrdf.json").read_text())
+    assert manifest["method"]["cameras"] == [[0.05, 0, 0.3], [0, 0, 0.3]]      # matched to a.jpg, b.JPG by name
+    (shots / "capture.json").write_text(json.dumps({"photos": geometry["photos"][:1]}))
+    assert main(["throwaway", str(shots), "-o", str(tmp_path / "bad")]) == 2
+    assert "capture.json does not list a.jpg" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     (tmp_path / "empty").mkdir()
     assert main(["throwaway", str(tmp_path / "empty"), "-o", str(tmp_path / "none")]) == 2
     assert "holds no photo" in capsys.readouterr().err

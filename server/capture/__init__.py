@@ -22,6 +22,7 @@ the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 """
 
 from ._capture import Capture, read_capture
+from ._geometry import BadGeometry, CaptureGeometry, PhotoGeometry, read_geometry
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
                       check_flash_photo, check_pair, check_photo, validate_capture)
@@ -40,6 +41,10 @@ __all__ = [
     # the capture of one reconstruction
     "Capture",
     "read_capture",
+    "CaptureGeometry",
+    "PhotoGeometry",
+    "read_geometry",
+    "BadGeometry",
     # decoding
     "Photo",
     "load_photo",

@@ -26,6 +26,7 @@ from ._checks import validate_capture
 from ._decode import load_photo
 from ._errors import CaptureError
 from ._exif import focal_px
+from ._geometry import CaptureGeometry, read_geometry
 from ._photo import Photo
 
 __all__ = ["Capture", "read_capture"]
@@ -45,10 +46,11 @@ class Capture:
     camera : server.material.Camera
         The camera of the flash photos (size and focal length in pixels;
         :mod:`server.material.geometry`).
-    geometry : dict, optional
-        Known geometry per photo (camera and light positions, the
-        ``capture.json`` of a multi-photo capture), for the methods that use
-        it; None when unknown.
+    geometry : CaptureGeometry, optional
+        Known geometry, one entry per flash photo in their order (camera and
+        light positions, the ``capture.json`` of a multi-photo capture,
+        :func:`server.capture.read_geometry`), for the methods that use it;
+        None when unknown.
     issues : tuple of dict
         What the checks found that did not stop the capture (warnings
         ``{"code", "severity", "message", ...}``), flash photos first.
@@ -61,7 +63,7 @@ class Capture:
     flash: tuple
     guide: Photo | None = None
     camera: Camera | None = None
-    geometry: dict | None = None
+    geometry: CaptureGeometry | None = None
     issues: tuple = ()
     focal_35mm: float | None = None
     focal_from_exif: bool = False
@@ -87,7 +89,7 @@ class Capture:
         return {"flash": [_photo_record(photo) for photo in self.flash],
                 "guide": _photo_record(self.guide) if self.guide is not None else None,
                 "focal_35mm": self.focal_35mm, "focal_from_exif": bool(self.focal_from_exif),
-                "geometry": self.geometry}
+                "geometry": self.geometry.as_dict() if self.geometry is not None else None}
 
 
 def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_35mm=None, max_pixels=None):
@@ -99,8 +101,10 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
         The flash photo(s), in the order taken.
     guide : Photo, path, bytes or file object, optional
         The no-flash guide photo.
-    geometry : dict, optional
-        Known geometry (:attr:`Capture.geometry`), passed through.
+    geometry : CaptureGeometry, dict, str or bytes, optional
+        Known geometry (``capture.json``, :func:`server.capture.read_geometry`),
+        matched to the flash photos by file name where they have names, else
+        in order (:meth:`CaptureGeometry.for_photos`).
     colorspace : {"srgb", "linear"}
         Encoding of the photo files (decoded :class:`Photo` objects are used as they are).
     focal_35mm : float, optional
@@ -117,6 +121,8 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
     server.capture.CaptureError
         A photo that cannot be decoded or used, with the reason; with
         several flash photos the message names the photo by its place.
+        :class:`server.capture.BadGeometry` for geometry that cannot be read
+        or does not fit the photos.
     """
     sources = [flash] if isinstance(flash, (Photo, str, Path, bytes, bytearray)) or hasattr(flash, "read") \
         else list(flash)
@@ -133,6 +139,8 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
                 raise
             raise type(error)(f"Flash photo {index + 1} of {len(photos)}: {error.message}", issue=error.issue) from None
         issues += [dict(issue.as_dict(), photo=index) if many else issue.as_dict() for issue in found]
+    if geometry is not None:
+        geometry = read_geometry(geometry).for_photos([_file_name(photo) for photo in photos])
     first = photos[0]
     focal = focal_px(first) if focal_35mm is None else None
     camera = (Camera(first.width, first.height, focal.px) if focal is not None
@@ -150,6 +158,12 @@ def _as_photo(source, colorspace, role, max_pixels):
     name = str(source) if isinstance(source, (str, Path)) else role
     limit = {} if max_pixels is None else {"max_pixels": max_pixels}
     return load_photo(source, colorspace=colorspace, name=name, **limit)
+
+
+def _file_name(photo):
+    """The photo's file name where it came from a file (its name has an extension), else None (an upload, an array)."""
+    name = Path(photo.source_name).name
+    return name if Path(name).suffix else None
 
 
 def _photo_record(photo):

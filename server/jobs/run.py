@@ -118,7 +118,9 @@ def _reconstruct(jobs, record, folder, scratch, beat):
         flash = inputs["flash"]                 # a job queued by an earlier version holds one photo's dict
         sources = [folder / photo["file"] for photo in ([flash] if isinstance(flash, dict) else flash)]
         guide = folder / inputs["noflash"]["file"] if inputs.get("noflash") else None
-        photo_options = {"guide": guide, "colorspace": inputs["colorspace"], "focal_35mm": inputs["focal_35mm"]}
+        geometry = (folder / inputs["geometry"]["file"]).read_bytes() if inputs.get("geometry") else None
+        photo_options = {"guide": guide, "geometry": geometry, "colorspace": inputs["colorspace"],
+                         "focal_35mm": inputs["focal_35mm"]}
     try:
         result, written = reconstruct(record["method"], sources, scratch, options=record["options"],
                                       max_pixels=settings.max_pixels, max_texels=settings.max_session_texels,

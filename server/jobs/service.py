@@ -112,7 +112,8 @@ class Jobs:
         """``"redis"`` or ``"sqlite"``."""
         return "redis" if self.settings.redis_url else "sqlite"
 
-    def submit(self, *, flash, noflash=None, method=None, options=None, colorspace="srgb", focal_35mm=None):
+    def submit(self, *, flash, noflash=None, geometry=None, method=None, options=None, colorspace="srgb",
+               focal_35mm=None):
         """Check a photo capture and queue its reconstruction.
 
         Parameters
@@ -122,6 +123,9 @@ class Jobs:
             how many the method takes is its :class:`server.methods.PhotoNeeds`.
         noflash : bytes, optional
             The no-flash guide photo file; ignored (with a warning) by methods that do not use it.
+        geometry : bytes, optional
+            The ``capture.json`` of the flash photos (:func:`server.capture.read_geometry`),
+            its entries in the order of ``flash``.
         method : str, optional
             A photo method of :data:`server.methods.METHODS`; default
             :func:`server.jobs.submit.default_method`.
@@ -145,7 +149,8 @@ class Jobs:
         server.capture.CaptureError
             A photo that cannot be used (``.field`` names which, where known).
         """
-        return submit.submit_photos(self, flash=flash, noflash=noflash, method=method, options=options,
+        return submit.submit_photos(self, flash=flash, noflash=noflash, geometry=geometry, method=method,
+                                    options=options,
                                     colorspace=colorspace, focal_35mm=focal_35mm)
 
     def submit_session(self, archive, *, options=None):

@@ -8,6 +8,7 @@ of the photos or the session, and leaves nothing in the data directory.
 
 from __future__ import annotations
 
+import json
 import secrets
 import shutil
 
@@ -24,6 +25,9 @@ PHOTO_ROLES = {"flash": "Flash photo", "noflash": "No-flash photo"}
 """Upload roles and the names used for them in messages."""
 
 _EXTENSIONS = {"JPEG": "jpg", "PNG": "png", "HEIF": "heic"}
+
+GEOMETRY_FILE = "capture.json"
+"""Where a job keeps the known geometry of its photos."""
 
 
 class SubmitError(ValueError):
@@ -104,12 +108,15 @@ def _options(spec, options):
         raise SubmitError("bad_options", f"{error}.", field="options", option=error.option) from None
 
 
-def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, colorspace="srgb", focal_35mm=None):
+def submit_photos(jobs, *, flash, noflash=None, geometry=None, method=None, options=None, colorspace="srgb",
+                  focal_35mm=None):
     """Check a photo capture and queue its reconstruction (:meth:`server.jobs.Jobs.submit`).
 
     ``flash`` is the list of flash photo files in the order taken (one
     ``bytes`` is a list of one); their count and the guide are checked
-    against the method's :class:`server.methods.PhotoNeeds`.
+    against the method's :class:`server.methods.PhotoNeeds`; ``geometry``
+    (``capture.json`` bytes, its entries in the order of ``flash``) is
+    checked against them and kept beside the photos.
     """
     spec = _method(default_method() if method is None else method, "photos")
     options = _options(spec, options)
@@ -136,7 +143,8 @@ def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, color
         files.append(("noflash", "noflash", noflash))
     with jobs.check_slots:
         photos = [decode_photo(data, role, colorspace, jobs.settings.max_pixels) for _, role, data in files]
-        capture = read_capture(photos[:len(flash)], photos[-1] if noflash else None, focal_35mm=focal_35mm)
+        capture = read_capture(photos[:len(flash)], photos[-1] if noflash else None, focal_35mm=focal_35mm,
+                               geometry=geometry or None)
     warnings += list(capture.issues)
     job_id = secrets.token_urlsafe(18)
     folder = jobs.jobs_dir / job_id
@@ -150,6 +158,13 @@ def submit_photos(jobs, *, flash, noflash=None, method=None, options=None, color
             inputs["flash"].append(entry)
         else:
             inputs["noflash"] = entry
+    if capture.geometry is not None:       # kept in the photos' order, under their names in the job's folder
+        document = capture.geometry.as_dict()
+        for entry, photo in zip(document["photos"], inputs["flash"]):
+            entry["file"] = photo["file"]
+        (folder / GEOMETRY_FILE).write_text(json.dumps(document, indent=1))
+        inputs["geometry"] = {"file": GEOMETRY_FILE, "photos": len(capture.geometry.photos),
+                              "rectified": capture.geometry.rectified}
     record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
     jobs.store.create(record)
     jobs.tasks.run_job(job_id, 1)

@@ -5,6 +5,8 @@ raised                                 status  ``code``
 =====================================  ======  ================================================
 :class:`server.jobs.SubmitError`       400     ``unknown_method``, ``missing_photo``, ``photo_count``,
                                                ``missing_session``, ``bad_options``
+``CaptureError`` bad_geometry          400     a ``capture.json`` that cannot be read or does not
+                                               fit the photos (``field``: ``geometry``)
 ``CaptureError`` unsupported_format    415     the photo is not a JPEG, PNG or HEIC
 ``CaptureError`` image_too_large       413     too many pixels (decompression bomb guard)
 other ``CaptureError``                 422     corrupt, too small, too dark, clipped, blurred,
@@ -30,7 +32,7 @@ from server.capture import CaptureError
 from server.fourier import RigDataError
 from server.jobs import SubmitError
 
-CAPTURE_STATUS = {"unsupported_format": 415, "image_too_large": 413}
+CAPTURE_STATUS = {"unsupported_format": 415, "image_too_large": 413, "bad_geometry": 400}
 """HTTP status of CaptureError codes (others: 422)."""
 
 SESSION_STATUS = {"not_a_zip": 415, "archive_too_large": 413, "image_too_large": 413, "too_many_texels": 413}

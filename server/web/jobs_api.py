@@ -42,7 +42,7 @@ PUBLIC_FIELDS = ("id", "state", "method", "options", "stage", "progress", "itera
 """Record fields a client sees as they are (times are rendered as ISO 8601)."""
 
 _TIME_FIELDS = ("created_at", "updated_at", "started_at", "finished_at")
-_FORM_FIELDS = {"flash", "noflash", "method", "options", "colorspace", "focal_35mm"}
+_FORM_FIELDS = {"flash", "noflash", "geometry", "method", "options", "colorspace", "focal_35mm"}
 
 
 def _jobs():
@@ -202,7 +202,8 @@ def parse_form(accepted, what):
 @bp.post("")
 def create_job():
     """Accept a capture: multipart ``flash`` (file, repeated for several flash photos, in the order taken),
-    ``noflash`` (file), ``method``, ``options`` (JSON)."""
+    ``noflash`` (file), ``geometry`` (the ``capture.json`` of the photos, a file or a field), ``method``,
+    ``options`` (JSON)."""
     options = parse_form(_FORM_FIELDS, "the photos as multipart/form-data with a 'flash' file per flash photo "
                                        "(and a 'noflash' file where the method needs the guide)")
     focal = request.form.get("focal_35mm")
@@ -214,7 +215,10 @@ def create_job():
                       field="focal_35mm")
     else:
         focal = None
-    record = _jobs().submit(flash=_form_photos("flash"), noflash=_form_photo("noflash"),
+    geometry = _form_photo("geometry")
+    if geometry is None and request.form.get("geometry"):
+        geometry = request.form["geometry"].encode()
+    record = _jobs().submit(flash=_form_photos("flash"), noflash=_form_photo("noflash"), geometry=geometry,
                             method=request.form.get("method") or None, options=options,
                             colorspace=request.form.get("colorspace") or "srgb", focal_35mm=focal)
     view = job_view(record)

@@ -99,6 +99,9 @@ _SCHEMAS = {
                 "flash": {"type": "array", "items": {"$ref": "#/components/schemas/Photo"},
                           "description": "The flash photos, in the order taken."},
                 "noflash": {"$ref": "#/components/schemas/Photo"},
+                "geometry": {"type": "object", "description": "Known geometry given with the photos: how many "
+                                                              "entries, and whether they are rectified.",
+                             "properties": {"photos": {"type": "integer"}, "rectified": {"type": "boolean"}}},
                 "colorspace": {"type": "string", "enum": ["srgb", "linear"]},
                 "focal_35mm": _NULLABLE_NUMBER,
                 "session": {"$ref": "#/components/schemas/Session"}}},
@@ -295,6 +298,11 @@ def _paths(max_bytes, session_bytes, session_texels):
                     "noflash": {"type": "string", "format": "binary",
                                 "description": "The same view without the flash (the guide photo, where the "
                                                "method's `photos.guide` is not `unused`)."},
+                    "geometry": {"type": "string", "format": "binary",
+                                 "description": "The capture.json of the flash photos (camera and flash "
+                                                "positions in metres, its entries in the order of the `flash` "
+                                                "parts); a file or a text field. 400 `bad_geometry` where it "
+                                                "cannot be read or does not fit the photos."},
                     "method": {"type": "string", "description": "A name from /methods; default: its `default`."},
                     "options": {"type": "string", "description": "JSON object of the method's options (their "
                                                               "schema: /methods), including the export's "

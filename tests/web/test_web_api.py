@@ -222,6 +222,21 @@ def test_several_flash_parts_reach_a_method_that_takes_them(api, capture_pair):
     assert len(manifest["capture"]["flash"]) == 2 and manifest["capture"]["guide"] is not None
 
 
+def test_geometry_travels_with_the_photos_and_a_bad_one_is_refused(api, capture_pair):
+    geometry = {"rectified": False, "photos": [{"file": f"{i}.jpg", "camera_m": [0.1 * i, 0, 0.3],
+                                                "light_m": [0.1 * i, 0.01, 0.3]} for i in range(2)]}
+    job = api.post_job([capture_pair["flash"]] * 2, method="fake_multi", geometry=json.dumps(geometry)).json()
+    assert job["inputs"]["geometry"] == {"photos": 2, "rectified": False}
+    assert api.wait(job["id"])["state"] == "succeeded"
+    manifest = api.get(f"/jobs/{job['id']}/files/svbrdf.json").json()
+    assert [p["camera_m"] for p in manifest["capture"]["geometry"]["photos"]] == [[0, 0, 0.3], [0.1, 0, 0.3]]
+    below = dict(geometry, photos=[dict(p, camera_m=[0, 0, -1]) for p in geometry["photos"]])
+    response = api.post_job([capture_pair["flash"]] * 2, method="fake_multi", geometry=json.dumps(below))
+    body = response.json()
+    assert response.status_code == 400 and body["error"]["code"] == "bad_geometry"
+    assert body["error"]["field"] == "geometry" and "below the sample plane" in body["error"]["message"]
+
+
 def test_more_flash_photos_than_the_method_takes_are_refused(api, capture_pair):
     body = api.post_job([capture_pair["flash"]] * 2, capture_pair["noflash"], method="fake_pair").json()
     assert body["error"]["code"] == "photo_count" and body["error"]["field"] == "flash"
