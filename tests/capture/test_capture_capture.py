@@ -27,8 +27,9 @@ def test_one_flash_photo_from_bytes_with_the_focal_length_from_exif():
 def test_several_flash_photos_in_order_with_a_guide_and_the_callers_focal_length():
     flash, noflash = flash_pair((384, 512), similarity((384, 512), shift=(3.0, -2.0), angle_deg=0.5))
     photos = [Photo.from_array(flash), Photo.from_array(flash_photo((384, 512), seed=1, centre=(0.5, 0.4)))]
-    capture = read_capture(photos, Photo.from_array(noflash), focal_35mm=30.0, geometry={"rectified": False})
-    assert capture.flash == tuple(photos) and capture.guide is not None and capture.geometry == {"rectified": False}
+    geometry = {"photos": [{"camera_m": [0.0, 0.0, 0.3], "light_m": [0.0, 0.01, 0.3]}] * 2}
+    capture = read_capture(photos, Photo.from_array(noflash), focal_35mm=30.0, geometry=geometry)
+    assert capture.flash == tuple(photos) and capture.guide is not None and len(capture.geometry.photos) == 2
     assert capture.focal_35mm == 30.0 and not capture.focal_from_exif
     assert all("photo" in issue for issue in capture.issues)       # with several photos each warning names its photo
 
