@@ -124,6 +124,7 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
         :class:`server.capture.BadGeometry` for geometry that cannot be read
         or does not fit the photos.
     """
+    geometry = None if geometry is None else read_geometry(geometry)     # a bad document fails before any decoding
     sources = [flash] if isinstance(flash, (Photo, str, Path, bytes, bytearray)) or hasattr(flash, "read") \
         else list(flash)
     many = len(sources) > 1
@@ -140,7 +141,7 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
             raise type(error)(f"Flash photo {index + 1} of {len(photos)}: {error.message}", issue=error.issue) from None
         issues += [dict(issue.as_dict(), photo=index) if many else issue.as_dict() for issue in found]
     if geometry is not None:
-        geometry = read_geometry(geometry).for_photos([_file_name(photo) for photo in photos])
+        geometry = geometry.for_photos([_file_name(photo) for photo in photos])
     first = photos[0]
     focal = focal_px(first) if focal_35mm is None else None
     camera = (Camera(first.width, first.height, focal.px) if focal is not None

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from server.material import Camera, plausible_albedo
+from server.material import plausible_albedo
 from server.methods import METHODS, FitResult
 from server.metrics import delta_e2000
 from server.oneshot._fit import Objective, _level_deadline, _make_level, _minimise, _start, _upsample
@@ -47,13 +47,8 @@ def _check_options(options):
 
 
 def _photo_array(flash):
-    from server.capture import Photo
-
-    image = flash.linear if isinstance(flash, Photo) else flash
-    image = np.asarray(image)
-    if image.ndim != 3 or image.shape[2] != 3 or image.dtype.kind != "f":
-        raise ValueError(f"flash must be a Photo or an (H, W, 3) float linear RGB image (got {image.shape}, "
-                         f"{image.dtype})")
+    """The flash photo's linear (H, W, 3) float32 values, negatives clipped (the capture guarantees the shape)."""
+    image = np.asarray(flash.linear)
     if not np.all(np.isfinite(image)):
         raise ValueError("flash contains NaN or infinite values")
     return np.clip(image, 0.0, None).astype(np.float32)
@@ -112,8 +107,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     Parameters
     ----------
     capture : server.capture.Capture
-        One flash photo (a :class:`server.capture.Photo` or an (H, W, 3)
-        float linear RGB array) and its camera.
+        One flash photo and its camera.
     progress : callable, optional
         ``progress(stage, fraction, **details)``: stages ``"setup"``,
         ``"fit"`` (details ``level``, ``iteration`` counted over all levels, ``loss``) and
@@ -184,8 +178,6 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     settings = _check_options(options)
     extra = {k: v for k, v in dict(model_dir=model_dir, threads=threads, provider=provider,
                                    layer_weights=layer_weights).items() if v is not None}
-    if not isinstance(camera, Camera):
-        raise ValueError(f"camera must be a Camera (got {type(camera).__name__})")
     image = _photo_array(flash)
     if (camera.height, camera.width) != image.shape[:2]:
         raise ValueError(f"camera is {camera.width} x {camera.height}, the photo {image.shape[1]} x {image.shape[0]}")

@@ -8,7 +8,7 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import Photo, align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
+from server.capture import align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
 from server.material import Camera
 from server.methods import METHODS, FitResult
 
@@ -179,10 +179,9 @@ def fit(capture, *, progress=None, **options):
         :func:`server.capture.validate_capture`.
     """
     flash, noflash, camera = capture.photo, capture.guide, capture.camera
-    for name, photo in (("flash", flash), ("noflash", noflash)):
-        if not isinstance(photo, Photo):
-            raise ValueError(f"{name} must be a server.capture.Photo, got {type(photo).__name__}")
-    if not isinstance(camera, Camera) or (camera.width, camera.height) != (flash.width, flash.height):
+    if noflash is None:
+        raise ValueError("two-shot needs the no-flash guide photo in the capture")
+    if (camera.width, camera.height) != (flash.width, flash.height):
         raise ValueError(f"camera must be a Camera of the flash photo's size {flash.width} x {flash.height}")
     opts = METHODS["twoshot"].resolve(options)
     step = _Progress(progress)

@@ -136,9 +136,13 @@ def run(name, inputs, *, ablation=None):
     reading = {"focal_35mm": camera.focal_px * 36.0 / max(camera.width, camera.height)}
     if name in BASELINES:
         baseline = BASELINES[name]
-        guide = inputs.noflash if baseline.photos.guide != "unused" else None
-        return baseline.function(read_capture([inputs.flash], guide, **reading))
+        return baseline.function(read_capture([inputs.flash], _guide(inputs, baseline.photos), **reading))
     method, options = _method_and_options(name, ablation)
-    guide = inputs.noflash if METHODS[method].photos.guide != "unused" else None
-    result, _ = reconstruct(method, [inputs.flash], guide=guide, options=options, **reading)
+    result, _ = reconstruct(method, [inputs.flash], guide=_guide(inputs, METHODS[method].photos), options=options,
+                            **reading)
     return result
+
+
+def _guide(inputs, photos):
+    """The input's no-flash photo where ``photos`` (:class:`PhotoNeeds`) takes a guide, else None."""
+    return inputs.noflash if photos.guide != "unused" else None
