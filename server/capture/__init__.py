@@ -34,6 +34,7 @@ from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
 from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clipped_mask, dark_mask, find_highlight,
                      off_centre_distance)
 from ._photo import COLORSPACES, Photo
+from ._plane import MIN_INLIERS, MIN_OVERLAP, PlaneMatch, feature_mask, match_plane, plane_overlap
 from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, TextureScale, scale_structure,
                      structure_image, texture_scale)
 
@@ -66,6 +67,13 @@ __all__ = [
     "align_pair",
     "DETECTORS",
     "STRATEGIES",
+    # placing one photo of a flat sample on another
+    "PlaneMatch",
+    "match_plane",
+    "plane_overlap",
+    "feature_mask",
+    "MIN_INLIERS",
+    "MIN_OVERLAP",
     # clipped and dark pixels, the flash highlight
     "CLIP_LEVEL",
     "clipped_mask",

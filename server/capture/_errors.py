@@ -19,6 +19,7 @@ exception              ``code``                raised when
 ``Blurred``            ``blurred``             camera shake or out of focus
 ``SizeMismatch``       ``size_mismatch``       the two photos differ in shape
 ``AlignmentError``     ``not_aligned``         the two photos do not align
+``NoOverlap``          ``no_overlap``          a photo of a series cannot be placed on the others
 =====================  ======================  ===============================
 """
 
@@ -35,6 +36,7 @@ __all__ = [
     "Blurred",
     "SizeMismatch",
     "AlignmentError",
+    "NoOverlap",
 ]
 
 
@@ -127,3 +129,9 @@ class AlignmentError(CaptureError):
     """The no-flash photo cannot be aligned to the flash photo."""
 
     code = "not_aligned"
+
+
+class NoOverlap(CaptureError):
+    """A photo of a multi-photo series shares too little of the sample with the reference photo to be placed."""
+
+    code = "no_overlap"
