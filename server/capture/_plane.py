@@ -10,16 +10,25 @@ vignetting and exposure) with the flash highlight and clipped pixels
 masked out (:func:`feature_mask`: the highlight moves with the camera and
 would match itself, not the sample).
 
-1. SIFT keypoints on both, Lowe's ratio test, a robust homography
+1. SIFT [1]_ keypoints on both, Lowe's ratio test, a robust homography
    (``cv2.USAC_MAGSAC``); where too few matches pass the ratio test (a
    repeating pattern, whose features all look alike), mutual nearest
    neighbours instead, among which the robust fit finds the consistent set
    (on a perfectly periodic pattern possibly shifted by whole periods,
-   which leaves the texture aligned);
+   which leaves the texture aligned); where both fail (views tens of
+   degrees apart), the photo seen more obliquely in a few directions, as
+   ASIFT [2]_ does;
 2. the photo warped by it onto the reference, keypoints again and matches
    kept only near where the first homography puts them, a second robust
    fit: the perspective between the two views no longer hurts the
    descriptors, so the second set is larger and more precise.
+
+References
+----------
+.. [1] D. G. Lowe, "Distinctive image features from scale-invariant
+   keypoints", IJCV 60(2), 2004.
+.. [2] J.-M. Morel and G. Yu, "ASIFT: A new framework for fully affine
+   invariant image comparison", SIAM J. Imaging Sciences 2(2), 2009.
 
 Conventions: points are OpenCV pixel coordinates ``(x, y) = (col, row)``;
 the homography maps the photo's full-resolution pixels to the reference's,
@@ -55,6 +64,10 @@ HIGHLIGHT_SIGMA = 0.015
 """Gaussian sigma (fraction of the long side) of the luminance the highlight spot is found in."""
 HIGHLIGHT_CONTRAST = 0.7
 """Log ratio of the blurred maximum over the median above which a photo has a highlight spot to mask."""
+TILTS = (1.5, 2.2)
+"""Extra obliquities (1 / cos of about 48 and 63 degrees) a photo is seen at when direct matching fails."""
+TILT_ANGLES = tuple(np.radians([0.0, 45.0, 90.0, 135.0]))
+"""Directions of those obliquities."""
 _REMATCH_RADIUS = 8.0
 """Grid pixels within which second-round matches must land where the first homography puts them."""
 
@@ -177,6 +190,43 @@ def _landed_share(h, shape, reference_shape):
     return float(np.clip(inter / area, 0.0, 1.0))
 
 
+def _tilted(structure, mask, tilt, angle):
+    """The structure image (and mask) as seen ``tilt`` times more obliquely along ``angle``, and that affine map (3 x 3)."""
+    rows, cols = structure.shape
+    centre = np.array([[1.0, 0, (cols - 1) / 2.0], [0, 1.0, (rows - 1) / 2.0], [0, 0, 1.0]])
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, s, 0], [-s, c, 0], [0, 0, 1.0]])
+    affine = centre @ rotation.T @ np.diag([1.0, 1.0 / tilt, 1.0]) @ rotation @ np.linalg.inv(centre)
+    warp = lambda image, flags: cv2.warpAffine(image, affine[:2], (cols, rows), flags=flags)
+    return warp(structure, cv2.INTER_AREA), warp(mask.astype(np.uint8), cv2.INTER_NEAREST) > 0, affine
+
+
+def _first_round(structure, mask, keys_r, threshold, grid_r):
+    """First homography (grid pixels, photo -> reference) and its inliers, or (None, best inlier count).
+
+    Ratio-test matches, then mutual nearest neighbours, then the photo seen
+    more obliquely (:data:`TILTS` x :data:`TILT_ANGLES`, the affine
+    simulation of ASIFT [2]_) when the views differ too much for the
+    descriptors.
+    """
+    keys_p = _keypoints(structure, mask)
+    best, most = None, 0
+    for matcher in (_ratio_matches, _mutual_matches):
+        h, inliers = _fit(*matcher(keys_p, keys_r), threshold)
+        if h is not None and inliers.sum() >= MIN_INLIERS and _landed_share(h, structure.shape, grid_r) > 0:
+            return h, int(inliers.sum())
+    for tilt in TILTS:
+        for angle in TILT_ANGLES:
+            image, tilted_mask, affine = _tilted(structure, mask, tilt, angle)
+            h, inliers = _fit(*_ratio_matches(_keypoints(image, tilted_mask), keys_r), threshold)
+            if h is None or inliers.sum() < max(most + 1, MIN_INLIERS):
+                continue
+            h = _normalise(h @ affine)
+            if _landed_share(h, structure.shape, grid_r) > 0:
+                best, most = h, int(inliers.sum())
+    return best, most
+
+
 def match_plane(reference, photo, *, reference_mask=None, photo_mask=None, side=FEATURE_SIDE, name="the photo"):
     """The homography taking ``photo`` onto ``reference``, two photos of the same flat sample (module docstring).
 
@@ -209,15 +259,10 @@ def match_plane(reference, photo, *, reference_mask=None, photo_mask=None, side=
     struct_p = _structure(luminance(photo), grid_p, blur=0)
     small = lambda mask, grid: cv2.resize(mask.astype(np.uint8), grid[::-1], interpolation=cv2.INTER_NEAREST) > 0
     keys_r = _keypoints(struct_r, small(reference_mask, grid_r))
-    keys_p = _keypoints(struct_p, small(photo_mask, grid_p))
-    src, dst = _ratio_matches(keys_p, keys_r)
-    h, inliers = _fit(src, dst, 0.004 * max(grid_r))
-    if h is None or inliers.sum() < MIN_INLIERS:       # a repeating pattern fails the ratio test
-        src, dst = _mutual_matches(keys_p, keys_r)
-        h, inliers = _fit(src, dst, 0.004 * max(grid_r))
-    if h is None or inliers.sum() < MIN_INLIERS:
-        raise NoOverlap(f"{name.capitalize()} could not be placed on the first photo ({int(inliers.sum())} "
-                        f"consistent matches, {MIN_INLIERS} needed). {_ADVICE}")
+    h, inliers = _first_round(struct_p, small(photo_mask, grid_p), keys_r, 0.004 * max(grid_r), grid_r)
+    if h is None:
+        raise NoOverlap(f"{name.capitalize()} could not be placed on the first photo ({inliers} consistent "
+                        f"matches, {MIN_INLIERS} needed). {_ADVICE}")
     # second round on the photo warped onto the reference: the perspective between the views is gone
     warped = cv2.warpPerspective(struct_p, h, grid_r[::-1], flags=cv2.INTER_LINEAR)
     warped_mask = cv2.warpPerspective(small(photo_mask, grid_p).astype(np.uint8), h, grid_r[::-1],
@@ -227,10 +272,10 @@ def match_plane(reference, photo, *, reference_mask=None, photo_mask=None, side=
     back = cv2.perspectiveTransform(src2[near].reshape(-1, 1, 2).astype(np.float64), np.linalg.inv(h)).reshape(-1, 2)
     h2, inliers2 = _fit(back.astype(np.float32), dst2[near], 0.002 * max(grid_r))
     matches = int(near.sum())
-    if h2 is not None and inliers2.sum() >= max(MIN_INLIERS, inliers.sum() // 2):
-        h, src, dst, inliers = h2, back, dst2[near], inliers2
-    else:
-        matches = len(src)
+    if h2 is None or inliers2.sum() < MIN_INLIERS:
+        raise NoOverlap(f"{name.capitalize()} could not be placed on the first photo (its matches do not agree "
+                        f"once it is laid onto the first). {_ADVICE}")
+    h, src, dst, inliers = h2, back, dst2[near], inliers2
     full = _normalise(np.linalg.inv(to_r) @ h @ to_p)
     photo_points = cv2.perspectiveTransform(src[inliers].reshape(-1, 1, 2).astype(np.float64),
                                             np.linalg.inv(to_p)).reshape(-1, 2)

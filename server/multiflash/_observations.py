@@ -69,6 +69,9 @@ class Observations:
         The no-flash guide photo on the grid (linear).
     guide_seen : (H, W) ndarray of float32, optional
         Its weight, as ``seen``.
+    radii : (N, H, W) ndarray of float32, optional
+        Distance of each observation's pixel from its photo's centre, in
+        half-diagonals (for a vignetting model).
     """
 
     images: np.ndarray
@@ -84,6 +87,7 @@ class Observations:
     units: str = "reference distance"
     guide: np.ndarray | None = None
     guide_seen: np.ndarray | None = None
+    radii: np.ndarray | None = None
 
     def __post_init__(self):
         n, rows, cols, _ = np.shape(self.images)
@@ -128,5 +132,7 @@ class Observations:
         guide = None if self.guide is None else cv2.resize(self.guide, size, interpolation=cv2.INTER_AREA)
         guide_seen = None if self.guide_seen is None else cv2.resize(self.guide_seen, size,
                                                                       interpolation=cv2.INTER_AREA)
+        radii = None if self.radii is None else each(self.radii, cv2.INTER_LINEAR)
         return dataclasses.replace(self, images=each(self.images), seen=seen, clipped=clipped,
-                                   texel_size=self.texel_size * factor, guide=guide, guide_seen=guide_seen)
+                                   texel_size=self.texel_size * factor, guide=guide, guide_seen=guide_seen,
+                                   radii=radii)
