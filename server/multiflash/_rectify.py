@@ -45,7 +45,8 @@ def _footprint(texel_to_photo, shape):
     centre = np.array([[(cols - 1) / 2.0, (rows - 1) / 2.0], [(cols + 1) / 2.0, (rows - 1) / 2.0],
                        [(cols - 1) / 2.0, (rows + 1) / 2.0]]).reshape(-1, 1, 2)
     p = cv2.perspectiveTransform(centre, np.asarray(texel_to_photo, np.float64)).reshape(-1, 2)
-    return float(np.sqrt(abs(np.cross(p[1] - p[0], p[2] - p[0]))))
+    (ax, ay), (bx, by) = p[1] - p[0], p[2] - p[0]
+    return float(np.sqrt(abs(ax * by - ay * bx)))
 
 
 def warp_to_grid(image, texel_to_photo, shape, *, interpolation=cv2.INTER_LINEAR):
@@ -81,7 +82,7 @@ def warp_to_grid(image, texel_to_photo, shape, *, interpolation=cv2.INTER_LINEAR
 def seen_weight(photo_shape, texel_to_photo, shape):
     """Where a photo sees the grid (H, W) float32 in [0, 1]: 1 inside, falling to 0 over :data:`EDGE_FEATHER` at its edge."""
     inside = warp_to_grid(np.ones(photo_shape[:2], np.float32), texel_to_photo, shape, interpolation=cv2.INTER_NEAREST)
-    inside = np.pad(inside > 0.5, 1).astype(np.uint8)           # the grid's own border is no edge of the photo
+    inside = np.pad(inside > 0.5, 1, constant_values=True).astype(np.uint8)   # the grid's own border is no edge
     distance = cv2.distanceTransform(inside, cv2.DIST_L2, 5)[1:-1, 1:-1]
     feather = max(1.0, EDGE_FEATHER * max(shape))
     return np.clip(distance / feather, 0.0, 1.0).astype(np.float32)

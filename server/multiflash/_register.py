@@ -28,6 +28,7 @@ normal), which brings in its flash positions, in metres.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -95,16 +96,50 @@ def _map_rectangle(poses, photos):
     return (low + high) / 2.0, high[0] - low[0], high[1] - low[1]
 
 
+def _place_all(photos, masks, progress):
+    """Every photo but the reference placed on it (:class:`server.capture.PlaneMatch`, photo -> reference).
+
+    A photo that does not match the reference directly (a view too far from
+    it) is matched to the photos already placed, and its homography and
+    points chained through the one it matched best.
+    """
+    placed, failed = {}, {}
+    name = lambda index: f"flash photo {index + 1} of {len(photos)}"
+    for index in range(1, len(photos)):
+        try:
+            placed[index] = match_plane(photos[0].linear, photos[index].linear, reference_mask=masks[0],
+                                        photo_mask=masks[index], name=name(index))
+        except NoOverlap as error:
+            failed[index] = error
+        progress(0.4 * index / (len(photos) - 1))
+    for index, error in failed.items():
+        best = None
+        for other in sorted(placed):
+            try:
+                match = match_plane(photos[other].linear, photos[index].linear, reference_mask=masks[other],
+                                    photo_mask=masks[index], name=name(index))
+            except NoOverlap:
+                continue
+            if best is None or match.inliers > best[1].inliers:
+                best = (other, match)
+        if best is None:
+            raise error
+        other, match = best
+        via = placed[other].homography
+        chained = via @ match.homography
+        to_reference = cv2.perspectiveTransform(match.reference_points.reshape(-1, 1, 2), via).reshape(-1, 2)
+        placed[index] = dataclasses.replace(match, homography=chained / chained[2, 2],
+                                            reference_points=to_reference)
+    progress(0.5)
+    return [placed[index] for index in range(1, len(photos))]
+
+
 def _hand_held(capture, focal_35mm, size, progress):
     """Poses, the map rectangle's homographies and the per-photo figures of a capture without geometry."""
     photos = capture.flash
     ks = [_poses.intrinsics(p.width, p.height, _focal(p, focal_35mm)) for p in photos]
     masks = [feature_mask(p.linear) for p in photos]
-    found = []
-    for index, photo in enumerate(photos[1:], start=1):
-        found.append(match_plane(photos[0].linear, photo.linear, reference_mask=masks[0], photo_mask=masks[index],
-                                 name=f"flash photo {index + 1} of {len(photos)}"))
-        progress(0.5 * index / (len(photos) - 1))
+    found = _place_all(photos, masks, progress)
     tilt, _ = _poses.plane_tilt([m.homography for m in found], ks[1:], ks[0])
     reference_rotation = _poses.reference_rotation(*tilt)
     g0 = _poses.plane_homography(reference_rotation, -reference_rotation.T @ [0.0, 0.0, 1.0], ks[0])
