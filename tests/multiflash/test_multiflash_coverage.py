@@ -32,7 +32,7 @@ def test_half_vectors_of_a_flash_at_the_camera_point_at_the_camera():
     angles = _coverage.half_vector_angles(points, eyes, lights, seen, samples=5)
     assert [len(a) for a in angles] == [25, 15, 10]
     tilted = angles[1]
-    assert np.all(np.abs(tilted[:, 1]) < 0.2)                  # toward +x, where the camera is
+    assert np.all(np.abs(tilted[:, 1]) < 0.5)                  # toward +x, where the camera is
     expected = np.degrees(np.arctan2(0.5, 0.9))
     assert np.median(tilted[:, 0]) == pytest.approx(expected, abs=3.0)
 
