@@ -33,8 +33,9 @@ def test_half_vectors_of_a_flash_at_the_camera_point_at_the_camera():
     assert [len(a) for a in angles] == [25, 15, 10]
     tilted = angles[1]
     assert np.all(np.abs(tilted[:, 1]) < 0.5)                  # toward +x, where the camera is
-    expected = np.degrees(np.arctan2(0.5, 0.9))
-    assert np.median(tilted[:, 0]) == pytest.approx(expected, abs=3.0)
+    x = np.linspace(-0.245, 0.045, 3)                          # the texels it sees, left of the camera
+    expected = np.degrees(np.arctan2(0.5 - x, 0.9))
+    assert expected.min() - 1 < np.median(tilted[:, 0]) < expected.max() + 1
 
 
 def test_picture_is_two_display_panels():
