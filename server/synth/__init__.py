@@ -12,6 +12,9 @@ Public API
   (``capture.py``); :class:`Degradations`, the phone photo pipeline
   (``degradations.py``)
 - :func:`write_capture`, :func:`read_capture` -- the capture folder format (``capture_folder.py``)
+- :func:`synth_handheld` -> :class:`HandheldCapture` (:class:`HandheldShot`, :class:`GuideShot`,
+  :class:`PhotoSet`), :func:`handheld_heldout`, :func:`geometry_document` -- hand-held multi-flash
+  captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
 
 Examples
@@ -29,14 +32,18 @@ from typing import Callable, NamedTuple
 from .capture import DomeLight, HeldOut, SynthCapture, heldout_geometry, synth_capture
 from .capture_folder import read_capture, write_capture
 from .degradations import Degradations
+from .handheld import (GuideShot, HandheldCapture, HandheldShot, PhotoSet, geometry_document, handheld_heldout,
+                       synth_handheld)
+from .handheld_folder import write_handheld
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 
 __all__ = [
-    "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "HeldOut", "SynthCapture",
-    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "heldout_geometry", "leather", "paint",
-    "periodic_mosaic", "read_capture", "scale_params", "standard_benchmark_set", "synth_capture", "wood_grain", "woven_fabric",
-    "write_capture",
+    "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "GuideShot", "HandheldCapture", "HandheldShot",
+    "HeldOut", "PhotoSet", "SynthCapture",
+    "brushed_metal", "bumpy_plastic", "ceramic_tiles", "geometry_document", "handheld_heldout", "heldout_geometry",
+    "leather", "paint", "periodic_mosaic", "read_capture", "scale_params", "standard_benchmark_set", "synth_capture",
+    "synth_handheld", "wood_grain", "woven_fabric", "write_capture", "write_handheld",
 ]
 
 
