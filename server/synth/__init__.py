@@ -44,7 +44,8 @@ __all__ = [
     "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "GuideShot", "HandheldCapture", "HandheldShot",
     "HeldOut", "PhotoSet", "SynthCapture",
     "brushed_metal", "bumpy_plastic", "ceramic_tiles", "geometry_document", "handheld_heldout", "heldout_geometry",
-    "leather", "on_table", "paint", "periodic_mosaic", "read_capture", "sample_window", "scale_params", "standard_benchmark_set", "synth_capture",
+    "leather", "on_table", "paint", "periodic_mosaic", "read_capture", "sample_window", "scale_params",
+    "standard_benchmark_set", "synth_capture",
     "synth_handheld", "wood_grain", "woven_fabric", "write_capture", "write_handheld",
 ]
 

@@ -7,10 +7,10 @@ from server.synth import MATERIALS, on_table, sample_window
 
 
 def test_the_sample_sits_in_the_middle_of_a_matte_table():
-    sample = MATERIALS["brushed_metal"]((32, 32), rng=1)
+    sample = MATERIALS["brushed_metal"]((64, 64), rng=1)
     scene = on_table(sample, scale=3, rng=2)
-    window = sample_window(scene.shape, 32)
-    assert scene.shape == (96, 96) and scene.is_anisotropic
+    window = sample_window(scene.shape, 64)
+    assert scene.shape == (192, 192) and scene.is_anisotropic
     assert np.array_equal(scene.diffuse[window], sample.diffuse)
     assert np.array_equal(scene.anisotropy[window], sample.anisotropy)
     table = np.ones(scene.shape, bool)
