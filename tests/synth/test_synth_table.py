@@ -7,7 +7,7 @@ from server.synth import MATERIALS, on_table, sample_window
 
 
 def test_the_sample_sits_in_the_middle_of_a_matte_table():
-    sample = MATERIALS["brushed_metal"]((64, 64), rng=1)
+    sample = MATERIALS["brushed_metal"]((64, 64), rng=1, feature_px=12.0)
     scene = on_table(sample, scale=3, rng=2)
     window = sample_window(scene.shape, 64)
     assert scene.shape == (192, 192) and scene.is_anisotropic
