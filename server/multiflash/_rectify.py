@@ -24,7 +24,7 @@ import numpy as np
 
 from server.capture import feature_mask, structure_image
 
-__all__ = ["warp_to_grid", "seen_weight", "refine_to_reference", "photo_radius"]
+__all__ = ["warp_to_grid", "seen_weight", "refine_to_image", "refine_to_reference", "photo_radius"]
 
 EDGE_FEATHER = 0.02
 """Width of the fall of ``seen`` to 0 at a photo's edge, as a fraction of the grid's long side."""
@@ -32,11 +32,6 @@ ECC_SIDES = (256, 512)
 """Long sides of the grids the dense refinement runs on, coarse to fine."""
 _TRUST_PX = 0.02
 """Largest move (fraction of the grid's long side) the dense refinement may make."""
-
-
-def _scale_matrix(factor):
-    """Pixel coordinates of an image to those of it resized by ``factor`` (pixel centres at integers)."""
-    return np.array([[factor, 0.0, 0.5 * factor - 0.5], [0.0, factor, 0.5 * factor - 0.5], [0.0, 0.0, 1.0]])
 
 
 def _footprint(texel_to_photo, shape):
@@ -110,54 +105,91 @@ def _zncc(a, b, mask):
     return float(a @ b / max(np.sqrt((a @ a) * (b @ b)), 1e-12))
 
 
-def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shape):
-    """The photo's ``texel_to_photo`` refined so that it lands on the reference's texels (module docstring).
+def _grid_scale(shape, side):
+    """(small shape, full-to-small texel matrix) of a grid of ``shape`` reduced to at most ``side`` on its long side."""
+    factor = min(1.0, side / max(shape))
+    small = (max(16, round(shape[0] * factor)), max(16, round(shape[1] * factor)))
+    return small, np.array([[small[1] / shape[1], 0.0, 0.5 * small[1] / shape[1] - 0.5],
+                            [0.0, small[0] / shape[0], 0.5 * small[0] / shape[0] - 0.5], [0.0, 0.0, 1.0]])
+
+
+def refine_to_image(target, photo, mapping, shape, *, mask=None):
+    """A photo's ``texel_to_photo`` refined by ECC so that it lands on ``target`` (module docstring).
 
     Parameters
     ----------
-    reference, photo : (H', W', 3) ndarray
-        Linear RGB photos.
-    reference_mapping, photo_mapping : (3, 3) array_like
-        Their ``texel_to_photo``.
+    target : (h, w, 3) ndarray
+        What the photo should look like on a grid of (h, w) covering the
+        same square as the full grid: the reference photo there, or the
+        photo's own rendering from the fitted maps.
+    photo : (H', W', 3) ndarray
+        The photo, linear RGB.
+    mapping : (3, 3) array_like
+        Its ``texel_to_photo`` on the full grid.
     shape : (int, int)
-        (H, W) of the full texel grid.
+        (H, W) of the full grid.
+    mask : (h, w) ndarray of bool, optional
+        Texels of ``target`` that count (default: all where the photo has data).
 
     Returns
     -------
     mapping : (3, 3) ndarray
-        The refined ``texel_to_photo`` of the photo (the input where refinement did not help).
+        The refined ``texel_to_photo`` (the input where refinement did not help).
+    moved_px : float
+        Largest move of the grid's corners, in texels of the full grid.
+    """
+    start = np.asarray(mapping, np.float64)
+    small = target.shape[:2]
+    to_small = np.array([[small[1] / shape[1], 0.0, 0.5 * small[1] / shape[1] - 0.5],
+                         [0.0, small[0] / shape[0], 0.5 * small[0] / shape[0] - 0.5], [0.0, 0.0, 1.0]])
+    from_small = np.linalg.inv(to_small)
+    current = warp_to_grid(photo, start @ from_small, small)
+    inside = warp_to_grid(np.ones(photo.shape[:2], np.float32), start @ from_small, small) > 0.99
+    mask = inside if mask is None else inside & mask
+    mask = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    if mask.mean() < 0.05:
+        return start, 0.0
+    a, b = _structure(target), _structure(current)
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 60, 1e-6)
+    try:
+        _, warp = cv2.findTransformECC(a, b, np.eye(3, dtype=np.float32), cv2.MOTION_HOMOGRAPHY, criteria,
+                                       mask.astype(np.uint8), 3)
+    except cv2.error:
+        return start, 0.0
+    warp = warp.astype(np.float64) / warp[2, 2]
+    candidate = start @ from_small @ warp @ to_small
+    if _zncc(a, _structure(warp_to_grid(photo, candidate @ from_small, small)), mask) <= _zncc(a, b, mask):
+        return start, 0.0
+    corners = np.float64([[0, 0], [shape[1] - 1, 0], [shape[1] - 1, shape[0] - 1], [0, shape[0] - 1]]).reshape(-1, 1, 2)
+    moved = float(np.abs(cv2.perspectiveTransform(corners, np.linalg.inv(start) @ candidate) - corners).max())
+    if not np.isfinite(moved) or moved > _TRUST_PX * max(shape):
+        return start, 0.0
+    return candidate, moved
+
+
+def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shape):
+    """A photo's ``texel_to_photo`` refined to land on the reference photo's texels, coarse to fine (:data:`ECC_SIDES`).
+
+    Highlights and clipped pixels of both photos are masked
+    (:func:`server.capture.feature_mask`): they move with the camera.
+
+    Returns
+    -------
+    mapping : (3, 3) ndarray
     moved_px : float
         Largest move of the grid's corners, in texels of the full grid.
     """
     mapping = np.asarray(photo_mapping, np.float64)
-    start = mapping.copy()
+    start = mapping
     for side in ECC_SIDES:
-        factor = min(1.0, side / max(shape))
-        small = (max(16, round(shape[0] * factor)), max(16, round(shape[1] * factor)))
-        to_small = _scale_matrix(factor)
+        small, to_small = _grid_scale(shape, side)
         from_small = np.linalg.inv(to_small)
-        ref = warp_to_grid(reference, reference_mapping @ from_small, small)
-        cur = warp_to_grid(photo, mapping @ from_small, small)
+        target = warp_to_grid(reference, reference_mapping @ from_small, small)
         mask = (warp_to_grid(feature_mask(reference).astype(np.float32), reference_mapping @ from_small, small) > 0.99) \
             & (warp_to_grid(feature_mask(photo).astype(np.float32), mapping @ from_small, small) > 0.99)
-        mask = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-        if mask.mean() < 0.05:
-            continue
-        a, b = _structure(ref), _structure(cur)
-        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 60, 1e-6)
-        try:
-            _, warp = cv2.findTransformECC(a, b, np.eye(3, dtype=np.float32), cv2.MOTION_HOMOGRAPHY, criteria,
-                                           mask.astype(np.uint8), 3)
-        except cv2.error:
-            continue
-        warp = warp.astype(np.float64) / warp[2, 2]
-        candidate = mapping @ from_small @ warp @ to_small
-        refined = warp_to_grid(photo, candidate @ from_small, small)
-        if _zncc(a, _structure(refined), mask) > _zncc(a, b, mask):
-            mapping = candidate
+        mapping, _ = refine_to_image(target, photo, mapping, shape, mask=mask)
     corners = np.float64([[0, 0], [shape[1] - 1, 0], [shape[1] - 1, shape[0] - 1], [0, shape[0] - 1]]).reshape(-1, 1, 2)
-    back = np.linalg.inv(start) @ mapping
-    moved = float(np.abs(cv2.perspectiveTransform(corners, back) - corners).max())
+    moved = float(np.abs(cv2.perspectiveTransform(corners, np.linalg.inv(start) @ mapping) - corners).max())
     if not np.isfinite(moved) or moved > _TRUST_PX * max(shape):
         return start, 0.0
     return mapping, moved

@@ -40,7 +40,7 @@ from server.material.geometry import DEFAULT_FOCAL_35MM
 from . import _poses, _rectify
 from ._observations import Observations
 
-__all__ = ["register", "SAME_PLACE_DEG"]
+__all__ = ["Placement", "place", "observe", "registration_report", "SAME_PLACE_DEG"]
 
 SAME_PLACE_DEG = 3.0
 """Two photos whose cameras are less than this apart (as seen from the map's centre) add no lighting."""
@@ -191,8 +191,46 @@ def _align_to_geometry(poses, geometry):
     return scale, rz, shift
 
 
-def register(capture, *, size=2048, focal_35mm=None, clip_level=0.98, progress=None):
-    """The capture's photos on one texel grid (module docstring).
+@dataclasses.dataclass
+class Placement:
+    """Where every photo lands on the texel grid, and its camera and flash.
+
+    Attributes
+    ----------
+    shape : (int, int)
+        (H, W) of the texel grid.
+    texel_size : float
+        World units per texel.
+    mappings : list of (3, 3) ndarray
+        ``texel_to_photo`` of every photo: texel ``(col, row, 1)`` to pixel ``(x, y, 1)``.
+    eyes, lights : (N, 3) ndarray
+        Camera centres and flash positions (nominal: at the lens, unless given).
+    rotations : (N, 3, 3) ndarray
+        World-to-camera rotations.
+    units : str
+        ``"m"`` or ``"reference distance"``.
+    lights_known : bool
+        The flash positions come from the geometry document.
+    rectified : bool
+        The photos are fronto-parallel views of the sample square (no poses were estimated).
+    figures : list of dict
+        Per-photo registration figures (matches, reprojection RMS, masked share, dense correction).
+    """
+
+    shape: tuple
+    texel_size: float
+    mappings: list
+    eyes: np.ndarray
+    lights: np.ndarray
+    rotations: np.ndarray
+    units: str
+    lights_known: bool
+    rectified: bool
+    figures: list
+
+
+def place(capture, *, size=2048, focal_35mm=None, progress=None):
+    """Where the capture's photos land on one texel grid (module docstring, steps 1 to 4).
 
     Parameters
     ----------
@@ -202,19 +240,12 @@ def register(capture, *, size=2048, focal_35mm=None, clip_level=0.98, progress=N
         Most texels on the map's long side.
     focal_35mm : float, optional
         Overrides the photos' EXIF focal length.
-    clip_level : float
-        Linear value at or above which a channel is clipped.
     progress : callable, optional
         ``progress(fraction)``.
 
     Returns
     -------
-    observations : Observations
-    report : dict
-        ``info["registration"]`` of the method: ``reference``, ``texel_to_photo``,
-        ``texel_size``, ``units``, ``photos`` (per photo: name, viewing angle,
-        distance ratio, reprojection RMS, masked fraction, camera and light
-        positions, seen fraction) and ``warnings``.
+    Placement
 
     Raises
     ------
@@ -230,9 +261,7 @@ def register(capture, *, size=2048, focal_35mm=None, clip_level=0.98, progress=N
         scale = min(1.0, size / long_side)
         shape = (max(8, round(photos[0].height * scale)), max(8, round(photos[0].width * scale)))
         texel = geometry.sample_size_m / max(shape)
-        mappings = [np.array([[p.width / shape[1], 0, 0.5 * p.width / shape[1] - 0.5],
-                              [0, p.height / shape[0], 0.5 * p.height / shape[0] - 0.5], [0, 0, 1.0]])
-                    for p in photos]
+        mappings = [_resize_mapping(p, shape) for p in photos]
         eyes = np.array([g.camera_m for g in geometry.photos], np.float64)
         lights = np.array([g.light_m for g in geometry.photos], np.float64)
         rotations = np.stack([_look_at_rotation(e) for e in eyes])
@@ -248,8 +277,6 @@ def register(capture, *, size=2048, focal_35mm=None, clip_level=0.98, progress=N
         lights = eyes.copy()
         if geometry is not None:
             scale, rz, shift = _align_to_geometry(poses, geometry)
-            rz3 = np.eye(3)
-            rz3[:2, :2] = rz
             # the document's frame: X_doc = s Rz X + shift; ours in metres keeps our axes and origin
             lights = np.array([np.concatenate([(np.asarray(g.light_m[:2]) - shift) @ rz, [g.light_m[2]]])
                                for g in geometry.photos], np.float64)
@@ -258,36 +285,57 @@ def register(capture, *, size=2048, focal_35mm=None, clip_level=0.98, progress=N
         mappings[index], moved = _rectify.refine_to_reference(photos[0].linear, photos[index].linear, mappings[0],
                                                              mappings[index], shape)
         figures[index]["dense_correction_px"] = round(moved, 3)
-        progress(0.5 + 0.3 * index / max(1, len(photos) - 1))
+        progress(0.5 + 0.5 * index / max(1, len(photos) - 1))
+    return Placement(shape=tuple(shape), texel_size=float(texel), mappings=mappings, eyes=eyes, lights=lights,
+                     rotations=rotations, units=units, lights_known=geometry is not None, rectified=rectified,
+                     figures=figures)
+
+
+def observe(capture, placement, *, clip_level=0.98):
+    """The photos resampled on the placement's grid: the :class:`Observations` the fit reads.
+
+    Parameters
+    ----------
+    capture : server.capture.Capture
+    placement : Placement
+    clip_level : float
+        Linear value at or above which a channel is clipped.
+
+    Returns
+    -------
+    Observations
+    """
+    photos, shape = capture.flash, placement.shape
     images, seen, clipped, radii = [], [], [], []
-    for photo, mapping in zip(photos, mappings):
+    for photo, mapping in zip(photos, placement.mappings):
         images.append(_rectify.warp_to_grid(photo.linear, mapping, shape))
         seen.append(_rectify.seen_weight(photo.linear.shape, mapping, shape))
         clipped.append(_rectify.warp_to_grid(clipped_mask(photo.linear, clip_level, axis=-1).astype(np.float32),
                                              mapping, shape, interpolation=cv2.INTER_NEAREST) > 0)
         radii.append(_rectify.photo_radius(photo.linear.shape, mapping, shape))
-    progress(0.95)
     exposures = [exposure_scale(p) for p in photos]
     relative = (np.array(exposures) / exposures[0]) if all(e for e in exposures) else np.ones(len(photos))
     guide = guide_seen = None
     if capture.guide is not None:
-        guide, guide_seen = _guide_on_grid(capture, mappings[0], shape, rectified)
-    observations = Observations(images=np.stack(images), seen=np.stack(seen), clipped=np.stack(clipped),
-                                texel_size=float(texel), eyes=eyes, lights=lights, rotations=rotations,
-                                lights_known=geometry is not None, exposures=relative,
-                                names=tuple(p.source_name for p in photos), units=units, guide=guide,
-                                guide_seen=guide_seen, radii=np.stack(radii))
-    report = _report(observations, mappings, figures)
-    progress(1.0)
-    return observations, report
+        guide, guide_seen = _guide_on_grid(capture, placement.mappings[0], shape, placement.rectified)
+    return Observations(images=np.stack(images), seen=np.stack(seen), clipped=np.stack(clipped),
+                        texel_size=placement.texel_size, eyes=placement.eyes, lights=placement.lights,
+                        rotations=placement.rotations, lights_known=placement.lights_known, exposures=relative,
+                        names=tuple(p.source_name for p in photos), units=placement.units, guide=guide,
+                        guide_seen=guide_seen, radii=np.stack(radii))
+
+
+def _resize_mapping(image, shape):
+    """``texel_to_photo`` of an image that covers exactly the grid (a resize)."""
+    sx, sy = image.width / shape[1], image.height / shape[0]
+    return np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]])
 
 
 def _guide_on_grid(capture, reference_mapping, shape, rectified):
     """The no-flash guide on the grid: placed on the reference photo (or, rectified, taken as it is)."""
     guide = capture.guide
     if rectified:
-        mapping = np.array([[guide.width / shape[1], 0, 0.5 * guide.width / shape[1] - 0.5],
-                            [0, guide.height / shape[0], 0.5 * guide.height / shape[0] - 0.5], [0, 0, 1.0]])
+        mapping = _resize_mapping(guide, shape)
     else:
         try:
             found = match_plane(capture.flash[0].linear, guide.linear, name="the no-flash photo")
@@ -298,8 +346,19 @@ def _guide_on_grid(capture, reference_mapping, shape, rectified):
             _rectify.seen_weight(guide.linear.shape, mapping, shape))
 
 
-def _report(observations, mappings, figures):
-    """``info["registration"]``: the mappings, the frame and the per-photo figures, with warnings."""
+def registration_report(observations, placement):
+    """``info["registration"]`` of the method: the mappings, the frame, the per-photo figures and warnings.
+
+    Returns
+    -------
+    dict
+        ``reference``, ``texel_to_photo``, ``texel_size``, ``units``, ``shape``,
+        ``photos`` (per photo: name, viewing angle, distance ratio to the
+        reference's, reprojection RMS, masked share, camera and light
+        positions, seen share, dense correction) and ``warnings``
+        (``same_place``).
+    """
+    mappings, figures = placement.mappings, placement.figures
     centre = np.zeros(3)
     distances = np.linalg.norm(observations.eyes - centre, axis=1)
     directions = observations.eyes / distances[:, None]

@@ -11,7 +11,7 @@ from server.methods import METHODS, FitResult
 
 from ._coverage import coverage_counts, coverage_picture, coverage_report
 from ._fit import fit_maps
-from ._register import register
+from ._register import observe, place, registration_report
 
 __all__ = ["fit", "DEFAULTS", "MIN_HIGHLIGHT_CONTRAST"]
 
@@ -100,8 +100,9 @@ def fit(capture, *, progress=None, **options):
     steps = _Progress(progress)
     warnings = _highlight_warnings(photos)
     focal_35mm = None if capture.focal_from_exif else capture.focal_35mm
-    observations, registration = register(capture, size=settings["size"], focal_35mm=focal_35mm,
-                                           clip_level=settings["clip_level"], progress=steps.stage("register"))
+    placement = place(capture, size=settings["size"], focal_35mm=focal_35mm, progress=steps.stage("register"))
+    observations = observe(capture, placement, clip_level=settings["clip_level"])
+    registration = registration_report(observations, placement)
     registered = time.perf_counter()
     fitted = fit_maps(observations, specular=settings["specular"], anisotropic=settings["anisotropic"],
                       iterations=settings["iterations"], fit_texels=settings["fit_texels"],
