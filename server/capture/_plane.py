@@ -68,6 +68,8 @@ TILTS = (1.5, 2.2)
 """Extra obliquities (1 / cos of about 48 and 63 degrees) a photo is seen at when direct matching fails."""
 TILT_ANGLES = tuple(np.radians([0.0, 45.0, 90.0, 135.0]))
 """Directions of those obliquities."""
+MASK_SIDE = 1024
+"""Long side (pixels) of the copy :func:`feature_mask` works on."""
 _REMATCH_RADIUS = 8.0
 """Grid pixels within which second-round matches must land where the first homography puts them."""
 
@@ -112,7 +114,9 @@ def feature_mask(image, *, clip_level=CLIP_LEVEL):
     The spot is where the luminance, blurred by :data:`HIGHLIGHT_SIGMA` of the
     long side, exceeds the geometric mean of its median and its maximum, in
     photos whose blurred maximum stands out (:data:`HIGHLIGHT_CONTRAST`);
-    spot and clipped pixels are grown by 2 % and 1 % of the long side.
+    spot and clipped pixels are grown by 2 % and 1 % of the long side. Found
+    on a copy of at most :data:`MASK_SIDE` pixels on the long side (the spot
+    is smooth), the mask has the image's size.
 
     Parameters
     ----------
@@ -125,15 +129,21 @@ def feature_mask(image, *, clip_level=CLIP_LEVEL):
     -------
     (H, W) ndarray of bool
     """
-    lum = luminance(np.asarray(image, np.float32))
-    side = max(lum.shape)
+    image = np.asarray(image, np.float32)
+    rows, cols = image.shape[:2]
+    factor = min(1.0, MASK_SIDE / max(rows, cols))
+    size = (max(1, round(cols * factor)), max(1, round(rows * factor)))
+    lum = cv2.resize(luminance(image), size, interpolation=cv2.INTER_AREA)
+    clipped = cv2.resize(clipped_mask(image, clip_level, axis=-1).astype(np.float32), size,
+                         interpolation=cv2.INTER_AREA) > 0
+    side = max(size)
     blurred = cv2.GaussianBlur(lum, (0, 0), HIGHLIGHT_SIGMA * side, borderType=cv2.BORDER_REFLECT)
     median, peak = max(float(np.median(blurred)), 1e-6), float(blurred.max())
     masked = np.zeros(lum.shape, np.uint8)
     if np.log(max(peak, 1e-6) / median) > HIGHLIGHT_CONTRAST:
         masked |= _grow(blurred > np.sqrt(median * peak), 0.02 * side)
-    masked |= _grow(clipped_mask(image, clip_level, axis=-1), 0.01 * side)
-    return masked == 0
+    masked |= _grow(clipped, 0.01 * side)
+    return cv2.resize(masked, (cols, rows), interpolation=cv2.INTER_NEAREST) == 0
 
 
 def _grow(mask, radius):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from server.capture import feature_mask, structure_image
+from server.capture import structure_image
 
 __all__ = ["warp_to_grid", "seen_weight", "refine_to_image", "refine_to_reference", "photo_radius"]
 
@@ -167,11 +167,12 @@ def refine_to_image(target, photo, mapping, shape, *, mask=None):
     return candidate, moved
 
 
-def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shape):
+def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shape, *, reference_mask, photo_mask):
     """A photo's ``texel_to_photo`` refined to land on the reference photo's texels, coarse to fine (:data:`ECC_SIDES`).
 
-    Highlights and clipped pixels of both photos are masked
-    (:func:`server.capture.feature_mask`): they move with the camera.
+    ``reference_mask`` and ``photo_mask`` (each photo's size, bool) are the
+    pixels that count: without the highlights and clipped pixels
+    (:func:`server.capture.feature_mask`), which move with the camera.
 
     Returns
     -------
@@ -185,8 +186,8 @@ def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shap
         small, to_small = _grid_scale(shape, side)
         from_small = np.linalg.inv(to_small)
         target = warp_to_grid(reference, reference_mapping @ from_small, small)
-        mask = (warp_to_grid(feature_mask(reference).astype(np.float32), reference_mapping @ from_small, small) > 0.99) \
-            & (warp_to_grid(feature_mask(photo).astype(np.float32), mapping @ from_small, small) > 0.99)
+        mask = (warp_to_grid(reference_mask.astype(np.float32), reference_mapping @ from_small, small) > 0.99) \
+            & (warp_to_grid(photo_mask.astype(np.float32), mapping @ from_small, small) > 0.99)
         mapping, _ = refine_to_image(target, photo, mapping, shape, mask=mask)
     corners = np.float64([[0, 0], [shape[1] - 1, 0], [shape[1] - 1, shape[0] - 1], [0, shape[0] - 1]]).reshape(-1, 1, 2)
     moved = float(np.abs(cv2.perspectiveTransform(corners, np.linalg.inv(start) @ mapping) - corners).max())

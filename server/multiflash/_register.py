@@ -134,11 +134,10 @@ def _place_all(photos, masks, progress):
     return [placed[index] for index in range(1, len(photos))]
 
 
-def _hand_held(capture, focal_35mm, size, progress):
+def _hand_held(capture, masks, focal_35mm, size, progress):
     """Poses, the map rectangle's homographies and the per-photo figures of a capture without geometry."""
     photos = capture.flash
     ks = [_poses.intrinsics(p.width, p.height, _focal(p, focal_35mm)) for p in photos]
-    masks = [feature_mask(p.linear) for p in photos]
     found = _place_all(photos, masks, progress)
     tilt, _ = _poses.plane_tilt([m.homography for m in found], ks[1:], ks[0])
     reference_rotation = _poses.reference_rotation(*tilt)
@@ -161,8 +160,6 @@ def _hand_held(capture, focal_35mm, size, progress):
     width, height = width / unit, height / unit
     figures = [{"inliers": None, "matches": None, "reprojection_rms_px": 0.0}] + [
         {"inliers": m.inliers, "matches": m.matches, "reprojection_rms_px": round(r, 3)} for m, r in zip(found, rms)]
-    for figure, mask in zip(figures, masks):
-        figure["masked_fraction"] = round(float(1.0 - mask.mean()), 4)
     # texel size: the reference's pixel footprint at the map's centre, at most `size` texels on the long side
     texel = max(1.0 / ks[0][0, 0], max(width, height) / size)
     shape = (max(8, round(height / texel)), max(8, round(width / texel)))
@@ -256,6 +253,7 @@ def place(capture, *, size=2048, focal_35mm=None, progress=None):
     photos = capture.flash
     geometry = capture.geometry
     rectified = geometry is not None and geometry.rectified
+    masks = [feature_mask(p.linear) for p in photos]
     if rectified:
         long_side = max(photos[0].width, photos[0].height)
         scale = min(1.0, size / long_side)
@@ -265,11 +263,10 @@ def place(capture, *, size=2048, focal_35mm=None, progress=None):
         eyes = np.array([g.camera_m for g in geometry.photos], np.float64)
         lights = np.array([g.light_m for g in geometry.photos], np.float64)
         rotations = np.stack([_look_at_rotation(e) for e in eyes])
-        figures = [{"inliers": None, "matches": None, "reprojection_rms_px": 0.0,
-                    "masked_fraction": round(float(1.0 - feature_mask(p.linear).mean()), 4)} for p in photos]
+        figures = [{"inliers": None, "matches": None, "reprojection_rms_px": 0.0} for _ in photos]
         units = "m"
     else:
-        poses, shape, texel, figures, units = _hand_held(capture, focal_35mm, size, progress)
+        poses, shape, texel, figures, units = _hand_held(capture, masks, focal_35mm, size, progress)
         to_plane = _texel_to_plane(shape, texel, (0.0, 0.0))
         mappings = [pose.plane_homography() @ to_plane for pose in poses]
         eyes = np.array([p.centre for p in poses])
@@ -283,9 +280,12 @@ def place(capture, *, size=2048, focal_35mm=None, progress=None):
             eyes, texel, units = eyes * scale, texel * scale, "m"
     for index in range(1, len(photos)):
         mappings[index], moved = _rectify.refine_to_reference(photos[0].linear, photos[index].linear, mappings[0],
-                                                             mappings[index], shape)
+                                                             mappings[index], shape, reference_mask=masks[0],
+                                                             photo_mask=masks[index])
         figures[index]["dense_correction_px"] = round(moved, 3)
         progress(0.5 + 0.5 * index / max(1, len(photos) - 1))
+    for figure, mask in zip(figures, masks):
+        figure["masked_fraction"] = round(float(1.0 - mask.mean()), 4)
     return Placement(shape=tuple(shape), texel_size=float(texel), mappings=mappings, eyes=eyes, lights=lights,
                      rotations=rotations, units=units, lights_known=geometry is not None, rectified=rectified,
                      figures=figures)
