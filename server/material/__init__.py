@@ -13,6 +13,13 @@ Public API
   ``microfacet.py``, which also states the frame convention (f_r excludes the
   cosine; the renderer multiplies by max(0, n.wi))
 - :func:`to_ggx` -- convert a paper-model SVBRDF to GGX maps (``convert.py``)
+
+Shared by the photometric fits (import the modules by name):
+``parameters.py`` (the unconstrained per-texel parameters, their ranges and
+the chain rule of the renderer's Jacobian), ``heights.py``
+(``integrable_slopes``: normals of a height field), ``ambient.py`` (the room
+light of a no-flash guide), ``uncertainty.py`` (the noise model and the
+Laplace confidence summary).
 """
 
 from .convert import to_ggx

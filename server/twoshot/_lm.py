@@ -2,32 +2,10 @@
 
 Unknowns
 --------
-Per master-tile pixel, ``P`` parameters in an unconstrained space (the thesis,
-3.2.5: transforms instead of constraints), pixel-major (index ``i * P + k``):
-
-=====  ========================  ==========================================
-k      parameter                 map
-=====  ========================  ==========================================
-0-2    ``a`` log diffuse         ``diffuse = exp(a)``
-3-5    ``b`` log specular        ``specular = exp(b)``, b <= 0
-6      ``z`` roughness logit     ``roughness = roughness_from_logit(z)``
-7-8    ``(p, q)`` slopes         raw normal ``(p, q, 1)`` (normalised by the renderer)
-9-10   ``w`` anisotropy vector   elongation ``e = |w| = alpha_t / alpha_b - 1``,
-                                 rotation ``phi = atan2(w_1, w_0) / 2``; strength
-                                 ``s = sqrt(alpha e / (1 - alpha)) <= S_MAX``
-=====  ========================  ==========================================
-
-The last two only for an anisotropic fit. ``e`` is the lobe's relative
-elongation (glTF: ``alpha_t = alpha + (1 - alpha) s**2``, ``alpha_b =
-alpha = roughness**2``), so a prior on it means the same for a glossy and a
-rough material (a strength of 0.13 doubles a glossy lobe's length but hardly
-changes a rough one); the lobe is linear in ``w`` near 0, so the fit can
-leave the isotropic point in any direction, and smoothness of ``w`` has no
-angle wrap-around. With ``e`` held, roughness stretches both axes:
-``dL/dr = J_r + J_s r (e + s**2) / ((1 - alpha) s)`` and
-``dL/de = J_s alpha / (2 (1 - alpha) s)`` in the renderer's derivatives
-``J_r``, ``J_s`` (at fixed strength), both finite as ``s -> 0`` since ``J_s``
-is proportional to ``s``.
+Per master-tile pixel, the unconstrained parameters of
+:mod:`server.material.parameters` (log diffuse, log specular, roughness
+logit, slopes and, for an anisotropic fit, the anisotropy vector),
+pixel-major (index ``i * P + k``).
 
 Objective
 ---------
@@ -39,7 +17,7 @@ Objective
 
 with observations o (the stack), their weights v, the noise model
 ``sigma_0 + kappa o`` (sensor noise plus a relative part for JPEG,
-mismatches and model error), the Cauchy loss
+mismatches and model error; :class:`server.material.uncertainty.Noise`), the Cauchy loss
 ``rho(e) = c**2 / 2 log(1 + e**2 / c**2)`` against false matches, and the
 priors as sparse rows ``R`` (:func:`prior_system`): pointwise
 ``(theta_k - mu_k) / sigma_k``, specular chroma (differences of ``b``
@@ -52,7 +30,7 @@ Every data residual depends on one pixel's parameters only, so this is the
 block-sparse problem of :mod:`server.lm` (blocks = pixels, Cauchy loss,
 prior rows ``R``), solved there with its global damping rule (the thesis,
 eq. 3.37). Every iterate is projected onto the valid ranges and onto zero
-mean slope (:func:`flatten_slopes`: the sample is flat).
+mean slope (:func:`server.material.parameters.flatten_slopes`: the sample is flat).
 
 Uncertainty (the thesis, 7.1): :func:`covariance` is the per-pixel Laplace
 covariance of :func:`server.lm.block_covariance` (the pixel's own data and
@@ -64,143 +42,21 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import cv2
 import numpy as np
 import scipy.sparse as sp
 
 from server import lm
-from server.material import SVBRDF, render, render_jacobian
-from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
+from server.material import render, render_jacobian
+from server.material.microfacet import roughness_logit
+from server.material.parameters import GROUPS, chain, decode, flatten_slopes, project
+from server.material.uncertainty import Noise
 
-S_MAX = 0.97
-"""Largest anisotropy strength the fit can reach."""
-W_FLOOR = 1e-6
 _TILES_PER_PRODUCT = 5
-LOG_DIFFUSE_RANGE = (np.log(1e-4), np.log(4.0))
-LOG_SPECULAR_RANGE = (np.log(1e-4), 0.0)
-Z_RANGE = (-8.0, 8.0)
-SLOPE_MAX = 3.0
-"""Largest normal slope (about 72 degrees from the geometric normal)."""
-
-NAMES_ISOTROPIC = ("a_r", "a_g", "a_b", "b_r", "b_g", "b_b", "z", "p", "q")
-NAMES_ANISOTROPIC = NAMES_ISOTROPIC + ("w_0", "w_1")
-GROUPS = {"diffuse": slice(0, 3), "specular": slice(3, 6), "roughness": slice(6, 7), "slope": slice(7, 9),
-          "anisotropy": slice(9, 11)}
-
-
-def n_params(anisotropic):
-    return 11 if anisotropic else 9
-
-
-def encode(diffuse, specular, roughness, normal=None, anisotropy=None, rotation=None, *, anisotropic=True):
-    """Parameters (h, w, P) of maps (see the module table)."""
-    h, w = np.shape(roughness)
-    theta = np.zeros((h, w, n_params(anisotropic)))
-    theta[..., 0:3] = np.log(np.clip(diffuse, np.exp(LOG_DIFFUSE_RANGE[0]), np.exp(LOG_DIFFUSE_RANGE[1])))
-    theta[..., 3:6] = np.log(np.clip(specular, np.exp(LOG_SPECULAR_RANGE[0]), 1.0))
-    theta[..., 6] = roughness_logit(roughness, eps=1e-3)
-    if normal is not None:
-        n = np.asarray(normal, np.float64)
-        nz = np.maximum(n[..., 2], 1.0 / SLOPE_MAX)
-        theta[..., 7] = np.clip(n[..., 0] / nz, -SLOPE_MAX, SLOPE_MAX)
-        theta[..., 8] = np.clip(n[..., 1] / nz, -SLOPE_MAX, SLOPE_MAX)
-    if anisotropic:
-        s = np.zeros((h, w)) if anisotropy is None else np.minimum(np.asarray(anisotropy, np.float64), S_MAX)
-        phi = np.zeros((h, w)) if rotation is None else np.asarray(rotation, np.float64)
-        alpha = roughness_from_logit(theta[..., 6]) ** 2
-        mag = np.maximum(s * s * (1.0 - alpha) / alpha, W_FLOOR)
-        theta[..., 9] = mag * np.cos(2 * phi)
-        theta[..., 10] = mag * np.sin(2 * phi)
-    return theta
-
-
-def encode_svbrdf(svbrdf, *, anisotropic=True):
-    return encode(svbrdf.diffuse, svbrdf.specular, svbrdf.roughness, svbrdf.normal,
-                  svbrdf.anisotropy, svbrdf.anisotropy_rotation, anisotropic=anisotropic)
-
-
-def project(theta):
-    """Clip parameters into their valid ranges (in place) and return them."""
-    theta[..., 0:3] = np.clip(theta[..., 0:3], *LOG_DIFFUSE_RANGE)
-    theta[..., 3:6] = np.clip(theta[..., 3:6], *LOG_SPECULAR_RANGE)
-    theta[..., 6] = np.clip(theta[..., 6], *Z_RANGE)
-    theta[..., 7:9] = np.clip(theta[..., 7:9], -SLOPE_MAX, SLOPE_MAX)
-    if theta.shape[-1] == 11:
-        alpha = roughness_from_logit(theta[..., 6]) ** 2
-        w = theta[..., 9:11]
-        mag = np.sqrt(np.sum(w * w, axis=-1))
-        largest = S_MAX ** 2 * (1.0 - alpha) / alpha
-        w *= np.minimum(1.0, largest / np.maximum(mag, 1e-300))[..., None]
-    return theta
-
-
-def flatten_slopes(theta):
-    """Subtract the tile's mean normal slope (in place) and return ``theta``.
-
-    The sample is flat, so over a tile holding several repetitions of the
-    texture the slopes average to zero; a tilt of the whole tile is the fit
-    explaining a lighting mismatch (the flash not quite at the camera, a
-    focal length guess) with geometry.
-    """
-    theta[..., 7:9] -= theta[..., 7:9].mean(axis=(0, 1))
-    return theta
-
-
-def resized(theta, shape):
-    """Parameters resampled (bilinear) to (rows, cols)."""
-    out = cv2.resize(np.asarray(theta, np.float64), (int(shape[1]), int(shape[0])), interpolation=cv2.INTER_LINEAR)
-    return project(out.reshape(int(shape[0]), int(shape[1]), theta.shape[-1]))
-
-
-def decode(theta, *, model="ggx", metadata=None):
-    """The SVBRDF of parameters (h, w, P)."""
-    diffuse = np.exp(theta[..., 0:3])
-    specular = np.exp(theta[..., 3:6])
-    roughness = roughness_from_logit(theta[..., 6])
-    normal = np.concatenate([theta[..., 7:9], np.ones(theta.shape[:2] + (1,))], axis=-1)
-    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    aniso = rotation = None
-    if theta.shape[-1] == 11:
-        w = theta[..., 9:11]
-        alpha = roughness ** 2
-        mag = np.maximum(np.hypot(w[..., 0], w[..., 1]), W_FLOOR)
-        aniso = np.minimum(np.sqrt(alpha * mag / (1.0 - alpha)), 1.0)
-        rotation = 0.5 * np.arctan2(w[..., 1], w[..., 0])
-    return SVBRDF(diffuse=diffuse, specular=specular, roughness=roughness, normal=normal, anisotropy=aniso,
-                  anisotropy_rotation=rotation, model=model, metadata=dict(metadata or {}))
-
-
-def chain(theta, jac):
-    """The renderer's per-pixel Jacobian (dict of (h, w, 3, C)) in parameter space, (h, w, 3, P)."""
-    h, w, n = theta.shape
-    out = np.empty((h, w, 3, n), np.float64)
-    out[..., 0:3] = jac["diffuse"] * np.exp(theta[..., None, 0:3])
-    out[..., 3:6] = jac["specular"] * np.exp(theta[..., None, 3:6])
-    dr_dz = roughness_logit_slope(theta[..., 6])[..., None]
-    jr = jac["roughness"][..., 0]
-    # the maps hold n = m / |m| for m = (p, q, 1); the renderer's derivative at a unit input
-    # already projects out the radial part, so dL/dm = J_n / |m|
-    norm = np.sqrt(1.0 + theta[..., 7] ** 2 + theta[..., 8] ** 2)
-    out[..., 7:9] = jac["normal"][..., 0:2] / norm[..., None, None]
-    if n == 11:
-        u, v = theta[..., 9], theta[..., 10]
-        e = np.maximum(np.hypot(u, v), W_FLOOR)
-        r = roughness_from_logit(theta[..., 6])
-        alpha = r * r
-        s = np.maximum(np.sqrt(alpha * e / (1.0 - alpha)), 1e-12)
-        js, jp = jac["anisotropy"][..., 0], jac["anisotropy_rotation"][..., 0]
-        jr = jr + js * (r * (e + s * s) / ((1.0 - alpha) * s))[..., None]
-        dl_de = js * (alpha / (2.0 * (1.0 - alpha) * s))[..., None]
-        # e = |w|, phi = atan2(v, u) / 2: de/dw = w / e, dphi/dw = (-v, u) / (2 e**2)
-        out[..., 9] = dl_de * (u / e)[..., None] + jp * (-v / (2 * e * e))[..., None]
-        out[..., 10] = dl_de * (v / e)[..., None] + jp * (u / (2 * e * e))[..., None]
-    out[..., 6] = jr * dr_dz
-    return out
 
 
 @dataclasses.dataclass(frozen=True)
 class Priors:
-    """Prior standard deviations, in parameter units (see the module table); None switches a term off.
+    """Prior standard deviations, in parameter units (:mod:`server.material.parameters`); None switches a term off.
 
     Attributes
     ----------
@@ -310,18 +166,6 @@ def prior_system(shape, n, priors):
         return sp.csr_matrix((0, size)), np.zeros(0)
     matrix = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count, size))
     return matrix, np.concatenate(targets)
-
-
-@dataclasses.dataclass(frozen=True)
-class Noise:
-    """Observation noise ``sigma_0 + kappa * o`` (linear radiance) and the Cauchy scale c (in sigmas)."""
-
-    sigma0: float = 0.01
-    kappa: float = 0.1
-    cauchy: float | None = 2.5
-
-    def as_dict(self):
-        return dataclasses.asdict(self)
 
 
 @dataclasses.dataclass

@@ -5,33 +5,16 @@ so the same Levenberg-Marquardt fit as step 2 (:mod:`server.twoshot._lm`),
 started from step 2's solution and with looser smoothness priors, recovers
 detail the initial fit smoothed away.
 
-Confidence (the thesis, 7.1): the objective is a negative log posterior, and
-its Gauss-Newton matrix at the optimum is the precision of a Laplace
-(Gaussian) approximation. Per pixel we take the covariance of
-:func:`server.twoshot._lm.covariance`, i.e. :func:`server.lm.block_covariance`:
-the inverse of the block of the pixel's own data term and pointwise priors
-(the smoothness priors, which would make every pixel look certain given its
-neighbours, are left out), scaled by the pixel's reduced chi-square where
-that exceeds 1. Its diagonal sub-blocks are the marginal covariances of each
-quantity (their trade-offs with the pixel's other parameters included),
-propagated to the quantities a user sees:
-
-- normal angle standard deviation (degrees), through ``n = (p, q, 1) / |.|``;
-- diffuse albedo standard deviation relative to the pixel's whole albedo,
-  ``sqrt(mean_c rho_d,c^2 var(log rho_d,c)) / (mean rho_d + mean F0)``: for
-  a dielectric (F0 ~ 0.04) about the relative error of ``rho_d``; for a metal,
-  whose residual diffuse is a few thousandths beside F0 ~ 0.9, the photos
-  leave ``log rho_d`` free (standard deviations of 9 to 30 on the synthetic
-  brushed metals), yet the pixel's appearance hardly depends on it;
-- roughness standard deviation.
-
-and summarised as
-
-.. math:: c = \\exp\\!\\Big(-\\tfrac12 \\sum_k (\\sigma_k / \\tau_k)^2\\Big)
-
-with tolerances :data:`TOLERANCES` (10 degrees, 20 %, 0.2): c is about 1 where
-the data pins the answer down, and falls toward 0 where it is a guess
-(pixels seen only away from the highlight, or fed by poor matches).
+Confidence (the thesis, 7.1; :mod:`server.material.uncertainty`): per pixel,
+the covariance of :func:`server.twoshot._lm.covariance`, i.e.
+:func:`server.lm.block_covariance`: the inverse of the block of the pixel's
+own data term and pointwise priors (the smoothness priors, which would make
+every pixel look certain given its neighbours, are left out), scaled by the
+pixel's reduced chi-square where that exceeds 1, propagated to the normal
+angle, the relative diffuse and the roughness and summarised by
+:func:`server.material.uncertainty.summary_confidence`. On the synthetic
+brushed metals the photos leave ``log rho_d`` free (standard deviations of
+9 to 30), which the relative diffuse measure weighs by the tiny diffuse.
 """
 
 from __future__ import annotations
@@ -40,15 +23,14 @@ import typing
 
 import numpy as np
 
+from server.material import parameters
 from server.material.microfacet import roughness_logit_slope
+from server.material.uncertainty import diffuse_relative_std, normal_angle_std_deg, summary_confidence
 
 from . import _lm
 from .initial_fit import TileFit
 
-__all__ = ["TOLERANCES", "Confidence", "final_fit", "confidence", "normal_angle_std_deg", "summary_confidence"]
-
-TOLERANCES = {"normal_deg": 10.0, "diffuse_rel": 0.2, "roughness": 0.2}
-"""Standard deviations at which each quantity counts one unit against the confidence."""
+__all__ = ["Confidence", "final_fit", "confidence"]
 
 
 class Confidence(typing.NamedTuple):
@@ -66,23 +48,6 @@ class Confidence(typing.NamedTuple):
                 "median_normal_std_deg": float(np.median(self.normal_std_deg)),
                 "median_diffuse_rel_std": float(np.median(self.diffuse_rel_std)),
                 "median_roughness_std": float(np.median(self.roughness_std))}
-
-
-def normal_angle_std_deg(p, q, cov_slope):
-    """Standard deviation (degrees) of the normal ``(p, q, 1) / |.|`` for slope covariances (..., 2, 2)."""
-    m = np.stack([p, q, np.ones_like(p)], axis=-1)
-    norm = np.linalg.norm(m, axis=-1, keepdims=True)
-    unit = m / norm
-    jac = (np.eye(3) - unit[..., :, None] * unit[..., None, :])[..., :, :2] / norm[..., None]   # dn/d(p, q)
-    cov_n = jac @ cov_slope @ np.swapaxes(jac, -1, -2)
-    return np.degrees(np.sqrt(np.maximum(np.trace(cov_n, axis1=-2, axis2=-1), 0.0)))
-
-
-def summary_confidence(normal_std_deg, diffuse_rel_std, roughness_std):
-    """``exp(-1/2 sum (sigma_k / tau_k)**2)`` with :data:`TOLERANCES` (the module docstring)."""
-    return np.exp(-0.5 * ((normal_std_deg / TOLERANCES["normal_deg"]) ** 2
-                          + (diffuse_rel_std / TOLERANCES["diffuse_rel"]) ** 2
-                          + (roughness_std / TOLERANCES["roughness"]) ** 2))
 
 
 def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=None, noise=None):
@@ -103,11 +68,10 @@ def confidence(stack, theta, *, eye, light, model="ggx", metadata=None, priors=N
     """
     cov, chi2 = _lm.covariance(stack, theta, eye=eye, light=light, model=model, metadata=metadata, priors=priors,
                                noise=noise)
-    cov_slope, cov_diffuse, cov_z = (cov[..., _lm.GROUPS[g], _lm.GROUPS[g]] for g in ("slope", "diffuse", "roughness"))
+    groups = parameters.GROUPS
+    cov_slope, cov_diffuse, cov_z = (cov[..., groups[g], groups[g]] for g in ("slope", "diffuse", "roughness"))
     normal_std = normal_angle_std_deg(theta[..., 7], theta[..., 8], cov_slope)
-    rho_d, f0 = np.exp(theta[..., 0:3]), np.exp(theta[..., 3:6])
-    var_diffuse = np.maximum(np.diagonal(cov_diffuse, axis1=-2, axis2=-1), 0.0) * rho_d**2
-    diffuse_std = np.sqrt(np.mean(var_diffuse, axis=-1)) / (rho_d.mean(axis=-1) + f0.mean(axis=-1))
+    diffuse_std = diffuse_relative_std(np.exp(theta[..., 0:3]), np.exp(theta[..., 3:6]), cov_diffuse)
     rough_std = roughness_logit_slope(theta[..., 6]) * np.sqrt(np.maximum(cov_z[..., 0, 0], 0.0))
     score = summary_confidence(normal_std, diffuse_std, rough_std)
     as32 = lambda a: np.asarray(a, np.float32)
@@ -148,6 +112,6 @@ def final_fit(stack, initial, *, eye, light, model="ggx", metadata=None, priors=
                                             progress=progress)
     uncertainty = confidence(stack, theta, eye=eye, light=light, model=model, metadata=metadata, priors=priors,
                              noise=noise)
-    fit = TileFit(_lm.decode(theta, model=model, metadata=metadata), theta,
+    fit = TileFit(parameters.decode(theta, model=model, metadata=metadata), theta,
                   {**report.as_dict(), "confidence": uncertainty.summary()}, priors)
     return fit, uncertainty

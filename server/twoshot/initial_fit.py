@@ -27,7 +27,8 @@ import dataclasses
 
 import numpy as np
 
-from server.material import BRDF_MODELS, SVBRDF, render
+from server.material import BRDF_MODELS, SVBRDF, parameters, render
+from server.material.uncertainty import Noise
 
 from . import _lm
 
@@ -60,7 +61,7 @@ class TileFit:
 
     @property
     def anisotropic(self):
-        return self.theta.shape[-1] == _lm.n_params(True)
+        return self.theta.shape[-1] == parameters.n_params(True)
 
 
 def check_model(model):
@@ -120,7 +121,7 @@ def initial_guess(stack, *, eye, light, model="ggx", metadata=None, anisotropic=
         SVBRDF metadata (``model_a_exponent``).
     anisotropic : bool
         Parameter layout with anisotropy.
-    noise : server.twoshot._lm.Noise, optional
+    noise : server.material.uncertainty.Noise, optional
         Weights of the least-squares fits.
     sample : int
         Pixel step of the subsample on which the roughness is chosen.
@@ -131,7 +132,7 @@ def initial_guess(stack, *, eye, light, model="ggx", metadata=None, anisotropic=
     info : dict
         The chosen roughness and F0.
     """
-    noise = _lm.Noise() if noise is None else noise
+    noise = Noise() if noise is None else noise
     values = stack.values.astype(np.float64)
     weights = (stack.weights[..., None] / (noise.sigma0 + noise.kappa * np.maximum(values, 0.0)) ** 2)
     sub = (slice(None), slice(None, None, sample), slice(None, None, sample))
@@ -149,8 +150,8 @@ def initial_guess(stack, *, eye, light, model="ggx", metadata=None, anisotropic=
     diffuse = np.sum(weights * d[..., None] * y_, axis=0) / np.maximum(np.sum(weights * (d * d)[..., None], axis=0), 1e-300)
     diffuse = np.clip(diffuse, 1e-3, 1.5)
     h, w = stack.shape
-    theta = _lm.encode(diffuse, np.broadcast_to(f0, (h, w, 3)), np.full((h, w), roughness),
-                       anisotropy=np.full((h, w), 0.05) if anisotropic else None, anisotropic=anisotropic)
+    theta = parameters.encode(diffuse, np.broadcast_to(f0, (h, w, 3)), np.full((h, w), roughness),
+                              anisotropy=np.full((h, w), 0.05) if anisotropic else None, anisotropic=anisotropic)
     return theta, {"roughness": float(roughness), "specular": [float(v) for v in f0]}
 
 
@@ -178,7 +179,7 @@ def initial_fit(stack, *, eye, light, model="ggx", anisotropic=True, metadata=No
         start's tile-wide values (:meth:`~server.twoshot._lm.Priors.centred`),
         so pixels the data says little about stay near the tile's typical
         values rather than at a fixed guess.
-    noise : server.twoshot._lm.Noise, optional
+    noise : server.material.uncertainty.Noise, optional
     iterations : int
         Levenberg-Marquardt iterations.
     progress : callable, optional
@@ -196,5 +197,5 @@ def initial_fit(stack, *, eye, light, model="ggx", anisotropic=True, metadata=No
         specular=float(np.mean(start["specular"])), roughness=start["roughness"])
     theta, report = _lm.levenberg_marquardt(stack, theta, eye=eye, light=light, model=model, metadata=metadata,
                                             priors=priors, noise=noise, iterations=iterations, progress=progress)
-    svbrdf = _lm.decode(theta, model=model, metadata=metadata)
+    svbrdf = parameters.decode(theta, model=model, metadata=metadata)
     return TileFit(svbrdf, theta, {"start": start, **report.as_dict()}, priors)

@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 
 from server.capture import align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
-from server.material import Camera
+from server.material import Camera, parameters
+from server.material.uncertainty import Noise
 from server.methods import METHODS, FitResult
 
 from . import _lm
@@ -245,8 +246,8 @@ def fit(capture, *, progress=None, **options):
     coarse = initial_fit(stack.binned(opts["initial_binning"]), anisotropic=opts["anisotropic"], priors=priors,
                          iterations=opts["initial_iterations"],
                          progress=lambda f: step("initial_fit", f), **common)
-    initial_theta = _lm.resized(coarse.theta, stack.shape)
-    initial = TileFit(_lm.decode(initial_theta, model=model, metadata=metadata), initial_theta, coarse.report,
+    initial_theta = parameters.resized(coarse.theta, stack.shape)
+    initial = TileFit(parameters.decode(initial_theta, model=model, metadata=metadata), initial_theta, coarse.report,
                       coarse.priors)
     lap("initial_fit")
 
@@ -333,7 +334,7 @@ def fit(capture, *, progress=None, **options):
         "final_fit": tile_fit.report,
         "photometric": photometric,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
-        "noise_model": _lm.Noise().as_dict(),
+        "noise_model": Noise().as_dict(),
         "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
         "warnings": [issue.as_dict() for issue in warnings],
     }

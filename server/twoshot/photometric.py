@@ -5,16 +5,15 @@ place it resembles; it knows nothing of that pixel's own observation. This
 step fits full-size maps to both photos, pixel by pixel, with the
 transported maps as the start and the prior.
 
-**The guide** is lit by the room: a smooth ambient irradiance E that the
-surface reflects diffusely *and* specularly, ``g_k(x) = E_k(x) (rho_d,k(x) +
-F0_k(x))`` (the directional albedo of the specular lobe is about F0 under
-light from everywhere). So ``t = log g - log E`` is the log *total* albedo
-``a = rho_d + F0`` the guide says; its chromaticity pins the colour per
-pixel, and a gold foil, which looks gold in the room and dark under the
-flash away from its highlight, is a total albedo that is all specular.
-``log E`` is unknown but smooth: the normalised-convolution low-pass
-(:data:`AMBIENT_SIGMA` of the frame) of ``log g - log a`` with the current
-maps (:func:`ambient_field`), alternated with the fit.
+**The guide** is lit by the room (:mod:`server.material.ambient`): a smooth
+ambient irradiance E that the surface reflects diffusely *and* specularly,
+``g_k(x) = E_k(x) (rho_d,k(x) + F0_k(x))``. So ``t = log g - log E`` is the
+log *total* albedo ``a = rho_d + F0`` the guide says; its chromaticity pins
+the colour per pixel, and a gold foil, which looks gold in the room and dark
+under the flash away from its highlight, is a total albedo that is all
+specular. ``log E`` is unknown but smooth: the low-pass of ``log g - log a``
+with the current maps (:func:`server.material.ambient.ambient_field`),
+alternated with the fit.
 
 **Unknowns** per pixel (unconstrained), P = 5:
 
@@ -45,7 +44,7 @@ Anisotropy stays the transported one. F0 stays below the total albedo.
 with the flash photo I rendered with the exact near-field geometry of the
 pixel (its own surface point, the eye, the fitted flash of
 :mod:`server.twoshot.flash`), the Cauchy loss rho of
-:mod:`server.twoshot._lm`, the transported parameters theta^0 as anchors
+:mod:`server.material.uncertainty`, the transported parameters theta^0 as anchors
 (sigmas :class:`PixelPriors`), and the brightness sigma ``sigma_u`` widened
 where the guide is dark and noisy (:func:`guide_targets`). Every pixel's
 problem is its own, so :func:`server.lm.levenberg_marquardt` with
@@ -53,7 +52,8 @@ per-block damping solves each step exactly (the block-Jacobi
 preconditioner is the inverse of the block).
 
 **Normals come from a height field.** After each round the slope field is
-projected onto the nearest integrable one (:func:`integrable_slopes`, the
+projected onto the nearest integrable one
+(:func:`server.material.heights.integrable_slopes`, the
 Frankot-Chellappa projection of the mirrored field), without the heights
 slower than a tile (the sample is flat); the next round is anchored to the
 projection (:attr:`PixelPriors.integrable`), and the answer is projected
@@ -71,23 +71,19 @@ import time
 
 import cv2
 import numpy as np
-import scipy.fft
 import scipy.sparse as sp
 
 from server import lm
-from server.capture import dark_mask
-from server.material import SVBRDF, render, render_jacobian
+from server.material import SVBRDF, parameters, render, render_jacobian
+from server.material.ambient import ambient_field
+from server.material.heights import integrable_slopes
 from server.material.microfacet import roughness_from_logit, roughness_logit, roughness_logit_slope
+from server.material.uncertainty import Noise, normal_angle_std_deg, summary_confidence
 
-from . import _lm
-from .final_fit import normal_angle_std_deg, summary_confidence
-
-__all__ = ["PixelPriors", "ambient_field", "guide_targets", "integrable_slopes", "photometric_refine"]
+__all__ = ["PixelPriors", "guide_targets", "photometric_refine"]
 
 BLOCK_PIXELS = 131_072
 """Pixels solved at a time (whole rows)."""
-AMBIENT_SIGMA = 1.0 / 8.0
-"""Gaussian sigma of the ambient irradiance field, as a fraction of the photo's long side."""
 N_PARAMS = 5
 """Unknowns per pixel: u, b, z, p, q."""
 MIN_DIFFUSE_SHARE = 1e-3
@@ -129,39 +125,6 @@ class PixelPriors:
         return dataclasses.asdict(self)
 
 
-def ambient_field(guide, log_albedo, weight, *, sigma_fraction=AMBIENT_SIGMA):
-    """Log ambient irradiance ``log E`` (H, W, 3): the smooth part of ``log g - log(rho_d + F0)``.
-
-    Parameters
-    ----------
-    guide : (H, W, 3) ndarray
-        The aligned no-flash photo (linear).
-    log_albedo : (H, W, 3) ndarray
-        Current log total albedo ``log(rho_d + F0)``.
-    weight : (H, W) ndarray
-        Trust of each pixel (0 = unused).
-    sigma_fraction : float
-        Gaussian sigma as a fraction of the long side.
-
-    Returns
-    -------
-    (H, W, 3) ndarray of float64
-        Normalised convolution of the log ratio, computed on a copy of 64 px
-        on the long side and resized back (the field is smooth by design).
-    """
-    rows, cols = guide.shape[:2]
-    factor = min(1.0, 64.0 / max(rows, cols))
-    size = (max(2, round(cols * factor)), max(2, round(rows * factor)))
-    ratio = np.log(np.maximum(guide, 1e-6)) - log_albedo
-    w = np.asarray(weight, np.float64) * ~dark_mask(guide, 1e-6, axis=-1)     # a black channel has no log
-    small_w = cv2.resize(w, size, interpolation=cv2.INTER_AREA)
-    small = cv2.resize(ratio * w[..., None], size, interpolation=cv2.INTER_AREA)
-    sigma = sigma_fraction * max(size)
-    blur = lambda a: cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
-    field = blur(small) / np.maximum(blur(small_w), 1e-9)[..., None]
-    return cv2.resize(field, (cols, rows), interpolation=cv2.INTER_LINEAR).astype(np.float64)
-
-
 def guide_targets(guide, log_ambient, *, luminance_sigma):
     """The guide's log albedo ``t = log g - log E`` and the per-pixel brightness sigma.
 
@@ -181,50 +144,6 @@ def guide_targets(guide, log_ambient, *, luminance_sigma):
     target = np.log(np.maximum(g, 1e-6)) - log_ambient
     sigma = np.sqrt(luminance_sigma**2 + (noise / np.maximum(lum, 1e-6)) ** 2)
     return target, sigma
-
-
-def integrable_slopes(p, q, *, flat_beyond_px=None):
-    """The integrable slope field nearest ``(p, q)`` (least squares), via a height field.
-
-    Slopes are those of :mod:`server.twoshot._lm`: the normal is ``~ (p, q, 1)``
-    with ``p = -dh/dcol`` and ``q = dh/drow`` (y up the image) for a height h
-    in pixel units. The field is mirrored to twice its size (even extension of
-    h, so no seam at the borders), and in the Fourier domain the gradient is
-    projected onto its curl-free part ``k (k . G) / |k|**2`` (Frankot and
-    Chellappa 1988).
-
-    Parameters
-    ----------
-    p, q : (H, W) array_like
-    flat_beyond_px : float, optional
-        The sample is flat: height variations slower than this wavelength
-        (pixels) are removed, by the high-pass ``1 - exp(-(f L)**2)`` at
-        frequency f (cycles per pixel), and the mean slope with them. Default:
-        keep every wavelength and the mean slope.
-
-    Returns
-    -------
-    p, q : (H, W) ndarray of float64
-    """
-    gx, gy = -np.asarray(p, np.float64), np.asarray(q, np.float64)      # dh/dcol, dh/drow
-    rows, cols = gx.shape
-    # even extension of h: dh/dcol is odd across a column mirror, even across a row mirror
-    ex = np.block([[gx, -gx[:, ::-1]], [gx[::-1], -gx[::-1, ::-1]]])
-    ey = np.block([[gy, gy[:, ::-1]], [-gy[::-1], -gy[::-1, ::-1]]])
-    fx, fy = scipy.fft.fft2(ex), scipy.fft.fft2(ey)
-    fcol, frow = scipy.fft.fftfreq(2 * cols)[None, :], scipy.fft.fftfreq(2 * rows)[:, None]
-    kx, ky = 2j * np.pi * fcol, 2j * np.pi * frow
-    k2 = np.abs(kx) ** 2 + np.abs(ky) ** 2
-    k2[0, 0] = 1.0
-    h = (np.conj(kx) * fx + np.conj(ky) * fy) / k2
-    h[0, 0] = 0.0
-    mean = (gx.mean(), gy.mean())
-    if flat_beyond_px is not None:
-        h *= 1.0 - np.exp(-(fcol**2 + frow**2) * float(flat_beyond_px) ** 2)
-        mean = (0.0, 0.0)
-    hx = np.real(scipy.fft.ifft2(kx * h))[:rows, :cols] + mean[0]
-    hy = np.real(scipy.fft.ifft2(ky * h))[:rows, :cols] + mean[1]
-    return -hx, hy
 
 
 class _PixelProblem:
@@ -259,12 +178,12 @@ class _PixelProblem:
         x[:, 0] = np.clip(x[:, 0], -8.0, 8.0)
         log_ratio = self.target + x[:, :1] - np.log(self.colour)
         top = np.min(log_ratio, axis=1) + np.log1p(-MIN_DIFFUSE_SHARE)
-        low, high = _lm.LOG_SPECULAR_RANGE
+        low, high = parameters.LOG_SPECULAR_RANGE
         top = np.clip(top, low, high)
         bottom = np.where(self.metal, np.min(log_ratio, axis=1) + np.log1p(-METAL_DIFFUSE_SHARE), low)
         x[:, 1] = np.clip(x[:, 1], np.minimum(bottom, top), top)
-        x[:, 2] = np.clip(x[:, 2], *_lm.Z_RANGE)
-        x[:, 3:5] = np.clip(x[:, 3:5], -_lm.SLOPE_MAX, _lm.SLOPE_MAX)
+        x[:, 2] = np.clip(x[:, 2], *parameters.Z_RANGE)
+        x[:, 3:5] = np.clip(x[:, 3:5], -parameters.SLOPE_MAX, parameters.SLOPE_MAX)
         return x
 
     def svbrdf(self, x):
@@ -310,7 +229,7 @@ class _PixelProblem:
                                       cg_rtol=1e-6).x
 
     def confidence(self, x, weight):
-        """Laplace confidence (N,) of :mod:`server.twoshot.final_fit` from the pixel's own 5 x 5 covariance.
+        """Laplace confidence (N,) of :mod:`server.material.uncertainty` from the pixel's own 5 x 5 covariance.
 
         The covariance is :func:`server.lm.block_covariance` (the pixel's data
         and its prior, scaled by its reduced chi-square where that exceeds 1);
@@ -318,7 +237,7 @@ class _PixelProblem:
         relative diffuse (``u`` moves the whole albedo: its standard deviation
         relative to the pixel's albedo) and the roughness standard deviations
         are summarised as ``exp(-1/2 sum (sigma_k / tau_k)**2)`` with
-        :data:`~server.twoshot.final_fit.TOLERANCES`. A pixel the flash photo
+        :data:`~server.material.uncertainty.TOLERANCES`. A pixel the flash photo
         does not see (clipped, or outside the guide) is pinned by its prior
         alone, which says it is a guess. ``weight`` is the nominal prior (a
         metal's loosened specular and roughness pull is not counted as
@@ -430,7 +349,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     model, metadata
         BRDF model of the fit.
     priors : PixelPriors, optional
-    noise : server.twoshot._lm.Noise, optional
+    noise : server.material.uncertainty.Noise, optional
     iterations : int
         Levenberg-Marquardt iterations of the first round (later rounds, which
         start from it, take half as many, at least 2).
@@ -438,7 +357,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
         Alternations of the ambient field, the fit and the height projection (>= 1).
     flat_beyond_px : float, optional
         Heights slower than this wavelength (pixels; the tile) are removed
-        (:func:`integrable_slopes`): the sample is flat.
+        (:func:`server.material.heights.integrable_slopes`): the sample is flat.
     progress : callable, optional
         ``progress(fraction)``.
 
@@ -452,18 +371,18 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
         Settings, objective per round, the metals' share, the ambient field's range, time.
     """
     priors = PixelPriors() if priors is None else priors
-    noise = _lm.Noise() if noise is None else noise
+    noise = Noise() if noise is None else noise
     started = time.perf_counter()
     rows, cols = start.shape
     n = rows * cols
     f0 = np.asarray(start.specular, np.float64).reshape(n, 3)
     colour = np.maximum(f0, 1e-6) / np.maximum(f0.max(axis=1, keepdims=True), 1e-6)
     normal = np.asarray(start.normal, np.float64).reshape(n, 3)
-    nz = np.maximum(normal[:, 2], 1.0 / _lm.SLOPE_MAX)
+    nz = np.maximum(normal[:, 2], 1.0 / parameters.SLOPE_MAX)
     anchors = np.stack([np.zeros(n), np.log(np.clip(f0.max(axis=1), 1e-4, 1.0)),
                         roughness_logit(np.asarray(start.roughness, np.float64), eps=1e-3).ravel(),
-                        np.clip(normal[:, 0] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX),
-                        np.clip(normal[:, 1] / nz, -_lm.SLOPE_MAX, _lm.SLOPE_MAX)], axis=1)
+                        np.clip(normal[:, 0] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX),
+                        np.clip(normal[:, 1] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX)], axis=1)
     x = anchors.copy()
     fixed = None if not start.is_anisotropic else (np.asarray(start.anisotropy, np.float64).ravel(),
                                                    np.asarray(start.anisotropy_rotation, np.float64).ravel())

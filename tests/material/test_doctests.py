@@ -5,7 +5,8 @@ import importlib
 
 import pytest
 
-MODULES = ["blinn_phong", "convert", "geometry", "ggx", "microfacet", "model_a", "render", "svbrdf"]
+MODULES = ["ambient", "blinn_phong", "convert", "geometry", "ggx", "heights", "microfacet", "model_a", "parameters",
+           "render", "svbrdf", "uncertainty"]
 
 
 @pytest.mark.parametrize("name", MODULES)

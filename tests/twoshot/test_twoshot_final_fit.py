@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from server.material import parameters
+from server.material.uncertainty import TOLERANCES
 from server.synth import MATERIALS
-from server.twoshot import _lm
-from server.twoshot.final_fit import TOLERANCES, confidence, final_fit
+from server.twoshot.final_fit import confidence, final_fit
 from server.twoshot.initial_fit import TileFit, initial_fit
 from test_twoshot_initial_fit import CAMERA, LIGHT, exact_stack
 
@@ -64,4 +65,4 @@ def test_final_fit_arguments(problem):
     small = TileFit(first.svbrdf.crop(slice(0, 12), slice(0, 12)), first.theta[:12, :12], {}, first.priors)
     with pytest.raises(ValueError, match="stack tiles"):
         final_fit(stack, small, eye=CAMERA.position, light=LIGHT)
-    assert _lm.n_params(first.anisotropic) == first.theta.shape[-1]
+    assert parameters.n_params(first.anisotropic) == first.theta.shape[-1]

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from server.material import SVBRDF, Camera, flash_light, render, render_jacobian
-from server.material.microfacet import MIN_ROUGHNESS, roughness_from_logit
+from server.material import SVBRDF, Camera, flash_light, render
+from server.material.microfacet import roughness_from_logit
 from server.synth import MATERIALS
 from server.twoshot import _lm
 from server.twoshot.initial_fit import ROUGHNESS_GRID, initial_fit, initial_guess
@@ -22,46 +22,6 @@ def exact_stack(tile_maps, tile=24):
     layout = np.stack([points[tiling.window(t)] for t in range(tiling.n_tiles)])
     values = np.stack([render(tile_maps, p, CAMERA.position, LIGHT) for p in layout])
     return Stack(values, layout, np.ones(values.shape[:3], np.float32))
-
-
-def random_theta(shape, rng, anisotropic=True):
-    n = _lm.n_params(anisotropic)
-    theta = np.zeros(shape + (n,))
-    theta[..., 0:3] = np.log(rng.uniform(0.1, 0.6, shape + (3,)))
-    theta[..., 3:6] = np.log(rng.uniform(0.02, 0.3, shape + (3,)))
-    theta[..., 6] = rng.normal(0, 1, shape)
-    theta[..., 7:9] = rng.normal(0, 0.2, shape + (2,))
-    if anisotropic:
-        theta[..., 9:11] = rng.normal(0, 0.3, shape + (2,))
-    return theta
-
-
-def test_encode_decode_round_trip():
-    rng = np.random.default_rng(0)
-    theta = _lm.project(random_theta((5, 6), rng))
-    maps = _lm.decode(theta)
-    assert maps.is_anisotropic and maps.roughness.min() >= MIN_ROUGHNESS
-    assert np.allclose(_lm.encode_svbrdf(maps), theta, atol=2e-5)
-    iso = _lm.decode(random_theta((5, 6), rng, anisotropic=False))
-    assert not iso.is_anisotropic and _lm.encode_svbrdf(iso, anisotropic=False).shape == (5, 6, 9)
-
-
-@pytest.mark.parametrize("model", ["ggx", "model_a"])
-def test_chain_rule_matches_finite_differences(model):
-    rng = np.random.default_rng(1)
-    theta = random_theta((3, 4), rng)
-    points = CAMERA.surface_points(slice(20, 23), slice(60, 64))
-    def radiance(t):
-        return render(_lm.decode(t, model=model), points, CAMERA.position, LIGHT, dtype=np.float64)
-    _, jac = render_jacobian(_lm.decode(theta, model=model), points, CAMERA.position, LIGHT, dtype=np.float64)
-    analytic = _lm.chain(theta, jac)
-    step = 1e-3                              # maps are stored as float32
-    for k in range(theta.shape[-1]):
-        up, down = theta.copy(), theta.copy()
-        up[..., k] += step
-        down[..., k] -= step
-        numeric = (radiance(up) - radiance(down)) / (2 * step)
-        assert np.allclose(analytic[..., k], numeric, rtol=2e-3, atol=2e-5), _lm.NAMES_ANISOTROPIC[k]
 
 
 def test_prior_rows_vanish_on_their_ideal():

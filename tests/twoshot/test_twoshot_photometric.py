@@ -8,10 +8,9 @@ from server.material import SVBRDF, Camera, flash_light, render
 from server.synth import MATERIALS, synth_capture
 from server.synth.capture import DomeLight
 from conftest import FAST
-from server.twoshot import _lm
+from server.material.uncertainty import Noise
 from server.twoshot.flash import fit_flash
-from server.twoshot.photometric import (N_PARAMS, PixelPriors, _PixelProblem, ambient_field, integrable_slopes,
-                                        photometric_refine)
+from server.twoshot.photometric import N_PARAMS, PixelPriors, _PixelProblem, photometric_refine
 
 SHAPE = (48, 64)
 
@@ -41,7 +40,7 @@ def test_pixel_jacobian_matches_finite_differences(anisotropic, metal):
     fixed = (rng.uniform(0.0, 0.6, n), rng.uniform(-1.5, 1.5, n)) if anisotropic else None
     problem = _PixelProblem(rng.uniform(0.05, 0.5, (n, 3)), np.ones(n), points, target, colour,
                             np.full(n, metal), fixed, camera.position, flash_light(camera, offset=(0.1, 0.2, 0.0)),
-                            "ggx", {}, _lm.Noise())
+                            "ggx", {}, Noise())
     x = np.column_stack([rng.normal(0, 0.1, n), np.log(rng.uniform(0.02, 0.05, n)), rng.normal(0, 0.5, n),
                          rng.normal(0, 0.2, n), rng.normal(0, 0.2, n)])
     x = problem.project(x)
@@ -55,38 +54,6 @@ def test_pixel_jacobian_matches_finite_differences(anisotropic, metal):
         (_, e_down, _), = problem.residuals(down, False)
         numeric = (e_up - e_down) / (2 * step)
         assert np.abs(jac[:, :, k] - numeric).max() < 1e-3 * np.abs(numeric).max() + 1e-9
-
-
-def test_integrable_slopes_keep_a_height_field_and_drop_a_curl():
-    rows, cols = np.mgrid[0:64, 0:80].astype(np.float64)
-    height = np.sin(rows / 5.0) * np.cos(cols / 7.0)
-    p, q = -np.gradient(height, axis=1), np.gradient(height, axis=0)
-    p2, q2 = integrable_slopes(p, q)
-    inner = (slice(4, -4), slice(4, -4))
-    assert np.abs(p2 - p)[inner].max() < 0.05 * np.abs(p).max()
-    assert np.abs(q2 - q)[inner].max() < 0.05 * np.abs(q).max()
-    # a rotational field is not the gradient of anything: its curl (dq/dcol + dp/drow) goes
-    curl = lambda a, b: np.gradient(b, axis=1) + np.gradient(a, axis=0)
-    cp, cq = p - (rows - 32.0) / 32.0, q - (cols - 40.0) / 40.0
-    cp2, cq2 = integrable_slopes(cp, cq)
-    assert np.abs(curl(cp, cq)[inner]).mean() > 0.05
-    assert np.abs(curl(cp2, cq2)[inner]).mean() < 0.05 * np.abs(curl(cp, cq)[inner]).mean()
-    # the sample is flat: most of a tilt goes, a texture finer than the cut-off stays
-    fine = np.sin(rows / 3.0) * np.cos(cols / 4.0)
-    fp, fq = -np.gradient(fine, axis=1), np.gradient(fine, axis=0)
-    tilt_p, _ = integrable_slopes(fp + 0.3, fq, flat_beyond_px=30.0)
-    assert abs(tilt_p.mean()) < 0.2 * 0.3
-    assert np.corrcoef(tilt_p[inner].ravel(), fp[inner].ravel())[0, 1] > 0.9
-
-
-def test_ambient_field_recovers_a_smooth_light():
-    rng = np.random.default_rng(0)
-    albedo = rng.uniform(0.1, 0.8, SHAPE + (3,))
-    cols = np.linspace(-1, 1, SHAPE[1])[None, :, None]
-    light = np.exp(0.3 * cols) * np.array([1.0, 0.9, 0.7])
-    field = ambient_field(albedo * light, np.log(albedo), np.ones(SHAPE))
-    inner = (slice(6, -6), slice(6, -6))
-    np.testing.assert_allclose(field[inner], (np.log(light) + np.zeros_like(albedo))[inner], atol=0.05)
 
 
 def test_refinement_lowers_the_relighting_error(capture, photos, run):
