@@ -148,7 +148,9 @@ def render_jacobian(svbrdf, points, eye, light, *, model=None, dtype=np.float32)
     alpha = setup.alpha
     jac["roughness"] = (ccf * (s.dk_dat * alpha.dt_droughness + s.dk_dab * alpha.db_droughness)[..., None])[..., None]
     gk_m, gk_phi = frame_vjp(setup.frame, s.gk_t, s.gk_b, s.gk_n)
-    gc_m, _ = frame_vjp(setup.frame, np.zeros_like(s.wi), np.zeros_like(s.wi), s.wi)
+    # the cosine depends on n alone: frame_vjp with g_t = g_b = 0, in closed form
+    n = setup.frame.n
+    gc_m = (s.wi - np.einsum("...i,...i->...", s.wi, n)[..., None] * n) / setup.frame.m_norm[..., None]
     jac["normal"] = ccf[..., None] * gk_m[..., None, :] + (s.c * s.f)[..., None] * gc_m[..., None, :]
     if svbrdf.is_anisotropic:
         if setup.anisotropic:

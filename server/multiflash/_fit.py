@@ -1,0 +1,446 @@
+"""The per-texel photometric fit of the multi-flash method: observations in, GGX maps out.
+
+Every texel of the :class:`~server.multiflash._observations.Observations`
+grid has its own diffuse RGB, specular F0 (RGB or grey), roughness, normal
+(slopes ``p, q``, normal ``~ (p, q, 1)``) and optionally anisotropy, fitted
+to the 2 to 12 photos that saw it, each rendered with its own camera and
+near point flash (intensity 1) and scaled by its own exposure
+(:mod:`~server.multiflash._fit_model`: residuals, noise model
+``sigma_0 + kappa o``, Cauchy loss, clipped values as lower bounds). The
+solver is :func:`server.lm.levenberg_marquardt` with one block per texel
+and per-block damping; the parameters are those of
+:mod:`server.material.parameters`.
+
+Coarse to fine
+--------------
+1. **Coarse** (long side ``coarse_side``, :meth:`Observations.resized`): the
+   closed-form start (:mod:`~server.multiflash._fit_start`), then
+   :data:`COARSE_ROUNDS` rounds of per-texel Levenberg-Marquardt
+   (``iterations // 2``, at least 2), the normals' integrable projection and
+   one Gauss-Newton step of the shared unknowns, the exposures and the flash
+   offset (:mod:`~server.multiflash._fit_shared`), with weak priors and a
+   free specular colour (``specular="rgb"``).
+2. **Clusters** (:mod:`~server.multiflash._fit_priors`): materials from the
+   coarse diffuse, each with its specular level, roughness, colour and
+   metalness; every texel is pulled toward its cluster's specular and
+   roughness, the harder the fewer photos saw it; the specular colour is the
+   cluster's. One more shared step and ``iterations`` iterations.
+3. **Fine**: the observations' own grid, or the largest grid of at most
+   ``fit_texels`` texels (the maps are then upsampled, bilinear), from the
+   upsampled coarse answer, in blocks of :data:`BLOCK_TEXELS` texels (the
+   problem is per texel: no overlap needed), ``iterations // 4``
+   iterations (at least 2); then the normals are projected onto the
+   nearest integrable field without heights slower than
+   :data:`FLAT_FRACTION` of the map (the sample is flat;
+   :func:`server.material.heights.integrable_slopes`).
+
+A no-flash guide, when given, only pulls the diffuse chromaticity toward its
+own (:func:`~server.multiflash._fit_priors.guide_chroma`).
+
+Confidence
+----------
+Per texel, the Laplace covariance of :func:`server.lm.block_covariance` at
+the answer (curvature of the texel's own data and of its priors, scaled by
+its reduced chi-square where above 1), propagated to the normal angle, the
+relative diffuse and the roughness and summarised by
+:func:`server.material.uncertainty.summary_confidence`; 0 where no photo
+saw the texel. The cluster prior counts as for a texel many photos saw
+(what its material says about any texel), not with the boost that lets the
+cluster decide a texel one photo saw: such a texel is not confident.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cv2
+import numpy as np
+import scipy.sparse as sp
+
+from server import lm
+from server.material import parameters
+from server.material.heights import integrable_slopes
+from server.material.microfacet import roughness_from_logit, roughness_logit_slope
+from server.material.uncertainty import Noise, diffuse_relative_std, normal_angle_std_deg, summary_confidence
+
+from ._fit_model import Layout, TexelProblem
+from ._fit_priors import assign, cluster_statistics, diffuse_features, find_clusters, guide_chroma, prior_arrays
+from ._fit_shared import SharedState, cluster_step, shared_step
+from ._fit_start import flat_geometry, start_diffuse, start_exposures, start_specular
+from ._observations import Observations
+
+__all__ = ["SPECULAR_MODES", "FitMaps", "fit_maps"]
+
+SPECULAR_MODES = ("rgb", "grey")
+"""Specular colour: per material cluster (``"rgb"``: metals keep their colour) or always grey."""
+COARSE_ROUNDS = 2
+"""Rounds of per-texel fit, normal projection and shared step at the coarse level."""
+BLOCK_TEXELS = 131_072
+"""Texels solved at a time at the fine level (whole rows; bounds the memory)."""
+FLAT_FRACTION = 0.25
+"""Heights slower than this fraction of the map's long side are removed from the normals."""
+CLUSTER_ITERATIONS = 2
+"""Gauss-Newton steps of the clusters' specular and roughness per coarse round (twice after the clustering)."""
+"""Heights slower than this fraction of the map's long side are removed from the normals."""
+
+
+@dataclasses.dataclass
+class FitMaps:
+    """What :func:`fit_maps` returns.
+
+    Attributes
+    ----------
+    svbrdf : server.material.SVBRDF
+        GGX maps at the observations' grid shape (relative albedos: the first photo's exposure is 1).
+    confidence : (H, W) ndarray of float32
+        In [0, 1] (module docstring); 0 where no photo saw the texel.
+    report : dict
+        JSON-ready: ``exposures`` (per photo, the first 1) and their start,
+        ``flash_offset`` (camera axes, world units; None when the flash
+        positions were given) and whether it was fitted, ``clusters``,
+        ``levels`` (per level: shape, iterations, cost, seconds), ``fit_shape``,
+        ``warnings`` (list of str) and ``seconds``.
+    """
+
+    svbrdf: object
+    confidence: np.ndarray
+    report: dict
+
+
+class _Progress:
+    """``progress(fraction)`` through a sub-range, never decreasing."""
+
+    def __init__(self, callback):
+        self.callback, self.done = callback, 0.0
+
+    def __call__(self, fraction):
+        self.done = max(self.done, min(1.0, float(fraction)))
+        if self.callback is not None:
+            self.callback(self.done)
+
+    def span(self, low, high):
+        """A callable mapping [0, 1] onto [low, high] of this progress."""
+        return lambda fraction: self(low + (high - low) * min(1.0, max(0.0, fraction)))
+
+
+def _check(observations, specular, iterations, fit_texels, coarse_side, priors):
+    if not isinstance(observations, Observations):
+        raise ValueError(f"observations must be an Observations, got {type(observations).__name__}")
+    if observations.count < 2:
+        raise ValueError(f"the fit needs at least 2 photos, got {observations.count}")
+    if specular not in SPECULAR_MODES:
+        raise ValueError(f"specular must be one of {SPECULAR_MODES}, got {specular!r}")
+    for name, value, low in (("iterations", iterations, 1), ("fit_texels", fit_texels, 16),
+                             ("coarse_side", coarse_side, 8)):
+        if int(value) != value or value < low:
+            raise ValueError(f"{name} must be an integer of at least {low}, got {value!r}")
+    if not (np.isfinite(priors) and priors >= 0):
+        raise ValueError(f"priors must be a non-negative number, got {priors!r}")
+
+
+def _grid_shapes(shape, fit_texels, coarse_side):
+    """The fine (at most ``fit_texels``) and coarse (long side at most ``coarse_side``) grid shapes."""
+    rows, cols = shape
+    fine = shape
+    if rows * cols > fit_texels:
+        scale = np.sqrt(fit_texels / (rows * cols))
+        fine = (max(1, int(rows * scale)), max(1, int(cols * scale)))
+    long = max(fine)
+    coarse = fine if long <= coarse_side else (max(1, round(fine[0] * coarse_side / long)),
+                                               max(1, round(fine[1] * coarse_side / long)))
+    return tuple(fine), tuple(coarse)
+
+
+def _flat(observations):
+    """Images (N, n, 3), seen (N, n), clipped (N, n) and points (n, 3) of a grid, as views where possible."""
+    count = observations.count
+    n = observations.shape[0] * observations.shape[1]
+    return (observations.images.reshape(count, n, 3), observations.seen.reshape(count, n),
+            observations.clipped.reshape(count, n), observations.points().reshape(n, 3).astype(np.float64))
+
+
+def _problem(layout, observations, state, noise, rows=slice(None), log_colour=None):
+    images, seen, clipped, points = _flat(observations)
+    return TexelProblem(layout, images[:, rows], seen[:, rows], clipped[:, rows], points[rows], state.eyes,
+                        state.lights(), state.exposures, noise, log_colour)
+
+
+def _solve(problem, x, weight, target, iterations, tick):
+    """Per-texel Levenberg-Marquardt (one block per texel, per-block damping); returns the LMResult."""
+    loss, scale = problem.loss
+    return lm.levenberg_marquardt(problem.residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
+                                  prior_target=(weight * target).ravel(), loss=loss, loss_scale=scale,
+                                  damping="per_block", project=problem.project, max_iter=int(iterations), tol=1e-4,
+                                  cg_maxiter=2, cg_rtol=1e-6, callback=lambda it, cost, _: tick(it / iterations))
+
+
+def _integrable(x, layout, shape):
+    """Unknowns with the slopes replaced by the nearest integrable, flat-on-average field."""
+    p, q = layout.index["p"], layout.index["q"]
+    x = x.copy()
+    sp_, sq = integrable_slopes(x[:, p].reshape(shape), x[:, q].reshape(shape),
+                                flat_beyond_px=FLAT_FRACTION * max(shape))
+    x[:, p], x[:, q] = sp_.ravel(), sq.ravel()
+    return x
+
+
+def _maps(problem, x):
+    """Diffuse and specular (n, 3) of unknowns ``x``."""
+    theta = problem.theta(x)
+    return np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6])
+
+
+def _guide(observations, diffuse, specular, rows=slice(None)):
+    """The guide prior ``(target (m, 2), weight (m,))`` for the texels ``rows``, or None without a guide."""
+    if observations.guide is None:
+        return None
+    shape = observations.shape + (3,)
+    target, trust = guide_chroma(observations.guide, observations.guide_seen, diffuse.reshape(shape),
+                                 specular.reshape(shape))
+    return target.reshape(-1, 2)[rows], trust.ravel()[rows]
+
+
+def _start(observations, state, layout, noise):
+    """The closed-form start: unknowns (n, P) of the coarse grid; updates ``state.exposures``."""
+    images, seen, clipped, points = _flat(observations)
+    images, seen = np.nan_to_num(images.astype(np.float64)), seen.astype(np.float64)
+    usable = (seen > 0) & ~clipped
+    gain, half = flat_geometry(points, state.eyes, state.lights())
+    state.exposures = start_exposures(images, usable, gain, half, observations.exposures)
+    diffuse, _ = start_diffuse(images, usable, gain, half, state.exposures)
+    f0, rough = start_specular(images, usable, seen, points, state.eyes, state.lights(), state.exposures, diffuse,
+                               gain, noise)
+    theta = parameters.encode(diffuse[:, None], np.repeat(f0[:, None, None], 3, axis=2), rough[:, None],
+                              anisotropic=layout.anisotropic)[:, 0]
+    return layout.reduce(theta)
+
+
+def _covariance(problem, x, weight):
+    """Per-texel Laplace covariance (n, P, P) with the prior ``weight`` (:func:`server.lm.block_covariance`)."""
+    loss, scale = problem.loss
+    cov, _, _ = lm.block_covariance(problem.residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
+                                    prior_target=np.zeros(weight.size), loss=loss, loss_scale=scale)
+    return cov
+
+
+def _confidence(problem, x, cov, seen_any):
+    """Confidence (n,) of :func:`server.material.uncertainty.summary_confidence` from covariances (n, P, P)."""
+    index = problem.layout.index
+    slopes = [index["p"], index["q"]]
+    normal_std = normal_angle_std_deg(x[:, index["p"]], x[:, index["q"]], cov[:, slopes][:, :, slopes])
+    e = problem.layout.log_diffuse()[:, 0:3]
+    cov_log_diffuse = e @ cov[:, 0:3, 0:3] @ e.T
+    diffuse, specular = _maps(problem, x)
+    diffuse_std = diffuse_relative_std(diffuse, specular, cov_log_diffuse)
+    z = index["z"]
+    rough_std = roughness_logit_slope(x[:, z]) * np.sqrt(np.maximum(cov[:, z, z], 0.0))
+    return np.where(seen_any, summary_confidence(normal_std, diffuse_std, rough_std), 0.0)
+
+
+def _precision(problem, x, weight):
+    """Laplace precision (n,) of every texel's log F0 level ``s0`` under the prior ``weight``."""
+    k = problem.layout.index["s0"]
+    variance = _covariance(problem, x, weight)[:, k, k]
+    return np.where(variance > 0, 1.0 / np.maximum(variance, 1e-300), 0.0)
+
+
+def _coarse(observations, state, options, noise, tick, level):
+    """Steps 1 and 2 of the module docstring: the coarse unknowns (n, P) of the tied layout and the clusters."""
+    started = time.perf_counter()
+    shape = observations.shape
+    free = Layout(free_colour=options["specular"] == "rgb", anisotropic=options["anisotropic"])
+    x = _start(observations, state, free, noise)
+    n = len(x)
+    problem = _problem(free, observations, state, noise)
+    _, seen, clipped, _ = _flat(observations)
+    usable = np.sum(seen * ~clipped, axis=0)
+    seen_any = np.any(seen > 0, axis=0)
+    short = max(2, options["iterations"] // 2)
+    budgets = [short] * COARSE_ROUNDS + [options["iterations"]]
+    costs, iterations, done, clusters, labels = [], 0, 0, None, None
+    for budget in budgets:
+        guide = _guide(observations, *_maps(problem, x))
+        weight, target = prior_arrays(problem.layout, n, priors=options["priors"], clusters=clusters, labels=labels,
+                                      usable=usable, guide=guide)
+        result = _solve(problem, x, weight, target, budget,
+                        lambda f, d=done, b=budget: tick((d + f * b) / sum(budgets)))
+        done += budget
+        iterations += result.iterations
+        x = _integrable(result.x, problem.layout, shape)
+        x, cost = shared_step(problem, x, weight, target, state, fit_offset=options["fit_offset"])
+        costs += [round(result.cost[0], 3), round(cost[1], 3)]
+        steps = CLUSTER_ITERATIONS
+        if clusters is None:
+            # the materials and their colours; from now on each texel's specular colour is its cluster's
+            diffuse, _ = _maps(problem, x)
+            features = diffuse_features(diffuse)
+            centres = find_clusters(features, seen_any.astype(float))
+            labels = assign(features, centres)
+            clusters = cluster_statistics(centres, labels, seen_any, diffuse, problem.theta(x)[:, 3:6],
+                                          x[:, free.index["z"]], _precision(problem, x, weight),
+                                          coloured=options["specular"] == "rgb")
+            tied = Layout(free_colour=False, anisotropic=options["anisotropic"])
+            log_colour = np.log(clusters.colour[labels])
+            x = tied.reduce(problem.theta(x), log_colour)
+            problem = _problem(tied, observations, state, noise, log_colour=log_colour)
+            weight, target = prior_arrays(tied, n, priors=options["priors"], guide=guide)
+            steps = 2 * CLUSTER_ITERATIONS
+        values = cluster_step(problem, x, weight, target, labels, np.column_stack([clusters.specular,
+                                                                                   clusters.roughness]),
+                              iterations=steps)
+        clusters = dataclasses.replace(clusters, specular=values[:, 0], roughness=values[:, 1])
+    level.update({"shape": list(shape), "iterations": iterations, "cost": costs,
+                  "seconds": round(time.perf_counter() - started, 3)})
+    return x, clusters
+
+
+def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise, tick, level):
+    """Step 3 of the module docstring: tied unknowns (n, P) of the fine grid, its confidence (n,) and colours."""
+    started = time.perf_counter()
+    shape = observations.shape
+    rows, cols = shape
+    n = rows * cols
+    tied = Layout(free_colour=False, anisotropic=options["anisotropic"])
+    grid = x_coarse.reshape(coarse_shape + (tied.size,))
+    x = cv2.resize(grid, (cols, rows), interpolation=cv2.INTER_LINEAR).reshape(n, tied.size) \
+        if coarse_shape != shape else x_coarse.copy()
+    theta = tied.expand(x)
+    labels = assign(diffuse_features(np.exp(theta[:, 0:3])), clusters.centres)
+    log_colour = np.log(clusters.colour[labels])
+    _, seen, clipped, _ = _flat(observations)
+    usable = np.sum(seen * ~clipped, axis=0)
+    seen_any = np.any(seen > 0, axis=0)
+    guide = _guide(observations, np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6] + log_colour))
+    weight, target = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels,
+                                  usable=usable, guide=guide)
+    nominal, _ = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels, usable=usable,
+                              guide=guide, boost=False)
+    iterations = max(2, options["iterations"] // 4)
+    step = max(cols, (BLOCK_TEXELS // cols) * cols)
+    blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
+    confidence = np.zeros(n)
+    cost = [0.0, 0.0]
+    for b, block in enumerate(blocks):
+        problem = _problem(tied, observations, state, noise, block, log_colour[block])
+        x[block] = problem.project(x[block])
+        part = lambda f, b=b: tick((b + f * iterations / (iterations + 1)) / len(blocks))
+        result = _solve(problem, x[block], weight[block], target[block], iterations, part)
+        x[block] = result.x
+        cost[0] += result.cost[0]
+        cost[1] += result.cost[-1]
+        confidence[block] = _confidence(problem, result.x, _covariance(problem, result.x, nominal[block]),
+                                        seen_any[block])
+        tick((b + 1) / len(blocks))
+    x = _integrable(x, tied, shape)
+    level.update({"shape": list(shape), "iterations": iterations, "blocks": len(blocks),
+                  "cost": [round(c, 3) for c in cost], "seconds": round(time.perf_counter() - started, 3)})
+    return x, confidence, log_colour
+
+
+def _warnings(observations, state, fit_shape, hit_offset):
+    out = []
+    unseen = float(np.mean(~np.any(observations.seen > 0, axis=0)))
+    if unseen > 0:
+        out.append(f"{unseen:.1%} of the texels are seen by no photo: their maps are a guess (confidence 0)")
+    if tuple(fit_shape) != tuple(observations.shape):
+        out.append(f"fitted at {fit_shape[1]} x {fit_shape[0]} texels (fit_texels) and upsampled to "
+                   f"{observations.shape[1]} x {observations.shape[0]}")
+    if hit_offset:
+        out.append("the flash offset reached the edge of its range: the flash geometry may be wrong")
+    given = np.asarray(observations.exposures, np.float64) / float(observations.exposures[0])
+    for name, fitted, exif in zip(observations.names, state.exposures, given):
+        if not 0.7 < fitted / exif < 1.0 / 0.7:
+            out.append(f"{name}: fitted exposure {fitted:.3g} is far from the given {exif:.3g}")
+    return out
+
+
+def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, fit_texels=1_100_000,
+             coarse_side=192, fit_flash_offset=True, priors=1.0, progress=None):
+    """Fit GGX maps to the registered photos of a multi-flash capture (module docstring).
+
+    Parameters
+    ----------
+    observations : Observations
+        N >= 2 photos on the texel grid (H, W), with their cameras and flashes.
+    specular : {"rgb", "grey"}
+        ``"rgb"``: a metal cluster keeps its specular colour; ``"grey"``: F0 is grey everywhere.
+    anisotropic : bool
+        Also fit anisotropy (strength and rotation).
+    iterations : int
+        Levenberg-Marquardt iterations of the coarse level's cluster pass
+        (its earlier rounds take half, the fine level a quarter; at least 2 each), >= 1.
+    fit_texels : int
+        Most texels fitted at the fine level; a larger grid is fitted at the
+        largest grid within it and upsampled.
+    coarse_side : int
+        Long side (texels) of the coarse level.
+    fit_flash_offset : bool
+        Fit the flash offset in camera axes (x, y), shared by the photos,
+        unless ``observations.lights_known``.
+    priors : float
+        Scale of every prior's weight (0 switches them off), >= 0.
+    progress : callable, optional
+        ``progress(fraction)``, fraction in [0, 1], non-decreasing, called often.
+
+    Returns
+    -------
+    FitMaps
+
+    Raises
+    ------
+    ValueError
+        For a bad argument.
+    """
+    _check(observations, specular, iterations, fit_texels, coarse_side, priors)
+    started = time.perf_counter()
+    tick = _Progress(progress)
+    tick(0.0)
+    noise = Noise()
+    fit_offset = bool(fit_flash_offset) and not observations.lights_known
+    eyes = np.asarray(observations.eyes, np.float64)
+    rotations = np.asarray(observations.rotations, np.float64)
+    lights = np.asarray(observations.lights, np.float64)
+    offset = None if observations.lights_known else np.mean(np.einsum("nij,nj->ni", rotations, lights - eyes), 0)
+    # without the fit the flash stays where given (its mean offset is reported)
+    state = SharedState(np.ones(observations.count), eyes, rotations, offset if fit_offset else None, lights)
+    fit_shape, coarse_shape = _grid_shapes(observations.shape, int(fit_texels), int(coarse_side))
+    options = {"specular": specular, "anisotropic": bool(anisotropic), "iterations": int(iterations),
+               "fit_offset": fit_offset, "priors": float(priors)}
+    coarse_obs = observations if coarse_shape == tuple(observations.shape) else observations.resized(coarse_shape)
+    fine_obs = observations if fit_shape == tuple(observations.shape) else observations.resized(fit_shape)
+    coarse_work = coarse_shape[0] * coarse_shape[1] * (COARSE_ROUNDS * (max(2, iterations // 2) + 3) + iterations)
+    fine_work = fit_shape[0] * fit_shape[1] * (max(2, iterations // 4) + 1)
+    split = 0.98 * coarse_work / (coarse_work + fine_work)
+    levels = [{"level": "coarse"}, {"level": "fine"}]
+    x, clusters = _coarse(coarse_obs, state, options, noise, tick.span(0.0, split), levels[0])
+    hit = fit_offset and state.clip_offset()
+    x, confidence, log_colour = _fine(fine_obs, coarse_shape, x, clusters, state, options, noise,
+                                      tick.span(split, 0.98), levels[1])
+    tied = Layout(free_colour=False, anisotropic=bool(anisotropic))
+    theta = tied.expand(x, log_colour).reshape(fit_shape + (-1,))
+    confidence = confidence.reshape(fit_shape).astype(np.float32)
+    if fit_shape != tuple(observations.shape):
+        theta = parameters.resized(theta, observations.shape)
+        rows, cols = observations.shape
+        confidence = np.clip(cv2.resize(confidence, (cols, rows), interpolation=cv2.INTER_LINEAR), 0.0, 1.0)
+        confidence *= np.any(observations.seen > 0, axis=0)
+    svbrdf = parameters.decode(parameters.project(theta))
+    final_offset = state.offset if state.offset is not None else offset
+    report = {
+        "exposures": [round(float(v), 5) for v in state.exposures],
+        "flash_offset": None if final_offset is None else [round(float(v), 6) for v in final_offset],
+        "flash_offset_fitted": fit_offset,
+        "lights_known": bool(observations.lights_known),
+        "clusters": clusters.as_dict(roughness_from_logit),
+        "levels": levels,
+        "fit_shape": list(fit_shape),
+        "specular": specular,
+        "anisotropic": bool(anisotropic),
+        "noise": noise.as_dict(),
+        "priors": float(priors),
+        "warnings": _warnings(observations, state, fit_shape, hit),
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+    tick(1.0)
+    return FitMaps(svbrdf, confidence.astype(np.float32), report)
