@@ -191,14 +191,17 @@ def _maps(problem, x):
     return np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6])
 
 
-def _guide(observations, diffuse, specular, rows=slice(None)):
-    """The guide prior ``(target (m, 2), weight (m,))`` for the texels ``rows``, or None without a guide."""
+def _guide(observations, diffuse, specular, usable):
+    """The guide prior ``(target (n, 2), weight (n,))``, or None without a guide.
+
+    The room light is estimated where some photo saw the texel unclipped (``usable`` (n,) > 0).
+    """
     if observations.guide is None:
         return None
-    shape = observations.shape + (3,)
-    target, trust = guide_chroma(observations.guide, observations.guide_seen, diffuse.reshape(shape),
-                                 specular.reshape(shape))
-    return target.reshape(-1, 2)[rows], trust.ravel()[rows]
+    shape = observations.shape
+    target, trust = guide_chroma(observations.guide, observations.guide_seen, diffuse.reshape(shape + (3,)),
+                                 specular.reshape(shape + (3,)), (usable > 0).reshape(shape))
+    return target.reshape(-1, 2), trust.ravel()
 
 
 def _start(observations, state, layout, noise):
@@ -260,7 +263,7 @@ def _coarse(observations, state, options, noise, tick, level):
     budgets = [short] * COARSE_ROUNDS + [options["iterations"]]
     costs, iterations, done, clusters, labels = [], 0, 0, None, None
     for budget in budgets:
-        guide = _guide(observations, *_maps(problem, x))
+        guide = _guide(observations, *_maps(problem, x), usable)
         weight, target = prior_arrays(problem.layout, n, priors=options["priors"], clusters=clusters, labels=labels,
                                       usable=usable, guide=guide)
         result = _solve(problem, x, weight, target, budget,
@@ -311,7 +314,7 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
     _, seen, clipped, _ = _flat(observations)
     usable = np.sum(seen * ~clipped, axis=0)
     seen_any = np.any(seen > 0, axis=0)
-    guide = _guide(observations, np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6] + log_colour))
+    guide = _guide(observations, np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6] + log_colour), usable)
     weight, target = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels,
                                   usable=usable, guide=guide)
     nominal, _ = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels, usable=usable,

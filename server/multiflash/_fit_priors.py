@@ -284,7 +284,7 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
     return weight * np.sqrt(priors), target
 
 
-def guide_chroma(guide, guide_seen, diffuse, specular):
+def guide_chroma(guide, guide_seen, diffuse, specular, support=None):
     """The diffuse log-chromaticity (H, W, 2) the guide says, and its weight (H, W).
 
     The guide sees ``E (rho_d + F0)`` (:mod:`server.material.ambient`); with
@@ -301,6 +301,10 @@ def guide_chroma(guide, guide_seen, diffuse, specular):
         Its weight (default ones).
     diffuse, specular : (H, W, 3) ndarray
         Current maps.
+    support : (H, W) ndarray, optional
+        Trust in the current maps (e.g. whether a photo saw the texel
+        unclipped), default ones: the room light is estimated where they are
+        known, the colour targeted everywhere.
 
     Returns
     -------
@@ -311,7 +315,8 @@ def guide_chroma(guide, guide_seen, diffuse, specular):
     g = np.asarray(guide, np.float64)
     trust = np.ones(g.shape[:2]) if guide_seen is None else np.clip(np.asarray(guide_seen, np.float64), 0.0, 1.0)
     trust = trust * np.all(g > 1e-6, axis=-1)
-    log_light = ambient_field(g, np.log(np.maximum(diffuse + specular, 1e-4)), trust)
+    known = trust if support is None else trust * np.asarray(support, np.float64)
+    log_light = ambient_field(g, np.log(np.maximum(diffuse + specular, 1e-4)), known)
     total = np.exp(np.log(np.maximum(g, 1e-6)) - log_light)
     target = np.log(np.maximum(total - specular, 0.1 * total)) @ CHROMA_BASIS
     return target, trust

@@ -1,10 +1,15 @@
 """The multi-flash photometric fit end to end (server.multiflash._fit.fit_maps) on rendered observations."""
 
+import dataclasses
+import json
+
 import numpy as np
 import pytest
 
 from server.material import SVBRDF, PointLight, render
 from server.multiflash._fit import FitMaps, fit_maps
+from server.multiflash._fit_model import CHROMA_BASIS
+from server.multiflash._fit_start import flat_geometry
 from server.multiflash._observations import Observations, texel_points
 
 SHAPE = (48, 64)
@@ -65,7 +70,7 @@ def synthetic(count=5, *, truth=None, noise=0.01, rng=0, clip=True, border=True,
         seen[1:, :, :BORDER] = 0.0
     clipped = np.zeros((count,) + shape, bool)
     if clip:
-        level = np.float32(0.75 * images[CLIP_PHOTO].max())
+        level = np.float32(0.5 * images[CLIP_PHOTO].max())
         clipped[CLIP_PHOTO] = np.any(images[CLIP_PHOTO] >= level, axis=-1)
         images[CLIP_PHOTO][clipped[CLIP_PHOTO]] = np.minimum(images[CLIP_PHOTO][clipped[CLIP_PHOTO]], level)
     room = None
@@ -75,3 +80,148 @@ def synthetic(count=5, *, truth=None, noise=0.01, rng=0, clip=True, border=True,
                        lights=np.asarray(eyes), rotations=np.asarray(rotations), guide=room,
                        guide_seen=None if room is None else np.ones(shape, np.float32))
     return obs, truth
+
+
+INNER = (slice(None), slice(BORDER, None))
+"""Texels every photo sees."""
+
+
+def angle_deg(a, b):
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+@pytest.fixture(scope="module")
+def five():
+    """The 5-photo fit of the synthetic capture, and its progress calls."""
+    obs, truth = synthetic()
+    calls = []
+    return obs, truth, fit_maps(obs, progress=calls.append), calls
+
+
+def test_maps_recover_the_truth(five):
+    obs, truth, fit, _ = five
+    est = fit.svbrdf
+    assert isinstance(fit, FitMaps) and est.shape == obs.shape and est.model == "ggx" and not est.is_anisotropic
+    # what a naive answer gets: the mean photo as a Lambertian albedo under the nominal flash, flat, mid-rough
+    n = obs.shape[0] * obs.shape[1]
+    gain, _ = flat_geometry(obs.points().reshape(n, 3).astype(np.float64), obs.eyes, obs.lights)
+    seen = obs.seen.reshape(obs.count, n)
+    naive = np.sum(obs.images.reshape(obs.count, n, 3) / gain[..., None] * seen[..., None], 0) / seen.sum(0)[:, None]
+    relative = lambda a, b: float(np.abs(a - b)[INNER].mean() / b[INNER].mean())
+    diffuse = relative(est.diffuse, truth.diffuse)
+    assert diffuse < 0.03 and diffuse < 0.2 * relative(naive.reshape(truth.diffuse.shape), truth.diffuse)
+    roughness = float(np.abs(est.roughness - truth.roughness)[INNER].mean())
+    assert roughness < 0.04 and roughness < 0.4 * float(np.abs(0.4 - truth.roughness).mean())
+    assert relative(est.specular, truth.specular) < 0.2
+    angle = angle_deg(est.normal, truth.normal)[INNER].mean()
+    flat = angle_deg(np.array([0.0, 0.0, 1.0]), truth.normal)[INNER].mean()
+    assert angle < 2.0 and angle < 0.3 * flat
+
+
+def test_exposures_and_the_flash_offset_are_recovered(five):
+    _, _, fit, _ = five
+    report = fit.report
+    assert report["exposures"][0] == 1.0 and np.allclose(report["exposures"], EXPOSURES, rtol=0.02)
+    offset = np.array(report["flash_offset"])
+    assert report["flash_offset_fitted"] and offset[2] == 0.0
+    assert np.linalg.norm(offset[:2] - OFFSET[:2]) < 0.3 * np.linalg.norm(OFFSET[:2])    # the start is (0, 0)
+
+
+def test_a_clipped_observation_is_a_lower_bound(five):
+    obs, _, fit, _ = five
+    report = fit.report
+    rotation = obs.rotations[CLIP_PHOTO]
+    light = obs.eyes[CLIP_PHOTO] + rotation.T @ np.array(report["flash_offset"])
+    rendered = report["exposures"][CLIP_PHOTO] * render(fit.svbrdf, obs.points(), obs.eyes[CLIP_PHOTO],
+                                                         PointLight(light), dtype=np.float64)
+    clipped = obs.clipped[CLIP_PHOTO]
+    assert 20 < np.count_nonzero(clipped) < 0.2 * clipped.size
+    ratio = rendered[clipped].mean(axis=-1) / obs.images[CLIP_PHOTO][clipped].mean(axis=-1)
+    assert np.median(ratio) > 0.99 and np.mean(ratio < 0.93) < 0.1
+
+
+def test_a_texel_one_photo_sees_takes_its_clusters_specular_and_roughness(five):
+    _, truth, fit, _ = five
+    border = (slice(None), slice(0, BORDER))
+    clusters = fit.report["clusters"]
+    assert len(clusters) == 2
+    own = min(clusters, key=lambda c: np.abs(np.array(c["diffuse"]) - truth.diffuse[border].mean(axis=(0, 1))).sum())
+    assert abs(own["roughness"] - 0.3) < 0.06 and abs(own["specular"] - 0.04) < 0.015
+    assert np.abs(fit.svbrdf.roughness[border] - own["roughness"]).max() < 0.03
+    assert np.abs(fit.svbrdf.specular[border] - own["specular"]).max() < 0.15 * own["specular"]
+
+
+def test_confidence_is_lower_where_fewer_photos_see(five):
+    obs, _, fit, _ = five
+    confidence = fit.confidence
+    assert confidence.dtype == np.float32 and confidence.shape == obs.shape
+    assert confidence.min() >= 0 and confidence.max() <= 1
+    inner, border = confidence[INNER].mean(), confidence[:, :BORDER].mean()
+    assert inner > 0.2 and border < 0.5 * inner
+
+
+def test_progress_is_monotone_and_ends_at_one(five):
+    *_, calls = five
+    assert len(calls) >= 10 and calls[0] == 0.0 and calls[-1] == 1.0
+    assert all(0.0 <= a <= b <= 1.0 for a, b in zip(calls, calls[1:]))
+
+
+def test_the_report_is_json(five):
+    _, _, fit, _ = five
+    report = json.loads(json.dumps(fit.report))
+    assert [level["level"] for level in report["levels"]] == ["coarse", "fine"]
+    for level in report["levels"]:
+        assert level["iterations"] >= 2 and level["seconds"] >= 0 and len(level["cost"]) >= 2
+        assert level["cost"][-1] < level["cost"][0]
+    assert len(report["exposures"]) == 5 and report["lights_known"] is False and isinstance(report["warnings"], list)
+    assert report["fit_shape"] == list(SHAPE)
+
+
+def test_two_photos_still_give_finite_maps():
+    obs, _ = synthetic(2)
+    fit = fit_maps(obs, iterations=4)
+    for name in fit.svbrdf.maps():
+        assert np.all(np.isfinite(getattr(fit.svbrdf, name))), name
+    assert np.all(np.isfinite(fit.confidence)) and len(fit.report["exposures"]) == 2
+
+
+def test_known_lights_grey_anisotropic_and_a_smaller_fit_grid():
+    obs, truth = synthetic(3, clip=False, border=False)
+    obs.lights = obs.eyes + np.einsum("nki,k->ni", obs.rotations, OFFSET)
+    obs.lights_known = True
+    fit = fit_maps(obs, specular="grey", anisotropic=True, fit_texels=800, iterations=2)
+    est = fit.svbrdf
+    assert est.shape == SHAPE and est.is_anisotropic and fit.report["flash_offset"] is None
+    assert fit.report["fit_shape"] == [24, 32] and any("upsampled" in w for w in fit.report["warnings"])
+    assert np.allclose(est.specular[..., 0], est.specular[..., 2])                         # grey F0
+    assert np.abs(est.diffuse - truth.diffuse).mean() < 0.1 * truth.diffuse.mean()
+    assert fit.report["exposures"][0] == 1.0 and np.allclose(fit.report["exposures"], EXPOSURES[:3], rtol=0.03)
+
+
+def test_the_guide_sets_the_colour_the_photos_cannot_see():
+    obs, truth = synthetic(2, clip=False, border=False, guide=True)
+    patch = (slice(30, 44), slice(44, 60))                                # the blue material
+    obs.clipped[:, patch[0], patch[1]] = True                             # every photo clipped there, at a level
+    obs.images[:, patch[0], patch[1]] = 0.01                              # that says nothing about the colour
+    chroma = lambda d: np.log(np.maximum(d[patch], 1e-4)) @ CHROMA_BASIS
+    error = {}
+    for guide in (False, True):
+        run = obs if guide else dataclasses.replace(obs, guide=None, guide_seen=None)
+        error[guide] = np.abs(chroma(fit_maps(run, iterations=4).svbrdf.diffuse) - chroma(truth.diffuse)).mean()
+    assert error[True] < 0.1 and error[True] < 0.5 * error[False]
+
+
+def test_bad_arguments():
+    obs, _ = synthetic(2, clip=False, border=False)
+    for kwargs, match in (({"specular": "gold"}, "specular"), ({"iterations": 0}, "iterations"),
+                          ({"priors": -1.0}, "priors"), ({"fit_texels": 2.5}, "fit_texels"),
+                          ({"coarse_side": 4}, "coarse_side")):
+        with pytest.raises(ValueError, match=match):
+            fit_maps(obs, **kwargs)
+    with pytest.raises(ValueError, match="Observations"):
+        fit_maps(obs.images)
+    single = dataclasses.replace(obs, images=obs.images[:1], seen=obs.seen[:1], clipped=obs.clipped[:1],
+                                 eyes=obs.eyes[:1], lights=obs.lights[:1], rotations=obs.rotations[:1],
+                                 exposures=None, names=())
+    with pytest.raises(ValueError, match="at least 2"):
+        fit_maps(single)
