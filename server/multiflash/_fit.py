@@ -14,17 +14,20 @@ and per-block damping; the parameters are those of
 Coarse to fine
 --------------
 1. **Coarse** (long side ``coarse_side``, :meth:`Observations.resized`): the
-   closed-form start (:mod:`~server.multiflash._fit_start`), then
-   :data:`COARSE_ROUNDS` rounds of per-texel Levenberg-Marquardt
-   (``iterations // 2``, at least 2), the normals' integrable projection and
-   one Gauss-Newton step of the shared unknowns, the exposures and the flash
-   offset (:mod:`~server.multiflash._fit_shared`), with weak priors and a
-   free specular colour (``specular="rgb"``).
-2. **Clusters** (:mod:`~server.multiflash._fit_priors`): materials from the
-   coarse diffuse, each with its specular level, roughness, colour and
-   metalness; every texel is pulled toward its cluster's specular and
-   roughness, the harder the fewer photos saw it; the specular colour is the
-   cluster's. One more shared step and ``iterations`` iterations.
+   closed-form start (:mod:`~server.multiflash._fit_start`), then rounds of
+   per-texel Levenberg-Marquardt, the normals' integrable projection and one
+   Gauss-Newton step of the shared unknowns, the exposures and the flash
+   offset (:mod:`~server.multiflash._fit_shared`). The first round has weak
+   priors and a free specular colour (``specular="rgb"``).
+2. **Clusters** (:mod:`~server.multiflash._fit_priors`), after the first
+   round: materials from the coarse diffuse, each with its colour and
+   metalness, and its specular level and roughness fitted to all its texels'
+   observations at once (:func:`~server.multiflash._fit_shared.cluster_step`,
+   again after every later round); every texel's specular colour is its
+   cluster's from then on, and its specular and roughness are pulled toward
+   the cluster's, the harder the fewer photos saw it. :data:`COARSE_ROUNDS`
+   rounds take ``iterations // 2`` iterations (at least 2), a last one
+   ``iterations``.
 3. **Fine**: the observations' own grid, or the largest grid of at most
    ``fit_texels`` texels (the maps are then upsampled, bilinear), from the
    upsampled coarse answer, in blocks of :data:`BLOCK_TEXELS` texels (the
@@ -41,7 +44,9 @@ Confidence
 ----------
 Per texel, the Laplace covariance of :func:`server.lm.block_covariance` at
 the answer (curvature of the texel's own data and of its priors, scaled by
-its reduced chi-square where above 1), propagated to the normal angle, the
+its reduced chi-square where above 1; at the fine level from the solver's
+last Jacobian, one step before the answer, which saves a pass over the
+photos), propagated to the normal angle, the
 relative diffuse and the roughness and summarised by
 :func:`server.material.uncertainty.summary_confidence`; 0 where no photo
 saw the texel. The cluster prior counts as for a texel many photos saw
@@ -59,7 +64,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from server import lm
-from server.material import parameters
+from server.material import SVBRDF, parameters
 from server.material.heights import integrable_slopes
 from server.material.microfacet import roughness_from_logit, roughness_logit_slope
 from server.material.uncertainty import Noise, diffuse_relative_std, normal_angle_std_deg, summary_confidence
@@ -75,14 +80,13 @@ __all__ = ["SPECULAR_MODES", "FitMaps", "fit_maps"]
 SPECULAR_MODES = ("rgb", "grey")
 """Specular colour: per material cluster (``"rgb"``: metals keep their colour) or always grey."""
 COARSE_ROUNDS = 2
-"""Rounds of per-texel fit, normal projection and shared step at the coarse level."""
+"""Short coarse rounds (per-texel fit, normal projection, shared step, cluster step) before the last, long one."""
 BLOCK_TEXELS = 131_072
 """Texels solved at a time at the fine level (whole rows; bounds the memory)."""
 FLAT_FRACTION = 0.25
 """Heights slower than this fraction of the map's long side are removed from the normals."""
 CLUSTER_ITERATIONS = 2
 """Gauss-Newton steps of the clusters' specular and roughness per coarse round (twice after the clustering)."""
-"""Heights slower than this fraction of the map's long side are removed from the normals."""
 
 
 @dataclasses.dataclass
@@ -96,14 +100,14 @@ class FitMaps:
     confidence : (H, W) ndarray of float32
         In [0, 1] (module docstring); 0 where no photo saw the texel.
     report : dict
-        JSON-ready: ``exposures`` (per photo, the first 1) and their start,
+        JSON-ready: ``exposures`` (per photo, the first 1),
         ``flash_offset`` (camera axes, world units; None when the flash
         positions were given) and whether it was fitted, ``clusters``,
         ``levels`` (per level: shape, iterations, cost, seconds), ``fit_shape``,
         ``warnings`` (list of str) and ``seconds``.
     """
 
-    svbrdf: object
+    svbrdf: SVBRDF
     confidence: np.ndarray
     report: dict
 
@@ -219,10 +223,14 @@ def _start(observations, state, layout, noise):
     return layout.reduce(theta)
 
 
-def _covariance(problem, x, weight):
-    """Per-texel Laplace covariance (n, P, P) with the prior ``weight`` (:func:`server.lm.block_covariance`)."""
+def _covariance(problem, x, weight, *, last=False):
+    """Per-texel Laplace covariance (n, P, P) with the prior ``weight`` (:func:`server.lm.block_covariance`).
+
+    With ``last``, at the problem's last linearisation (the solver's last Jacobian) instead of at ``x``.
+    """
     loss, scale = problem.loss
-    cov, _, _ = lm.block_covariance(problem.residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
+    residuals = problem.linearised if last else problem.residuals
+    cov, _, _ = lm.block_covariance(residuals, x, prior=sp.diags(weight.ravel(), format="csr"),
                                     prior_target=np.zeros(weight.size), loss=loss, loss_scale=scale)
     return cov
 
@@ -233,7 +241,7 @@ def _confidence(problem, x, cov, seen_any):
     slopes = [index["p"], index["q"]]
     normal_std = normal_angle_std_deg(x[:, index["p"]], x[:, index["q"]], cov[:, slopes][:, :, slopes])
     e = problem.layout.log_diffuse()[:, 0:3]
-    cov_log_diffuse = e @ cov[:, 0:3, 0:3] @ e.T
+    cov_log_diffuse = np.einsum("ka,nab,lb->nkl", e, cov[:, 0:3, 0:3], e)
     diffuse, specular = _maps(problem, x)
     diffuse_std = diffuse_relative_std(diffuse, specular, cov_log_diffuse)
     z = index["z"]
@@ -326,14 +334,13 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
     cost = [0.0, 0.0]
     for b, block in enumerate(blocks):
         problem = _problem(tied, observations, state, noise, block, log_colour[block])
-        x[block] = problem.project(x[block])
-        part = lambda f, b=b: tick((b + f * iterations / (iterations + 1)) / len(blocks))
+        part = lambda f, b=b: tick((b + f) / len(blocks))
         result = _solve(problem, x[block], weight[block], target[block], iterations, part)
         x[block] = result.x
         cost[0] += result.cost[0]
         cost[1] += result.cost[-1]
-        confidence[block] = _confidence(problem, result.x, _covariance(problem, result.x, nominal[block]),
-                                        seen_any[block])
+        covariance = _covariance(problem, result.x, nominal[block], last=True)
+        confidence[block] = _confidence(problem, result.x, covariance, seen_any[block])
         tick((b + 1) / len(blocks))
     x = _integrable(x, tied, shape)
     level.update({"shape": list(shape), "iterations": iterations, "blocks": len(blocks),
@@ -342,6 +349,7 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
 
 
 def _warnings(observations, state, fit_shape, hit_offset):
+    """The report's warnings (list of str): unseen texels, an upsampled fit, the offset's range, odd exposures."""
     out = []
     unseen = float(np.mean(~np.any(observations.seen > 0, axis=0)))
     if unseen > 0:
@@ -353,7 +361,7 @@ def _warnings(observations, state, fit_shape, hit_offset):
         out.append("the flash offset reached the edge of its range: the flash geometry may be wrong")
     given = np.asarray(observations.exposures, np.float64) / float(observations.exposures[0])
     for name, fitted, exif in zip(observations.names, state.exposures, given):
-        if not 0.7 < fitted / exif < 1.0 / 0.7:
+        if np.any(given != 1.0) and not 0.7 < fitted / exif < 1.0 / 0.7:      # ones: nothing was given
             out.append(f"{name}: fitted exposure {fitted:.3g} is far from the given {exif:.3g}")
     return out
 
@@ -413,7 +421,7 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     coarse_obs = observations if coarse_shape == tuple(observations.shape) else observations.resized(coarse_shape)
     fine_obs = observations if fit_shape == tuple(observations.shape) else observations.resized(fit_shape)
     coarse_work = coarse_shape[0] * coarse_shape[1] * (COARSE_ROUNDS * (max(2, iterations // 2) + 3) + iterations)
-    fine_work = fit_shape[0] * fit_shape[1] * (max(2, iterations // 4) + 1)
+    fine_work = fit_shape[0] * fit_shape[1] * max(2, iterations // 4)
     split = 0.98 * coarse_work / (coarse_work + fine_work)
     levels = [{"level": "coarse"}, {"level": "fine"}]
     x, clusters = _coarse(coarse_obs, state, options, noise, tick.span(0.0, split), levels[0])

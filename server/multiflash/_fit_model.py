@@ -140,6 +140,11 @@ class TexelProblem:
     noise : server.material.uncertainty.Noise
     log_colour : (n, 3) ndarray, optional
         Tied log specular colour (largest channel 0) of every texel.
+
+    Attributes
+    ----------
+    linearisation : tuple or None
+        ``(e, J)`` of the last :meth:`residuals` evaluated with the Jacobian.
     """
 
     def __init__(self, layout, images, seen, clipped, points, eyes, lights, exposures, noise, log_colour=None):
@@ -156,6 +161,7 @@ class TexelProblem:
         self.scale = np.sqrt(seen)[..., None] / (noise.sigma0 + noise.kappa * np.maximum(self.images, 0.0))
         count = len(self.points)
         self._decoded = (None, None)
+        self.linearisation = None
         self.subsets = []
         for v in seen:
             idx = np.flatnonzero(v > 0)
@@ -219,6 +225,7 @@ class TexelProblem:
         """``residuals(x, jacobian)`` of :func:`server.lm.normal_equations`: one piece, 3 N residuals per texel.
 
         Photo i's residuals are columns ``3 i`` to ``3 i + 2`` (zero where it does not see the texel).
+        The last evaluation with the Jacobian stays in :attr:`linearisation`.
         """
         theta = self.theta(x)
         n, count = len(x), len(self.eyes)
@@ -229,7 +236,14 @@ class TexelProblem:
             e[index, 3 * i:3 * i + 3] = e_i
             if jacobian:
                 jac[index, 3 * i:3 * i + 3] = jac_i
+        if jacobian:
+            self.linearisation = (e, jac)
         yield slice(None), e, jac
+
+    def linearised(self, x, jacobian):
+        """:meth:`residuals` replayed from :attr:`linearisation` (whatever ``x``): the last Jacobian again."""
+        e, jac = self.linearisation
+        yield slice(None), e, jac if jacobian else None
 
     def offset_derivative(self, i, theta, rotation, step):
         """``d e / d o`` (m, 3, 2) of photo i for the flash offset ``o`` in camera axes x, y (central differences).

@@ -76,6 +76,8 @@ def test_residual_jacobian_matches_finite_differences(small, free, aniso):
         x[:, layout.index["w0"]] += 0.3
     x = problem.project(x)
     (_, e, jac), = problem.residuals(x, True)
+    (_, e_last, jac_last), = problem.linearised(None, True)                 # the last Jacobian, replayed
+    assert e_last is e and jac_last is jac and next(problem.linearised(None, False))[2] is None
     step = 1e-3                              # the maps are float32 (SVBRDF): a smaller step measures their rounding
     for k in range(layout.size):
         up, down = x.copy(), x.copy()
