@@ -534,7 +534,8 @@ and the end; a method's own are its :attr:`Method.stages`."""
 
 
 
-BUILTIN_METHODS = {"twoshot": "server.twoshot", "oneshot": "server.oneshot", "fourier": "server.fourier"}
+BUILTIN_METHODS = {"twoshot": "server.twoshot", "oneshot": "server.oneshot", "multiflash": "server.multiflash",
+                   "fourier": "server.fourier"}
 """The methods of this package: name -> package (with ``options.py``, ``method.py``, ``command.py``)."""
 
 ENTRY_POINT_GROUP = "svbrdf.methods"

@@ -58,6 +58,14 @@ def _highlight_warnings(photos):
     return warnings
 
 
+def _fitted_lights(observations, report):
+    """Flash positions (N, 3) after the fit: the camera plus the fitted offset, or as given."""
+    offset = report.get("flash_offset")
+    if observations.lights_known or offset is None:
+        return np.asarray(observations.lights, np.float64)
+    return observations.eyes + np.einsum("nji,j->ni", observations.rotations, np.asarray(offset, np.float64))
+
+
 def fit(capture, *, progress=None, **options):
     """Reconstruct per-pixel maps from a few flash photos of a flat sample (see :mod:`server.multiflash`).
 
@@ -110,7 +118,7 @@ def fit(capture, *, progress=None, **options):
                       priors=settings["priors"], progress=steps.stage("fit"))
     finished_fit = time.perf_counter()
     points = observations.points()
-    lights = np.asarray(fitted.report.get("lights", observations.lights), np.float64)
+    lights = _fitted_lights(observations, fitted.report)
     picture = coverage_picture(observations.seen, points, observations.eyes, lights)
     coverage = coverage_report(observations.seen, points, observations.eyes, lights)
     counts = coverage_counts(observations.seen)
