@@ -14,7 +14,8 @@ Public API
 - :func:`write_capture`, :func:`read_capture` -- the capture folder format (``capture_folder.py``)
 - :func:`synth_handheld` -> :class:`HandheldCapture` (:class:`HandheldShot`, :class:`GuideShot`,
   :class:`PhotoSet`), :func:`handheld_heldout`, :func:`geometry_document` -- hand-held multi-flash
-  captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``)
+  captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``);
+  :func:`texel_points`, :func:`texel_to_plane`, the truth grid's texels in that frame (``_perspective.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
 
 Examples
@@ -35,6 +36,7 @@ from .degradations import Degradations
 from .handheld import (GuideShot, HandheldCapture, HandheldShot, PhotoSet, geometry_document, handheld_heldout,
                        synth_handheld)
 from .handheld_folder import write_handheld
+from ._perspective import texel_points, texel_to_plane
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 
@@ -43,7 +45,8 @@ __all__ = [
     "HeldOut", "PhotoSet", "SynthCapture",
     "brushed_metal", "bumpy_plastic", "ceramic_tiles", "geometry_document", "handheld_heldout", "heldout_geometry",
     "leather", "paint", "periodic_mosaic", "read_capture", "scale_params", "standard_benchmark_set", "synth_capture",
-    "synth_handheld", "wood_grain", "woven_fabric", "write_capture", "write_handheld",
+    "synth_handheld", "texel_points", "texel_to_plane", "wood_grain", "woven_fabric", "write_capture",
+    "write_handheld",
 ]
 
 
