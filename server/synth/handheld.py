@@ -42,7 +42,7 @@ Conventions, stated once here (the frame of :mod:`server.multiflash`):
   focal length. ``exposure`` is the factor the radiance was multiplied by.
 - **Guide.** The optional no-flash photo is taken from photo 0's place under
   a :class:`~server.synth.DomeLight` (:data:`GUIDE_DOME`, rendered :data:`GUIDE_LOD_BIAS`
-  octaves softer), moved by a small random hand-held
+  octaves softer, and no sharper than at :data:`GUIDE_DETAIL_PX`), moved by a small random hand-held
   homography (:func:`~server.synth.degradations.random_homography`, composed
   into its own ``homography``) and auto-exposed.
 - **Held-out shots.** Texture-space renders (S, S, 3) of the truth at its
@@ -105,6 +105,9 @@ GUIDE_DOME = DomeLight(n_lights=16)
 GUIDE_LOD_BIAS = 1.0
 """Pyramid bias (octaves) of the guide's render: its many lights are shaded on four times fewer texels than a
 flash photo's (:data:`~server.synth._perspective.LOD_BIAS`), so the guide is a little softer."""
+GUIDE_DETAIL_PX = 1024
+"""Long side (px) above which the guide gets no more detail: its bias grows by log2(long side / this), so a
+12 MP guide costs what a 1024 px one does (and is as soft, upsampled)."""
 MAX_RAY_ANGLE_DEG = 85.0
 """Largest angle off the normal of the ray through a photo corner (beyond it the photo nears the horizon)."""
 
@@ -465,8 +468,9 @@ def synth_handheld(material, *, n_photos=5, rng=None, sample_size_m=0.15, photo_
                                    max_rotation_deg=degrade.misalign_deg)
         homography = motion @ shots[0].homography
         homography = homography / homography[2, 2]
+        bias = GUIDE_LOD_BIAS + max(0.0, float(np.log2(max(width, height) / GUIDE_DETAIL_PX)))
         clean = render_perspective(pyramid, homography, (width, height), lambda m, p: dome.render(m, p, eye),
-                                   lod_bias=GUIDE_LOD_BIAS)
+                                   lod_bias=bias)
         exposure = degrade.exposure_mean / max(float(np.mean(clean, dtype=np.float64)), 1e-12)
         name = f"guide{ext}"
         files[name], guide_image = _develop(clean, exposure, degrade, streams[-2], camera, 0.0)

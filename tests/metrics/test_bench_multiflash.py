@@ -21,7 +21,7 @@ PHOTO = (128, 96)
 
 @pytest.fixture(scope="module")
 def capture():
-    """A plastic's hand-held capture: 3 photos of 128 x 96 px, a 96 x 96 truth, four held-out shots."""
+    """A plastic's hand-held capture: 3 photos of 128 x 96 px, a 64 x 64 truth, four held-out shots."""
     return make_capture(Case("bumpy_plastic", "plastic_red", 3, 0), PHOTO)
 
 
@@ -49,7 +49,7 @@ def test_the_mapping_back_is_exactly_the_inverse_of_the_oracle_grid(capture):
 def test_an_oracle_on_whole_texels_maps_back_exactly(capture):
     """A grid turned by 90 degrees and shifted by whole texels: every map comes back unchanged, normals turned back."""
     t = capture.texel_size
-    result = oracle_result(capture, shape=(64, 48), scale=1.0, rotation_deg=90.0, shift_m=(3 * t, -5 * t))
+    result = oracle_result(capture, shape=(40, 32), scale=1.0, rotation_deg=90.0, shift_m=(3 * t, -5 * t))
     _, maps, covered = _mapped(capture, result)
     truth = capture.material
     assert 0.2 < covered.mean() < 0.5
@@ -63,14 +63,14 @@ def test_an_oracle_on_whole_texels_maps_back_exactly(capture):
 def test_the_oracle_scores_near_perfect_and_the_trivial_answers_worse(capture):
     _, maps, covered = _mapped(capture, oracle_result(capture))
     oracle = score(maps, covered, capture, lpips=False)
-    assert oracle["relit_rel_rmse"] < 0.1 and oracle["relit_lowpass_rel_rmse"] < 0.03
-    assert oracle["normal_error_deg"] < 1.0 and oracle["diffuse_rmse_scaled"] < 0.01
+    assert oracle["relit_rel_rmse"] < 0.03 and oracle["relit_lowpass_rel_rmse"] < 0.005
+    assert oracle["normal_error_deg"] < 0.3 and oracle["diffuse_rmse_scaled"] < 0.005
     rectified = rectify(capture)
     for answer in (mean_photo, best_homogeneous):
         maps, _ = answer(capture, rectified)
         trivial = score(maps, covered, capture, lpips=False)
-        assert trivial["relit_rel_rmse"] > 2 * oracle["relit_rel_rmse"]
-        assert trivial["normal_error_deg"] > 2 * oracle["normal_error_deg"]
+        assert trivial["relit_rel_rmse"] > 5 * oracle["relit_rel_rmse"]
+        assert trivial["normal_error_deg"] > 5 * oracle["normal_error_deg"]
 
 
 @pytest.mark.skipif(not os.path.isfile(os.path.join(os.environ.get("SVBRDF_ONNX_MODELS", "onnx_models"),

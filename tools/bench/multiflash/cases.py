@@ -21,8 +21,11 @@ from server.synth import MATERIALS, standard_benchmark_set, synth_handheld
 
 SAMPLE_SIZE_M = 0.15
 """Side of the truth square (metres)."""
-TRUTH_FRACTION = 0.75
-"""Truth side over the photos' long side: truth texels are finer than the photos' pixels at 20 cm and beyond."""
+TRUTH_FRACTION = 0.5
+"""Truth side over the photos' long side: with 26 mm photos 20 to 40 cm away, a truth texel (0.29 mm for 1024 px
+photos) is about the size of a pixel of the reference photo at the sample (0.27 to 0.54 mm), so a result at the
+reference's resolution can match the truth texel for texel; finer photo detail is low-passed by the renderer's
+texel pyramid (:mod:`server.synth._perspective`)."""
 FAMILIES = tuple(MATERIALS)
 """The families, in the order of :data:`server.synth.MATERIALS`."""
 

@@ -65,7 +65,8 @@ def main(argv=None):
     try:
         report = run_multiflash(
             args.out, families=args.families or (list(QUICK_FAMILIES) if quick else None),
-            ks=args.ks or (QUICK_KS if quick else DEFAULT_KS), seeds=args.seeds or (QUICK_SEEDS if quick else DEFAULT_SEEDS),
+            ks=args.ks or (QUICK_KS if quick else DEFAULT_KS),
+            seeds=args.seeds or (QUICK_SEEDS if quick else DEFAULT_SEEDS),
             photo_size=args.size or (QUICK_PHOTO_SIZE if quick else DEFAULT_PHOTO_SIZE),
             method=None if args.no_method else args.method, trivial=args.trivial, oracle=args.oracle,
             lpips=not args.no_lpips, progress=not args.no_progress,

@@ -14,7 +14,8 @@ act on homogeneous (col, row, 1) or (x, y, 1) and are 3 x 3 float64 arrays.
   (:func:`truth_to_result`). A result on photo 0's own pixel grid (two-shot)
   has :math:`P = T_0`; one already on the truth grid, the identity.
 - **Resampling** (:func:`onto_truth`): every map is read at :math:`P u` with
-  ``cv2.remap`` (bilinear). The map frames differ by the in-plane rotation
+  ``cv2.remap`` (bicubic, which keeps fine normal detail that bilinear
+  reads blur; clipped back to each map's range). The map frames differ by the in-plane rotation
   of P: at each truth texel, the rotation angle of the polar decomposition
   of P's Jacobian in world axes (x right, y up),
   :math:`\\theta = \\operatorname{atan2}(\\partial x/\\partial row - \\partial y/\\partial col,\\;
@@ -41,6 +42,7 @@ import cv2
 import numpy as np
 
 from server.material import SVBRDF
+from server.material.microfacet import MIN_ROUGHNESS
 
 REFERENCE_LONG_SIDE = 1024
 """Long side (px) the misregistration is expressed at."""
@@ -111,7 +113,7 @@ def onto_truth(svbrdf, homography, shape, coverage=None):
     covered = (x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)
     mx, my = x.astype(np.float32), y.astype(np.float32)
 
-    def remap(a, interpolation=cv2.INTER_LINEAR):
+    def remap(a, interpolation=cv2.INTER_CUBIC):
         out = cv2.remap(np.asarray(a, np.float32), mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
         return out.reshape(shape + np.shape(a)[2:])
 
@@ -123,12 +125,13 @@ def onto_truth(svbrdf, homography, shape, coverage=None):
     normal = np.stack([cos * raw[..., 0] + sin * raw[..., 1], -sin * raw[..., 0] + cos * raw[..., 1], raw[..., 2]],
                       axis=-1)
     normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-    maps = {"diffuse": remap(svbrdf.diffuse), "specular": remap(svbrdf.specular),
-            "roughness": remap(svbrdf.roughness), "normal": normal.astype(np.float32)}
+    maps = {"diffuse": np.clip(remap(svbrdf.diffuse), 0.0, 1.0),
+            "specular": np.clip(remap(svbrdf.specular), 0.0, 1.0),
+            "roughness": np.clip(remap(svbrdf.roughness), MIN_ROUGHNESS, 1.0), "normal": normal.astype(np.float32)}
     if svbrdf.is_anisotropic:
         phi = svbrdf.anisotropy_rotation
         axis = remap(np.stack([np.cos(2 * phi), np.sin(2 * phi)], axis=-1))
-        maps["anisotropy"] = remap(svbrdf.anisotropy)
+        maps["anisotropy"] = np.clip(remap(svbrdf.anisotropy), 0.0, 1.0)
         maps["anisotropy_rotation"] = np.mod(0.5 * np.arctan2(axis[..., 1], axis[..., 0]) - theta, np.pi)
     return SVBRDF(**maps, model=svbrdf.model, metadata=dict(svbrdf.metadata)), covered
 

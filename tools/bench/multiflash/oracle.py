@@ -8,7 +8,7 @@ is the benchmark's own resampling loss.
 Its grid: ``shape`` texels of ``scale`` truth texels each, turned by
 ``rotation_deg`` (counter-clockwise in world axes) and centred ``shift_m``
 from the truth's centre. With ``Q`` its texel (col, row, 1) -> truth texel
-map, its maps are the truth read at ``Q v`` (bilinear, the truth repeated
+map, its maps are the truth read at ``Q v`` (bicubic, the truth repeated
 periodically, as the sample is) with normals and anisotropy directions
 turned into its frame, and its ``texel_to_photo[i]`` is ``T_i Q`` for the
 truth's homographies ``T_i``, so the scoring's mapping back is exactly
@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from server.material import SVBRDF
+from server.material.microfacet import MIN_ROUGHNESS
 from server.methods import FitResult
 
 from tools.bench.multiflash.mapping import apply
@@ -69,22 +70,22 @@ def oracle_result(capture, *, shape=None, scale=0.5, rotation_deg=30.0, shift_m=
     rows, cols = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
     u, v = apply(q, cols, rows)
 
-    def read(a):
-        out = cv2.remap(np.asarray(a, np.float32), u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
+    def read(a, low=-np.inf, high=np.inf):
+        out = cv2.remap(np.asarray(a, np.float32), u.astype(np.float32), v.astype(np.float32), cv2.INTER_CUBIC,
                         borderMode=cv2.BORDER_WRAP)
-        return out.reshape(shape + np.shape(a)[2:])
+        return np.clip(out.reshape(shape + np.shape(a)[2:]), low, high)
 
     rho = np.radians(rotation_deg)
     raw = read(truth.normal).astype(np.float64)
     normal = np.stack([np.cos(rho) * raw[..., 0] + np.sin(rho) * raw[..., 1],
                        -np.sin(rho) * raw[..., 0] + np.cos(rho) * raw[..., 1], raw[..., 2]], axis=-1)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    maps = {"diffuse": read(truth.diffuse), "specular": read(truth.specular), "roughness": read(truth.roughness),
-            "normal": normal}
+    maps = {"diffuse": read(truth.diffuse, 0.0, 1.0), "specular": read(truth.specular, 0.0, 1.0),
+            "roughness": read(truth.roughness, MIN_ROUGHNESS, 1.0), "normal": normal}
     if truth.is_anisotropic:
         phi = truth.anisotropy_rotation
         axis = read(np.stack([np.cos(2 * phi), np.sin(2 * phi)], axis=-1))
-        maps["anisotropy"] = read(truth.anisotropy)
+        maps["anisotropy"] = read(truth.anisotropy, 0.0, 1.0)
         maps["anisotropy_rotation"] = np.mod(0.5 * np.arctan2(axis[..., 1], axis[..., 0]) - rho, np.pi)
     back = np.array([[np.cos(rho), np.sin(rho)], [-np.sin(rho), np.cos(rho)]])
 

@@ -9,8 +9,8 @@
   than the reference);
 - ``contact_sheet.png`` (:func:`contact_sheet`): for one seed at that K, a
   row per family: the truth's diffuse (sRGB), normal (``0.5 (n + 1)``) and
-  roughness maps, then each answer's on the truth grid, its texels outside
-  the scored region darkened.
+  roughness maps, then each answer's on the truth grid (its diffuse times its
+  fitted albedo scale), its texels outside the scored region darkened.
 """
 
 from __future__ import annotations
@@ -41,10 +41,10 @@ _REGISTRATION = (("camera_direction_error_deg", "camera dir. err. (deg)", 2),
 
 @dataclasses.dataclass
 class SheetRow:
-    """One contact-sheet row: the case, its truth, and answer name -> (maps on the truth grid, scored texels)."""
+    """One contact-sheet row: its label, the truth's tiles and answer name -> tiles (:func:`sheet_tiles`)."""
 
-    case: object
-    truth: object
+    label: str
+    truth: list
     answers: dict
 
 
@@ -120,9 +120,11 @@ def markdown(report):
     return "\n".join(lines) + "\n"
 
 
-def _tiles(maps, scored):
-    """Diffuse (sRGB), normal and roughness of ``maps`` as (TILE_PX, TILE_PX, 3) uint8, unscored texels dark."""
-    shown = [np.asarray(linear_to_srgb(np.clip(maps.diffuse, 0.0, 1.0)), np.float32),
+def sheet_tiles(maps, scored, albedo_scale=None):
+    """Diffuse (sRGB, times ``albedo_scale`` where given), normal and roughness of ``maps`` as
+    (TILE_PX, TILE_PX, 3) uint8 RGB, unscored texels dark."""
+    scale = 1.0 if albedo_scale is None else float(albedo_scale)
+    shown = [np.asarray(linear_to_srgb(np.clip(scale * maps.diffuse, 0.0, 1.0)), np.float32),
              0.5 * (maps.normal + 1.0), np.repeat(maps.roughness[..., None], 3, axis=-1)]
     shade = np.where(scored, 1.0, 0.3)[..., None]
     return [np.round(255 * cv2.resize(np.clip(image * shade, 0, 1).astype(np.float32), (TILE_PX, TILE_PX),
@@ -142,10 +144,9 @@ def contact_sheet(rows, answers):
     blank = [np.zeros((TILE_PX, TILE_PX, 3), np.uint8)] * 3
     lines = []
     for row in rows:
-        truth = _tiles(row.truth, np.ones(row.truth.shape, bool))
-        blocks = [np.vstack([_label(f"{row.case.material}: truth", 3 * TILE_PX), np.hstack(truth)])]
+        blocks = [np.vstack([_label(f"{row.label}: truth", 3 * TILE_PX), np.hstack(row.truth)])]
         for name in answers:
-            tiles = _tiles(*row.answers[name]) if name in row.answers else blank
+            tiles = row.answers.get(name, blank)
             blocks.append(np.vstack([_label(name, 3 * TILE_PX), np.hstack(tiles)]))
         lines.append(np.hstack([np.pad(b, ((0, 4), (0, 4), (0, 0)), constant_values=255) for b in blocks]))
     return np.vstack(lines)

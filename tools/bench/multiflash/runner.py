@@ -41,7 +41,7 @@ from tools.bench.measure import measured_call
 from tools.bench.multiflash.cases import cases as all_cases, make_capture
 from tools.bench.multiflash.mapping import onto_truth, registration_figures, truth_to_result
 from tools.bench.multiflash.oracle import oracle_result
-from tools.bench.multiflash.report import SheetRow, write_report
+from tools.bench.multiflash.report import SheetRow, sheet_tiles, write_report
 from tools.bench.multiflash.scoring import FIGURES, score
 from tools.bench.multiflash.trivial import best_homogeneous, mean_photo, rectify
 
@@ -144,7 +144,7 @@ def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=Fa
         ``figures`` (:func:`tools.bench.multiflash.scoring.score`), ``registration`` where reported,
         ``ratios``.
     sheet : SheetRow
-        The truth and the answers' maps on the truth grid, for the contact sheet.
+        The truth's and the answers' maps on the truth grid as contact-sheet tiles.
     """
     capture = make_capture(case, photo_size)
     folder = Path(write_handheld(capture, Path(out) / "captures" / case.name))
@@ -166,7 +166,8 @@ def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=Fa
     answers = [_answer(name, kind, produce, capture) for name, kind, produce in jobs]
     masks = [mapped[1] for (record, mapped) in answers if mapped is not None and record["kind"] != "oracle"]
     common = np.logical_and.reduce(masks) if masks else np.ones(capture.material.shape, bool)
-    records, sheet = [], SheetRow(case, capture.material, {})
+    truth = capture.material
+    records, sheet = [], SheetRow(case.material, sheet_tiles(truth, np.ones(truth.shape, bool)), {})
     for record, mapped in answers:
         base = {"case": case.name, "family": case.family, "material": case.material, "k": case.k, "seed": case.seed}
         if mapped is not None:
@@ -174,7 +175,7 @@ def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=Fa
             scored = covered & common if (covered & common).any() else covered
             record["figures"] = dict(score(maps, scored, capture, lpips=lpips), covered_fraction=float(covered.mean()),
                                      scored_fraction=float(scored.mean()))
-            sheet.answers[record["answer"]] = (maps, scored)
+            sheet.answers[record["answer"]] = sheet_tiles(maps, scored, record["figures"]["albedo_scale"])
         records.append({**base, **record})
     _ratios(records)
     return records, sheet
