@@ -12,8 +12,8 @@ from server.material import SVBRDF, render
 from server.methods import METHODS
 from server.synth import Degradations, synth_handheld, texel_points
 
-from tools.bench.multiflash import (Case, in_plane_rotation, make_capture, onto_truth, oracle_grid, oracle_result,
-                                    registration_figures, run_multiflash, score, truth_to_result)
+from tools.bench.multiflash import (Case, cases, in_plane_rotation, main, make_capture, onto_truth, oracle_grid,
+                                    oracle_result, registration_figures, run_multiflash, score, truth_to_result)
 from tools.bench.multiflash.trivial import best_homogeneous, mean_photo, rectify
 
 PHOTO = (128, 96)
@@ -164,7 +164,7 @@ def fit(capture, *, progress=None):
     registration = {"reference": 0, "texel_size": 1.0 / photo.width, "units": "reference distance",
                     "texel_to_photo": [np.eye(3).tolist()] * len(capture.flash), "photos": photos}
     return FitResult(maps, extra_images={"coverage": np.ones(maps.shape, np.float32)},
-                     info={"registration": registration})
+                     info={"registration": registration, "geometry": capture.geometry is not None})
 '''
 
 STUB_COMMAND = '''
@@ -197,13 +197,15 @@ def stub(tmp_path_factory, monkeypatch):
 
 def test_the_runner_end_to_end_with_a_stub_method(stub, tmp_path):
     report = run_multiflash(tmp_path, families=["paint"], ks=[2], seeds=[0], photo_size=(192, 144), method=stub,
-                            trivial=("mean-photo", "best-homogeneous"), oracle=True, lpips=False, progress=False)
+                            trivial=("mean-photo", "best-homogeneous"), oracle=True, lpips=False, geometry=True,
+                            progress=False)
     answers = {r["answer"]: r for r in report["runs"]}
     assert set(answers) == {"mfstub", "mean-photo", "best-homogeneous", "oracle"}
     assert all(r["status"] == "ok" for r in answers.values())
     method = answers["mfstub"]
     assert method["wall_time_s"] > 0 and method["peak_rss_mib"] > 0 and method["result_shape"] == [144, 192]
-    assert method["figures"]["scored_fraction"] > 0 and "registration" in method
+    assert method["figures"]["scored_fraction"] > 0 and "registration" in method and method["capture_s"] > 0
+    assert method["info"]["geometry"] is True                                # the capture.json reached the method
     assert answers["oracle"]["ratios"]["relit_rel_rmse"] < 1 and method["ratios"]["relit_rel_rmse"] is not None
     assert json.loads((tmp_path / "multiflash.json").read_text())["settings"]["method"] == "mfstub"
     text = (tmp_path / "multiflash.md").read_text()
@@ -227,3 +229,10 @@ def test_the_runner_with_the_real_multiflash_method(tmp_path):
     (run,) = report["runs"]
     assert run["status"] == "ok", run["error"]
     assert run["figures"]["covered_fraction"] > 0 and run["registration"]["photos"][1]["misregistration_rms_px"] < 5
+
+
+def test_the_command_line_refuses_an_unknown_method_and_family(tmp_path, capsys):
+    assert main(["--method", "no-such-method", "--no-progress", "-o", str(tmp_path)]) == 2
+    assert "unknown method 'no-such-method'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown families"):
+        cases(["marble"])

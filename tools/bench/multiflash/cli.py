@@ -52,6 +52,8 @@ def build_parser():
                         help="trivial answers (default all)")
     parser.add_argument("--oracle", action="store_true",
                         help="also score the oracle: the truth on another grid, the scoring's own floor")
+    parser.add_argument("--geometry", action="store_true",
+                        help="give the method the capture.json (true camera and flash positions, metres)")
     parser.add_argument("--no-lpips", action="store_true", help="skip the LPIPS figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
@@ -69,7 +71,7 @@ def main(argv=None):
             seeds=args.seeds or (QUICK_SEEDS if quick else DEFAULT_SEEDS),
             photo_size=args.size or (QUICK_PHOTO_SIZE if quick else DEFAULT_PHOTO_SIZE),
             method=None if args.no_method else args.method, trivial=args.trivial, oracle=args.oracle,
-            lpips=not args.no_lpips, progress=not args.no_progress,
+            lpips=not args.no_lpips, geometry=args.geometry, progress=not args.no_progress,
             settings={"argv": sys.argv[1:] if argv is None else list(argv)})
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)

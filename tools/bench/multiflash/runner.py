@@ -4,7 +4,8 @@ Per case (:mod:`tools.bench.multiflash.cases`): the hand-held capture is
 written under ``captures/<case>/`` (photos, ``capture.json``, ``truth.json``,
 ``gt/``); the method runs on the photo files exactly as a user's upload,
 ``server.reconstruct.reconstruct(method, photos, guide=..., focal_35mm=...)``
-(no ``capture.json``; the guide where the method takes one), in a fresh
+(the guide where the method takes one; the ``capture.json`` only with
+``geometry=True``), in a fresh
 child process that measures its wall time and peak memory
 (:func:`tools.bench.measure.measured_call`); so does two-shot on photo 0
 and the guide. The other trivial answers (:mod:`tools.bench.multiflash.trivial`)
@@ -25,6 +26,7 @@ import datetime
 import multiprocessing
 import os
 import platform
+import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -34,7 +36,7 @@ from tqdm import tqdm
 
 from server.methods import METHODS
 from server.reconstruct import reconstruct
-from server.synth import write_handheld
+from server.synth import geometry_document, write_handheld
 
 from tools.bench.evaluate import comparable
 from tools.bench.measure import measured_call
@@ -59,15 +61,16 @@ SHEET_K = 5
 """K of the contact sheet and of the per-family table (the nearest K run where it was not)."""
 
 
-def _pipeline_child(method, photos, guide, focal_35mm):
+def _pipeline_child(method, photos, guide, focal_35mm, geometry):
     """Child-process side: ``reconstruct`` under :func:`measured_call`; the maps made GGX."""
-    result, measures = measured_call(lambda: reconstruct(method, photos, guide=guide, focal_35mm=focal_35mm)[0])
+    result, measures = measured_call(lambda: reconstruct(method, photos, guide=guide, geometry=geometry,
+                                                         focal_35mm=focal_35mm)[0])
     svbrdf, info = comparable(result.svbrdf, result.info, "pixel")
     return svbrdf, info, dict(result.extra_images), measures
 
 
-def run_pipeline(method, photos, guide, focal_35mm):
-    """Run a photo method through ``reconstruct`` in a fresh child process.
+def run_pipeline(method, photos, guide, focal_35mm, geometry=None):
+    """Run a photo method through ``reconstruct`` in a fresh child process (``geometry``: a ``capture.json`` dict).
 
     Returns
     -------
@@ -81,7 +84,7 @@ def run_pipeline(method, photos, guide, focal_35mm):
     """
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
         return pool.submit(_pipeline_child, method, [str(p) for p in photos],
-                           None if guide is None else str(guide), focal_35mm).result()
+                           None if guide is None else str(guide), focal_35mm, geometry).result()
 
 
 def _placement(info, capture):
@@ -119,9 +122,9 @@ def _local(function, capture, rectified):
     return produce
 
 
-def _pipeline(method, photos, guide, focal_35mm):
+def _pipeline(method, photos, guide, focal_35mm, geometry=None):
     def produce():
-        svbrdf, info, extra, measures = run_pipeline(method, photos, guide, focal_35mm)
+        svbrdf, info, extra, measures = run_pipeline(method, photos, guide, focal_35mm, geometry)
         return svbrdf, info, extra, measures, False
     return produce
 
@@ -133,20 +136,31 @@ def _oracle(capture):
     return produce
 
 
-def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=False, lpips=True):
+def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=False, lpips=True, geometry=False):
     """Capture, run, map and score one case (module notes).
+
+    Parameters
+    ----------
+    case : Case
+    out : path
+        The benchmark's output folder; the capture is written to ``captures/<case>/`` in it.
+    photo_size, method, trivial, oracle, lpips, geometry
+        As for :func:`run_multiflash`.
 
     Returns
     -------
     records : list of dict
-        One per answer: ``case``, ``family``, ``material``, ``k``, ``seed``, ``answer``, ``kind``
+        One per answer: ``case``, ``family``, ``material``, ``k``, ``seed``, ``capture_s`` (the capture's
+        generation time, seconds), ``answer``, ``kind``
         (``"method"``, ``"trivial"`` or ``"oracle"``), ``status``, ``error``, the measures, ``result_shape``,
         ``figures`` (:func:`tools.bench.multiflash.scoring.score`), ``registration`` where reported,
         ``ratios``.
     sheet : SheetRow
         The truth's and the answers' maps on the truth grid as contact-sheet tiles.
     """
+    started = time.perf_counter()
     capture = make_capture(case, photo_size)
+    capture_s = time.perf_counter() - started
     folder = Path(write_handheld(capture, Path(out) / "captures" / case.name))
     photos = [folder / shot.file for shot in capture.shots]
     guide = folder / capture.guide.file
@@ -154,7 +168,8 @@ def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=Fa
     jobs = []
     if method is not None:
         takes_guide = METHODS[method].photos.guide != "unused"
-        jobs.append((method, "method", _pipeline(method, photos, guide if takes_guide else None, focal)))
+        known = geometry_document(capture) if geometry else None
+        jobs.append((method, "method", _pipeline(method, photos, guide if takes_guide else None, focal, known)))
     rectified = rectify(capture) if {"mean-photo", "best-homogeneous"} & set(trivial) else None
     local = {"mean-photo": mean_photo, "best-homogeneous": best_homogeneous}
     for name in trivial:
@@ -169,7 +184,8 @@ def run_case(case, out, *, photo_size, method=METHOD, trivial=TRIVIAL, oracle=Fa
     truth = capture.material
     records, sheet = [], SheetRow(case.material, sheet_tiles(truth, np.ones(truth.shape, bool)), {})
     for record, mapped in answers:
-        base = {"case": case.name, "family": case.family, "material": case.material, "k": case.k, "seed": case.seed}
+        base = {"case": case.name, "family": case.family, "material": case.material, "k": case.k, "seed": case.seed,
+                "capture_s": capture_s}
         if mapped is not None:
             maps, covered = mapped
             scored = covered & common if (covered & common).any() else covered
@@ -198,7 +214,7 @@ def _ratios(records):
 
 def run_multiflash(out=DEFAULT_OUT, *, families=None, ks=DEFAULT_KS, seeds=DEFAULT_SEEDS,
                    photo_size=DEFAULT_PHOTO_SIZE, method=METHOD, trivial=TRIVIAL, oracle=False, lpips=True,
-                   progress=True, settings=None):
+                   geometry=False, progress=True, settings=None):
     """Run the multi-flash benchmark and write ``multiflash.json``, ``multiflash.md`` and ``contact_sheet.png``.
 
     Parameters
@@ -220,6 +236,8 @@ def run_multiflash(out=DEFAULT_OUT, *, families=None, ks=DEFAULT_KS, seeds=DEFAU
         Also score the oracle (the truth on another grid: the scoring's own floor).
     lpips : bool
         Compute the LPIPS figures.
+    geometry : bool
+        Give the method the capture's ``capture.json`` (the true cameras and flashes, metres).
     progress : bool
         Show a progress bar.
     settings : dict, optional
@@ -248,7 +266,7 @@ def run_multiflash(out=DEFAULT_OUT, *, families=None, ks=DEFAULT_KS, seeds=DEFAU
     runs, sheet = [], []
     for case in tqdm(todo, desc="multiflash", unit="case", disable=not progress):
         records, row = run_case(case, out, photo_size=photo_size, method=method, trivial=trivial, oracle=oracle,
-                                lpips=lpips)
+                                lpips=lpips, geometry=geometry)
         runs.extend(records)
         if case.k == sheet_k and case.seed == sheet_seed:
             sheet.append(row)
@@ -258,6 +276,7 @@ def run_multiflash(out=DEFAULT_OUT, *, families=None, ks=DEFAULT_KS, seeds=DEFAU
         "settings": {"families": sorted({c.family for c in todo}, key=[c.family for c in todo].index),
                      "ks": [int(k) for k in ks], "seeds": [int(s) for s in seeds], "photo_size": list(photo_size),
                      "method": method, "trivial": list(trivial), "oracle": oracle, "lpips": lpips,
+                     "geometry": geometry,
                      "sheet": {"k": sheet_k, "seed": sheet_seed}, **(settings or {})},
         "machine": {"python": platform.python_version(), "numpy": np.__version__, "platform": platform.platform(),
                     "cpus": os.cpu_count()},
