@@ -15,6 +15,7 @@ Public API
 - :func:`synth_handheld` -> :class:`HandheldCapture` (:class:`HandheldShot`, :class:`GuideShot`,
   :class:`PhotoSet`), :func:`handheld_heldout`, :func:`geometry_document` -- hand-held multi-flash
   captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``);
+  :func:`texel_points`, :func:`texel_to_plane`, the truth grid's texels in that frame (``_perspective.py``);
   :func:`on_table`, :func:`sample_window` -- a swatch lying on a table, the scene of such a capture (``table.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
 
@@ -37,6 +38,7 @@ from .handheld import (GuideShot, HandheldCapture, HandheldShot, PhotoSet, geome
                        synth_handheld)
 from .handheld_folder import write_handheld
 from .table import on_table, sample_window
+from ._perspective import texel_points, texel_to_plane
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 
@@ -45,8 +47,8 @@ __all__ = [
     "HeldOut", "PhotoSet", "SynthCapture",
     "brushed_metal", "bumpy_plastic", "ceramic_tiles", "geometry_document", "handheld_heldout", "heldout_geometry",
     "leather", "on_table", "paint", "periodic_mosaic", "read_capture", "sample_window", "scale_params",
-    "standard_benchmark_set", "synth_capture",
-    "synth_handheld", "wood_grain", "woven_fabric", "write_capture", "write_handheld",
+    "standard_benchmark_set", "synth_capture", "synth_handheld", "texel_points", "texel_to_plane", "wood_grain",
+    "woven_fabric", "write_capture", "write_handheld",
 ]
 
 
