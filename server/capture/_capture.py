@@ -121,6 +121,8 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
     server.capture.CaptureError
         A photo that cannot be decoded or used, with the reason; with
         several flash photos the message names the photo by its place.
+        (Of several flash photos, only the first is warned about an
+        off-centre highlight: the others are taken tilted on purpose.)
         :class:`server.capture.BadGeometry` for geometry that cannot be read
         or does not fit the photos.
     """
@@ -139,6 +141,8 @@ def read_capture(flash, guide=None, *, geometry=None, colorspace="srgb", focal_3
             if not many:
                 raise
             raise type(error)(f"Flash photo {index + 1} of {len(photos)}: {error.message}", issue=error.issue) from None
+        if index > 0:        # the later shots of a series are taken tilted on purpose
+            found = [issue for issue in found if issue.code != "highlight_off_centre"]
         issues += [dict(issue.as_dict(), photo=index) if many else issue.as_dict() for issue in found]
     if geometry is not None:
         geometry = geometry.for_photos([_file_name(photo) for photo in photos])

@@ -137,8 +137,9 @@ def fit(capture, *, progress=None, **options):
         "fit": fitted.report,
         "coverage": coverage,
         "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
-        "timings": {"register_s": round(registered - started, 3), "fit_s": round(finished_fit - registered, 3),
-                    "total_s": round(time.perf_counter() - started, 3)},
+        "timings": {"registration_s": round(registered - started, 3),
+                    "photometric_s": round(finished_fit - registered, 3),
+                    "method_s": round(time.perf_counter() - started, 3)},
         "warnings": warnings,
     }
     return FitResult(svbrdf=fitted.svbrdf, extra_images={"confidence": confidence, "coverage": picture}, info=info)
