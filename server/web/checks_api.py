@@ -15,6 +15,14 @@ path of job submission (:meth:`server.jobs.Jobs.check_photo`): multipart
 200 with ``ok``, ``errors``, ``warnings`` and ``measures`` whatever the
 photo (undecodable and too-small photos are ``ok: false`` with the server's
 code and message), so the phone shows the server's words before uploading.
+
+With a ``reference`` file (the first shot of a multi-flash series) the
+answer also has ``overlap``: :func:`server.capture.plane_overlap` of the
+photo on the reference (``{"overlap", "inliers", "ok", "message"}``; None
+when the photo itself cannot be decoded), and where it is not ``ok`` a
+``low_overlap`` warning with the same message. Too little overlap never
+makes the photo's ``ok`` false: the user may keep the shot. A reference that
+cannot be decoded is a 400 ``bad_reference``.
 """
 
 from __future__ import annotations
@@ -23,13 +31,14 @@ import dataclasses
 
 from flask import Blueprint, current_app, request
 
-from server.capture import DEFAULT_LIMITS
+from server.capture import DEFAULT_LIMITS, MIN_OVERLAP, CaptureError, load_photo, plane_overlap
 
+from .errors import api_error
 from .jobs_api import parse_form
 
 bp = Blueprint("checks", __name__, url_prefix="/api/v1")
 
-_FORM_FIELDS = {"photo", "role", "method", "colorspace"}
+_FORM_FIELDS = {"photo", "role", "method", "colorspace", "reference"}
 
 
 @bp.get("/checks")
@@ -40,10 +49,37 @@ def checks():
 
 @bp.post("/checks")
 def check_photo():
-    """Check one photo as a job submission would: ``{"ok", "errors", "warnings", "measures"}``."""
+    """Check one photo as a job submission would: ``{"ok", "errors", "warnings", "measures"}`` (and
+    ``overlap`` with a ``reference``)."""
     parse_form(_FORM_FIELDS, "the photo as multipart/form-data with a 'photo' file (and optionally 'role': "
-                             "'flash' or 'noflash')")
+                             "'flash' or 'noflash', and a 'reference' file: the first shot of a series)")
     upload = request.files.get("photo")
-    return current_app.extensions["svbrdf.jobs"].check_photo(
-        upload.read() if upload is not None else None, role=request.form.get("role") or "flash",
-        method=request.form.get("method") or None, colorspace=request.form.get("colorspace") or "srgb")
+    data = upload.read() if upload is not None else None
+    colorspace = request.form.get("colorspace") or "srgb"
+    jobs = current_app.extensions["svbrdf.jobs"]
+    verdict = jobs.check_photo(data, role=request.form.get("role") or "flash",
+                               method=request.form.get("method") or None, colorspace=colorspace)
+    if "reference" not in request.files:
+        return verdict
+    overlap = _overlap(jobs, request.files["reference"].read(), data, colorspace)
+    if overlap is not None and not overlap["ok"]:
+        verdict["warnings"].append({"code": "low_overlap", "message": overlap["message"],
+                                    "value": overlap["overlap"], "threshold": MIN_OVERLAP})
+    return dict(verdict, overlap=overlap)
+
+
+def _overlap(jobs, reference, data, colorspace):
+    """:func:`server.capture.plane_overlap` of the photo ``data`` on ``reference`` (bytes); None when the
+    photo cannot be decoded (its verdict says why); a 400 ``bad_reference`` when the reference cannot."""
+    limit = jobs.settings.max_pixels
+    with jobs.check_slots:
+        try:
+            reference = load_photo(reference, colorspace=colorspace, max_pixels=limit,
+                                   name="The reference photo (the first shot of the series)")
+        except CaptureError as error:
+            api_error(400, "bad_reference", str(error), field="reference")
+        try:
+            photo = load_photo(data, colorspace=colorspace, max_pixels=limit, name="photo")
+        except CaptureError:
+            return None
+        return plane_overlap(reference, photo)

@@ -157,7 +157,14 @@ _SCHEMAS = {
             "measures": {"type": "object", "additionalProperties": True,
                          "description": "`width`, `height`, `short_side` (px), `luminance_p99` (linear), "
                                         "`blur_px` (estimated blur, px at the analysis size), "
-                                        "`clipped_fraction` (flash photos)."}},
+                                        "`clipped_fraction` (flash photos)."},
+            "overlap": {"type": "object", "nullable": True, "required": ["overlap", "inliers", "ok", "message"],
+                        "description": "With a `reference`: how much of the photo lands on the reference "
+                                       "(server.capture.plane_overlap); null when the photo cannot be decoded. "
+                                       "Not `ok` also adds a `low_overlap` warning; `ok` above is unchanged.",
+                        "properties": {"overlap": {"type": "number", "minimum": 0, "maximum": 1},
+                                       "inliers": {"type": "integer", "minimum": 0}, "ok": {"type": "boolean"},
+                                       "message": {"type": "string"}}}},
     },
     "CheckIssue": {
         "type": "object", "required": ["code", "message"],
@@ -269,7 +276,8 @@ def _paths(max_bytes, session_bytes, session_texels):
                                "EXIF flash tag. Answers 200 whatever the photo: undecodable or too-small photos "
                                "are `ok: false` with the server's code (`unsupported_format`, `corrupt_image`, "
                                "`image_too_large`, `too_small`, ...) and message. Errors block the photo; "
-                               "warnings may be accepted.",
+                               "warnings may be accepted. With a `reference` (the first shot of a multi-flash "
+                               "series) it also reports how much of the photo lands on it (`overlap`).",
                 "requestBody": {"required": True, "content": {"multipart/form-data": {
                     "schema": {"type": "object", "required": ["photo"], "additionalProperties": False, "properties": {
                         "photo": {"type": "string", "format": "binary"},
@@ -277,9 +285,13 @@ def _paths(max_bytes, session_bytes, session_texels):
                         "method": {"type": "string", "description": "A photo method from /methods (its "
                                                                   "smallest photo side applies); default: "
                                                                   "/methods' `default`."},
-                        "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"}}}}}},
+                        "colorspace": {"type": "string", "enum": ["srgb", "linear"], "default": "srgb"},
+                        "reference": {"type": "string", "format": "binary",
+                                      "description": "The first shot of a multi-flash series: the answer "
+                                                     "then has `overlap`."}}}}}},
                 "responses": {"200": _json("What the checks found.", {"$ref": "#/components/schemas/CheckResult"}),
-                              "400": _error("No photo, an unknown role, method or field."),
+                              "400": _error("No photo, an unknown role, method or field, or a `reference` "
+                                            "that cannot be decoded (`bad_reference`)."),
                               "401": unauthorized, "413": _error("Upload too large."),
                               "415": _error("Not multipart.")}}},
         "/api/v1/jobs": {"post": {
