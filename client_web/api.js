@@ -83,14 +83,16 @@ export function submitJob(form, onProgress) {
 }
 
 // POST /checks: the server's capture checks on one photo for `method` (the same code path as a job
-// submission; the smallest side depends on the method).
-// Resolves with {ok, errors: [{code, message}], warnings: [{code, message}], measures}; rejects with an
-// ApiError when the server gives no verdict (network, an older server without the endpoint).
-export async function checkPhotoOnServer(blob, role, method) {
+// submission; the smallest side depends on the method); with `reference` (the first shot of a series)
+// also how much of the photo lands on it.
+// Resolves with {ok, errors: [{code, message}], warnings: [{code, message}], measures, overlap}; rejects
+// with an ApiError when the server gives no verdict (network, an older server without the endpoint).
+export async function checkPhotoOnServer(blob, role, method, reference = null) {
   const form = new FormData();
   form.append("photo", blob, "photo.jpg");
   form.append("role", role);
   form.append("method", method);
+  if (reference) form.append("reference", reference, "reference.jpg");
   let response;
   try {
     response = await fetch(`${BASE}/checks`, { method: "POST", headers: headers(), body: form });

@@ -1,4 +1,5 @@
-// The capture flow: method -> flash photo -> no-flash photo -> upload -> progress -> result.
+// The capture flow: method -> flash photo -> no-flash photo -> upload -> progress -> result; a method
+// that takes a series of flash photos goes through multiflash.js instead of the two photos.
 // Plain ES modules, no build step; talks to the server only through the REST API (api.js).
 //
 // Where the page is lives in the URL hash, so that reload, Back and reopening return to it:
@@ -8,18 +9,22 @@
 // The jobs themselves are kept in localStorage (recent.js).
 
 import { ApiError, deleteJob, followJob, getJSON, setToken, submitJob, withToken } from "./api.js";
-import { Camera, askOrientationPermission, watchLevel } from "./camera.js";
+import { askOrientationPermission } from "./camera.js";
+import { initCameraStep, openCamera, stopCamera } from "./camera_step.js";
 import { checkPhoto } from "./checks.js";
-import { formatBytes, timeLeft } from "./format.js";
+import { timeLeft } from "./format.js";
+import { initMultiflash, startMultiflash, takesManyFlash } from "./multiflash.js";
 import { forgetJob, recentJobs, rememberJob } from "./recent.js";
+import { mapFiles, showCoverage, showDownloads, showThumbnails } from "./result.js";
+import { $, checkItem } from "./ui.js";
 import { Viewer } from "./viewer.js";
-
-const $ = (id) => document.getElementById(id);
 
 const RECOMMENDED = "twoshot";
 const LABELS = {
   twoshot: ["Two-shot", "A flash photo and a no-flash photo of the same spot. Best quality: full-size maps of what you photographed."],
   oneshot: ["One-shot", "A single flash photo. Gives a tileable texture that summarises the material."],
+  multiflash: ["Multi-flash", "Five or so flash photos from around the sample. Sees the shine from several sides: "
+    + "full-size maps with the best roughness and normals."],
   fourier: ["Monitor rig", "Lab capture with a monitor as the light (not from a phone)."],
 };
 const ANNOUNCE_GAP_MS = 8000;  // live progress is spoken at most this often, and at each new stage
@@ -30,8 +35,6 @@ const state = {
   method: null,
   role: "flash",
   photos: {},
-  camera: null,
-  stopLevel: null,
   capturing: false,
   job: null,          // the job the page shows (its last view)
   jobId: null,
@@ -52,14 +55,23 @@ function needsGuide(method) {
   return Boolean(method.photos) && method.photos.guide === "required";
 }
 
+/** Whether the capture offers the no-flash step: a pair's, or a series' optional last photo. */
+function takesGuide(method) {
+  return needsGuide(method) || (takesManyFlash(method) && method.photos.guide !== "unused");
+}
+
+// The step of the bar each screen belongs to; the photo screens belong to the photo's role.
+const BAR_STEPS = { error: "upload", "mf-plan": "flash", "mf-guide": "noflash" };
+const PHOTO_SCREENS = ["camera", "review", "mf-review"];
+
 function show(step) {
   for (const s of document.querySelectorAll(".step")) s.classList.toggle("active", s.dataset.step === step);
   const order = ["method", "flash", "noflash", "upload", "result"];
-  const current = step === "camera" || step === "review" ? state.role : step === "error" ? "upload" : step;
+  const current = PHOTO_SCREENS.includes(step) ? state.role : BAR_STEPS[step] || step;
   const at = order.indexOf(current);
   for (const li of document.querySelectorAll(".steps li")) {
     const i = order.indexOf(li.dataset.for);
-    const skipped = li.dataset.for === "noflash" && state.method && !needsGuide(state.method);
+    const skipped = li.dataset.for === "noflash" && state.method && !takesGuide(state.method);
     li.classList.toggle("current", i === at);
     li.classList.toggle("done", i < at && !skipped);
     if (i === at) li.setAttribute("aria-current", "step"); else li.removeAttribute("aria-current");
@@ -207,118 +219,33 @@ async function renderRecent(note) {
 
 // ---------------------------------------------------------------- 2./3. camera
 
-async function openCamera(role) {
+// A new capture of the chosen method: the pair's flash photo, or a multi-flash series.
+function startCapture() {
+  state.photos = {};
+  state.capturing = true;
+  if (location.hash !== "#/capture") history.pushState(null, "", "#/capture");
+  if (takesManyFlash(state.method)) startMultiflash(state.method);
+  else openPairCamera("flash");
+}
+
+function openPairCamera(role) {
   state.role = role;
   state.capturing = true;
   if (location.hash !== "#/capture") history.pushState(null, "", "#/capture");
   const pair = needsGuide(state.method);
-  $("camera-title").textContent = role === "flash"
-    ? (pair ? "Photo 1 of 2: with the flash" : "Photo with the flash")
-    : "Photo 2 of 2: without the flash";
-  $("camera-hint").innerHTML = role === "flash"
-    ? "Hold the phone <b>20 to 40 cm</b> above the surface, parallel to it."
-    : "<b>Do not move.</b> Same spot, same height: now the flash stays off.";
-  $("file-note").innerHTML = role === "flash"
-    ? "Opens your phone's own camera: turn its flash <b>on</b> for this photo."
-    : "Opens your phone's own camera: turn its flash <b>off</b> for this photo.";
-  $("flash-note").textContent = "";
-  $("viewfinder").hidden = true;
-  $("shutter").hidden = true;
-  $("shutter").disabled = true;
-  $("camera-message").hidden = false;
-  $("camera-message").textContent = "Starting the camera…";
-  useCameraApp(false);
-  show("camera");
-  if (!Camera.supported()) {
-    cameraUnavailable(window.isSecureContext
-      ? "This browser gives no camera access to web pages."
-      : "The live camera needs a secure (https) page.");
-    return;
-  }
-  try {
-    if (!state.camera) state.camera = new Camera($("video"));
-    await state.camera.start();
-  } catch (e) {
-    stopCamera();
-    cameraUnavailable(e && e.name === "NotAllowedError"
-      ? "Camera access was refused. Allow it in the browser settings, or use the camera app."
-      : "The camera could not be started.");
-    return;
-  }
-  if (state.role !== role || document.body.dataset.step !== "camera") return; // left meanwhile
-  const mode = state.camera.flashMode;
-  if (role === "flash" && mode === "none") {
-    // One path only: this browser cannot fire the flash, so the camera app takes the flash photo.
-    stopCamera();
-    cameraUnavailable("This browser cannot fire the flash.", "Take this photo with your camera app, flash on.");
-    return;
-  }
-  $("camera-message").hidden = true;
-  $("viewfinder").hidden = false;
-  $("shutter").hidden = false;
-  $("shutter").disabled = false;
-  $("flash-note").textContent = role === "noflash" ? "The flash stays off for this photo."
-    : mode === "flash" ? "The flash fires when you take the photo."
-    : "The light turns on for a moment when you take the photo.";
-  if (role === "flash" && pair) await state.camera.lock(); // same exposure and white balance for both shots
-  if (!state.stopLevel) state.stopLevel = watchLevel(showLevel);
-}
-
-// No live camera for this photo: no viewfinder, the camera app is the one way on.
-function cameraUnavailable(reason, advice = "Take the photo with your camera app instead.") {
-  $("viewfinder").hidden = true;
-  $("shutter").hidden = true;
-  $("camera-message").hidden = false;
-  $("camera-message").textContent = `${reason} ${advice}`;
-  $("flash-note").textContent = "";
-  useCameraApp(true);
-}
-
-// The camera-app button as the main action (true) or as the alternative under the shutter.
-function useCameraApp(main) {
-  const button = $("camera-app");
-  button.className = main ? "primary big" : "secondary big small";
-  button.textContent = main ? "Take the photo with the camera app" : "Use the camera app instead";
-  $("file-note").hidden = !main;
-}
-
-function showLevel(beta, gamma) {
-  const k = 1.2;
-  const clamp = (v) => Math.max(-24, Math.min(24, v * k));
-  const bubble = $("bubble");
-  bubble.style.transform = `translate(${clamp(gamma)}px, ${clamp(beta)}px)`;
-  const tilt = Math.round(Math.hypot(beta, gamma));
-  const level = tilt <= 5;
-  bubble.classList.toggle("level-ok", level);
-  bubble.classList.toggle("level-off", !level);
-  $("level-text").textContent = level ? "Level ✓" : `Tilted ${tilt}°: hold it flat`;
-}
-
-function stopCamera() {
-  if (state.camera) { state.camera.unlock(); state.camera.stop(); state.camera = null; }
-  if (state.stopLevel) { state.stopLevel(); state.stopLevel = null; }
-}
-
-async function shoot() {
-  $("shutter").disabled = true;
-  try {
-    const blob = await state.camera.shoot({ flash: state.role === "flash" });
-    await review(blob);
-  } catch (e) {
-    $("shutter").disabled = false;
-    $("flash-note").textContent = `The photo could not be taken (${e.message || e}). Try again or use the camera app.`;
-  }
+  openCamera({
+    title: role === "flash" ? (pair ? "Photo 1 of 2: with the flash" : "Photo with the flash")
+      : "Photo 2 of 2: without the flash",
+    hint: role === "flash" ? "Hold the phone <b>20 to 40 cm</b> above the surface, parallel to it."
+      : "<b>Do not move.</b> Same spot, same height: now the flash stays off.",
+    fileNote: `Opens your phone's own camera: turn its flash <b>${role === "flash" ? "on" : "off"}</b> for this photo.`,
+    light: role === "flash" ? "flash" : "off",
+    lock: role === "flash" && pair,
+    onPhoto: review,
+  });
 }
 
 // ---------------------------------------------------------------- review
-
-function checkItem(className, code, message) {
-  const li = document.createElement("li");
-  li.className = className;
-  li.dataset.code = code;
-  li.textContent = message;
-  return li;
-}
 
 async function review(blob) {
   const seq = ++state.reviewSeq;
@@ -353,8 +280,16 @@ async function review(blob) {
 function accept() {
   state.photos[state.role] = state.pendingBlob;
   state.pendingBlob = null;
-  if (state.role === "flash" && needsGuide(state.method)) openCamera("noflash");
-  else upload();
+  if (state.role === "flash" && needsGuide(state.method)) { openPairCamera("noflash"); return; }
+  const form = new FormData();
+  form.append("method", state.method.name);
+  form.append("flash", state.photos.flash, "flash.jpg");
+  const thumbs = [{ blob: state.photos.flash, alt: "Flash photo" }];
+  if (needsGuide(state.method)) {
+    form.append("noflash", state.photos.noflash, "noflash.jpg");
+    thumbs.push({ blob: state.photos.noflash, alt: "No-flash photo" });
+  }
+  upload(form, thumbs);
 }
 
 // ---------------------------------------------------------------- upload and progress
@@ -391,19 +326,22 @@ function listWarnings(list, warnings) {
   }
 }
 
+// The photos being uploaded: [{blob, alt}].
 function showThumbs(photos) {
   const thumbs = $("upload-thumbs");
   thumbs.textContent = "";
-  for (const role of ["flash", "noflash"]) {
-    if (!photos[role]) continue;
+  thumbs.classList.toggle("many", photos.length > 2);
+  for (const { blob, alt } of photos) {
     const img = document.createElement("img");
-    img.alt = role === "flash" ? "Flash photo" : "No-flash photo";
-    img.src = URL.createObjectURL(photos[role]);
+    img.alt = alt;
+    img.src = URL.createObjectURL(blob);
     thumbs.append(img);
   }
 }
 
-async function upload() {
+// Upload a capture (the multipart form of POST /jobs, `thumbs` its photos to show), then follow the job.
+// refused(error): true where the caller handles a refused upload itself (else the error screen).
+async function upload(form, thumbs, refused = () => false) {
   stopCamera();
   show("upload");
   $("upload-title").textContent = "Uploading…";
@@ -412,17 +350,13 @@ async function upload() {
   $("job-bar").value = 0;
   $("job-stage").textContent = "";
   $("job-warnings").textContent = "";
-  showThumbs(state.photos);
-  const form = new FormData();
-  form.append("method", state.method.name);
-  form.append("flash", state.photos.flash, "flash.jpg");
-  if (needsGuide(state.method)) form.append("noflash", state.photos.noflash, "noflash.jpg");
+  showThumbs(thumbs);
   let job;
   try {
     job = await submitJob(form, (f) => { $("upload-bar").value = f; });
   } catch (e) {
     if (e.status === 401) { show("token"); return; }
-    fail(e);
+    if (!refused(e)) fail(e);
     return;
   }
   rememberJob(job);
@@ -502,68 +436,13 @@ function jobGone() {
 
 // ---------------------------------------------------------------- result
 
-// The downloads of job.downloads, as the server lists them (name, label, bytes, url, role).
-function showDownloads(job) {
-  const downloads = job.downloads || [];
-  const list = $("downloads");
-  list.textContent = "";
-  downloads.forEach((d, i) => {
-    const li = document.createElement("li");
-    const a = document.createElement("a");
-    a.href = withToken(d.url);
-    a.setAttribute("download", d.name);
-    a.className = i === 0 ? "primary big download" : "secondary big download";
-    a.dataset.name = d.name;
-    a.innerHTML = `<span class="label"></span><span class="size"></span>`;
-    a.querySelector(".label").textContent = d.label || d.name;
-    a.querySelector(".size").textContent = [d.name, formatBytes(d.bytes)].filter(Boolean).join(" · ");
-    li.append(a);
-    list.append(li);
-  });
-  const model = downloads.find((d) => d.role === "model");
-  $("blender-help").hidden = !model;
-  if (model) for (const el of document.querySelectorAll("#blender-help .model-name")) el.textContent = model.name;
-}
-
-// The map files of job.files (role "map", with a thumbnail): each thumbnail links to its full-size file.
-function mapFiles(job) {
-  return (job.files || []).filter((f) => f.role === "map" && f.thumbnail);
-}
-
-function showThumbnails(job) {
-  const maps = $("maps");
-  maps.textContent = "";
-  for (const file of mapFiles(job)) {
-    const name = file.map;
-    const fig = document.createElement("figure");
-    const img = document.createElement("img");
-    img.src = withToken(file.thumbnail);
-    img.alt = `${name} map`;
-    img.title = file.label;
-    img.loading = "lazy";
-    const cap = document.createElement("figcaption");
-    cap.textContent = name;
-    const full = file.url;
-    if (full) {
-      const a = document.createElement("a");
-      a.href = withToken(full);
-      a.target = "_blank";
-      a.rel = "noopener";
-      a.append(img);
-      fig.append(a, cap);
-    } else {
-      fig.append(img, cap);
-    }
-    maps.append(fig);
-  }
-}
-
 async function showResult(job) {
   show("result");
   const links = job.links;
   showDownloads(job);
   listWarnings($("result-warnings"), job.warnings);
   showThumbnails(job);
+  showCoverage(job);
   $("confidence-toggle").hidden = !links.confidence;
   $("show-confidence").checked = false;
   let manifest = null;
@@ -607,24 +486,14 @@ async function showResult(job) {
 
 // ---------------------------------------------------------------- wiring
 
-function openFilePicker() {
-  $("file-input").click();
-}
-
 function init() {
+  initCameraStep(show);
+  initMultiflash({ state, show, upload });
   $("start").addEventListener("click", async () => {
     await askOrientationPermission();
-    state.photos = {};
-    openCamera("flash");
+    startCapture();
   });
-  $("shutter").addEventListener("click", shoot);
-  $("camera-app").addEventListener("click", openFilePicker);
-  $("file-input").addEventListener("change", (e) => {
-    const file = e.target.files && e.target.files[0];
-    e.target.value = "";
-    if (file) review(file);
-  });
-  $("retake").addEventListener("click", () => openCamera(state.role));
+  $("retake").addEventListener("click", () => openPairCamera(state.role));
   $("accept").addEventListener("click", accept);
   $("cancel").addEventListener("click", async () => {
     const id = state.jobId;
@@ -636,7 +505,7 @@ function init() {
     navigate("#/");
   });
   $("again").addEventListener("click", () => navigate("#/"));
-  $("error-retake").addEventListener("click", () => { leaveJob(); state.photos = {}; openCamera("flash"); });
+  $("error-retake").addEventListener("click", () => { leaveJob(); startCapture(); });
   $("error-home").addEventListener("click", () => navigate("#/"));
   $("exposure").addEventListener("input", (e) => { if (state.viewer) state.viewer.setExposure(Number(e.target.value)); });
   $("show-confidence").addEventListener("change", (e) => { if (state.viewer) state.viewer.setShowConfidence(e.target.checked); });

@@ -1,5 +1,6 @@
 // The live camera: getUserMedia (rear camera), the flash through ImageCapture (fillLightMode "flash",
-// else the torch), exposure and white balance locked for the no-flash shot where the browser allows.
+// else the torch; the torch first where asked), exposure and white balance locked for the no-flash shot
+// where the browser allows.
 
 export class Camera {
   constructor(video) {
@@ -15,8 +16,14 @@ export class Camera {
     return !!(navigator.mediaDevices && navigator.mediaDevices.getUserMedia && window.isSecureContext);
   }
 
-  async start() {
-    if (this.stream) return;
+  // Open the camera (once) and find how it lights a flash photo: preferTorch picks the torch over the
+  // flash where the track has both (the torch gives the same light shot after shot).
+  async start({ preferTorch = false } = {}) {
+    if (!this.stream) await this.open();
+    this.flashMode = await this.detectFlash(preferTorch);
+  }
+
+  async open() {
     this.stream = await navigator.mediaDevices.getUserMedia({
       audio: false,
       video: { facingMode: { ideal: "environment" }, width: { ideal: 4096 }, height: { ideal: 3072 } },
@@ -31,17 +38,17 @@ export class Camera {
     if ("ImageCapture" in window) {
       try { this.capture = new ImageCapture(this.track); } catch { this.capture = null; }
     }
-    this.flashMode = await this.detectFlash();
   }
 
-  async detectFlash() {
+  async detectFlash(preferTorch) {
+    const caps = this.track && this.track.getCapabilities ? this.track.getCapabilities() : {};
+    if (preferTorch && caps.torch) return "torch";
     if (this.capture) {
       try {
-        const caps = await this.capture.getPhotoCapabilities();
-        if (caps.fillLightMode && caps.fillLightMode.includes("flash")) return "flash";
+        const photo = await this.capture.getPhotoCapabilities();
+        if (photo.fillLightMode && photo.fillLightMode.includes("flash")) return "flash";
       } catch { /* no photo capabilities */ }
     }
-    const caps = this.track && this.track.getCapabilities ? this.track.getCapabilities() : {};
     if (caps.torch) return "torch";
     return "none";
   }

@@ -27,6 +27,10 @@ TEST_METHODS = {
     "fake_multi": Method("fake_multi", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 3, "optional"),
                          kind="pixel", description="test only: constant maps from one to three flash photos",
                          options=FAKE_OPTIONS),
+    "fake_multiflash": Method("fake_multiflash", "web_fake_multiflash", inputs="photos",
+                              photos=PhotoNeeds(2, 12, "optional"), kind="pixel",
+                              description="test only: constant maps and a coverage picture from 2 to 12 flash photos",
+                              options=FAKE_OPTIONS),
     "fake_flash": Method("fake_flash", "web_fake_method", inputs="photos", photos=PhotoNeeds(1, 1, "unused"), kind="pixel",
                          description="test only: constant maps from a flash photo", options=FAKE_OPTIONS),
 }
