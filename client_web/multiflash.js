@@ -104,6 +104,7 @@ async function review(blob) {
   img.hidden = false;
   img.onerror = () => { img.hidden = true; };
   img.src = series.preview;
+  img.alt = guide ? "The photo without the flash, as taken" : `Photo ${series.index + 1}, as taken`;
   $("mf-review-title").textContent = guide ? "Check the photo without the flash"
     : `Check photo ${series.index + 1} of ${series.plan.length}`;
   const list = $("mf-checks");
@@ -118,7 +119,7 @@ async function review(blob) {
   const reference = !guide && series.index > 0 ? series.shots[0] : null;
   const verdict = await checkPhoto(blob, series.role, series.method.name, reference);
   if (seq !== series.seq) return;  // retaken meanwhile
-  const lines = shotChecks(verdict, { tilted: !guide && series.plan[series.index].tilted });
+  const lines = shotChecks(verdict, { role: series.role, tilted: !guide && series.plan[series.index].tilted });
   list.textContent = "";
   for (const l of lines) list.append(checkItem(l.className, l.code, l.message, l.label));
   const blocked = !verdict.ok;

@@ -1,7 +1,7 @@
 """Fixtures of the web and jobs tests: test photos, real server processes on loopback, a browser.
 
 Servers run ``tests/web/web_launch.py serve`` (the ``svbrdf`` command with the
-test-only methods ``fake_pair`` / ``fake_flash`` registered) on 127.0.0.1 with
+test-only methods of ``web_launch.TEST_METHODS`` registered) on 127.0.0.1 with
 a free port, short heartbeat and janitor intervals, and their own data folder.
 
 The browser is Debian's chromium driven by Playwright (no browser download),

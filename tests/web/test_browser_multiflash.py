@@ -311,3 +311,28 @@ def test_a_method_with_one_flash_photo_keeps_the_two_shot_flow(page):
     page.wait_for_function("document.body.dataset.step === 'camera'")
     assert page.inner_text("#camera-title") == "Photo 1 of 2: with the flash"
     assert page.is_hidden("#shot-target")
+
+
+SHOT_CHECKS_JS = """async () => {
+    const { shotChecks } = await import('/checks.js');
+    const dark = { checked: true, errors: [{ code: 'too_dark', message: 'Too dark.' }], warnings: [],
+                   measures: { width: 800, luminance_p99: 0.001 }, overlap: null };
+    const edge = { checked: true, errors: [], measures: { blur_px: 1.2, clipped_fraction: 0 },
+                   warnings: [{ code: 'highlight_off_centre', message: 'Near the edge.' },
+                              { code: 'low_overlap', message: 'Only 10 %.' }],
+                   overlap: { overlap: 0.1, inliers: 40, ok: false, message: 'Only 10 %.' } };
+    const lines = (verdict, options) => shotChecks(verdict, options).map((l) => [l.code, l.className, l.message]);
+    return [lines(dark, {}), lines(edge, {}), lines(edge, { tilted: true }), lines(dark, { role: 'noflash' })];
+}"""
+
+
+def test_the_shot_checks_claim_only_what_the_server_measured(page):
+    """A too-dark photo is measured no further: no "Sharp."; from the side an off-centre highlight is fine;
+    too little overlap is one line, not two."""
+    page.goto("/")
+    dark, flat, tilted, dark_guide = page.evaluate(SHOT_CHECKS_JS)
+    assert dark == [["exposure", "error", "Too dark."]] == dark_guide
+    assert [line[:2] for line in flat] == [["sharpness", "ok"], ["exposure", "ok"], ["highlight", "warning"],
+                                           ["overlap", "warning"]]
+    assert flat[2][2] == "Near the edge." and flat[3][2] == "Only 10 %."
+    assert tilted[2] == ["highlight", "ok", "The highlight is towards the edge, as it should be for a shot from the side."]
