@@ -10,7 +10,6 @@ that cannot light the photo. The checks, the overlap with photo 1 included,
 are the server's real ones.
 """
 
-import io
 
 import pytest
 from PIL import Image
@@ -59,10 +58,6 @@ SLOW = {"steps": 4, "delay": 0.5}
 def shot(page, name):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / f"multiflash-{name}.png"), full_page=True, animations="disabled")
-
-
-def step(page):
-    return page.evaluate("document.body.dataset.step")
 
 
 def verdict(page):
@@ -117,7 +112,8 @@ def test_a_series_of_five_lit_by_the_torch(page, api):
     with_job_options(page, SLOW)
     start_series(page)
     # the catalogue's 2 to 12 flash photos: the page offers 3 to 9, 5 at first
-    assert page.eval_on_selector_all("#mf-count option", "els => els.map(e => e.value)") == [str(n) for n in range(3, 10)]
+    offered = page.eval_on_selector_all("#mf-count option", "els => els.map(e => e.value)")
+    assert offered == [str(n) for n in range(3, 10)]
     assert page.input_value("#mf-count") == "5"
     assert page.evaluate("document.querySelector('.steps li[aria-current=step]').dataset.for") == "flash"
     assert page.is_visible("#mf-plan-diagram") and page.locator("#mf-plan-diagram .spot").count() == 5
@@ -129,7 +125,8 @@ def test_a_series_of_five_lit_by_the_torch(page, api):
         for take in range(2 if index == 2 else 1):
             wait_for_shutter(page, f"Photo {index + 1} of 5: {place}")
             assert page.inner_text("#flash-note") == "The light turns on for a moment when you take the photo."
-            assert page.get_attribute("#shot-target", "aria-label").startswith(f"Top view of the sample: photo {index + 1}")
+            label = page.get_attribute("#shot-target", "aria-label")
+            assert label.startswith(f"Top view of the sample: photo {index + 1}"), label
             assert page.locator("#shot-target .spot.done").count() == index  # the photos kept so far, ticked
             if index == 1:
                 shot(page, "camera-2")
@@ -203,8 +200,8 @@ def test_a_series_through_the_camera_app_with_a_warning_and_the_guide(page, api,
     page.click("#mf-begin")
     files = _towel_views(tmp_path, 5)
     for index, path in enumerate(files):
-        page.wait_for_function(f"document.body.dataset.step === 'camera'"
-                               f" && document.getElementById('camera-title').textContent.startsWith('Photo {index + 1} of 5')")
+        page.wait_for_function(f"document.body.dataset.step === 'camera' && document.getElementById('camera-title')"
+                               f".textContent.startsWith('Photo {index + 1} of 5')")
         page.wait_for_selector("#camera-app.primary")
         assert "cannot fire the flash" in page.inner_text("#camera-message")
         assert not page.is_visible("#shutter") and page.is_visible("#shot-target")
@@ -263,7 +260,8 @@ def test_a_guide_that_does_not_line_up_goes_back_to_its_step_and_keeps_the_flash
     shot(page, "guide-refused")
     page.click("#mf-guide-skip")
     parts = kept_parts(page)
-    assert parts == [["method", METHOD]] + [["flash", f"flash{i + 1}.jpg", p.stat().st_size] for i, p in enumerate(files)]
+    sizes = [path.stat().st_size for path in files]
+    assert parts == [["method", METHOD]] + [["flash", f"flash{i + 1}.jpg", size] for i, size in enumerate(sizes)]
     job = api.wait(page.evaluate("location.hash.slice(6)"))
     assert job["state"] == "succeeded" and "noflash" not in job["inputs"]
     assert page.errors == []
@@ -286,7 +284,8 @@ def test_each_screen_has_its_main_action_in_view(browser, server, width, height)
         tab_to(page, "mf-begin")  # the keyboard reaches the main action, with a visible focus ring
         page.keyboard.press("Enter")
         for index in range(3):
-            page.wait_for_function("document.body.dataset.step === 'camera' && !document.getElementById('shutter').disabled"
+            page.wait_for_function("document.body.dataset.step === 'camera'"
+                                   " && !document.getElementById('shutter').disabled"
                                    " && document.getElementById('video').videoWidth > 0")
             assert in_view(page, "shutter") and in_view(page, "shot-target"), f"camera {index + 1}"
             assert page.evaluate("document.scrollingElement.scrollHeight") <= height + 1
@@ -335,4 +334,5 @@ def test_the_shot_checks_claim_only_what_the_server_measured(page):
     assert [line[:2] for line in flat] == [["sharpness", "ok"], ["exposure", "ok"], ["highlight", "warning"],
                                            ["overlap", "warning"]]
     assert flat[2][2] == "Near the edge." and flat[3][2] == "Only 10 %."
-    assert tilted[2] == ["highlight", "ok", "The highlight is towards the edge, as it should be for a shot from the side."]
+    assert tilted[2] == ["highlight", "ok",
+                         "The highlight is towards the edge, as it should be for a shot from the side."]
