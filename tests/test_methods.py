@@ -11,7 +11,7 @@ from server.methods import INPUTS, KINDS, METHODS, FitResult, Method, Option, Op
 
 
 def test_every_method_is_registered_under_its_name_and_loads():
-    assert set(METHODS) == {"twoshot", "oneshot", "fourier"}
+    assert set(METHODS) == {"twoshot", "oneshot", "multiflash", "fourier"}
     for name, spec in METHODS.items():
         assert spec.name == name and spec.inputs in INPUTS and spec.kind in KINDS
         module = spec.load()

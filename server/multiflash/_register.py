@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -321,7 +322,7 @@ def observe(capture, placement, *, clip_level=0.98):
     return Observations(images=np.stack(images), seen=np.stack(seen), clipped=np.stack(clipped),
                         texel_size=placement.texel_size, eyes=placement.eyes, lights=placement.lights,
                         rotations=placement.rotations, lights_known=placement.lights_known, exposures=relative,
-                        names=tuple(p.source_name for p in photos), units=placement.units, guide=guide,
+                        names=tuple(Path(p.source_name).name for p in photos), units=placement.units, guide=guide,
                         guide_seen=guide_seen, radii=np.stack(radii))
 
 

@@ -87,7 +87,8 @@ def fit(capture, *, progress=None, **options):
         ``svbrdf``: GGX maps of the texel grid (up to ``size`` texels on the
         long side); ``extra_images["confidence"]`` (H, W) in [0, 1] and
         ``extra_images["coverage"]`` (the coverage picture,
-        :mod:`server.multiflash._coverage`); ``info``: ``registration``
+        :mod:`server.multiflash._coverage`) and ``extra_images["photo_share"]``
+        (H, W), the share of the photos that saw each texel; ``info``: ``registration``
         (per photo: viewing angle, distance ratio, reprojection RMS, masked
         share; ``texel_to_photo``), ``fit``, ``coverage``, ``confidence``,
         ``timings``, ``warnings``.
@@ -124,7 +125,8 @@ def fit(capture, *, progress=None, **options):
     counts = coverage_counts(observations.seen)
     confidence = np.where(counts > 0, fitted.confidence, 0.0).astype(np.float32)
     steps.stage("output")(1.0)
-    warnings += registration.pop("warnings") + list(fitted.report.get("warnings", []))
+    warnings += registration.pop("warnings") + [{"code": "fit", "severity": "warning", "message": text}
+                                                for text in fitted.report.get("warnings", [])]
     if coverage["seen_by_at_least"]["2"] < 0.5:
         warnings.append({"code": "little_overlap", "severity": "warning",
                          "message": f"Only {100 * coverage['seen_by_at_least']['2']:.0f} % of the maps was seen by "
@@ -142,4 +144,6 @@ def fit(capture, *, progress=None, **options):
                     "method_s": round(time.perf_counter() - started, 3)},
         "warnings": warnings,
     }
-    return FitResult(svbrdf=fitted.svbrdf, extra_images={"confidence": confidence, "coverage": picture}, info=info)
+    share = (counts / len(photos)).astype(np.float32)
+    return FitResult(svbrdf=fitted.svbrdf, extra_images={"confidence": confidence, "coverage": picture,
+                                                         "photo_share": share}, info=info)

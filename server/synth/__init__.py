@@ -16,7 +16,8 @@ Public API
   :class:`PhotoSet`), :func:`handheld_heldout`, :func:`geometry_document` -- hand-held multi-flash
   captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``);
   :func:`texel_points`, :func:`texel_to_plane`, the truth grid's texels in that frame (``_perspective.py``);
-  :func:`on_table`, :func:`sample_window` -- a swatch lying on a table, the scene of such a capture (``table.py``)
+  :func:`on_table`, :func:`sample_window`, :func:`sample_truth` -- a swatch lying on a table, the scene of
+  such a capture (``table.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
 
 Examples
@@ -37,7 +38,7 @@ from .degradations import Degradations
 from .handheld import (GuideShot, HandheldCapture, HandheldShot, PhotoSet, geometry_document, handheld_heldout,
                        synth_handheld)
 from .handheld_folder import write_handheld
-from .table import on_table, sample_window
+from .table import on_table, sample_truth, sample_window
 from ._perspective import texel_points, texel_to_plane
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
@@ -46,7 +47,7 @@ __all__ = [
     "MATERIALS", "BenchmarkCase", "Degradations", "DomeLight", "GuideShot", "HandheldCapture", "HandheldShot",
     "HeldOut", "PhotoSet", "SynthCapture",
     "brushed_metal", "bumpy_plastic", "ceramic_tiles", "geometry_document", "handheld_heldout", "heldout_geometry",
-    "leather", "on_table", "paint", "periodic_mosaic", "read_capture", "sample_window", "scale_params",
+    "leather", "on_table", "paint", "periodic_mosaic", "read_capture", "sample_truth", "sample_window", "scale_params",
     "standard_benchmark_set", "synth_capture", "synth_handheld", "texel_points", "texel_to_plane", "wood_grain",
     "woven_fabric", "write_capture", "write_handheld",
 ]

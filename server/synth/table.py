@@ -8,7 +8,9 @@ what a marker-free registration of a periodic or glossy sample leans on
 ``scale`` times its side: a matte, mottled, fibrous surface (a painted or
 paper-covered desk: diffuse RGB from two octaves of fractal noise, F0 0.04,
 roughness 0.7, flat). The composite is one SVBRDF; :func:`sample_window`
-says where the sample is in it.
+says where the sample is in it, and :func:`sample_truth` cuts a hand-held
+capture of the scene down to the sample: its truth, homographies and
+held-out shots are the sample's, the photos stay what the phone saw.
 
 Examples
 --------
@@ -20,12 +22,14 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from server.material.svbrdf import SVBRDF
 from server.synth._noise import as_generator, fbm_noise
 
-__all__ = ["on_table", "sample_window", "TABLE_COLOUR"]
+__all__ = ["on_table", "sample_window", "sample_truth", "TABLE_COLOUR"]
 
 TABLE_COLOUR = (0.42, 0.36, 0.29)
 """Mean linear diffuse albedo of the table (a light brown)."""
@@ -80,3 +84,43 @@ def on_table(sample, *, scale=4, rng=None):
         anisotropy[window], rotation[window] = sample.anisotropy, sample.anisotropy_rotation
     return SVBRDF(**maps, anisotropy=anisotropy, anisotropy_rotation=rotation, model=sample.model,
                   metadata={**sample.metadata, "table_scale": int(scale)})
+
+
+def sample_truth(capture, side):
+    """A :class:`~server.synth.HandheldCapture` of a scene made by :func:`on_table`, with the sample as its truth.
+
+    The truth maps become the (side, side) sample, each homography (truth
+    texel to photo pixel) is composed with the shift of the sample's window,
+    the held-out renders are cropped to it; the sample's texels keep their
+    world positions (the window is centred, so ``texel_size`` is unchanged
+    and the truth square is ``side`` texels wide). The photos are unchanged.
+
+    Parameters
+    ----------
+    capture : HandheldCapture
+        A capture of ``on_table(sample)``.
+    side : int
+        The sample's side (texels).
+
+    Returns
+    -------
+    HandheldCapture
+    """
+    rows, cols = sample_window(capture.material.shape, side)
+    shift = np.array([[1.0, 0.0, cols.start], [0.0, 1.0, rows.start], [0.0, 0.0, 1.0]])
+
+    def moved(homography):
+        h = np.asarray(homography, np.float64) @ shift
+        return h / h[2, 2]
+
+    shots = tuple(dataclasses.replace(shot, homography=moved(shot.homography)) for shot in capture.shots)
+    guide = None if capture.guide is None else dataclasses.replace(capture.guide,
+                                                                  homography=moved(capture.guide.homography))
+    heldout = [dataclasses.replace(shot, image=shot.image[rows, cols]) for shot in capture.heldout]
+    material = capture.material
+    crop = SVBRDF(diffuse=material.diffuse[rows, cols], specular=material.specular[rows, cols],
+                  roughness=material.roughness[rows, cols], normal=material.normal[rows, cols],
+                  anisotropy=None if material.anisotropy is None else material.anisotropy[rows, cols],
+                  anisotropy_rotation=None if material.anisotropy_rotation is None
+                  else material.anisotropy_rotation[rows, cols], model=material.model, metadata=material.metadata)
+    return dataclasses.replace(capture, material=crop, shots=shots, guide=guide, heldout=heldout)

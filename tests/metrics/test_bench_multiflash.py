@@ -28,7 +28,7 @@ def capture():
 def _mapped(capture, result):
     registration = result.info["registration"]
     placement = truth_to_result(registration["texel_to_photo"][0], capture.shots[0].homography)
-    maps, covered = onto_truth(result.svbrdf, placement, capture.material.shape, result.extra_images["coverage"])
+    maps, covered = onto_truth(result.svbrdf, placement, capture.material.shape, result.extra_images["photo_share"])
     return placement, maps, covered
 
 
@@ -163,7 +163,7 @@ def fit(capture, *, progress=None):
               for i in range(len(capture.flash))]
     registration = {"reference": 0, "texel_size": 1.0 / photo.width, "units": "reference distance",
                     "texel_to_photo": [np.eye(3).tolist()] * len(capture.flash), "photos": photos}
-    return FitResult(maps, extra_images={"coverage": np.ones(maps.shape, np.float32)},
+    return FitResult(maps, extra_images={"photo_share": np.ones(maps.shape, np.float32)},
                      info={"registration": registration, "geometry": capture.geometry is not None})
 '''
 

@@ -5,7 +5,9 @@ A case is a family of :data:`server.synth.MATERIALS` (its first material in
 to the truth's side), a number of flash photos K and a seed. Its capture is
 :func:`server.synth.synth_handheld` of the truth, a square of
 :data:`TRUTH_FRACTION` of the photos' long side (rounded to 16 texels)
-covering :data:`SAMPLE_SIZE_M`, with the default poses, flash offset and
+covering :data:`SAMPLE_SIZE_M` and lying on a table (:func:`server.synth.on_table`,
+:data:`TABLE_SCALE`; only the sample is scored, :func:`server.synth.sample_truth`), with the default poses, flash
+offset and
 phone degradations, a guide and the held-out shots; its generator is seeded
 by ``(material seed, seed)``, so photo 0 (the reference and two-shot's
 photo) is taken from the same place for every K.
@@ -17,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from server.synth import MATERIALS, standard_benchmark_set, synth_handheld
+from server.synth import MATERIALS, on_table, sample_truth, standard_benchmark_set, synth_handheld
 
 SAMPLE_SIZE_M = 0.15
 """Side of the truth square (metres)."""
@@ -26,6 +28,9 @@ TRUTH_FRACTION = 0.5
 photos) is about the size of a pixel of the reference photo at the sample (0.27 to 0.54 mm), so a result at the
 reference's resolution can match the truth texel for texel; finer photo detail is low-passed by the renderer's
 texel pyramid (:mod:`server.synth._perspective`)."""
+TABLE_SCALE = 4
+"""The sample lies on a table this many times its side (:func:`server.synth.on_table`): the photos see the
+sample and the table around it, as a phone 20 to 40 cm from a swatch does."""
 FAMILIES = tuple(MATERIALS)
 """The families, in the order of :data:`server.synth.MATERIALS`."""
 
@@ -83,5 +88,7 @@ def make_capture(case, photo_size):
     side = truth_side(photo_size)
     spec = family_materials(side)[case.family]
     material = spec.material_fn((side, side), rng=spec.seed, **spec.params)
-    return synth_handheld(material, n_photos=case.k, rng=np.random.default_rng([spec.seed, case.seed]),
-                          sample_size_m=SAMPLE_SIZE_M, photo_size=tuple(photo_size))
+    scene = on_table(material, scale=TABLE_SCALE, rng=spec.seed)
+    capture = synth_handheld(scene, n_photos=case.k, rng=np.random.default_rng([spec.seed, case.seed]),
+                             sample_size_m=TABLE_SCALE * SAMPLE_SIZE_M, photo_size=tuple(photo_size))
+    return sample_truth(capture, side)

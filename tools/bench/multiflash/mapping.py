@@ -98,7 +98,8 @@ def onto_truth(svbrdf, homography, shape, coverage=None):
     shape : (int, int)
         (rows, cols) of the truth grid.
     coverage : (h, w) ndarray, optional
-        Photos per result texel; texels below 1 do not count.
+        Share of the photos that saw each result texel (the method's
+        ``photo_share``); texels no photo saw do not count.
 
     Returns
     -------
@@ -118,7 +119,7 @@ def onto_truth(svbrdf, homography, shape, coverage=None):
         return out.reshape(shape + np.shape(a)[2:])
 
     if coverage is not None:
-        covered &= remap(coverage, cv2.INTER_NEAREST) >= 1
+        covered &= remap(coverage, cv2.INTER_NEAREST) > 0
     theta = in_plane_rotation(homography, shape)
     cos, sin = np.cos(theta), np.sin(theta)
     raw = remap(svbrdf.normal).astype(np.float64)

@@ -103,5 +103,5 @@ def oracle_result(capture, *, shape=None, scale=0.5, rotation_deg=30.0, shift_m=
                     "texel_to_photo": [(shot.homography @ q / (shot.homography @ q)[2, 2]).tolist()
                                        for shot in capture.shots]}
     result = SVBRDF(**maps, model="ggx", metadata={"method": "oracle"})
-    return FitResult(result, extra_images={"coverage": np.ones(shape, np.float32)},
+    return FitResult(result, extra_images={"photo_share": np.ones(shape, np.float32)},
                      info={"registration": registration})

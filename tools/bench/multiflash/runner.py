@@ -107,7 +107,7 @@ def _answer(name, kind, produce, capture):
         return record, None
     shape = capture.material.shape
     placement = np.eye(3) if on_truth else _placement(info, capture)
-    maps, covered = onto_truth(svbrdf, placement, shape, extra.get("coverage"))
+    maps, covered = onto_truth(svbrdf, placement, shape, extra.get("photo_share"))
     record.update(measures, result_shape=list(svbrdf.shape), info=info, truth_to_result=placement.tolist())
     registration = info.get("registration") if isinstance(info, dict) else None
     if registration and registration.get("texel_to_photo"):
