@@ -390,7 +390,7 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
         Fit the flash offset in camera axes (x, y), shared by the photos,
         unless ``observations.lights_known``.
     priors : float
-        Scale of every prior's weight (0 switches them off), >= 0.
+        Multiplies every prior's weight ``1 / sigma**2`` (0 switches them off), >= 0.
     progress : callable, optional
         ``progress(fraction)``, fraction in [0, 1], non-decreasing, called often.
 

@@ -28,7 +28,7 @@ texels sample the lobe at every half-vector angle, is not.
 Pointwise priors
 ----------------
 Every prior is on one unknown of :class:`~server.multiflash._fit_model.Layout`,
-``(x_k - mu_k) / sigma_k``, all weights times ``sqrt(priors)``:
+``(x_k - mu_k) / sigma_k``, every ``1 / sigma_k**2`` times ``priors``:
 
 - the start (no clusters yet): log F0 toward log 0.04 and the roughness
   logit toward 0 with :data:`START_SIGMA`, a free specular colour toward grey
@@ -244,7 +244,7 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
     n : int
         Texels.
     priors : float
-        Scale of every weight (squared: of every precision), >= 0.
+        Multiplies every prior's ``1 / sigma**2`` (the returned weights by its square root), >= 0.
     clusters : Clusters, optional
         With ``labels`` (n,) and ``usable`` (n,) (usable observations per
         texel): the cluster priors; else the start's.
