@@ -85,7 +85,7 @@ BLOCK_TEXELS = 131_072
 """Texels solved at a time at the fine level (whole rows; bounds the memory)."""
 FLAT_FRACTION = 0.25
 """Heights slower than this fraction of the map's long side are removed from the normals."""
-CLUSTER_ITERATIONS = 2
+CLUSTER_ITERATIONS = 4
 """Gauss-Newton steps of the clusters' specular and roughness per coarse round (twice after the clustering)."""
 
 
