@@ -109,13 +109,13 @@ def test_maps_recover_the_truth(five):
     naive = np.sum(obs.images.reshape(obs.count, n, 3) / gain[..., None] * seen[..., None], 0) / seen.sum(0)[:, None]
     relative = lambda a, b: float(np.abs(a - b)[INNER].mean() / b[INNER].mean())
     diffuse = relative(est.diffuse, truth.diffuse)
-    assert diffuse < 0.03 and diffuse < 0.2 * relative(naive.reshape(truth.diffuse.shape), truth.diffuse)
+    assert diffuse < 0.025 and diffuse < 0.2 * relative(naive.reshape(truth.diffuse.shape), truth.diffuse)
     roughness = float(np.abs(est.roughness - truth.roughness)[INNER].mean())
-    assert roughness < 0.04 and roughness < 0.4 * float(np.abs(0.4 - truth.roughness).mean())
-    assert relative(est.specular, truth.specular) < 0.2
+    assert roughness < 0.02 and roughness < 0.2 * float(np.abs(0.4 - truth.roughness).mean())
+    assert relative(est.specular, truth.specular) < 0.08
     angle = angle_deg(est.normal, truth.normal)[INNER].mean()
     flat = angle_deg(np.array([0.0, 0.0, 1.0]), truth.normal)[INNER].mean()
-    assert angle < 2.0 and angle < 0.3 * flat
+    assert angle < 1.6 and angle < 0.25 * flat
 
 
 def test_exposures_and_the_flash_offset_are_recovered(five):
@@ -124,7 +124,7 @@ def test_exposures_and_the_flash_offset_are_recovered(five):
     assert report["exposures"][0] == 1.0 and np.allclose(report["exposures"], EXPOSURES, rtol=0.02)
     offset = np.array(report["flash_offset"])
     assert report["flash_offset_fitted"] and offset[2] == 0.0
-    assert np.linalg.norm(offset[:2] - OFFSET[:2]) < 0.3 * np.linalg.norm(OFFSET[:2])    # the start is (0, 0)
+    assert np.linalg.norm(offset[:2] - OFFSET[:2]) < 0.25 * np.linalg.norm(OFFSET[:2])   # the start is (0, 0)
 
 
 def test_a_clipped_observation_is_a_lower_bound(five):
@@ -146,7 +146,7 @@ def test_a_texel_one_photo_sees_takes_its_clusters_specular_and_roughness(five):
     clusters = fit.report["clusters"]
     assert len(clusters) == 2
     own = min(clusters, key=lambda c: np.abs(np.array(c["diffuse"]) - truth.diffuse[border].mean(axis=(0, 1))).sum())
-    assert abs(own["roughness"] - 0.3) < 0.06 and abs(own["specular"] - 0.04) < 0.015
+    assert abs(own["roughness"] - 0.3) < 0.03 and abs(own["specular"] - 0.04) < 0.008
     assert np.abs(fit.svbrdf.roughness[border] - own["roughness"]).max() < 0.03
     assert np.abs(fit.svbrdf.specular[border] - own["specular"]).max() < 0.15 * own["specular"]
 
