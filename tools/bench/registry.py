@@ -2,9 +2,11 @@
 
 Three tables, one name space (:func:`names`):
 
-- every photo method of :data:`server.methods.METHODS`, under its own name
-  and with its default options, a method another distribution registers
-  included;
+- every photo method of :data:`server.methods.METHODS` that takes one flash
+  photo (:func:`single_photo`; the inputs here are one flash photo and its
+  guide, the multi-photo methods have their own benchmark,
+  :mod:`tools.bench.multiflash`), under its own name and with its default
+  options, a method another distribution registers included;
 - :data:`ABLATIONS`: name -> ``(method, options)``, a method with some options set;
 - :data:`BASELINES`: the trivial answers a method must beat, name ->
   :class:`Baseline`, whose function has the signature of a method's ``fit``.
@@ -27,7 +29,7 @@ from server.reconstruct import reconstruct
 
 from tools.bench.baselines import best_homogeneous, flash_as_albedo, flash_crop_tile, photo_as_albedo
 
-__all__ = ["ABLATIONS", "BASELINES", "Baseline", "names", "describe", "add_ablation", "run"]
+__all__ = ["ABLATIONS", "BASELINES", "Baseline", "names", "single_photo", "describe", "add_ablation", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,9 +76,14 @@ BASELINES = {
 """The trivial answers: name -> :class:`Baseline`."""
 
 
+def single_photo(spec):
+    """Whether a method (:class:`server.methods.Method`) reconstructs from one flash photo (and its guide)."""
+    return spec.inputs == "photos" and spec.photos.flash_min == 1
+
+
 def names():
-    """Every name the benchmark can run: the baselines, the photo methods, then the ablations."""
-    methods = [name for name, spec in METHODS.items() if spec.inputs == "photos"]
+    """Every name the benchmark can run: the baselines, the single-photo methods, then the ablations."""
+    methods = [name for name, spec in METHODS.items() if single_photo(spec)]
     return list(BASELINES) + methods + [name for name in ABLATIONS if ABLATIONS[name][0] in METHODS]
 
 
@@ -91,9 +98,9 @@ def add_ablation(name, method, options):
     """
     if name in BASELINES or name in METHODS or name in ABLATIONS:
         raise ValueError(f"benchmark name {name!r} is taken")
-    if method not in METHODS or METHODS[method].inputs != "photos":
-        raise ValueError(f"unknown photo method {method!r}; known: "
-                         f"{', '.join(n for n, s in METHODS.items() if s.inputs == 'photos')}")
+    if method not in METHODS or not single_photo(METHODS[method]):
+        raise ValueError(f"unknown single-photo method {method!r}; known: "
+                         f"{', '.join(n for n, s in METHODS.items() if single_photo(s))}")
     ABLATIONS[name] = (method, METHODS[method].check_options(options))
 
 
@@ -101,7 +108,7 @@ def _method_and_options(name, ablation=None):
     if ablation is not None or name in ABLATIONS:
         method, options = ablation if ablation is not None else ABLATIONS[name]
         return method, dict(options)
-    if name in METHODS and METHODS[name].inputs == "photos":
+    if name in METHODS and single_photo(METHODS[name]):
         return name, {}
     raise ValueError(f"unknown benchmark method {name!r}; known: {', '.join(names())}")
 
