@@ -97,3 +97,12 @@ def test_a_photo_of_something_else_is_refused_by_name(handheld):
     photos = list(handheld.perspective.photos[:2]) + [cv2.GaussianBlur(other, (0, 0), 2.0)]
     with pytest.raises(NoOverlap, match="[Ff]lash photo 3 of 3"):
         place(_capture(handheld, photos=photos), size=256, focal_35mm=handheld.focal_35mm)
+
+
+def test_two_photos_from_the_same_place_are_warned_about(handheld):
+    photos = [handheld.perspective.photos[0], handheld.perspective.photos[1], handheld.perspective.photos[1]]
+    capture = _capture(handheld, photos=photos)
+    placement = place(capture, size=256, focal_35mm=handheld.focal_35mm)
+    report = registration_report(observe(capture, placement), placement)
+    assert [w["code"] for w in report["warnings"]] == ["same_place"] and report["warnings"][0]["photos"] == [1, 2]
+    assert "photos 2 and 3" in report["warnings"][0]["message"]
