@@ -23,11 +23,11 @@ from server.synth import MATERIALS, on_table, sample_truth, standard_benchmark_s
 
 SAMPLE_SIZE_M = 0.15
 """Side of the truth square (metres)."""
-TRUTH_FRACTION = 0.5
-"""Truth side over the photos' long side: with 26 mm photos 20 to 40 cm away, a truth texel (0.29 mm for 1024 px
-photos) is about the size of a pixel of the reference photo at the sample (0.27 to 0.54 mm), so a result at the
-reference's resolution can match the truth texel for texel; finer photo detail is low-passed by the renderer's
-texel pyramid (:mod:`server.synth._perspective`)."""
+TRUTH_FRACTION = 0.375
+"""Truth side over the photos' long side: the 0.15 m sample seen by the reference (10 degrees off the normal, 20 to
+40 cm away, 26 mm) spans 0.27 to 0.54 of the long side, so a truth of 0.375 of it has about the reference's
+pixel there, and a result at the reference's resolution can match the truth texel for texel; finer photo detail is
+low-passed by the renderer's texel pyramid (:mod:`server.synth._perspective`)."""
 TABLE_SCALE = 4
 """The sample lies on a table this many times its side (:func:`server.synth.on_table`): the photos see the
 sample and the table around it, as a phone 20 to 40 cm from a swatch does."""
