@@ -16,6 +16,11 @@ the eye position, whatever the eye position is. For the head-on reference camera
 that is exactly the photo; for other eye positions it is the sample's
 appearance from there, resampled onto the map grid (no reprojection).
 
+A map of any texel size laid on the plane centred on the origin (the
+multi-flash maps, the hand-held captures' truth): texel (row, col) is at
+``((col - (W - 1) / 2) t, ((H - 1) / 2 - row) t, 0)``
+(:func:`texel_to_plane`, :func:`texel_points`).
+
 Examples
 --------
 >>> cam = Camera.from_fov(width=5, height=3, fov_deg=90.0)
@@ -141,3 +146,32 @@ class PointLight:
 def flash_light(camera, intensity=1.0, offset=(0.0, 0.0, 0.0)):
     """The phone flash: a point light at the camera, optionally offset (world units)."""
     return PointLight(tuple(camera.position + np.asarray(offset, np.float32)), intensity)
+
+
+def texel_to_plane(shape, texel_size):
+    """The 3 x 3 map of texel coordinates (col, row, 1) to plane coordinates (x, y, 1), in world units.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the map.
+    texel_size : float
+        World units per texel.
+
+    Returns
+    -------
+    (3, 3) float64 ndarray
+        ``x = (col - (cols - 1) / 2) t``, ``y = ((rows - 1) / 2 - row) t``.
+    """
+    rows, cols = shape
+    t = float(texel_size)
+    return np.array([[t, 0.0, -(cols - 1) / 2.0 * t], [0.0, -t, (rows - 1) / 2.0 * t], [0.0, 0.0, 1.0]])
+
+
+def texel_points(shape, texel_size):
+    """World positions (rows, cols, 3) float32 of the texel centres of a map (z = 0; see :func:`texel_to_plane`)."""
+    rows, cols = shape
+    points = np.zeros((rows, cols, 3), np.float32)
+    points[..., 0] = ((np.arange(cols) - (cols - 1) / 2.0) * texel_size)[None, :]
+    points[..., 1] = (((rows - 1) / 2.0 - np.arange(rows)) * texel_size)[:, None]
+    return points

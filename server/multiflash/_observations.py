@@ -22,16 +22,9 @@ import dataclasses
 import cv2
 import numpy as np
 
-__all__ = ["Observations", "texel_points"]
+from server.material.geometry import texel_points
 
-
-def texel_points(shape, texel_size):
-    """World positions (H, W, 3) float32 of the texel centres of a map of ``shape`` (z = 0)."""
-    rows, cols = shape
-    points = np.zeros((rows, cols, 3), np.float32)
-    points[..., 0] = ((np.arange(cols) - (cols - 1) / 2.0) * texel_size)[None, :]
-    points[..., 1] = (((rows - 1) / 2.0 - np.arange(rows)) * texel_size)[:, None]
-    return points
+__all__ = ["Observations"]
 
 
 @dataclasses.dataclass
@@ -115,7 +108,7 @@ class Observations:
         return self.images.shape[1:3]
 
     def points(self):
-        """World positions (H, W, 3) of the texel centres (:func:`texel_points`)."""
+        """World positions (H, W, 3) of the texel centres (:func:`server.material.geometry.texel_points`)."""
         return texel_points(self.shape, self.texel_size)
 
     def resized(self, shape):

@@ -15,7 +15,8 @@ Public API
 - :func:`synth_handheld` -> :class:`HandheldCapture` (:class:`HandheldShot`, :class:`GuideShot`,
   :class:`PhotoSet`), :func:`handheld_heldout`, :func:`geometry_document` -- hand-held multi-flash
   captures in metres (``handheld.py``); :func:`write_handheld`, their folder (``handheld_folder.py``);
-  :func:`texel_points`, :func:`texel_to_plane`, the truth grid's texels in that frame (``_perspective.py``);
+  :func:`texel_points`, :func:`texel_to_plane`, the truth grid's texels in that frame (from
+  :mod:`server.material.geometry`);
   :func:`on_table`, :func:`sample_window`, :func:`sample_truth` -- a swatch lying on a table, the scene of
   such a capture (``table.py``)
 - :func:`standard_benchmark_set` -- the fixed, seeded material list of the benchmark
@@ -39,7 +40,7 @@ from .handheld import (GuideShot, HandheldCapture, HandheldShot, PhotoSet, geome
                        synth_handheld)
 from .handheld_folder import write_handheld
 from .table import on_table, sample_truth, sample_window
-from ._perspective import texel_points, texel_to_plane
+from server.material.geometry import texel_points, texel_to_plane
 from .materials import (MATERIALS, brushed_metal, bumpy_plastic, ceramic_tiles, leather, paint,
                         periodic_mosaic, scale_params, wood_grain, woven_fabric)
 

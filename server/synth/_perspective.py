@@ -49,35 +49,6 @@ LOD_BIAS = 0.5
 """Default octaves by which a pixel's level is coarser than its footprint: about two texels shaded per pixel."""
 
 
-def texel_to_plane(shape, texel_size):
-    """The 3 x 3 map of texel coordinates (col, row, 1) to plane coordinates (x, y, 1), in world units.
-
-    Parameters
-    ----------
-    shape : (int, int)
-        (rows, cols) of the map.
-    texel_size : float
-        World units per texel.
-
-    Returns
-    -------
-    (3, 3) float64 ndarray
-        ``x = (col - (cols - 1) / 2) t``, ``y = ((rows - 1) / 2 - row) t``.
-    """
-    rows, cols = shape
-    t = float(texel_size)
-    return np.array([[t, 0.0, -(cols - 1) / 2.0 * t], [0.0, -t, (rows - 1) / 2.0 * t], [0.0, 0.0, 1.0]])
-
-
-def texel_points(shape, texel_size):
-    """World positions (rows, cols, 3) float32 of the texel centres of a map (z = 0; see :func:`texel_to_plane`)."""
-    rows, cols = shape
-    points = np.zeros((rows, cols, 3), np.float32)
-    points[..., 0] = ((np.arange(cols) - (cols - 1) / 2.0) * texel_size)[None, :]
-    points[..., 1] = (((rows - 1) / 2.0 - np.arange(rows)) * texel_size)[:, None]
-    return points
-
-
 class MapPyramid:
     """Box-filtered levels of a periodic square SVBRDF, with windows of the periodic plane (module notes).
 

@@ -8,7 +8,7 @@ Conventions, stated once here (the frame of :mod:`server.multiflash`):
   square (S, S) SVBRDF covering ``sample_size_m``: texel size
   ``t = sample_size_m / S``, texel (row, col) at
   ``((col - (S - 1) / 2) t, ((S - 1) / 2 - row) t, 0)``
-  (:func:`~server.synth._perspective.texel_points`). The procedural maps are
+  (:func:`server.material.geometry.texel_points`). The procedural maps are
   periodic, and the sample is the truth repeated over the plane, so every
   photo sees only sample (:mod:`server.synth._perspective`); the truth square
   is one period.
@@ -24,7 +24,7 @@ Conventions, stated once here (the frame of :mod:`server.multiflash`):
 - **Homography.** ``homography`` maps truth texel (col, row, 1) to photo pixel
   (x, y, 1): :math:`H = K\\,[r_1\\; r_2\\; -R C]\\,A` with r_1, r_2 the first
   two columns of R and A the texel-to-plane map
-  (:func:`~server.synth._perspective.texel_to_plane`), scaled to H[2, 2] = 1.
+  (:func:`server.material.geometry.texel_to_plane`), scaled to H[2, 2] = 1.
 - **Poses.** Photo 0 is the reference: :data:`REFERENCE_ANGLE_DEG` off the
   normal, aimed within :data:`REFERENCE_AIM_JITTER` of the sample size of the
   centre ("above the centre"); the others :data:`OTHER_ANGLE_DEG` off the
@@ -76,7 +76,8 @@ from server.material import render
 from server.material.geometry import Camera, PointLight
 from server.material.svbrdf import SVBRDF
 from server.synth._noise import as_generator
-from server.synth._perspective import MapPyramid, render_perspective, texel_points, texel_to_plane
+from server.material.geometry import texel_points, texel_to_plane
+from server.synth._perspective import MapPyramid, render_perspective
 from server.synth.capture import DomeLight, HeldOut, heldout_geometry
 from server.synth.degradations import Degradations, decode_photo, develop, encode_photo, random_homography
 

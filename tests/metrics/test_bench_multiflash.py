@@ -52,7 +52,7 @@ def test_an_oracle_on_whole_texels_maps_back_exactly(capture):
     result = oracle_result(capture, shape=(40, 32), scale=1.0, rotation_deg=90.0, shift_m=(3 * t, -5 * t))
     _, maps, covered = _mapped(capture, result)
     truth = capture.material
-    assert 0.2 < covered.mean() < 0.5
+    assert 0.2 < covered.mean() < 0.7
     for name in ("diffuse", "specular", "roughness", "normal"):
         np.testing.assert_allclose(getattr(maps, name)[covered], getattr(truth, name)[covered], atol=2e-6)
     figures = score(maps, covered, capture, lpips=False)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from server.multiflash import _coverage
-from server.multiflash._observations import texel_points
+from server.material.geometry import texel_points
 
 
 def _setup():

@@ -6,7 +6,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from server.multiflash import _poses, _rectify
-from server.multiflash._observations import Observations, texel_points
+from server.material.geometry import texel_points
+from server.multiflash._observations import Observations
 
 
 def _look_at(centre, target=(0.0, 0.0, 0.0), roll=0.0):

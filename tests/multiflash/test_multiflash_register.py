@@ -6,7 +6,7 @@ import pytest
 
 from server.capture import NoOverlap, Photo, read_capture
 from server.synth import MATERIALS, geometry_document, on_table, synth_handheld
-from server.synth._perspective import texel_to_plane
+from server.material.geometry import texel_to_plane
 from server.multiflash._register import observe, place, registration_report
 
 SAMPLE = 96

@@ -13,7 +13,8 @@ from server.capture import focal_px, load_photo, read_geometry
 from server.material import SVBRDF, PointLight, render
 from server.synth import (MATERIALS, Degradations, HandheldCapture, geometry_document, handheld_heldout,
                           synth_handheld, write_handheld)
-from server.synth._perspective import MapPyramid, render_perspective, texel_points
+from server.material.geometry import texel_points
+from server.synth._perspective import MapPyramid, render_perspective
 from server.synth.handheld import (DISTANCE_RANGE_M, OTHER_ANGLE_DEG, REFERENCE_ANGLE_DEG, look_at,
                                    plane_homography)
 
