@@ -167,6 +167,19 @@ def refine_to_image(target, photo, mapping, shape, *, mask=None):
     return candidate, moved
 
 
+def _reduced(image, mask, side):
+    """An image and its mask reduced to at most ``side`` on the long side, and the matrix from its pixels to theirs."""
+    rows, cols = image.shape[:2]
+    factor = min(1.0, side / max(rows, cols))
+    if factor == 1.0:
+        return image, mask, np.eye(3)
+    size = (max(1, round(cols * factor)), max(1, round(rows * factor)))
+    sx, sy = size[0] / cols, size[1] / rows
+    to_small = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+    small_mask = cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+    return cv2.resize(np.asarray(image, np.float32), size, interpolation=cv2.INTER_AREA), small_mask, to_small
+
+
 def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shape, *, reference_mask, photo_mask):
     """A photo's ``texel_to_photo`` refined to land on the reference photo's texels, coarse to fine (:data:`ECC_SIDES`).
 
@@ -180,8 +193,12 @@ def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shap
     moved_px : float
         Largest move of the grid's corners, in texels of the full grid.
     """
-    mapping = np.asarray(photo_mapping, np.float64)
-    start = mapping
+    start = np.asarray(photo_mapping, np.float64)
+    # the grids are at most max(ECC_SIDES) on a side: photos reduced to twice that once, not at every warp
+    reference, reference_mask, to_reference = _reduced(reference, reference_mask, 2 * max(ECC_SIDES))
+    photo, photo_mask, to_photo = _reduced(photo, photo_mask, 2 * max(ECC_SIDES))
+    reference_mapping = to_reference @ np.asarray(reference_mapping, np.float64)
+    mapping = to_photo @ start
     for side in ECC_SIDES:
         small, to_small = _grid_scale(shape, side)
         from_small = np.linalg.inv(to_small)
@@ -189,6 +206,7 @@ def refine_to_reference(reference, photo, reference_mapping, photo_mapping, shap
         mask = (warp_to_grid(reference_mask.astype(np.float32), reference_mapping @ from_small, small) > 0.99) \
             & (warp_to_grid(photo_mask.astype(np.float32), mapping @ from_small, small) > 0.99)
         mapping, _ = refine_to_image(target, photo, mapping, shape, mask=mask)
+    mapping = np.linalg.inv(to_photo) @ mapping
     corners = np.float64([[0, 0], [shape[1] - 1, 0], [shape[1] - 1, shape[0] - 1], [0, shape[0] - 1]]).reshape(-1, 1, 2)
     moved = float(np.abs(cv2.perspectiveTransform(corners, np.linalg.inv(start) @ mapping) - corners).max())
     if not np.isfinite(moved) or moved > _TRUST_PX * max(shape):
