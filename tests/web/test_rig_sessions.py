@@ -180,6 +180,7 @@ def test_a_zipped_folder_is_accepted_and_queued(app, archive):
 # ---------------------------------------------------------------- a real server: the job, its events, its result
 
 TOKEN = secrets.token_urlsafe(24)
+"""A random token; passed as ``--token=TOKEN``, since one that starts with "-" would read as an option."""
 
 
 @pytest.fixture(scope="module")
@@ -247,7 +248,7 @@ def test_upload_command(rig_server, session_folder, tmp_path, capsys, monkeypatc
     raise the limit."""
     monkeypatch.setattr("server.fourier.session.DEFAULT_UPLOAD_LIMIT", 1000)
     out = tmp_path / "result.zip"
-    assert cli.main(["rig", "upload", str(session_folder), "--server", rig_server.url + "/", "--token", TOKEN,
+    assert cli.main(["rig", "upload", str(session_folder), "--server", rig_server.url + "/", f"--token={TOKEN}",
                      "-o", str(out), "--options", json.dumps(SOLVE)]) == 0
     printed = capsys.readouterr()
     assert "succeeded" in printed.out and "fourier:" in printed.err and "100%" in printed.err
@@ -270,7 +271,7 @@ def test_upload_command_errors_are_one_line(rig_server, session_folder, tmp_path
     manifest = json.loads((session_folder / "session.json").read_text())
     (saturated / "session.json").write_text(json.dumps({**manifest, "white_level": 2000}))
     cases = [
-        ([str(saturated), "--server", rig_server.url, "--token", TOKEN], "422 saturated"),
+        ([str(saturated), "--server", rig_server.url, f"--token={TOKEN}"], "422 saturated"),
         ([str(session_folder), "--server", rig_server.url, "--token", "x" * 24], "401 unauthorized"),
         ([str(session_folder), "--server", f"http://127.0.0.1:{_free_port()}"], "cannot reach"),
         ([str(tmp_path / "nowhere"), "--server", rig_server.url], "does not exist"),
