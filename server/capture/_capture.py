@@ -160,7 +160,8 @@ def _as_photo(source, colorspace, role, max_pixels):
         return source
     if source is None:
         raise ValueError(f"the {role} photo is missing")
-    name = str(source) if isinstance(source, (str, Path)) else role
+    # a file keeps load_photo's name for it, its base name: no directory reaches a message or a manifest
+    name = None if isinstance(source, (str, Path)) else role
     limit = {} if max_pixels is None else {"max_pixels": max_pixels}
     return load_photo(source, colorspace=colorspace, name=name, **limit)
 

@@ -113,7 +113,7 @@ class Jobs:
         return "redis" if self.settings.redis_url else "sqlite"
 
     def submit(self, *, flash, noflash=None, geometry=None, method=None, options=None, colorspace="srgb",
-               focal_35mm=None):
+               focal_35mm=None, client=None):
         """Check a photo capture and queue its reconstruction.
 
         Parameters
@@ -135,6 +135,8 @@ class Jobs:
             Encoding of the files.
         focal_35mm : float, optional
             35 mm-equivalent focal length overriding EXIF.
+        client : str, optional
+            Who submits it, kept in the record (:meth:`active`).
 
         Returns
         -------
@@ -150,10 +152,9 @@ class Jobs:
             A photo that cannot be used (``.field`` names which, where known).
         """
         return submit.submit_photos(self, flash=flash, noflash=noflash, geometry=geometry, method=method,
-                                    options=options,
-                                    colorspace=colorspace, focal_35mm=focal_35mm)
+                                    options=options, colorspace=colorspace, focal_35mm=focal_35mm, client=client)
 
-    def submit_session(self, archive, *, options=None):
+    def submit_session(self, archive, *, options=None, client=None):
         """Check a zipped rig session and queue its solve (method ``fourier``).
 
         Parameters
@@ -163,6 +164,8 @@ class Jobs:
             one; :func:`server.fourier.session.unpack_session`).
         options : dict, optional
             The ``fourier`` method's options (JSON values), checked against its schema.
+        client : str, optional
+            Who submits it, kept in the record (:meth:`active`).
 
         Returns
         -------
@@ -177,7 +180,7 @@ class Jobs:
             An unsafe archive or an unusable session (``.code`` says which);
             nothing is left in the data directory.
         """
-        return submit.submit_session(self, archive, options=options)
+        return submit.submit_session(self, archive, options=options, client=client)
 
     def check_photo(self, data, *, role="flash", method=None, colorspace="srgb"):
         """Check one photo as :meth:`submit` would, without submitting (:func:`server.jobs.submit.check_upload`).
@@ -199,6 +202,11 @@ class Jobs:
         if not isinstance(job_id, str) or not ID_PATTERN.fullmatch(job_id):
             return None
         return self.store.get(job_id)
+
+    def active(self, client):
+        """The queued and running jobs' records that ``client`` submitted (oldest first)."""
+        return [record for record in self.store.records(states=("queued", "running"))
+                if record.get("client") == client]
 
     def delete(self, job_id):
         """Delete a job, its inputs and its results; a running job stops at its next report.

@@ -36,14 +36,15 @@ FINAL_STATES = ("succeeded", "failed")
 FIELDS = (
     "id", "state", "method", "options", "inputs", "created_at", "updated_at", "started_at", "finished_at",
     "stage", "progress", "iteration", "detail", "warnings", "timings", "error", "files", "attempt", "worker",
-    "heartbeat_at", "version", "expected_end_at",
+    "heartbeat_at", "version", "expected_end_at", "client",
 )
 """Keys of a job record. Times are UNIX seconds (float); ``progress`` is in [0, 1] and never decreases
 over the job's life (a requeued attempt keeps it); ``expected_end_at`` is the running job's estimated end
-(:func:`server.jobs.run.eta_s`)."""
+(:func:`server.jobs.run.eta_s`); ``client`` is who submitted it, as the web layer tells clients apart
+(:mod:`server.web.quotas`), or None."""
 
 
-def new_record(job_id, *, method, options, inputs, warnings, now=None):
+def new_record(job_id, *, method, options, inputs, warnings, client=None, now=None):
     """A fresh ``queued`` record.
 
     Parameters
@@ -58,6 +59,8 @@ def new_record(job_id, *, method, options, inputs, warnings, now=None):
         Description of the uploaded photos (role -> {"size", "format", "bytes"}).
     warnings : list of dict
         Input-check warnings found at upload.
+    client : str, optional
+        Who submitted it (the per-client job limit counts records by this).
     now : float, optional
         Creation time (UNIX seconds); default the current time.
     """
@@ -68,6 +71,7 @@ def new_record(job_id, *, method, options, inputs, warnings, now=None):
         "stage": "queued", "progress": 0.0, "iteration": None, "detail": None,
         "warnings": list(warnings), "timings": {}, "error": None, "files": [],
         "attempt": 1, "worker": None, "heartbeat_at": None, "version": 1, "expected_end_at": None,
+        "client": client,
     }
 
 

@@ -109,7 +109,7 @@ def _options(spec, options):
 
 
 def submit_photos(jobs, *, flash, noflash=None, geometry=None, method=None, options=None, colorspace="srgb",
-                  focal_35mm=None):
+                  focal_35mm=None, client=None):
     """Check a photo capture and queue its reconstruction (:meth:`server.jobs.Jobs.submit`).
 
     ``flash`` is the list of flash photo files in the order taken (one
@@ -165,13 +165,13 @@ def submit_photos(jobs, *, flash, noflash=None, geometry=None, method=None, opti
         (folder / GEOMETRY_FILE).write_text(json.dumps(document, indent=1))
         inputs["geometry"] = {"file": GEOMETRY_FILE, "photos": len(capture.geometry.photos),
                               "rectified": capture.geometry.rectified}
-    record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
+    record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings, client=client)
     jobs.store.create(record)
     jobs.tasks.run_job(job_id, 1)
     return record
 
 
-def submit_session(jobs, archive, *, method="fourier", options=None):
+def submit_session(jobs, archive, *, method="fourier", options=None, client=None):
     """Check a zipped rig session and queue its solve (:meth:`server.jobs.Jobs.submit_session`)."""
     spec = _method(method, "session")
     if not archive:
@@ -190,7 +190,8 @@ def submit_session(jobs, archive, *, method="fourier", options=None):
         meas = session.measurements
         inputs = {"session": {"bytes": len(archive), **unpacked, "texels": list(meas.shape),
                               "frequencies": len(meas.frequencies)}}
-        record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings)
+        record = new_record(job_id, method=spec.name, options=options, inputs=inputs, warnings=warnings,
+                            client=client)
         jobs.store.create(record)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)

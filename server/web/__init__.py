@@ -10,9 +10,10 @@ certificate); for production behind a reverse proxy:
 ``waitress-serve --threads 32 --call server.web:create_app`` with the
 configuration in ``SVBRDF_*`` variables (:mod:`server.web.config`). One
 blueprint per resource: :mod:`.meta_api`, :mod:`.checks_api`, :mod:`.jobs_api`, :mod:`.rig_api`
-(rig-session uploads, which become jobs), :mod:`.client`;
-errors in :mod:`.errors`, token/CORS/headers in :mod:`.security`, the
-OpenAPI description in :mod:`.openapi`.
+(rig-session uploads, which become jobs), :mod:`.access` (the access
+cookie and QR code), :mod:`.client`; errors in :mod:`.errors`,
+token/CORS/headers in :mod:`.security`, per-client limits and the free-space
+check in :mod:`.quotas`, the OpenAPI description in :mod:`.openapi`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from flask import Flask
 
 from server.jobs import Jobs, Settings
 
-from . import checks_api, client, errors, jobs_api, meta_api, rig_api, security
+from . import access, checks_api, client, errors, jobs_api, meta_api, quotas, rig_api, security
 from .config import load_config
 
 __all__ = ["create_app"]
@@ -52,10 +53,12 @@ def create_app(test_config=None):
     init_jobs(app)
     errors.init_app(app)
     security.init_app(app)
+    quotas.init_app(app)
     app.register_blueprint(meta_api.bp)
     app.register_blueprint(checks_api.bp)
     app.register_blueprint(jobs_api.bp)
     app.register_blueprint(rig_api.bp)
+    app.register_blueprint(access.bp)
     app.register_blueprint(client.bp)
     return app
 

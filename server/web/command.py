@@ -6,12 +6,22 @@
 SQLite under the data directory, worker threads inside the server. With
 ``--redis-url`` the jobs go to Redis and ``svbrdf worker`` processes, on this
 or other machines sharing the data directory, run them.
+
+Listening beyond loopback (``--host 0.0.0.0``), the server needs a token:
+``API_TOKEN`` if configured, else a random one made at start
+(:func:`server.web.access.new_token`); ``--no-token`` opts out, with a
+warning. It prints the access URL, the token in its fragment
+(:mod:`server.web.access`), for this computer and for each LAN address, and
+the QR code of the LAN one, and sets ``PUBLIC_URL`` (unless configured) to
+that LAN address for the desktop page's QR code. On loopback only, nothing
+changes: no token unless one is configured.
 """
 
 from __future__ import annotations
 
 import logging
 import signal
+import sys
 from pathlib import Path
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -48,6 +58,9 @@ def register(subparsers):
     p.add_argument("--redis-url", help="Redis URL: queue jobs in Redis for `svbrdf worker` processes")
     p.add_argument("--workers", type=_positive_int,
                    help="worker threads in this process (default 1; ignored with --redis-url)")
+    p.add_argument("--no-token", action="store_true",
+                   help="beyond loopback, serve without the access token the server otherwise makes at start "
+                        "(anyone on the network can then use it)")
     p.set_defaults(run=_serve)
 
     p = subparsers.add_parser(
@@ -81,9 +94,10 @@ def _serve(args):
     app = create_app(_overrides(args))
     jobs = app.extensions["svbrdf.jobs"]
     try:
+        _set_token(app.config, args)
         server, port, fingerprint = _make_server(app, args)
         scheme = "https" if args.https else "http"
-        _banner(app, jobs, args.host, port, scheme, fingerprint)
+        _banner(app, jobs, args.host, port, scheme, fingerprint, no_token=args.no_token)
         _interrupt_on_sigterm()
         try:
             server.run() if hasattr(server, "run") else server.serve_forever()
@@ -93,6 +107,18 @@ def _serve(args):
             server.close() if hasattr(server, "close") else server.server_close()
     finally:
         jobs.close()
+
+
+def _set_token(config, args):
+    """The token policy of the module docstring, applied to the app's ``config``."""
+    from .access import is_loopback, new_token
+
+    if args.no_token:
+        if config["API_TOKEN"]:
+            raise ValueError("--no-token conflicts with the configured API_TOKEN (SVBRDF_API_TOKEN or the "
+                             "instance config.py): drop one of them")
+    elif not config["API_TOKEN"] and not is_loopback(args.host):
+        config["API_TOKEN"] = new_token()
 
 
 def _make_server(app, args):
@@ -117,27 +143,52 @@ def _waitress_body_limit(max_content_length):
     return max(2 * max_content_length, max_content_length + 16 * 2**20)
 
 
-def _banner(app, jobs, host, port, scheme, fingerprint):
+def _banner(app, jobs, host, port, scheme, fingerprint, *, no_token=False):
+    from .access import access_url, is_loopback
     from .tls import lan_addresses
 
     settings = jobs.settings
+    token = app.config["API_TOKEN"]
     queue = (f"Redis queue at {settings.redis_url} (run `svbrdf worker`)" if settings.redis_url
              else f"embedded SQLite queue, {settings.workers} worker thread(s)")
-    shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
-    lines = [f"svbrdf serve: listening on {scheme}://{shown}:{port}/ ({queue}; data in {settings.data_dir})"]
-    if host in ("0.0.0.0", "::", ""):
-        for address in lan_addresses():
-            lines.append(f"  open on a phone on the same network: {scheme}://{address}:{port}/")
-        if scheme == "http":
-            lines.append("  (phones allow the camera only over HTTPS: add --https, or use the photo-upload "
-                         "fallback)")
-    elif host.startswith("127.") or host == "localhost":
+    wildcard = host in ("0.0.0.0", "::", "")
+    shown = "127.0.0.1" if wildcard else f"[{host}]" if ":" in host else host
+    local = f"{scheme}://{shown}:{port}/"
+    lines = [f"svbrdf serve: listening on {local} ({queue}; data in {settings.data_dir})"]
+    lan = [f"{scheme}://{address}:{port}/" for address in lan_addresses()] if wildcard else \
+        [] if is_loopback(host) else [local]
+    if token:
+        lines.append("  access token required: open the server from one of these addresses, which carry it")
+        lines.append(f"  on this computer: {access_url(local, token)}")
+    for url in lan:
+        lines.append(f"  on a phone on the same network: {access_url(url, token)}")
+    if is_loopback(host):
         lines.append("  only this computer can reach it; use --host 0.0.0.0 --https to open it on a phone")
+    elif scheme == "http":
+        lines.append("  (phones allow the camera only over HTTPS: add --https, or use the photo-upload fallback)")
+    if no_token:
+        lines.append("  WARNING: --no-token: anyone who can reach this address can upload photos, run jobs "
+                     "and download every capture")
+    if lan:
+        app.config["PUBLIC_URL"] = app.config["PUBLIC_URL"] or lan[0]
+        lines += _qr_lines(access_url(app.config["PUBLIC_URL"], token))
     if fingerprint:
         lines.append(f"  self-signed certificate, SHA-256 {fingerprint}: accept it once in the browser")
-    lines.append(f"  API: {scheme}://{shown}:{port}/api/v1/ (OpenAPI: /api/v1/openapi.json)"
-                 + ("; token required" if app.config["API_TOKEN"] else ""))
+    lines.append(f"  API: {local}api/v1/ (OpenAPI: /api/v1/openapi.json)"
+                 + ("; token required: 'Authorization: Bearer <token>'" if token else ""))
     print("\n".join(lines), flush=True)
+
+
+def _qr_lines(url):
+    """The banner's QR code of ``url``, or a note where the terminal cannot show its block characters."""
+    from .access import terminal_qr
+
+    qr = terminal_qr(url)
+    try:
+        qr.encode(sys.stdout.encoding or "ascii")
+    except (UnicodeEncodeError, LookupError):
+        return ["  (this terminal cannot show the QR code; the desktop page shows it)"]
+    return [f"  or scan this QR code of {url} with the phone's camera:", *qr.rstrip("\n").split("\n")]
 
 
 def _worker(args):

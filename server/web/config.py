@@ -12,7 +12,13 @@ MAX_CONTENT_LENGTH   64 MiB                  largest request body (413 above)
 MAX_PIXELS           40 000 000              largest photo, width x height (decompression bombs)
 MAX_SESSION_BYTES    4 x MAX_CONTENT_LENGTH  largest unpacked rig session (zip bombs; 413 above)
 MAX_SESSION_TEXELS   262 144 (512 x 512)     largest texel grid of a rig session (413 above)
-API_TOKEN            None                    if set, REST calls need ``Authorization: Bearer``
+API_TOKEN            None                    if set, REST calls need it (:mod:`server.web.security`);
+                                             ``svbrdf serve`` beyond loopback makes one
+PUBLIC_URL           None                    the address phones open (the access QR code); None:
+                                             the request's own; ``svbrdf serve`` sets the LAN one
+MAX_ACTIVE_JOBS      4                       queued or running jobs per client (429 above)
+UPLOAD_BYTES_HOUR    2 GiB                   request bodies per client in any hour (429 above)
+MIN_FREE_BYTES       1 GiB                   free disk space under DATA_DIR an upload needs (507)
 CORS_ORIGINS         ``[]``                  origins allowed to call the API (``["*"]``: any)
 JOB_TTL_S            259 200 (3 days)        jobs older than this are deleted
 HEARTBEAT_S          5                       seconds between a running job's heartbeats
@@ -53,6 +59,10 @@ DEFAULTS = {
     "MAX_SESSION_BYTES": None,
     "MAX_SESSION_TEXELS": 512 * 512,
     "API_TOKEN": None,
+    "PUBLIC_URL": None,
+    "MAX_ACTIVE_JOBS": 4,
+    "UPLOAD_BYTES_HOUR": 2 * 2**30,
+    "MIN_FREE_BYTES": 2**30,
     "CORS_ORIGINS": [],
     "JOB_TTL_S": 3 * 24 * 3600,
     "HEARTBEAT_S": 5.0,
@@ -103,9 +113,16 @@ def load_config(config, *, instance_path, overrides=None):
     token = config["API_TOKEN"]
     if token is not None and (not isinstance(token, str) or len(token) < 16):
         raise ValueError("API_TOKEN must be a string of at least 16 characters (or unset)")
+    public = config["PUBLIC_URL"]
+    if public is not None and not (isinstance(public, str) and public.startswith(("http://", "https://"))):
+        raise ValueError(f"PUBLIC_URL must be an http:// or https:// address (or unset), got {public!r}")
     if config["MAX_SESSION_BYTES"] is None and isinstance(config["MAX_CONTENT_LENGTH"], int):
         config["MAX_SESSION_BYTES"] = 4 * config["MAX_CONTENT_LENGTH"]
-    for key in ("MAX_CONTENT_LENGTH", "SERVER_THREADS", "MAX_SESSION_BYTES", "MAX_SESSION_TEXELS"):
+    for key in ("MAX_CONTENT_LENGTH", "SERVER_THREADS", "MAX_SESSION_BYTES", "MAX_SESSION_TEXELS",
+                "MAX_ACTIVE_JOBS", "UPLOAD_BYTES_HOUR"):
         if not isinstance(config[key], int) or config[key] < 1:
             raise ValueError(f"{key} must be a positive int, got {config[key]!r}")
+    if not isinstance(config["MIN_FREE_BYTES"], int) or config["MIN_FREE_BYTES"] < 0:
+        raise ValueError(f"MIN_FREE_BYTES must be a whole number of bytes (0: no check), got "
+                         f"{config['MIN_FREE_BYTES']!r}")
     return config

@@ -34,6 +34,7 @@ from server.jobs import FINAL_STATES, TEXTURE_MAPS, eta_s, stage_label
 from server.methods import METHODS
 
 from .errors import api_error
+from .quotas import client_key
 
 bp = Blueprint("jobs", __name__, url_prefix="/api/v1/jobs")
 
@@ -220,7 +221,8 @@ def create_job():
         geometry = request.form["geometry"].encode()
     record = _jobs().submit(flash=_form_photos("flash"), noflash=_form_photo("noflash"), geometry=geometry,
                             method=request.form.get("method") or None, options=options,
-                            colorspace=request.form.get("colorspace") or "srgb", focal_35mm=focal)
+                            colorspace=request.form.get("colorspace") or "srgb", focal_35mm=focal,
+                            client=client_key())
     view = job_view(record)
     return view, 202, {"Location": view["links"]["self"]}
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from flask import Blueprint, current_app, request
 
 from .jobs_api import job_view, parse_form
+from .quotas import client_key
 
 bp = Blueprint("rig", __name__, url_prefix="/api/v1/rig-sessions")
 
@@ -26,6 +27,6 @@ def create_rig_session():
                                        "session folder)")
     upload = request.files.get("session")
     record = current_app.extensions["svbrdf.jobs"].submit_session(upload.read() if upload else None,
-                                                                   options=options)
+                                                                   options=options, client=client_key())
     view = job_view(record)
     return view, 202, {"Location": view["links"]["self"]}

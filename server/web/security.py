@@ -2,9 +2,12 @@
 
 - **Token.** With ``API_TOKEN`` set, every ``/api/v1/`` call except the
   health check and the OpenAPI document needs ``Authorization: Bearer
-  <token>``; ``?access_token=<token>`` is accepted too (RFC 6750 section 2.3)
-  for what a browser cannot give headers to: an ``EventSource`` stream, an
-  ``<img>`` or a download link. Wrong or missing: 401 with ``WWW-Authenticate``.
+  <token>``; ``?access_token=<token>`` is accepted too (RFC 6750 section 2.3),
+  and so is the :data:`ACCESS_COOKIE` that ``POST /api/v1/access``
+  (:mod:`.access`) sets, for what a browser cannot give headers to: an
+  ``EventSource`` stream, an ``<img>`` or a download link. The first of
+  header, query and cookie that is present decides. Wrong or missing: 401
+  with ``WWW-Authenticate``.
 - **CORS.** A request whose ``Origin`` is in ``CORS_ORIGINS`` (or any origin
   with ``"*"``) gets ``Access-Control-Allow-*`` headers; preflight ``OPTIONS``
   requests need no token.
@@ -24,16 +27,21 @@ from .errors import error_response
 PUBLIC_ENDPOINTS = {"meta.health", "meta.openapi"}
 """API endpoints open without the token."""
 
+ACCESS_COOKIE = "svbrdf_access"
+"""The cookie that carries the token for the browser (``HttpOnly``, ``SameSite=Strict``, path ``/api/``)."""
+
 CLIENT_CSP = ("default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob: mediastream:; "
               "connect-src 'self'; style-src 'self'; script-src 'self'; object-src 'none'; base-uri 'none'; "
               "frame-ancestors 'none'")
 
 
 def _presented_token():
+    """The token the request presents: the ``Bearer`` header, else ``access_token``, else the cookie; or None."""
     header = request.headers.get("Authorization", "")
     if header[:7].lower() == "bearer ":
         return header[7:].strip()
-    return request.args.get("access_token")
+    query = request.args.get("access_token")
+    return query if query is not None else request.cookies.get(ACCESS_COOKIE)
 
 
 def check_token():

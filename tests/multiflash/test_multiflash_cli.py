@@ -26,7 +26,10 @@ def test_a_folder_of_flash_photos_to_maps_coverage_and_report(shots, tmp_path, c
     for name in ("diffuse.png", "normal.png", "roughness.png", "specular.png", "material.glb", "confidence.png",
                  "coverage.png", "photo_share.png", "svbrdf.json"):
         assert (out / name).is_file(), name
-    manifest = json.loads((out / "svbrdf.json").read_text())
+    text = (out / "svbrdf.json").read_text()
+    manifest = json.loads(text)
+    assert str(shots) not in text and str(tmp_path) not in text           # file names only, no folders
+    assert [p["name"] for p in manifest["capture"]["flash"]] == ["00.jpg", "01.jpg", "02.jpg"]
     registration = manifest["method"]["registration"]
     assert [p["name"] for p in registration["photos"]] == ["00.jpg", "01.jpg", "02.jpg"]
     assert all(0 <= p["viewing_angle_deg"] < 50 for p in registration["photos"])

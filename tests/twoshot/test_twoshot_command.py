@@ -34,7 +34,12 @@ def test_cli_writes_the_result_folder(pair_folder, tmp_path, capsys):
         assert (out / name).is_file(), name
     maps = read_maps(out)
     assert maps.shape == (384, 512)                          # the photo's size, though fitted at 192 x 256
-    manifest = json.loads((out / "svbrdf.json").read_text())
+    text = (out / "svbrdf.json").read_text()
+    manifest = json.loads(text)
+    # file names only: neither the input's folder nor the result's reaches the manifest
+    assert str(pair_folder) not in text and str(tmp_path) not in text
+    assert [p["name"] for p in manifest["capture"]["flash"]] == ["flash.jpg"]
+    assert manifest["capture"]["guide"]["name"] == "noflash.jpg"
     method = manifest["method"]
     assert method["name"] == "twoshot" and method["tiling"]["working_shape"] == [192, 256]
     assert "final_fit_s" in manifest["timings"] and "confidence" in manifest["extras"]
