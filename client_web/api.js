@@ -1,5 +1,12 @@
 // The REST API of the server (same origin, /api/v1/): the same calls an app would make.
 // Errors are {error: {code, message}}; ApiError carries them to the page.
+//
+// Access: a server that needs a token is opened from its access URL, https://host:port/#token=...
+// (the fragment never reaches the server, its logs or a Referer). This module takes the token from the
+// fragment, removes it from the address bar, keeps it for the tab (sessionStorage) and sends it as
+// "Authorization: Bearer" on every call. It also trades it once (POST /access) for an HttpOnly cookie
+// scoped to /api/, which is what images, the event stream and download links then carry: withToken adds
+// ?access_token= to their URLs only while that cookie is not in place.
 
 const BASE = "/api/v1";
 const TOKEN_KEY = "svbrdf.token";
@@ -13,29 +20,62 @@ export class ApiError extends Error {
   }
 }
 
+let memoryToken = "";
+let cookieGranted = false;
+
 export function token() {
-  try { return localStorage.getItem(TOKEN_KEY) || ""; } catch { return ""; }
+  try { return sessionStorage.getItem(TOKEN_KEY) || memoryToken; } catch { return memoryToken; }
 }
 
 export function setToken(value) {
-  try { localStorage.setItem(TOKEN_KEY, value); } catch { /* private mode: keep for this page only */ }
   memoryToken = value;
+  try {
+    if (value) sessionStorage.setItem(TOKEN_KEY, value); else sessionStorage.removeItem(TOKEN_KEY);
+  } catch { /* storage blocked: keep it for this page only */ }
+  cookieGranted = false;
+  accessReady = value ? grantAccess() : Promise.resolve();
 }
 
-let memoryToken = "";
-
-function currentToken() { return token() || memoryToken; }
-
 function headers() {
-  const t = currentToken();
+  const t = token();
   return t ? { Authorization: `Bearer ${t}` } : {};
 }
 
-// Add the token to a URL for what cannot send headers (<img>, EventSource, download links).
+// POST /access: the server sets its access cookie for the token. A token it refuses is forgotten, so the
+// page's next call gets the 401 that shows how to open the page properly.
+async function grantAccess() {
+  try {
+    const response = await fetch(`${BASE}/access`, { method: "POST", headers: headers() });
+    if (response.status === 401) setToken("");
+    else cookieGranted = response.ok;
+  } catch { /* offline: the calls themselves will say so */ }
+}
+
+let accessReady = Promise.resolve();
+const fromUrl = location.hash.match(/^#token=([^&]+)/);
+if (fromUrl) {
+  history.replaceState(null, "", location.pathname + location.search);
+  setToken(decodeURIComponent(fromUrl[1]));
+} else if (token()) {
+  setToken(token());
+}
+
+// Add the token to a URL for what cannot send headers (<img>, EventSource, download links), unless the
+// access cookie carries it.
 export function withToken(url) {
-  const t = currentToken();
-  if (!t) return url;
+  const t = token();
+  if (!t || cookieGranted) return url;
   return url + (url.includes("?") ? "&" : "?") + "access_token=" + encodeURIComponent(t);
+}
+
+// The QR code of this server's access URL (for a phone to scan), as an object URL; null when the
+// server needs no token or will not draw it.
+export async function accessQrCode() {
+  if (!token()) return null;
+  try {
+    const response = await fetch(`${BASE}/access/qr.svg`, { headers: headers() });
+    return response.ok ? URL.createObjectURL(await response.blob()) : null;
+  } catch { return null; }
 }
 
 async function asError(response) {
@@ -47,6 +87,7 @@ async function asError(response) {
 }
 
 export async function getJSON(path) {
+  await accessReady;
   let response;
   try {
     response = await fetch(BASE + path, { headers: headers(), cache: "no-store" });
