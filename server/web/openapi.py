@@ -231,6 +231,10 @@ def _paths(max_bytes, session_bytes, session_texels):
     unknown_job = _error("No job with this id (deleted, expired, or a wrong link).")
     unauthorized = _error("The API token is missing or wrong (only when the server has one).")
     not_finished = _error("The job has not succeeded (still queued or running, or failed).")
+    too_many = _error("A per-client limit: `too_many_jobs` (MAX_ACTIVE_JOBS queued or running) or "
+                      "`upload_quota` (UPLOAD_BYTES_HOUR sent in the last hour); see `Retry-After`.")
+    too_many["headers"] = {"Retry-After": {"schema": {"type": "integer"}, "description": "Seconds to wait."}}
+    no_space = _error("`insufficient_storage`: the server's disk has less free space than MIN_FREE_BYTES.")
     return {
         "/api/v1/": {"get": {
             "operationId": "index", "summary": "Version and entry points", "tags": ["service"],
@@ -293,7 +297,7 @@ def _paths(max_bytes, session_bytes, session_texels):
                               "400": _error("No photo, an unknown role, method or field, or a `reference` "
                                             "that cannot be decoded (`bad_reference`)."),
                               "401": unauthorized, "413": _error("Upload too large."),
-                              "415": _error("Not multipart.")}}},
+                              "415": _error("Not multipart."), "429": too_many}}},
         "/api/v1/jobs": {"post": {
             "operationId": "createJob", "summary": "Upload a capture and start its reconstruction",
             "tags": ["jobs"],
@@ -333,6 +337,7 @@ def _paths(max_bytes, session_bytes, session_texels):
                 "415": _error("Not multipart, or a photo that is not a JPEG, PNG or HEIC."),
                 "422": _error("A photo that cannot be used: damaged, too small, too dark, blown out, "
                               "blurred, or a pair that does not match."),
+                "429": too_many, "507": no_space,
             }}},
         "/api/v1/rig-sessions": {"post": {
             "operationId": "createRigSession", "summary": "Upload a monitor-rig session and start its solve",
@@ -365,7 +370,23 @@ def _paths(max_bytes, session_bytes, session_texels):
                 "415": _error("Not multipart, or a session that is not a zip archive."),
                 "422": _error("An unsafe archive or a session that cannot be solved: no manifest, missing "
                               "photos or frequencies, unusable calibration, saturated."),
+                "429": too_many, "507": no_space,
             }}},
+        "/api/v1/access": {"post": {
+            "operationId": "grantAccess", "summary": "Trade the token for the access cookie (browsers)",
+            "tags": ["service"],
+            "description": "Sets the `svbrdf_access` cookie (HttpOnly, SameSite=Strict, path /api/, Secure "
+                           "over HTTPS) to the token this request presents, so that images, event streams "
+                           "and download links need no token in their URLs.",
+            "responses": {"204": {"description": "The cookie is set (where the server has a token)."},
+                          "401": unauthorized}}},
+        "/api/v1/access/qr.svg": {"get": {
+            "operationId": "accessQrCode", "summary": "QR code of the access URL, for a phone to scan",
+            "tags": ["service"],
+            "description": "The server's address for phones (PUBLIC_URL, or this request's origin) with the "
+                           "token in its fragment (`#token=...`), as an SVG QR code.",
+            "responses": {"200": {"description": "The QR code.", "content": {"image/svg+xml": {"schema": {
+                "type": "string"}}}}, "401": unauthorized}}},
         "/api/v1/jobs/{job_id}": {
             "parameters": [_JOB_ID, _TOKEN_QUERY],
             "get": {"operationId": "getJob", "summary": "State, stage, progress, warnings, timings, links",
