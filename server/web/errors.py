@@ -17,6 +17,8 @@ image_too_large, too_many_texels               a photo or texel grid over its li
 other ``RigDataError``                 422     unsafe paths, no manifest, missing photos or
                                                frequencies, calibration, saturation, ...
 request body over MAX_CONTENT_LENGTH   413     ``upload_too_large``
+a per-client limit (:mod:`.quotas`)    429     ``too_many_jobs``, ``upload_quota`` (``Retry-After``)
+too little free disk (:mod:`.quotas`)  507     ``insufficient_storage``
 :func:`api_error`                      any     as given
 other HTTP errors                      any     ``not_found``, ``method_not_allowed``, ...
 unexpected exception                   500     ``internal_error`` (logged, no details leaked)
