@@ -1,7 +1,7 @@
 """The access URL: the server's address with its token in the fragment, as text and as a QR code.
 
 A server that needs a token (:mod:`.security`) is opened from one URL that
-carries it, ``https://192.168.1.5:8443/#token=<token>``. The fragment never
+carries it, ``https://192.168.1.5:8000/#token=<token>``. The fragment never
 leaves the browser: it is in no request line, server log or ``Referer``.
 The web client reads it, removes it from the address bar, keeps it for the
 tab (``sessionStorage``), sends it as ``Authorization: Bearer`` and trades it
@@ -63,8 +63,8 @@ def access_url(base_url, token):
 
     Examples
     --------
-    >>> access_url("https://192.168.1.5:8443/", "abc")
-    'https://192.168.1.5:8443/#token=abc'
+    >>> access_url("https://192.168.1.5:8000/", "abc")
+    'https://192.168.1.5:8000/#token=abc'
     """
     return f"{base_url}#token={token}" if token else base_url
 

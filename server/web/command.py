@@ -97,7 +97,10 @@ def _serve(args):
         _set_token(app.config, args)
         server, port, fingerprint = _make_server(app, args)
         scheme = "https" if args.https else "http"
-        _banner(app, jobs, args.host, port, scheme, fingerprint, no_token=args.no_token)
+        local, lan = _addresses(args.host, port, scheme)
+        if lan and not app.config["PUBLIC_URL"]:
+            app.config["PUBLIC_URL"] = lan[0]
+        _banner(app, jobs, args.host, local, lan, fingerprint, no_token=args.no_token)
         _interrupt_on_sigterm()
         try:
             server.run() if hasattr(server, "run") else server.serve_forever()
@@ -143,20 +146,27 @@ def _waitress_body_limit(max_content_length):
     return max(2 * max_content_length, max_content_length + 16 * 2**20)
 
 
-def _banner(app, jobs, host, port, scheme, fingerprint, *, no_token=False):
-    from .access import access_url, is_loopback
+def _addresses(host, port, scheme):
+    """The server's URL on this computer, and those for other devices (one per LAN address)."""
+    from .access import is_loopback
     from .tls import lan_addresses
+
+    wildcard = host in ("0.0.0.0", "::", "")
+    shown = "127.0.0.1" if wildcard else f"[{host}]" if ":" in host else host
+    local = f"{scheme}://{shown}:{port}/"
+    if wildcard:
+        return local, [f"{scheme}://{address}:{port}/" for address in lan_addresses()]
+    return local, [] if is_loopback(host) else [local]
+
+
+def _banner(app, jobs, host, local, lan, fingerprint, *, no_token=False):
+    from .access import access_url, is_loopback
 
     settings = jobs.settings
     token = app.config["API_TOKEN"]
     queue = (f"Redis queue at {settings.redis_url} (run `svbrdf worker`)" if settings.redis_url
              else f"embedded SQLite queue, {settings.workers} worker thread(s)")
-    wildcard = host in ("0.0.0.0", "::", "")
-    shown = "127.0.0.1" if wildcard else f"[{host}]" if ":" in host else host
-    local = f"{scheme}://{shown}:{port}/"
     lines = [f"svbrdf serve: listening on {local} ({queue}; data in {settings.data_dir})"]
-    lan = [f"{scheme}://{address}:{port}/" for address in lan_addresses()] if wildcard else \
-        [] if is_loopback(host) else [local]
     if token:
         lines.append("  access token required: open the server from one of these addresses, which carry it")
         lines.append(f"  on this computer: {access_url(local, token)}")
@@ -164,13 +174,12 @@ def _banner(app, jobs, host, port, scheme, fingerprint, *, no_token=False):
         lines.append(f"  on a phone on the same network: {access_url(url, token)}")
     if is_loopback(host):
         lines.append("  only this computer can reach it; use --host 0.0.0.0 --https to open it on a phone")
-    elif scheme == "http":
+    elif local.startswith("http:"):
         lines.append("  (phones allow the camera only over HTTPS: add --https, or use the photo-upload fallback)")
     if no_token:
         lines.append("  WARNING: --no-token: anyone who can reach this address can upload photos, run jobs "
                      "and download every capture")
     if lan:
-        app.config["PUBLIC_URL"] = app.config["PUBLIC_URL"] or lan[0]
         lines += _qr_lines(access_url(app.config["PUBLIC_URL"], token))
     if fingerprint:
         lines.append(f"  self-signed certificate, SHA-256 {fingerprint}: accept it once in the browser")

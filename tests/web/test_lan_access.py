@@ -5,7 +5,10 @@ through 127.0.0.1), their printed banner, the API with and without the token,
 and the web client opened from the printed URL in headless Chromium.
 """
 
+import os
 import re
+import subprocess
+import sys
 import time
 
 import cv2
@@ -13,7 +16,7 @@ import numpy as np
 import pytest
 import requests
 
-from .conftest import ServerProcess, open_page
+from .conftest import LAUNCH, REPO, ServerProcess, open_page
 
 HALF_BLOCKS = {"█": (1, 1), "▀": (1, 0), "▄": (0, 1), " ": (0, 0)}
 """The terminal QR code's characters as (top, bottom) modules, 1 = light (light on a dark terminal)."""
@@ -153,3 +156,11 @@ def test_no_token_serves_everyone_and_says_so(tmp_path):
         assert requests.get(proc.url + "/api/v1/methods", timeout=30).status_code == 200
     finally:
         proc.stop()
+
+
+def test_no_token_beside_a_configured_token_is_refused(tmp_path):
+    run = subprocess.run([sys.executable, str(LAUNCH), "serve", "--host", "0.0.0.0", "--port", "0", "--no-token",
+                          "--data-dir", str(tmp_path / "data")], capture_output=True, text=True, timeout=120,
+                         cwd=REPO, env={**os.environ, "SVBRDF_API_TOKEN": "a-configured-token-of-32-chars!!",
+                                        "PYTHONPATH": str(REPO)}, check=False)
+    assert run.returncode == 2 and "--no-token conflicts with the configured API_TOKEN" in run.stderr
