@@ -62,7 +62,8 @@ def test_two_workers_share_the_jobs_and_a_killed_one_loses_none(tmp_path, redis_
     data = tmp_path / "data"
     queue = f"svbrdftest{int(time.time() * 1000)}"  # own keys in a shared Redis
     env = {"SVBRDF_QUEUE_NAME": queue}
-    web = serve(data, "--redis-url", redis_url, env=env, log_name="redis-web")
+    # six jobs from one client at once: above the per-client default of active jobs
+    web = serve(data, "--redis-url", redis_url, env={**env, "SVBRDF_MAX_ACTIVE_JOBS": "6"}, log_name="redis-web")
     workers = [ServerProcess(["worker", "--data-dir", str(data), "--redis-url", redis_url], data_dir=data,
                              env=env, log_name=f"redis-worker-{i}").start(wait_for="svbrdf worker: consuming")
                for i in range(2)]

@@ -164,3 +164,17 @@ def test_no_token_beside_a_configured_token_is_refused(tmp_path):
                          cwd=REPO, env={**os.environ, "SVBRDF_API_TOKEN": "a-configured-token-of-32-chars!!",
                                         "PYTHONPATH": str(REPO)}, check=False)
     assert run.returncode == 2 and "--no-token conflicts with the configured API_TOKEN" in run.stderr
+
+
+def test_over_https_the_access_cookie_is_secure(tmp_path):
+    proc = lan_serve(tmp_path / "data", "--https")
+    try:
+        token = printed_url(proc.banner, "on this computer").split("#token=", 1)[1]
+        cert = str(tmp_path / "data" / "tls" / "cert.pem")
+        granted = requests.post(proc.url + "/api/v1/access", headers={"Authorization": f"Bearer {token}"},
+                                verify=cert, timeout=30)
+        assert granted.status_code == 204
+        assert "; Secure" in granted.headers["Set-Cookie"] and "HttpOnly" in granted.headers["Set-Cookie"]
+        assert any("self-signed certificate, SHA-256" in line for line in proc.banner)
+    finally:
+        proc.stop()
