@@ -3,21 +3,22 @@
 A ``before_request`` hook, after the token check, refuses an upload before
 its body is read:
 
-======================================  ======  ========================  ======================
-refused                                 status  ``code``                  setting
-======================================  ======  ========================  ======================
-a new job while the client has that     429     ``too_many_jobs``         ``MAX_ACTIVE_JOBS``
-many queued or running
-more request bytes than allowed in      429     ``upload_quota``          ``UPLOAD_BYTES_HOUR``
-the last hour (every ``POST`` body)
-a new job while the data folder's disk  507     ``insufficient_storage``  ``MIN_FREE_BYTES``
-has less free space than that
-======================================  ======  ========================  ======================
+=====================  ======  ========================  =====================================
+setting                status  ``code``                  refused
+=====================  ======  ========================  =====================================
+``MAX_ACTIVE_JOBS``    429     ``too_many_jobs``         a new job while the client has that
+                                                         many queued or running
+``UPLOAD_BYTES_HOUR``  429     ``upload_quota``          more request bytes (every ``POST``
+                                                         body) than that in the last hour
+``MIN_FREE_BYTES``     507     ``insufficient_storage``  a new job while the data folder's
+                                                         disk has less free space than that
+=====================  ======  ========================  =====================================
 
 The 429 answers carry ``Retry-After`` (seconds; also ``retry_after_s`` in the
 body). A client is its remote address (:func:`client_key`): the token is
 shared by every device the access URL was given to, so it does not tell
-them apart. Jobs are counted from the job records (every server and worker
+them apart (behind a reverse proxy every client has the proxy's address: raise
+the limits, or limit at the proxy). Jobs are counted from the job records (every server and worker
 of a deployment sees the same); upload bytes are counted in this process,
 so behind several servers each allows the hourly amount. Both are checked
 when a request starts, so two uploads sent at the same moment may both pass.

@@ -210,7 +210,7 @@ def test_flash_only_method_ignores_the_noflash_photo(api, capture_pair):
     assert api.wait(job["id"])["state"] == "succeeded"
 
 
-def test_several_flash_parts_reach_a_method_that_takes_them(api, capture_pair):
+def test_several_flash_parts_reach_a_method_that_takes_them(api, server, capture_pair):
     response = api.post_job([capture_pair["flash"], capture_pair["flash"]], capture_pair["noflash"],
                             method="fake_multi")
     assert response.status_code == 202
@@ -218,8 +218,12 @@ def test_several_flash_parts_reach_a_method_that_takes_them(api, capture_pair):
     assert [photo["size"] for photo in job["inputs"]["flash"]] == [[512, 384]] * 2 and "noflash" in job["inputs"]
     done = api.wait(job["id"])
     assert done["state"] == "succeeded", done
-    manifest = api.get(f"/jobs/{job['id']}/files/svbrdf.json").json()
+    text = api.get(f"/jobs/{job['id']}/files/svbrdf.json").text
+    manifest = json.loads(text)
     assert len(manifest["capture"]["flash"]) == 2 and manifest["capture"]["guide"] is not None
+    # the photos by file name only: no folder of the server's data directory
+    assert [p["name"] for p in manifest["capture"]["flash"]] == ["flash1.jpg", "flash2.jpg"]
+    assert manifest["capture"]["guide"]["name"] == "noflash.jpg" and str(server.data_dir) not in text
 
 
 def test_geometry_travels_with_the_photos_and_a_bad_one_is_refused(api, capture_pair):
