@@ -52,8 +52,9 @@ def synthetic_pair(size=(384, 512), seed=0):
     return jpeg(capture.flash), jpeg(capture.noflash)
 
 
-def start_server(data_dir, threads):
-    env = dict(os.environ, SVBRDF_SERVER_THREADS=str(threads))
+def start_server(data_dir, threads, jobs):
+    # every job comes from this one client: allow them all at once (the per-client limit, MAX_ACTIVE_JOBS)
+    env = dict(os.environ, SVBRDF_SERVER_THREADS=str(threads), SVBRDF_MAX_ACTIVE_JOBS=str(max(jobs, 1)))
     proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", "0",
                              "--data-dir", str(data_dir)], cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)
@@ -100,7 +101,7 @@ def main(argv=None):
     duration = min(max(args.duration, 1.0), 300.0)
     flash, noflash = synthetic_pair()
     with tempfile.TemporaryDirectory() as tmp:
-        proc, url = start_server(Path(tmp) / "data", args.threads)
+        proc, url = start_server(Path(tmp) / "data", args.threads, args.jobs)
         try:
             ids = []
             for _ in range(args.jobs):
