@@ -16,8 +16,8 @@ Coarse to fine
 1. **Coarse** (long side ``coarse_side``, :meth:`Observations.resized`): the
    closed-form start (:mod:`~server.multiflash._fit_start`), then rounds of
    per-texel Levenberg-Marquardt, the normals' integrable projection and one
-   Gauss-Newton step of the shared unknowns, the exposures and the flash
-   offset (:mod:`~server.multiflash._fit_shared`). The first round has weak
+   Gauss-Newton step of the shared unknowns, the exposures, the lens's
+   vignetting and the flash offset (:mod:`~server.multiflash._fit_shared`). The first round has weak
    priors and a free specular colour (``specular="rgb"``).
 2. **Clusters** (:mod:`~server.multiflash._fit_priors`), after the first
    round: materials from the coarse diffuse, each with its colour and
@@ -166,8 +166,12 @@ def _flat(observations):
 
 def _problem(layout, observations, state, noise, rows=slice(None), log_colour=None):
     images, seen, clipped, points = _flat(observations)
+    radii = None
+    if state.vignetting is not None:
+        radii = observations.radii.reshape(observations.count, -1)[:, rows]
     return TexelProblem(layout, images[:, rows], seen[:, rows], clipped[:, rows], points[rows], state.eyes,
-                        state.lights(), state.exposures, noise, log_colour)
+                        state.lights(), state.exposures, noise, log_colour, radii=radii,
+                        vignetting=state.vignetting or 0.0)
 
 
 def _solve(problem, x, weight, target, iterations, tick):
@@ -216,8 +220,8 @@ def _start(observations, state, layout, noise):
     gain, half = flat_geometry(points, state.eyes, state.lights())
     state.exposures = start_exposures(images, usable, gain, half, observations.exposures)
     diffuse, _ = start_diffuse(images, usable, gain, half, state.exposures)
-    f0, rough = start_specular(images, usable, seen, points, state.eyes, state.lights(), state.exposures, diffuse,
-                               gain, noise)
+    diffuse, f0, rough = start_specular(images, usable, seen, points, state.eyes, state.lights(), state.exposures,
+                                        diffuse, gain, noise, observations.shape)
     theta = parameters.encode(diffuse[:, None], np.repeat(f0[:, None, None], 3, axis=2), rough[:, None],
                               anisotropic=layout.anisotropic)[:, 0]
     return layout.reduce(theta)
@@ -349,7 +353,8 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
 
 
 def _warnings(observations, state, fit_shape, hit_offset):
-    """The report's warnings (list of str): unseen texels, an upsampled fit, the offset's range, odd exposures."""
+    """The report's warnings (list of str): unseen texels, an upsampled fit, the offset's and vignetting's range,
+    odd exposures."""
     out = []
     unseen = float(np.mean(~np.any(observations.seen > 0, axis=0)))
     if unseen > 0:
@@ -359,6 +364,9 @@ def _warnings(observations, state, fit_shape, hit_offset):
                    f"{observations.shape[1]} x {observations.shape[0]}")
     if hit_offset:
         out.append("the flash offset reached the edge of its range: the flash geometry may be wrong")
+    if state.vignetting_at_limit():
+        out.append(f"the vignetting reached the edge of its range ({state.vignetting:.2f}): the photos' brightness "
+                   f"falls off in a way the fit does not model")
     given = np.asarray(observations.exposures, np.float64) / float(observations.exposures[0])
     for name, fitted, exif in zip(observations.names, state.exposures, given):
         if np.any(given != 1.0) and not 0.7 < fitted / exif < 1.0 / 0.7:      # ones: nothing was given
@@ -367,7 +375,7 @@ def _warnings(observations, state, fit_shape, hit_offset):
 
 
 def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, fit_texels=1_100_000,
-             coarse_side=192, fit_flash_offset=True, priors=1.0, progress=None):
+             coarse_side=192, fit_flash_offset=True, fit_vignetting=True, priors=1.0, progress=None):
     """Fit GGX maps to the registered photos of a multi-flash capture (module docstring).
 
     Parameters
@@ -389,6 +397,8 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     fit_flash_offset : bool
         Fit the flash offset in camera axes (x, y), shared by the photos,
         unless ``observations.lights_known``.
+    fit_vignetting : bool
+        Fit the lens's vignetting, shared by the photos (where ``observations.radii`` is known).
     priors : float
         Multiplies every prior's weight ``1 / sigma**2`` (0 switches them off), >= 0.
     progress : callable, optional
@@ -414,7 +424,9 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     lights = np.asarray(observations.lights, np.float64)
     offset = None if observations.lights_known else np.mean(np.einsum("nij,nj->ni", rotations, lights - eyes), 0)
     # without the fit the flash stays where given (its mean offset is reported)
-    state = SharedState(np.ones(observations.count), eyes, rotations, offset if fit_offset else None, lights)
+    vignetting = 0.0 if fit_vignetting and observations.radii is not None else None
+    state = SharedState(np.ones(observations.count), eyes, rotations, offset if fit_offset else None, lights,
+                        vignetting)
     fit_shape, coarse_shape = _grid_shapes(observations.shape, int(fit_texels), int(coarse_side))
     options = {"specular": specular, "anisotropic": bool(anisotropic), "iterations": int(iterations),
                "fit_offset": fit_offset, "priors": float(priors)}
@@ -442,6 +454,7 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
         "exposures": [round(float(v), 5) for v in state.exposures],
         "flash_offset": None if final_offset is None else [round(float(v), 6) for v in final_offset],
         "flash_offset_fitted": fit_offset,
+        "vignetting": None if state.vignetting is None else round(state.vignetting, 4),
         "lights_known": bool(observations.lights_known),
         "clusters": clusters.as_dict(roughness_from_logit),
         "levels": levels,

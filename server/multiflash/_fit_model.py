@@ -26,17 +26,19 @@ unknown                 meaning
 
 Residuals
 ---------
-Photo i sees texel t with the value ``o`` (RGB) and weight ``v`` (``seen``);
-the model is ``eps_i L(theta_t; p_t, eye_i, light_i)`` with the exact near
-point light of intensity 1 and the photo's exposure ``eps_i``
-(:func:`server.material.render`). With the noise model of
+Photo i sees texel t with the value ``o`` (RGB) and weight ``w`` (``seen``);
+the model is ``eps_i v_it L(theta_t; p_t, eye_i, light_i)`` with the exact
+near point light of intensity 1, the photo's exposure ``eps_i`` and the
+lens's vignetting ``v_it = 1 - k rho_it**2`` (``rho_it`` the distance of
+the texel's pixel from photo i's centre in half-diagonals, ``k`` shared by
+the photos; 1 without radii) (:func:`server.material.render`). With the noise model of
 :class:`server.material.uncertainty.Noise` the residual of each channel is
 
-.. math:: e = \\sqrt{v}\\, \\frac{\\epsilon_i L - o}{\\sigma_0 + \\kappa o},
+.. math:: e = \\sqrt{w}\\, \\frac{\\epsilon_i v L - o}{\\sigma_0 + \\kappa o},
 
-so ``v`` weights the squared residual. A clipped observation is a lower
+so ``w`` weights the squared residual. A clipped observation is a lower
 bound: its residual is ``min(e, 0)`` (zero, with a zero Jacobian row, where
-the rendering is at least the clipped value). Observations with ``v = 0``
+the rendering is at least the clipped value). Observations with ``w = 0``
 are skipped. The Jacobian in the unknowns is the renderer's
 (:func:`server.material.render_jacobian`) through
 :func:`server.material.parameters.chain` and ``E``.
@@ -140,6 +142,10 @@ class TexelProblem:
     noise : server.material.uncertainty.Noise
     log_colour : (n, 3) ndarray, optional
         Tied log specular colour (largest channel 0) of every texel.
+    radii : (N, n) ndarray, optional
+        ``rho``: each observation's distance from its photo's centre (half-diagonals); None: no vignetting.
+    vignetting : float
+        ``k`` (may be replaced later with :meth:`set_vignetting`).
 
     Attributes
     ----------
@@ -147,7 +153,8 @@ class TexelProblem:
         ``(e, J)`` of the last :meth:`residuals` evaluated with the Jacobian.
     """
 
-    def __init__(self, layout, images, seen, clipped, points, eyes, lights, exposures, noise, log_colour=None):
+    def __init__(self, layout, images, seen, clipped, points, eyes, lights, exposures, noise, log_colour=None, *,
+                 radii=None, vignetting=0.0):
         self.layout = layout
         seen = np.asarray(seen, np.float64)
         self.images = np.where(seen[..., None] > 0, np.nan_to_num(np.asarray(images, np.float64)), 0.0)
@@ -158,6 +165,8 @@ class TexelProblem:
         self.exposures = np.asarray(exposures, np.float64)
         self.noise = noise
         self.log_colour = log_colour
+        self.radii = None if radii is None else np.asarray(radii, np.float64)
+        self.set_vignetting(vignetting)
         self.scale = np.sqrt(seen)[..., None] / (noise.sigma0 + noise.kappa * np.maximum(self.images, 0.0))
         count = len(self.points)
         self._decoded = (None, None)
@@ -166,6 +175,17 @@ class TexelProblem:
         for v in seen:
             idx = np.flatnonzero(v > 0)
             self.subsets.append(slice(None) if idx.size == count else idx)
+
+    def set_vignetting(self, k):
+        """Use vignetting ``k``: the lens factors ``v = 1 - k rho**2`` (N, n), or None without radii."""
+        self.vignetting = float(k)
+        self.lens = None if self.radii is None else 1.0 - self.vignetting * self.radii ** 2
+
+    def gain(self, i, index):
+        """``eps_i v_it`` (m, 1) of photo i's texels ``index`` (the scalar ``eps_i`` without vignetting)."""
+        if self.lens is None:
+            return float(self.exposures[i])
+        return (self.exposures[i] * self.lens[i][index])[:, None]
 
     @property
     def loss(self):
@@ -206,19 +226,19 @@ class TexelProblem:
         """Photo i's residual piece at ``theta``: ``(index, e, J, active)``.
 
         ``e`` (m, 3) as in the module docstring, ``J`` (m, 3, P) or None, and
-        ``active`` (m, 3) the scaled exposure times radiance where the residual
-        is live (zero on a satisfied bound): ``de/d log eps_i``.
+        ``active`` (m, 3) the scaled model value ``eps_i v L`` where the
+        residual is live (zero on a satisfied bound): ``de/d log eps_i``.
         """
         index = self.subsets[i]
         rad, jac = self.radiance(i, theta, jacobian=jacobian)
-        scale = self.scale[i][index]
-        diff = self.exposures[i] * rad - self.images[i][index]
+        gain = self.gain(i, index)
+        diff = gain * rad - self.images[i][index]
         bound = self.clipped[i][index][:, None] & (diff > 0)
-        live = np.where(bound, 0.0, scale)
+        live = np.where(bound, 0.0, self.scale[i][index])
         e = diff * live
-        active = live * self.exposures[i] * rad
+        active = live * gain * rad
         if jac is not None:
-            jac = jac * (live * self.exposures[i])[..., None]
+            jac = jac * (live * gain)[..., None]
         return index, e, jac, active
 
     def residuals(self, x, jacobian):
@@ -252,12 +272,13 @@ class TexelProblem:
         """
         index = self.subsets[i]
         rad, _ = self.radiance(i, theta)
-        diff = self.exposures[i] * rad - self.images[i][index]
+        gain = self.gain(i, index)
+        diff = gain * rad - self.images[i][index]
         live = np.where(self.clipped[i][index][:, None] & (diff > 0), 0.0, self.scale[i][index])
         out = np.empty(rad.shape + (2,))
         for k in range(2):
             shift = step * np.asarray(rotation)[k]            # row k of R = camera axis k in world coordinates
             up, _ = self.radiance(i, theta, self.lights[i] + shift)
             down, _ = self.radiance(i, theta, self.lights[i] - shift)
-            out[..., k] = live * self.exposures[i] * (up - down) / (2.0 * step)
+            out[..., k] = live * gain * (up - down) / (2.0 * step)
         return out

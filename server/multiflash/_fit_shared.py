@@ -1,8 +1,13 @@
-"""The unknowns texels share: the photos' exposures and the flash offset; each material's specular and roughness.
+"""The unknowns texels share: exposures, vignetting and the flash offset; each material's specular and roughness.
 
 Shared unknowns ``y``: ``log eps_i`` of photos 2..N (the first photo's
-exposure is 1: the scene's overall scale is unknown, albedos are relative)
-and, when the flash positions are not given, the flash offset ``o`` in
+exposure is 1: the scene's overall scale is unknown, albedos are relative);
+the vignetting ``k`` of the lens, the same for every photo (one phone),
+where the observations know their pixels' radii
+(:mod:`~server.multiflash._fit_model`; a texel seen near the centre of one
+photo and near the corner of another pins it, and a fit without it reads
+the photos' fall-off toward their corners as a wide specular lobe); and,
+when the flash positions are not given, the flash offset ``o`` in
 camera axes (x, y; its z stays the nominal one), the same for every photo:
 photo i's flash is at ``eye_i + R_i^T o``.
 
@@ -30,11 +35,11 @@ absorb; the sample is flat (the fit removes slow heights from the normals,
 :func:`server.material.heights.integrable_slopes`), so the offset is what
 the flattened normals leave unexplained, while the diffuse, nearly linear,
 follows the exposures exactly. ``de/d log eps_i`` is the scaled rendering
-itself; ``de/do`` is a central difference of the renderer in the flash
+itself, ``de/dk`` that times ``-rho**2 / v``; ``de/do`` is a central difference of the renderer in the flash
 position (step :data:`OFFSET_STEP` of the camera distance). The step is
 kept when the total cost falls, else ``mu`` grows tenfold (at most four
 tries). The offset stays within :data:`OFFSET_RANGE` of the mean camera
-distance.
+distance, the vignetting within :data:`VIGNETTING_RANGE`.
 
 **A cluster's specular and roughness** (:func:`cluster_step`) are fitted the
 same way to all its texels' observations at once: every texel of cluster c
@@ -55,12 +60,16 @@ import numpy as np
 from server import lm
 from server.material import parameters
 
-__all__ = ["OFFSET_RANGE", "OFFSET_STEP", "SharedState", "total_cost", "shared_step", "cluster_step"]
+__all__ = ["OFFSET_RANGE", "OFFSET_STEP", "VIGNETTING_RANGE", "SharedState", "total_cost", "shared_step",
+           "cluster_step"]
 
 OFFSET_RANGE = 0.05
 """Largest flash offset along each camera axis, as a fraction of the mean camera distance."""
 OFFSET_STEP = 1e-4
 """Finite-difference step of the flash offset, as a fraction of the mean camera distance."""
+VIGNETTING_RANGE = (-0.3, 0.7)
+"""Range of the vignetting ``k`` (``v = 1 - k rho**2``; phones' corrected JPEGs: near 0, an uncorrected lens: 0.3 to
+0.6, an over-correcting one below 0)."""
 _TRIES = 4
 
 
@@ -79,6 +88,8 @@ class SharedState:
         Flash offset in camera axes (world units); None when the flash positions are given.
     given : (N, 3) ndarray
         The flash positions as given (used when ``offset`` is None).
+    vignetting : float or None
+        ``k``; None when it is not fitted (held at 0).
     """
 
     exposures: np.ndarray
@@ -86,6 +97,7 @@ class SharedState:
     rotations: np.ndarray
     offset: np.ndarray | None
     given: np.ndarray
+    vignetting: float | None = None
 
     @property
     def distance(self):
@@ -105,6 +117,10 @@ class SharedState:
         self.offset[:2] = np.clip(self.offset[:2], -limit, limit)
         return hit
 
+    def vignetting_at_limit(self):
+        """True where the fitted vignetting sits on an end of :data:`VIGNETTING_RANGE`."""
+        return self.vignetting is not None and not VIGNETTING_RANGE[0] < self.vignetting < VIGNETTING_RANGE[1]
+
 
 def total_cost(problem, x, weight, target):
     """Data cost plus pointwise prior cost of unknowns ``x`` (n, P) (:mod:`server.lm`'s E)."""
@@ -116,7 +132,8 @@ def total_cost(problem, x, weight, target):
 def _normal_blocks(problem, x, weight, target, state, fit_offset):
     """``H_xx`` (n, P, P), ``H_xy`` (n, P, S), ``g_x`` (n, P), ``H_yy`` (S, S), ``g_y`` (S,) (module docstring)."""
     count = len(problem.eyes)
-    size = count - 1 + (2 if fit_offset else 0)
+    vignetting = state.vignetting is not None and problem.lens is not None
+    size = count - 1 + int(vignetting) + (2 if fit_offset else 0)
     theta = problem.theta(x)
     n, p = x.shape
     hxx, hxy, gx = np.zeros((n, p, p)), np.zeros((n, p, size)), np.zeros((n, p))
@@ -128,8 +145,11 @@ def _normal_blocks(problem, x, weight, target, state, fit_offset):
         jy = np.zeros(e.shape + (size,))
         if i > 0:
             jy[..., i - 1] = active
+        if vignetting:
+            rho2 = problem.radii[i][index] ** 2
+            jy[..., count - 1] = -active * (rho2 / problem.lens[i][index])[:, None]
         if fit_offset:
-            jy[..., count - 1:] = problem.offset_derivative(i, theta, state.rotations[i], step)
+            jy[..., size - 2:] = problem.offset_derivative(i, theta, state.rotations[i], step)
         w = np.ones_like(e) if problem.noise.cauchy is None else 1.0 / (1.0 + e * e / cauchy ** 2)
         jw, jyw = jac * w[..., None], jy * w[..., None]
         hxx[index] += np.einsum("mkp,mkq->mpq", jw, jac)
@@ -155,7 +175,8 @@ def shared_step(problem, x, weight, target, state, *, fit_offset):
     weight, target : (n, P) ndarray
         The pointwise prior.
     state : SharedState
-        Updated in place when the step is kept.
+        Updated in place when the step is kept; its vignetting is fitted
+        unless None (or the problem has no radii).
     fit_offset : bool
         Also the flash offset (needs ``state.offset``).
 
@@ -178,7 +199,10 @@ def shared_step(problem, x, weight, target, state, *, fit_offset):
     schur = hyy - np.einsum("nps,npt->st", hxy, ihxy)
     rhs = gy - np.einsum("nps,np->s", hxy, igx)
     before = total_cost(problem, x, weight, target)
-    exposures, offset = state.exposures.copy(), None if state.offset is None else state.offset.copy()
+    exposures, offset, k = state.exposures.copy(), None if state.offset is None else state.offset.copy(), \
+        state.vignetting
+    vignetting = k is not None and problem.lens is not None
+    count = len(exposures)
     mu = 1e-3
     for _ in range(_TRIES):
         damped = schur + mu * np.diag(np.diag(schur)) + 1e-12 * np.eye(len(rhs))
@@ -186,10 +210,13 @@ def shared_step(problem, x, weight, target, state, *, fit_offset):
         dx = np.zeros_like(x)
         dx[:, free] = -(igx + ihxy @ dy)
         state.exposures = exposures.copy()
-        state.exposures[1:] *= np.exp(np.clip(dy[:len(exposures) - 1], -1.0, 1.0))
+        state.exposures[1:] *= np.exp(np.clip(dy[:count - 1], -1.0, 1.0))
+        if vignetting:
+            state.vignetting = float(np.clip(k + dy[count - 1], *VIGNETTING_RANGE))
+            problem.set_vignetting(state.vignetting)
         if fit_offset:
             state.offset = offset.copy()
-            state.offset[:2] += dy[len(exposures) - 1:]
+            state.offset[:2] += dy[len(dy) - 2:]
             state.clip_offset()
         problem.exposures, problem.lights = state.exposures, state.lights()
         candidate = problem.project(x + dx)
@@ -197,8 +224,10 @@ def shared_step(problem, x, weight, target, state, *, fit_offset):
         if after < before:
             return candidate, (before, after)
         mu *= 10.0
-    state.exposures, state.offset = exposures, offset
+    state.exposures, state.offset, state.vignetting = exposures, offset, k
     problem.exposures, problem.lights = state.exposures, state.lights()
+    if vignetting:
+        problem.set_vignetting(k)
     return x, (before, before)
 
 

@@ -17,33 +17,45 @@ of the half vector from the normal: photos with ``theta_h`` below
    ``o_i / (eps_i G_i)``: the specular lobe only adds light, so a low
    quantile is the least contaminated estimate, and not the minimum, which
    is the noisiest.
-3. **Specular and roughness.** The highlight excess
-   ``y_i = o_i / eps_i - rho_d G_i`` (brightness) is fitted by
-   ``F0 S_i(r)``, with ``S_i(r)`` the rendering of a flat texel with F0 = 1
-   (Fresnel 1) and roughness r, in closed form (weighted least squares) for
-   every r of :data:`ROUGHNESS_GRID`; each texel takes the r of least
-   residual. Texels whose best lobe is below twice the noise anywhere (no
-   highlight seen) take the medians of the others.
+3. **Specular, roughness and the diffuse level: a lobe search.** For every
+   lobe ``(r, F0)`` of :data:`ROUGHNESS_GRID` x :data:`SPECULAR_GRID`, with
+   ``S_i(r)`` the rendering of a flat texel with F0 = 1 (Fresnel 1) and
+   roughness r, every texel's diffuse level ``rho`` is the weighted least
+   squares answer of ``o_i / eps_i - F0 S_i(r) = rho G_i`` (brightness;
+   its colour stays that of step 2), and its cost the robust (Cauchy) sum
+   of the normalised residuals. The costs are smoothed over the grid
+   (Gaussian, :data:`SEARCH_SIGMA` of its long side) and every texel takes
+   the lobe of least smoothed cost. One texel's own cost cannot tell a
+   narrow lobe on a slightly tilted facet from a wide one (both light it
+   in the one photo whose highlight falls on it), and a per-texel choice
+   with the diffuse held falls for the wide one wherever the diffuse start
+   is a little low; the texels around it, whose highlights sit at other
+   half-vector angles, sample the lobe's shape. The per-texel fit then
+   refines every texel's own.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from server.material import SVBRDF, PointLight, render
 from server.material.microfacet import COS_EPS
 
-__all__ = ["HIGHLIGHT_DEG", "DIFFUSE_QUANTILE", "ROUGHNESS_GRID", "flat_geometry", "start_exposures",
-           "start_diffuse", "start_specular"]
+__all__ = ["HIGHLIGHT_DEG", "DIFFUSE_QUANTILE", "ROUGHNESS_GRID", "SPECULAR_GRID", "SEARCH_SIGMA", "flat_geometry",
+           "start_exposures", "start_diffuse", "start_specular"]
 
 HIGHLIGHT_DEG = 15.0
 """Half-vector angle (degrees from the normal) below which a photo sees a texel's highlight."""
 DIFFUSE_QUANTILE = 0.25
 """Quantile of the per-photo diffuse estimates taken as the start."""
-ROUGHNESS_GRID = (0.12, 0.2, 0.3, 0.45, 0.65, 0.9)
-"""Roughness values the start chooses from."""
+ROUGHNESS_GRID = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8)
+"""Roughness values of the lobe search."""
+SPECULAR_GRID = tuple(float(v) for v in 0.02 * np.sqrt(2.0) ** np.arange(11))
+"""F0 values of the lobe search, 0.02 to 0.64 in steps of sqrt(2) (dielectrics to metals)."""
+SEARCH_SIGMA = 1.0 / 24.0
+"""Gaussian sigma of the lobe search's cost smoothing, as a fraction of the grid's long side."""
 _MIN_COMMON = 20
-_FALLBACK = {"specular": 0.04, "roughness": 0.5}
 
 
 def flat_geometry(points, eyes, lights):
@@ -122,8 +134,8 @@ def start_diffuse(images, usable, gain, half_angle, exposures):
     return np.where(known[:, None], np.maximum(diffuse, 1e-4), fill), known
 
 
-def start_specular(images, usable, seen, points, eyes, lights, exposures, diffuse, gain, noise):
-    """F0 (n,) and roughness (n,) from the highlight excess (module docstring, 3).
+def start_specular(images, usable, seen, points, eyes, lights, exposures, diffuse, gain, noise, shape):
+    """Diffuse (n, 3), F0 (n,) and roughness (n,) by the lobe search (module docstring, 3).
 
     Parameters
     ----------
@@ -135,38 +147,46 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
         As for :func:`flat_geometry`.
     exposures : (N,) ndarray
     diffuse : (n, 3) ndarray
+        From :func:`start_diffuse`: its colour is kept, its level searched (kept where no photo saw the
+        texel unclipped).
     noise : server.material.uncertainty.Noise
+        Its ``cauchy`` scale (1 if None) is the search's.
+    shape : (int, int)
+        (rows, cols) of the texel grid, ``rows * cols == n``.
 
     Returns
     -------
+    diffuse : (n, 3) ndarray
     specular, roughness : (n,) ndarray
     """
     n = points.shape[0]
     value = images.mean(axis=-1)
-    excess = value / exposures[:, None] - diffuse.mean(axis=-1)[None] * gain
-    sigma = (noise.sigma0 + noise.kappa * np.maximum(value, 0.0)) / exposures[:, None]
-    weight = np.where(usable, seen, 0.0) / sigma ** 2
+    sigma = noise.sigma0 + noise.kappa * np.maximum(value, 0.0)
+    weight = np.where(usable, seen, 0.0) / (sigma / exposures[:, None]) ** 2
+    value = value / exposures[:, None]
+    scale = 1.0 if noise.cauchy is None else float(noise.cauchy)
+    gg = np.sum(weight * gain * gain, axis=0)
+    known = gg > 0
+    gg = np.where(known, gg, 1.0)
+    spread = max(1.0, SEARCH_SIGMA * max(shape))
     best = np.full(n, np.inf)
-    specular = np.full(n, _FALLBACK["specular"])
-    roughness = np.full(n, _FALLBACK["roughness"])
-    signal = np.zeros(n)
+    level0 = np.maximum(diffuse.mean(axis=-1), 1e-4)          # kept where no photo saw the texel unclipped
+    level = level0.copy()
+    specular, roughness = np.empty(n), np.empty(n)
     for r in ROUGHNESS_GRID:
         lobe = SVBRDF.constant((n, 1), diffuse=0.0, specular=1.0, roughness=r)
         basis = np.stack([render(lobe, points[:, None], eye, PointLight(light), dtype=np.float64)[:, 0].mean(axis=-1)
                           for eye, light in zip(eyes, lights)])
-        f0 = np.clip(np.sum(weight * basis * excess, axis=0) / np.maximum(np.sum(weight * basis ** 2, axis=0), 1e-30),
-                     1e-3, 1.0)
-        cost = np.sum(weight * (excess - f0 * basis) ** 2, axis=0)
-        better = cost < best
-        best = np.where(better, cost, best)
-        specular = np.where(better, f0, specular)
-        roughness = np.where(better, r, roughness)
-        signal = np.where(better, np.max(np.where(usable, f0 * basis / sigma, 0.0), axis=0), signal)
-    seen_lobe = signal > 2.0
-    if np.any(seen_lobe):
-        specular = np.where(seen_lobe, specular, np.median(specular[seen_lobe]))
-        roughness = np.where(seen_lobe, roughness, np.median(roughness[seen_lobe]))
-    else:
-        specular[:] = _FALLBACK["specular"]
-        roughness[:] = _FALLBACK["roughness"]
-    return specular, roughness
+        for f0 in SPECULAR_GRID:
+            rest = value - f0 * basis
+            rho = np.where(known, np.maximum(np.sum(weight * gain * rest, axis=0) / gg, 1e-4), level0)
+            cost = np.sum(np.log1p(weight * (rest - rho * gain) ** 2 / scale ** 2), axis=0)
+            smooth = cv2.GaussianBlur(cost.reshape(shape).astype(np.float32), (0, 0), spread,
+                                      borderType=cv2.BORDER_REFLECT).ravel()
+            better = smooth < best
+            best = np.where(better, smooth, best)
+            level = np.where(better, rho, level)
+            specular = np.where(better, f0, specular)
+            roughness = np.where(better, r, roughness)
+    colour = diffuse / np.maximum(diffuse.mean(axis=-1, keepdims=True), 1e-6)
+    return colour * level[:, None], specular, roughness

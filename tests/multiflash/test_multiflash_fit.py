@@ -22,6 +22,8 @@ OFFSET = np.array([0.02, 0.01, 0.0])
 BORDER = 6
 """Columns on the left seen by the first photo only."""
 CLIP_PHOTO = 0
+HALF_DIAGONAL = 21.6 / 26.0
+"""Tangent of a 26 mm-equivalent lens's half-diagonal field of view: a radius of 1 in the photo."""
 
 
 def look_at(eye):
@@ -45,22 +47,28 @@ def truth_maps(shape=SHAPE):
                   roughness=np.where(second, 0.5, 0.3), normal=normal / np.linalg.norm(normal, axis=-1, keepdims=True))
 
 
-def synthetic(count=5, *, truth=None, noise=0.01, rng=0, clip=True, border=True, guide=False):
+def synthetic(count=5, *, truth=None, noise=0.01, rng=0, clip=True, border=True, guide=False, vignetting=None):
     """Observations of ``truth`` from ``count`` of the cameras above, with the flash offset and exposures.
 
+    With ``vignetting`` k, every photo is darkened by ``1 - k rho**2`` and the
+    observations carry the radii ``rho`` (a 26 mm-equivalent lens).
     Returns the Observations (nominal flash at the camera, exposures unknown) and the truth.
     """
     rng = np.random.default_rng(rng)
     truth = truth_maps() if truth is None else truth
     shape = truth.shape
     points = texel_points(shape, TEXEL)
-    eyes, rotations, lights, images = [], [], [], []
+    eyes, rotations, lights, images, radii = [], [], [], [], []
     for i in range(count):
         theta, phi = np.radians(ANGLES[i]), np.radians(AZIMUTHS[i])
         eye = DISTANCES[i] * np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
         rotation = look_at(eye)
         light = eye + rotation.T @ OFFSET
         image = EXPOSURES[i] * render(truth, points, eye, PointLight(light), dtype=np.float64)
+        camera = np.einsum("ij,hwj->hwi", rotation, points - eye)
+        radii.append(np.hypot(camera[..., 0], camera[..., 1]) / camera[..., 2] / HALF_DIAGONAL)
+        if vignetting is not None:
+            image *= (1.0 - vignetting * radii[-1] ** 2)[..., None]
         image *= 1.0 + noise * rng.standard_normal(image.shape)
         image += 0.2 * noise * rng.standard_normal(image.shape)
         eyes.append(eye), rotations.append(rotation), lights.append(light), images.append(image)
@@ -78,7 +86,8 @@ def synthetic(count=5, *, truth=None, noise=0.01, rng=0, clip=True, border=True,
         room = (0.5 * (truth.diffuse + truth.specular) * np.array([1.0, 0.85, 0.6])).astype(np.float32)
     obs = Observations(images=images, seen=seen, clipped=clipped, texel_size=TEXEL, eyes=np.asarray(eyes),
                        lights=np.asarray(eyes), rotations=np.asarray(rotations), guide=room,
-                       guide_seen=None if room is None else np.ones(shape, np.float32))
+                       guide_seen=None if room is None else np.ones(shape, np.float32),
+                       radii=None if vignetting is None else np.asarray(radii, np.float32))
     return obs, truth
 
 
@@ -175,6 +184,16 @@ def test_the_report_is_json(five):
         assert level["cost"][-1] < level["cost"][0]
     assert len(report["exposures"]) == 5 and report["lights_known"] is False and isinstance(report["warnings"], list)
     assert report["fit_shape"] == list(SHAPE)
+
+
+def test_the_lens_vignetting_is_fitted_not_read_as_a_lobe():
+    obs, truth = synthetic(vignetting=0.4)
+    assert obs.radii.max() > 0.5                                     # the texels reach well off the photos' centres
+    fit = fit_maps(obs)
+    assert abs(fit.report["vignetting"] - 0.4) < 0.03
+    assert np.abs(fit.svbrdf.roughness - truth.roughness)[INNER].mean() < 0.03
+    assert np.allclose(fit.report["exposures"], EXPOSURES, rtol=0.03)
+    assert fit_maps(obs, fit_vignetting=False, iterations=2).report["vignetting"] is None
 
 
 def test_two_photos_still_give_finite_maps():

@@ -167,9 +167,10 @@ def test_start_finds_specular_and_roughness():
     usable, seen = np.ones((obs.count, n), bool), np.ones((obs.count, n))
     gain, half = flat_geometry(points, obs.eyes, lights)
     diffuse, _ = start_diffuse(images, usable, gain, half, np.array(EXPOSURES))
-    f0, rough = start_specular(images, usable, seen, points, obs.eyes, lights, np.array(EXPOSURES), diffuse, gain,
-                               Noise())
+    start, f0, rough = start_specular(images, usable, seen, points, obs.eyes, lights, np.array(EXPOSURES), diffuse,
+                                      gain, Noise(), shape)
     assert abs(np.median(rough) - 0.3) < 0.11 and 0.02 < np.median(f0) < 0.12
+    assert np.allclose(np.median(start, axis=0), (0.4, 0.3, 0.2), rtol=0.1)         # the level refitted, the colour kept
 
 
 def test_clusters_of_one_and_two_materials():
@@ -262,6 +263,39 @@ def test_shared_step_recovers_exposures_and_the_flash_offset(small):
     assert total_cost(problem, x, weight, target) < 0.2 * before
     assert np.allclose(state.exposures, EXPOSURES, rtol=0.01) and np.allclose(state.offset[:2], OFFSET[:2], atol=2e-3)
     assert np.allclose(problem.lights, state.lights())
+
+
+def _radii(count, shape, rng):
+    """Radii (count, H, W) of the grid's texels in photos centred at random places (half-diagonals, up to ~0.9)."""
+    rows, cols = shape
+    r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    centres = rng.uniform([0, 0], [rows, cols], (count, 2))
+    half = 0.5 * np.hypot(rows, cols) * 1.2
+    return np.stack([np.hypot(r - a, c - b) / half for a, b in centres]).astype(np.float32)
+
+
+def test_shared_step_recovers_the_vignetting(small):
+    obs, truth = small
+    radii = _radii(obs.count, obs.shape, np.random.default_rng(4))
+    n = obs.shape[0] * obs.shape[1]
+    layout = Layout(free_colour=False, anisotropic=False)
+    problem, state = _problem(obs, layout, exposures=(1.0, 0.8, 1.0, 1.2, 1.0))
+    lens = 1.0 - 0.3 * radii.reshape(obs.count, n) ** 2
+    vignetted = TexelProblem(layout, problem.images * lens[..., None], obs.seen.reshape(obs.count, n),
+                             obs.clipped.reshape(obs.count, n), problem.points, obs.eyes, state.lights(),
+                             state.exposures, Noise(), radii=radii.reshape(obs.count, n))
+    state.vignetting = 0.0
+    x = _truth_unknowns(truth, layout)
+    weight, _ = prior_arrays(layout, len(x), priors=1.0)
+    for _ in range(4):
+        x, (start, end) = shared_step(vignetted, x, weight, x.copy(), state, fit_offset=False)
+        assert end <= start
+    assert abs(state.vignetting - 0.3) < 0.01 and np.allclose(state.exposures, EXPOSURES, rtol=0.01)
+    assert np.isclose(vignetted.vignetting, state.vignetting) and not state.vignetting_at_limit()
+    plain, plain_state = _problem(obs, layout)                        # no radii: nothing to fit, nothing changes
+    plain_state.vignetting = 0.0
+    shared_step(plain, x, weight, x.copy(), plain_state, fit_offset=False)
+    assert plain_state.vignetting == 0.0 and plain.lens is None
 
 
 def test_shared_state_lights_and_offset_range():
