@@ -37,6 +37,16 @@ Coarse to fine
    :data:`FLAT_FRACTION` of the map (the sample is flat;
    :func:`server.material.heights.integrable_slopes`).
 
+Albedo scale
+------------
+The photos' exposures and the flash's power are unknown, so albedos are
+relative: the first photo's exposure is 1. An auto-exposed photo of a dark
+metal is exposed for its dim surround, and its highlight then calls for an F0
+far above 1 on that scale; the fit therefore runs with the first photo's
+exposure at :data:`ALBEDO_HEADROOM` and scales the maps back at the end, by
+``ALBEDO_HEADROOM / max(1, a)`` with ``a`` the 99.9th percentile of the
+largest albedo (diffuse or F0 channel) on the scale of an exposure of 1.
+
 A no-flash guide, when given, only pulls the diffuse chromaticity toward its
 own (:func:`~server.multiflash._fit_priors.guide_chroma`).
 
@@ -85,6 +95,11 @@ BLOCK_TEXELS = 131_072
 """Texels solved at a time at the fine level (whole rows; bounds the memory)."""
 FLAT_FRACTION = 0.25
 """Heights slower than this fraction of the map's long side are removed from the normals."""
+ALBEDO_HEADROOM = 8.0
+"""The first photo's exposure in the fit (the others' relative to it): albedos are fitted this many times smaller
+than with an exposure of 1, so that a metal whose highlight an auto-exposed photo shows far brighter than a white
+diffuse surface keeps an F0 within its range (at most 1); the maps are brought back to the scale of an exposure of 1
+at the end, or lower where that would put an albedo above 1 (module docstring)."""
 CLUSTER_ITERATIONS = 4
 """Gauss-Newton steps of the clusters' specular and roughness per coarse round (twice after the clustering)."""
 
@@ -96,11 +111,13 @@ class FitMaps:
     Attributes
     ----------
     svbrdf : server.material.SVBRDF
-        GGX maps at the observations' grid shape (relative albedos: the first photo's exposure is 1).
+        GGX maps at the observations' grid shape (relative albedos: the first photo's exposure is 1, or
+        lower where an albedo would exceed 1; module docstring).
     confidence : (H, W) ndarray of float32
         In [0, 1] (module docstring); 0 where no photo saw the texel.
     report : dict
-        JSON-ready: ``exposures`` (per photo, the first 1),
+        JSON-ready: ``exposures`` (per photo, the first 1), ``albedo_scale`` (the maps' albedos over
+        those of an exposure of 1; below 1 where those would exceed 1),
         ``flash_offset`` (camera axes, world units; None when the flash
         positions were given) and whether it was fitted, ``clusters``,
         ``levels`` (per level: shape, iterations, cost, seconds), ``fit_shape``,
@@ -218,11 +235,13 @@ def _start(observations, state, layout, noise):
     images, seen = np.nan_to_num(images.astype(np.float64)), seen.astype(np.float64)
     usable = (seen > 0) & ~clipped
     gain, half = flat_geometry(points, state.eyes, state.lights())
-    state.exposures = start_exposures(images, usable, gain, half, observations.exposures)
+    state.exposures = ALBEDO_HEADROOM * start_exposures(images, usable, gain, half, observations.exposures)
     diffuse, _ = start_diffuse(images, usable, gain, half, state.exposures)
-    diffuse, f0, rough = start_specular(images, usable, seen, points, state.eyes, state.lights(), state.exposures,
-                                        diffuse, gain, noise, observations.shape)
+    diffuse, f0, rough, anisotropy, rotation = start_specular(
+        images, usable, seen, points, state.eyes, state.lights(), state.exposures, diffuse, gain, noise,
+        observations.shape, anisotropic=layout.anisotropic)
     theta = parameters.encode(diffuse[:, None], np.repeat(f0[:, None, None], 3, axis=2), rough[:, None],
+                              anisotropy=anisotropy[:, None], rotation=rotation[:, None],
                               anisotropic=layout.anisotropic)[:, 0]
     return layout.reduce(theta)
 
@@ -277,7 +296,7 @@ def _coarse(observations, state, options, noise, tick, level):
     for budget in budgets:
         guide = _guide(observations, *_maps(problem, x), usable)
         weight, target = prior_arrays(problem.layout, n, priors=options["priors"], clusters=clusters, labels=labels,
-                                      usable=usable, guide=guide)
+                                      usable=usable, guide=guide, albedo_scale=1.0 / ALBEDO_HEADROOM)
         result = _solve(problem, x, weight, target, budget,
                         lambda f, d=done, b=budget: tick((d + f * b) / sum(budgets)))
         done += budget
@@ -299,7 +318,8 @@ def _coarse(observations, state, options, noise, tick, level):
             log_colour = np.log(clusters.colour[labels])
             x = tied.reduce(problem.theta(x), log_colour)
             problem = _problem(tied, observations, state, noise, log_colour=log_colour)
-            weight, target = prior_arrays(tied, n, priors=options["priors"], guide=guide)
+            weight, target = prior_arrays(tied, n, priors=options["priors"], guide=guide,
+                                          albedo_scale=1.0 / ALBEDO_HEADROOM)
             steps = 2 * CLUSTER_ITERATIONS
         values = cluster_step(problem, x, weight, target, labels, np.column_stack([clusters.specular,
                                                                                    clusters.roughness]),
@@ -352,6 +372,15 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
     return x, confidence, log_colour
 
 
+def _albedo_scale(theta, seen):
+    """``1 / max(1, a)`` (module docstring, albedo scale) of fitted parameters (H, W, P) in the fit's units."""
+    largest = np.max(theta[..., 0:6], axis=-1)[np.any(seen > 0, axis=0)]
+    if largest.size == 0:
+        return 1.0
+    level = float(np.exp(np.percentile(largest, 99.9))) * ALBEDO_HEADROOM
+    return 1.0 / max(1.0, level)
+
+
 def _warnings(observations, state, fit_shape, hit_offset):
     """The report's warnings (list of str): unseen texels, an upsampled fit, the offset's and vignetting's range,
     odd exposures."""
@@ -368,7 +397,7 @@ def _warnings(observations, state, fit_shape, hit_offset):
         out.append(f"the vignetting reached the edge of its range ({state.vignetting:.2f}): the photos' brightness "
                    f"falls off in a way the fit does not model")
     given = np.asarray(observations.exposures, np.float64) / float(observations.exposures[0])
-    for name, fitted, exif in zip(observations.names, state.exposures, given):
+    for name, fitted, exif in zip(observations.names, state.exposures / state.exposures[0], given):
         if np.any(given != 1.0) and not 0.7 < fitted / exif < 1.0 / 0.7:      # ones: nothing was given
             out.append(f"{name}: fitted exposure {fitted:.3g} is far from the given {exif:.3g}")
     return out
@@ -442,6 +471,8 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
                                       tick.span(split, 0.98), levels[1])
     tied = Layout(free_colour=False, anisotropic=bool(anisotropic))
     theta = tied.expand(x, log_colour).reshape(fit_shape + (-1,))
+    albedo_scale = _albedo_scale(theta, fine_obs.seen)
+    theta[..., 0:6] += np.log(ALBEDO_HEADROOM * albedo_scale)
     confidence = confidence.reshape(fit_shape).astype(np.float32)
     if fit_shape != tuple(observations.shape):
         theta = parameters.resized(theta, observations.shape)
@@ -451,12 +482,13 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     svbrdf = parameters.decode(parameters.project(theta))
     final_offset = state.offset if state.offset is not None else offset
     report = {
-        "exposures": [round(float(v), 5) for v in state.exposures],
+        "exposures": [round(float(v), 5) for v in state.exposures / state.exposures[0]],
+        "albedo_scale": round(albedo_scale, 5),
         "flash_offset": None if final_offset is None else [round(float(v), 6) for v in final_offset],
         "flash_offset_fitted": fit_offset,
         "vignetting": None if state.vignetting is None else round(state.vignetting, 4),
         "lights_known": bool(observations.lights_known),
-        "clusters": clusters.as_dict(roughness_from_logit),
+        "clusters": clusters.as_dict(roughness_from_logit, ALBEDO_HEADROOM * albedo_scale),
         "levels": levels,
         "fit_shape": list(fit_shape),
         "specular": specular,

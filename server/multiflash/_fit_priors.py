@@ -115,10 +115,11 @@ class Clusters:
     metal: np.ndarray
     diffuse: np.ndarray
 
-    def as_dict(self, roughness_of):
-        """JSON-ready list of the clusters; ``roughness_of`` maps a logit to a roughness."""
-        return [{"share": round(float(s), 4), "diffuse": [round(float(v), 4) for v in d],
-                 "specular": round(float(np.exp(f)), 4), "specular_colour": [round(float(v), 4) for v in c],
+    def as_dict(self, roughness_of, albedo_scale=1.0):
+        """JSON-ready list of the clusters; ``roughness_of`` maps a logit to a roughness, albedos are multiplied by
+        ``albedo_scale`` (the maps' units over the fit's)."""
+        return [{"share": round(float(s), 4), "diffuse": [round(float(albedo_scale * v), 4) for v in d],
+                 "specular": round(float(albedo_scale * np.exp(f)), 4), "specular_colour": [round(float(v), 4) for v in c],
                  "roughness": round(float(roughness_of(r)), 4), "metal": bool(m)}
                 for s, d, f, c, r, m in zip(self.share, self.diffuse, self.specular, self.colour, self.roughness,
                                             self.metal)]
@@ -235,7 +236,8 @@ def cluster_statistics(centres, labels, seen, diffuse, log_specular, roughness_l
     return Clusters(np.asarray(centres, np.float32), **out)
 
 
-def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, guide=None, boost=True):
+def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, guide=None, boost=True,
+                 albedo_scale=1.0):
     """Pointwise prior weights (1 / sigma) and targets (n, P) (module docstring).
 
     Parameters
@@ -254,6 +256,8 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
         Strengthen the cluster prior where few photos saw (``g(n)``); without,
         every texel's is that of a texel many photos saw (what a material says
         about any of its texels: the prior the confidence counts).
+    albedo_scale : float
+        The fit's albedo units per albedo (the start's F0 target is 0.04 times it).
 
     Returns
     -------
@@ -264,7 +268,7 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
     target = np.zeros((n, layout.size))
     if clusters is None:
         weight[:, index["s0"]] = 1.0 / START_SIGMA["specular"]
-        target[:, index["s0"]] = np.log(0.04)
+        target[:, index["s0"]] = np.log(0.04 * albedo_scale)
         weight[:, index["z"]] = 1.0 / START_SIGMA["roughness"]
     else:
         gain = 1.0 + (ONE_PHOTO_GAIN - 1.0) * np.exp(-(np.maximum(usable, 1.0) - 1.0)) if boost else 1.0

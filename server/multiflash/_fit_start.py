@@ -18,12 +18,15 @@ of the half vector from the normal: photos with ``theta_h`` below
    quantile is the least contaminated estimate, and not the minimum, which
    is the noisiest.
 3. **Specular, roughness and the diffuse level: a lobe search.** For every
-   lobe ``(r, F0)`` of :data:`ROUGHNESS_GRID` x :data:`SPECULAR_GRID`, with
-   ``S_i(r)`` the rendering of a flat texel with F0 = 1 (Fresnel 1) and
-   roughness r, every texel's diffuse level ``rho`` is the weighted least
-   squares answer of ``o_i / eps_i - F0 S_i(r) = rho G_i`` (brightness;
-   its colour stays that of step 2), and its cost the robust (Cauchy) sum
-   of the normalised residuals. The costs are smoothed over the grid
+   lobe ``(r, F0)`` of :data:`ROUGHNESS_GRID` x :data:`SPECULAR_GRID` (and,
+   for an anisotropic fit, every strength of :data:`ANISOTROPY_GRID` and
+   tangent of :data:`ROTATION_GRID` too), with ``S_i(r)`` the rendering of a
+   flat texel with F0 = 1 (Fresnel 1) and that lobe, every texel's diffuse level ``rho`` is the weighted least
+   squares answer of ``o_i / eps_i - F0 S_i(r) = rho G_i`` (brightness,
+   unclipped observations; its colour stays that of step 2), and its cost
+   the robust (Cauchy) sum of the normalised residuals, a clipped
+   observation's counting only where the lobe renders it darker than the
+   clipped value (a lower bound: a metal's highlight is mostly clipped). The costs are smoothed over the grid
    (Gaussian, :data:`SEARCH_SIGMA` of its long side) and every texel takes
    the lobe of least smoothed cost. One texel's own cost cannot tell a
    narrow lobe on a slightly tilted facet from a wide one (both light it
@@ -42,7 +45,8 @@ import numpy as np
 from server.material import SVBRDF, PointLight, render
 from server.material.microfacet import COS_EPS
 
-__all__ = ["HIGHLIGHT_DEG", "DIFFUSE_QUANTILE", "ROUGHNESS_GRID", "SPECULAR_GRID", "SEARCH_SIGMA", "flat_geometry",
+__all__ = ["HIGHLIGHT_DEG", "DIFFUSE_QUANTILE", "ROUGHNESS_GRID", "SPECULAR_GRID", "ANISOTROPY_GRID", "ROTATION_GRID",
+           "SEARCH_SIGMA", "flat_geometry",
            "start_exposures", "start_diffuse", "start_specular"]
 
 HIGHLIGHT_DEG = 15.0
@@ -51,8 +55,13 @@ DIFFUSE_QUANTILE = 0.25
 """Quantile of the per-photo diffuse estimates taken as the start."""
 ROUGHNESS_GRID = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8)
 """Roughness values of the lobe search."""
-SPECULAR_GRID = tuple(float(v) for v in 0.02 * np.sqrt(2.0) ** np.arange(11))
-"""F0 values of the lobe search, 0.02 to 0.64 in steps of sqrt(2) (dielectrics to metals)."""
+SPECULAR_GRID = tuple(float(v) for v in np.minimum(0.0025 * np.sqrt(2.0) ** np.arange(19), 1.0))
+"""F0 values of the lobe search, 0.0025 to 1 in steps of sqrt(2): the albedo scale is the exposures' (relative),
+so the grid spans dielectrics and metals under any of them."""
+ANISOTROPY_GRID = (0.5, 0.85)
+"""Anisotropy strengths of the lobe search (anisotropic fits only)."""
+ROTATION_GRID = tuple(float(v) for v in np.radians(np.arange(0.0, 180.0, 15.0)))
+"""Tangent rotations (radians) of the lobe search (anisotropic fits only; an axis has period pi)."""
 SEARCH_SIGMA = 1.0 / 24.0
 """Gaussian sigma of the lobe search's cost smoothing, as a fraction of the grid's long side."""
 _MIN_COMMON = 20
@@ -134,8 +143,17 @@ def start_diffuse(images, usable, gain, half_angle, exposures):
     return np.where(known[:, None], np.maximum(diffuse, 1e-4), fill), known
 
 
-def start_specular(images, usable, seen, points, eyes, lights, exposures, diffuse, gain, noise, shape):
-    """Diffuse (n, 3), F0 (n,) and roughness (n,) by the lobe search (module docstring, 3).
+def _lobes(anisotropic):
+    """The search's lobe shapes: ``(roughness, anisotropy, rotation)``, isotropic ones first."""
+    shapes = [(r, 0.0, 0.0) for r in ROUGHNESS_GRID]
+    if anisotropic:
+        shapes += [(r, a, phi) for r in ROUGHNESS_GRID for a in ANISOTROPY_GRID for phi in ROTATION_GRID]
+    return shapes
+
+
+def start_specular(images, usable, seen, points, eyes, lights, exposures, diffuse, gain, noise, shape, *,
+                   anisotropic=False):
+    """Diffuse, F0, roughness and anisotropy from the lobe search (module docstring, 3).
 
     Parameters
     ----------
@@ -153,16 +171,20 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
         Its ``cauchy`` scale (1 if None) is the search's.
     shape : (int, int)
         (rows, cols) of the texel grid, ``rows * cols == n``.
+    anisotropic : bool
+        Also search anisotropic lobes (:data:`ANISOTROPY_GRID` x :data:`ROTATION_GRID`).
 
     Returns
     -------
     diffuse : (n, 3) ndarray
-    specular, roughness : (n,) ndarray
+    specular, roughness, anisotropy, rotation : (n,) ndarray
+        F0, roughness, anisotropy strength and tangent rotation (radians; both 0 for an isotropic lobe).
     """
     n = points.shape[0]
     value = images.mean(axis=-1)
     sigma = noise.sigma0 + noise.kappa * np.maximum(value, 0.0)
     weight = np.where(usable, seen, 0.0) / (sigma / exposures[:, None]) ** 2
+    bound = np.where(usable, 0.0, seen) / (sigma / exposures[:, None]) ** 2     # clipped: at least this bright
     value = value / exposures[:, None]
     scale = 1.0 if noise.cauchy is None else float(noise.cauchy)
     gg = np.sum(weight * gain * gain, axis=0)
@@ -172,21 +194,23 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
     best = np.full(n, np.inf)
     level0 = np.maximum(diffuse.mean(axis=-1), 1e-4)          # kept where no photo saw the texel unclipped
     level = level0.copy()
-    specular, roughness = np.empty(n), np.empty(n)
-    for r in ROUGHNESS_GRID:
-        lobe = SVBRDF.constant((n, 1), diffuse=0.0, specular=1.0, roughness=r)
+    choice = np.zeros((n, 4))                                 # F0, roughness, anisotropy, rotation
+    for r, a, phi in _lobes(anisotropic):
+        lobe = SVBRDF.constant((n, 1), diffuse=0.0, specular=1.0, roughness=r,
+                               anisotropy=a if anisotropic else None, anisotropy_rotation=phi)
         basis = np.stack([render(lobe, points[:, None], eye, PointLight(light), dtype=np.float64)[:, 0].mean(axis=-1)
                           for eye, light in zip(eyes, lights)])
         for f0 in SPECULAR_GRID:
             rest = value - f0 * basis
             rho = np.where(known, np.maximum(np.sum(weight * gain * rest, axis=0) / gg, 1e-4), level0)
-            cost = np.sum(np.log1p(weight * (rest - rho * gain) ** 2 / scale ** 2), axis=0)
+            excess = rest - rho * gain
+            cost = np.sum(np.log1p((weight * excess ** 2 + bound * np.minimum(-excess, 0.0) ** 2) / scale ** 2),
+                          axis=0)
             smooth = cv2.GaussianBlur(cost.reshape(shape).astype(np.float32), (0, 0), spread,
                                       borderType=cv2.BORDER_REFLECT).ravel()
             better = smooth < best
             best = np.where(better, smooth, best)
             level = np.where(better, rho, level)
-            specular = np.where(better, f0, specular)
-            roughness = np.where(better, r, roughness)
+            choice[better] = (f0, r, a, phi)
     colour = diffuse / np.maximum(diffuse.mean(axis=-1, keepdims=True), 1e-6)
-    return colour * level[:, None], specular, roughness
+    return (colour * level[:, None],) + tuple(choice.T)

@@ -96,6 +96,7 @@ def test_clipped_observations_are_one_sided(small):
     x = _truth_unknowns(truth, layout)
     theta = problem.theta(x)
     _, e, _, _ = problem.photo(0, theta, jacobian=False)
+    problem.clipped = problem.clipped.copy()                              # a view of the shared fixture's
     problem.clipped[0, :] = True
     problem.images[0] *= 0.5                                              # the rendering exceeds the bound
     _, e_bound, jac, active = problem.photo(0, theta, jacobian=True)
@@ -167,8 +168,9 @@ def test_start_finds_specular_and_roughness():
     usable, seen = np.ones((obs.count, n), bool), np.ones((obs.count, n))
     gain, half = flat_geometry(points, obs.eyes, lights)
     diffuse, _ = start_diffuse(images, usable, gain, half, np.array(EXPOSURES))
-    start, f0, rough = start_specular(images, usable, seen, points, obs.eyes, lights, np.array(EXPOSURES), diffuse,
-                                      gain, Noise(), shape)
+    start, f0, rough, anisotropy, _ = start_specular(images, usable, seen, points, obs.eyes, lights,
+                                                     np.array(EXPOSURES), diffuse, gain, Noise(), shape)
+    assert np.all(anisotropy == 0)
     assert abs(np.median(rough) - 0.3) < 0.11 and 0.02 < np.median(f0) < 0.12
     assert np.allclose(np.median(start, axis=0), (0.4, 0.3, 0.2), rtol=0.1)         # the level refitted, the colour kept
 
