@@ -198,6 +198,33 @@ def _start(level, problem, rng, noise):
     return level.precond.inverse(u + wiggle)
 
 
+def decrease_rate(losses, patience):
+    """Relative loss decrease per iteration over the last ``patience`` iterations (fewer at the start).
+
+    The early stop of :func:`_minimise` is this rate falling below ``rel_tol``; inf before two losses.
+    """
+    if len(losses) < 2:
+        return np.inf
+    span = min(patience, len(losses) - 1)
+    before, now = losses[-1 - span], losses[-1]
+    return (before - now) / (span * max(abs(now), 1e-300))
+
+
+def plateau_share(losses, patience, rel_tol):
+    """How far a level's fit has come toward its early stop, in [0, 1], from its loss history.
+
+    The log of the :func:`decrease_rate` between its first value and ``rel_tol`` (where the fit
+    stops), so the share advances as the loss flattens: the fit's progress when it ends on a
+    plateau, long before its iteration cap or time budget.
+    """
+    first, now = decrease_rate(losses[:2], patience), decrease_rate(losses, patience)
+    if not np.isfinite(first) or first <= rel_tol:
+        return 0.0 if not np.isfinite(first) else 1.0
+    if now <= rel_tol:                    # the stop, once a whole window is seen
+        return 1.0 if len(losses) > patience else 0.0
+    return float(np.clip(np.log(first / now) / np.log(first / rel_tol), 0.0, 1.0))
+
+
 def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report):
     """L-BFGS (scipy) with an early stop; returns (x, history, reason, seconds of the iterations)."""
     from scipy.optimize import minimize
@@ -212,11 +239,9 @@ def _minimise(objective, x0, *, iterations, patience, rel_tol, deadline, report)
         history.append((float(intermediate_result.fun), objective.last["data"], objective.last["prior"],
                         objective.last["colour"]))
         report(len(history) - 1, history[-1][0])
-        if len(history) > patience:
-            before, now = history[-1 - patience][0], history[-1][0]
-            if before - now < rel_tol * patience * abs(now):
-                state["reason"] = "converged"
-                raise StopIteration
+        if len(history) > patience and decrease_rate([h[0] for h in history], patience) < rel_tol:
+            state["reason"] = "converged"
+            raise StopIteration
         if deadline is not None and time.perf_counter() > deadline:
             state["reason"] = "time limit"
             raise StopIteration

@@ -9,7 +9,7 @@ import numpy as np
 from server.material import plausible_albedo
 from server.methods import METHODS, FitResult
 from server.metrics import delta_e2000
-from server.oneshot._fit import Objective, _level_deadline, _make_level, _minimise, _start, _upsample
+from server.oneshot._fit import Objective, _level_deadline, _make_level, _minimise, _start, _upsample, plateau_share
 from server.oneshot._checks import _warning
 from server.oneshot._problem import build_problem
 from server.oneshot.options import PRESETS, STEP_SCALES
@@ -211,10 +211,17 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
 
         level_deadline, level_start = _level_deadline(deadline, costs[index:]), time.perf_counter()
 
-        def level_report(iteration, loss, index=index, iterations=iterations, end=level_deadline, begin=level_start):
-            share = min(iteration / max(iterations, 1), 1.0)
-            if end is not None:           # the time budget, not the iteration cap, usually ends a level
+        losses, shown = [], [0.0]
+
+        def level_report(iteration, loss, index=index, iterations=iterations, end=level_deadline, begin=level_start,
+                         losses=losses, shown=shown):
+            # the level ends at its iteration cap, its time budget or on a plateau: the share nearest its end
+            losses.append(float(loss))
+            share = max(min(iteration / max(iterations, 1), 1.0),
+                        plateau_share(losses, settings["patience"], settings["rel_tol"]), shown[0])
+            if end is not None:
                 share = max(share, min((time.perf_counter() - begin) / max(end - begin, 1e-9), 1.0))
+            shown[0] = share
             fraction = done[index] + (done[index + 1] - done[index]) * share
             done_before = sum(r["iterations"] for r in records)      # the step count runs on across levels
             report("fit", float(min(0.05 + 0.9 * fraction, 0.95)), level=index, iteration=done_before + iteration,

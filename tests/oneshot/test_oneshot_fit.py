@@ -144,3 +144,17 @@ def test_presets_are_consistent():
     assert quick["max_seconds"] < DEFAULTS["max_seconds"] and quick["n_tiles"] < DEFAULTS["n_tiles"]
     given = method._check_options({"preset": "quick", "n_tiles": 5, "max_seconds": 10})     # explicit options win
     assert (given["n_tiles"], given["max_seconds"]) == (5, 10)
+
+
+def test_fit_progress_follows_the_optimisation_to_its_plateau(synthetic_capture, small):
+    """The fit's fraction rises with its iterations and nears its end when the loss flattens, not at the cap."""
+    photo, camera, _ = synthetic_capture
+    reports = []
+    result = fit(_capture(photo, camera), progress=lambda stage, fraction, **d: reports.append((stage, fraction)),
+                 **dict(small, iterations=300, patience=5, rel_tol=1e-2))
+    level = result.info["levels"][0]
+    assert level["stopped"] == "converged" and level["iterations"] < 150   # far from the 300 cap
+    fractions = [f for stage, f in reports if stage == "fit"]
+    assert all(b >= a for a, b in zip(fractions, fractions[1:])), fractions
+    assert len(set(fractions)) >= 20, fractions
+    assert fractions[-1] >= 0.9 and fractions[len(fractions) // 2] < 0.8, fractions
