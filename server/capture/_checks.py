@@ -17,6 +17,7 @@ code                      severity         measure (``Issue.value``)
 ``blurred``               warning, error   estimated blur, pixels at the analysis
                                            size (:func:`blur_px`)
 ``flash_not_fired``       warning          none: EXIF Flash contradicts the photo's role
+``no_texture``            warning          detail contrast (:func:`texture_contrast`)
 ``size_mismatch``         error            relative aspect-ratio difference of the pair
 ``not_aligned``           error            alignment residual over the long side, or
                                            the correlation when that failed
@@ -48,6 +49,18 @@ blurred by a Gaussian of sigma 0 / 2 / 4 / 8 / 16 px and saved as JPEG, it
 is at most 3.4 px sharp and at least 6.5 px at sigma 8 (tests/capture).
 Blur effect (Crete-Roffet et al. 2007, [1]_) is not used: on JPEG photos it
 falls again above sigma 4 and passes sigma 8 as sharp.
+
+A photo with no material in it (a uniform frame: a covered lens, a blank
+wall, a camera showing a test colour) warns ``no_texture``: its detail
+contrast, the standard deviation of the sRGB analysis luminance minus its
+blur by a 64th of the long side (:func:`texture_contrast`), is below
+``texture_warning`` (0.006, about 1.5 code steps). On the repository's 16
+real photos it is at least 0.012 (a smooth plastic); a grey JPEG frame with
+2-step noise gives 0.004, a uniform one 0. A flash photo also says whether
+it shows the flash highlight (``highlight_contrast`` of the measures):
+without it the photo "looks blank"; with it and a ``blurred`` finding the
+blur explains the missing detail and ``no_texture`` is not added. Noise on
+a blank frame can read as blur, so a blank photo may have both findings.
 
 Clipping and the flash highlight are found by the helpers every method
 uses: a channel at or above ``clip_level`` is clipped (:func:`clipped_mask`),
@@ -96,7 +109,7 @@ from ._masks import CLIP_LEVEL, clipped_mask, find_highlight, off_centre_distanc
 from ._photo import Photo
 
 __all__ = ["Issue", "CheckLimits", "DEFAULT_LIMITS", "PhotoCheck", "ROLES", "BLUR_SCALES", "BLUR_FLOOR", "blur_px",
-           "check_photo", "check_flash_photo", "check_pair", "validate_capture"]
+           "texture_contrast", "check_photo", "check_flash_photo", "check_pair", "validate_capture"]
 
 ROLES = ("flash", "noflash")
 """The roles of a photo in a capture."""
@@ -109,6 +122,9 @@ BLUR_FLOOR = 1e-6
 
 OFF_CENTRE_SIGMA = 0.08
 """Sigma of the blur that finds the highlight for ``highlight_off_centre``, a fraction of the thumbnail's side."""
+
+TEXTURE_SIGMA = 1 / 64
+"""Blur removed by :func:`texture_contrast`, a fraction of the image's long side."""
 
 SEVERITIES = ("warning", "error")
 _ERRORS = {
@@ -189,6 +205,8 @@ class CheckLimits:
     blur_warning, blur_error : float
         Estimated blur (:func:`blur_px`, pixels at the analysis size) for a
         warning and for an error.
+    texture_warning : float
+        Warn ``no_texture`` below this detail contrast (:func:`texture_contrast`).
     max_aspect_difference : float
         Relative aspect-ratio difference above which a pair is mismatched.
     max_residual : float
@@ -210,6 +228,7 @@ class CheckLimits:
     off_centre_contrast: float = 0.25
     blur_warning: float = 4.5
     blur_error: float = 9.0
+    texture_warning: float = 0.006
     max_aspect_difference: float = 0.01
     max_residual: float = 0.004
     min_correlation: float = 0.1
@@ -288,16 +307,24 @@ def _clipped(fraction, limits):
     )]
 
 
-def _off_centre(lum, limits):
+def _highlight(lum):
+    """The flash highlight of the analysis luminance: :func:`find_highlight` on a 64-pixel thumbnail, and its shape."""
     thumb_scale = 64 / max(lum.shape)
     thumb = cv2.resize(
         lum, (max(1, round(lum.shape[1] * thumb_scale)), max(1, round(lum.shape[0] * thumb_scale))),
         interpolation=cv2.INTER_AREA,
     )
-    spot = find_highlight(thumb, sigma=OFF_CENTRE_SIGMA)
-    if spot.background <= 0 or spot.contrast < limits.off_centre_contrast:
+    return find_highlight(thumb, sigma=OFF_CENTRE_SIGMA), thumb.shape
+
+
+def _shows_highlight(spot, limits):
+    return spot.background > 0 and spot.contrast >= limits.off_centre_contrast
+
+
+def _off_centre(spot, shape, limits):
+    if not _shows_highlight(spot, limits):
         return []  # no distinct bright spot to locate
-    distance = off_centre_distance(spot.peak, thumb.shape)
+    distance = off_centre_distance(spot.peak, shape)
     if distance <= limits.off_centre_warning:
         return []
     return [Issue(
@@ -335,6 +362,44 @@ def blur_px(image):
     energy = lambda t: _gradient_energy(cv2.GaussianBlur(image, (0, 0), t, borderType=cv2.BORDER_REFLECT))
     ratio = min((energy(t2) + BLUR_FLOOR) / (energy(t1) + BLUR_FLOOR), 1.0 - 1e-9)
     return float(np.sqrt(max(ratio * t2**2 - t1**2, 0.0) / (1.0 - ratio)))
+
+
+def texture_contrast(image):
+    """Detail contrast of an image: the standard deviation of what a blur by :data:`TEXTURE_SIGMA` removes.
+
+    Parameters
+    ----------
+    image : (M, N) ndarray
+        Grey image, display-encoded (sRGB) values in [0, 1].
+
+    Returns
+    -------
+    float
+        0 for a uniform or smoothly shaded image (flash fall-off, vignetting);
+        about 0.01 and more for a photo of a material (the module docstring).
+
+    Examples
+    --------
+    >>> texture_contrast(np.full((64, 64), 0.5))
+    0.0
+    >>> texture_contrast(np.random.default_rng(0).uniform(0, 1, (64, 64))) > 0.1
+    True
+    """
+    image = np.asarray(image, np.float32)
+    detail = image - cv2.GaussianBlur(image, (0, 0), max(image.shape) * TEXTURE_SIGMA, borderType=cv2.BORDER_REFLECT)
+    return round(float(np.std(detail)), 5)
+
+
+def _no_texture(value, highlight, limits, role):
+    if value >= limits.texture_warning:
+        return []
+    if role == "flash" and not highlight:
+        message = ("The flash photo looks blank: no texture and no flash highlight (is the lens covered, or "
+                   "is the material out of the frame?). Point the camera at the material, flash on, and take it again.")
+    else:
+        message = (f"The {_ROLE[role]} shows almost no texture, so the maps would be a flat guess. Fill the frame "
+                   "with the material, in focus, and take it again (a plain surface may still work).")
+    return [Issue("no_texture", "warning", message, value, limits.texture_warning, role)]
 
 
 def _gradient_energy(image):
@@ -384,7 +449,9 @@ class PhotoCheck(typing.NamedTuple):
         What was measured: ``width``, ``height``, ``short_side`` (pixels),
         ``luminance_p99`` (linear), and unless the photo was too small or
         too dark ``blur_px`` (:func:`blur_px`, None without content to
-        judge by) and for a flash photo ``clipped_fraction``.
+        judge by), ``texture`` (:func:`texture_contrast`) and for a flash
+        photo ``clipped_fraction`` and ``highlight_contrast`` (log peak over
+        median of the blurred thumbnail, :func:`find_highlight`).
     """
 
     issues: list
@@ -412,7 +479,7 @@ def check_photo(photo, role="flash", *, min_side=None, limits=None):
     PhotoCheck
         Issues with codes ``too_small``, ``too_dark`` (when either, nothing
         else is measured), ``clipped_highlight``, ``highlight_off_centre``,
-        ``blurred``, ``flash_not_fired``, and the measures.
+        ``blurred``, ``flash_not_fired``, ``no_texture``, and the measures.
     """
     photo, limits = _photo(photo, "photo"), _limits(limits)
     if role not in ROLES:
@@ -427,10 +494,18 @@ def check_photo(photo, role="flash", *, min_side=None, limits=None):
     if issues:
         return PhotoCheck(issues, measures)
     measures["blur_px"] = _blur_measure(lum)
+    measures["texture"] = texture_contrast(linear_to_srgb(lum))
+    highlight = False
     if role == "flash":
         measures["clipped_fraction"] = float(clipped_mask(photo.linear, limits.clip_level, axis=-1).mean())
-        issues += _clipped(measures["clipped_fraction"], limits) + _off_centre(lum, limits)
-    issues += _blurred(measures["blur_px"], limits, role) + _flash_tag(photo, role)
+        spot, shape = _highlight(lum)
+        measures["highlight_contrast"] = round(float(spot.contrast), 4)
+        highlight = _shows_highlight(spot, limits)
+        issues += _clipped(measures["clipped_fraction"], limits) + _off_centre(spot, shape, limits)
+    blurred = _blurred(measures["blur_px"], limits, role)
+    # a blurred flash photo showing its highlight has its detail blurred away: the blur says why
+    no_texture = [] if blurred and highlight else _no_texture(measures["texture"], highlight, limits, role)
+    issues += blurred + _flash_tag(photo, role) + no_texture
     return PhotoCheck(issues, measures)
 
 
@@ -451,7 +526,7 @@ def check_flash_photo(photo, *, min_side=None, limits=None):
     -------
     issues : list of Issue
         Codes ``too_small``, ``too_dark``, ``clipped_highlight``,
-        ``highlight_off_centre``, ``blurred``, ``flash_not_fired``; empty if
+        ``highlight_off_centre``, ``blurred``, ``flash_not_fired``, ``no_texture``; empty if
         the photo is fine. When it is too small or too dark nothing else is
         measured.
     """
@@ -478,7 +553,7 @@ def check_pair(flash, noflash, *, alignment=None, min_side=None, limits=None, **
     Returns
     -------
     issues : list of Issue
-        Codes ``too_small``, ``too_dark``, ``blurred``, ``flash_not_fired``
+        Codes ``too_small``, ``too_dark``, ``blurred``, ``flash_not_fired``, ``no_texture``
         (of the no-flash photo), ``size_mismatch`` and ``not_aligned``.
         Alignment is not attempted when an error came first.
     """

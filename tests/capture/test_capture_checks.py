@@ -102,9 +102,9 @@ def test_highlight_off_centre(synth, centre, warned):
     assert (("highlight_off_centre", "warning") in codes(issues)) is warned
 
 
-def test_flat_photo_has_no_highlight_or_blur_finding():
+def test_flat_photo_is_blank_but_has_no_highlight_or_blur_finding():
     flat = Photo.from_array(np.full((128, 128, 3), 0.4, np.float32))
-    assert check_flash_photo(flat) == []
+    assert codes(check_flash_photo(flat)) == [("no_texture", "warning")]
 
 
 def test_too_small():
@@ -112,7 +112,7 @@ def test_too_small():
     issues = check_flash_photo(tiny)
     assert codes(issues) == [("too_small", "error")]
     assert (issues[0].value, issues[0].threshold) == (100.0, 128.0)
-    assert check_flash_photo(tiny, min_side=64) == []
+    assert codes(check_flash_photo(tiny, min_side=64)) == [("no_texture", "warning")]
     with pytest.raises(ImageTooSmall, match="100 pixels|140 x 100") as info:
         validate_capture(tiny)
     assert info.value.code == "too_small"

@@ -123,3 +123,37 @@ def test_the_check_needs_the_token(app, capture_pair):
     response = app.test_client().post("/api/v1/checks", data={"photo": (io.BytesIO(capture_pair["flash"]), "p.jpg")},
                                       content_type="multipart/form-data")
     assert response.status_code == 401
+
+
+BLANK = {"grey": (128, 128, 128), "green": (40, 200, 60)}
+"""Uniform frames: what a covered lens, a blank wall or a camera's test colour gives."""
+
+
+@pytest.mark.parametrize("colour", BLANK)
+@pytest.mark.parametrize("role", ["flash", "noflash"])
+def test_a_blank_photo_is_warned_about(app, colour, role):
+    frame = np.empty((600, 800, 3), np.uint8)
+    frame[...] = BLANK[colour]
+    noise = np.random.default_rng(0).normal(0, 1.5, frame.shape)       # a little sensor noise
+    body = _post(app, _jpeg(np.clip(frame + noise, 0, 255).astype(np.uint8)), method="twoshot", role=role).get_json()
+    warning = next(w for w in body["warnings"] if w["code"] == "no_texture")
+    assert body["measures"]["texture"] < DEFAULT_LIMITS.texture_warning
+    assert ("blank" if role == "flash" else "no texture") in warning["message"]
+
+
+def test_a_real_looking_photo_has_no_texture_warning(app, capture_pair):
+    for role in ("flash", "noflash"):
+        body = _post(app, capture_pair[role], method="twoshot", role=role).get_json()
+        assert "no_texture" not in [w["code"] for w in body["warnings"]], body
+    towel = _post(app, TOWEL.read_bytes(), method="oneshot").get_json()
+    assert towel["measures"]["texture"] > 2 * DEFAULT_LIMITS.texture_warning
+
+
+def test_job_submission_gives_the_same_blank_photo_warning(app):
+    blank = _jpeg(np.full((600, 800, 3), 128, np.uint8))
+    check = next(w for w in _post(app, blank, method="oneshot").get_json()["warnings"] if w["code"] == "no_texture")
+    job = app.test_client().post("/api/v1/jobs", data={"flash": (io.BytesIO(blank), "f.jpg"), "method": "oneshot"},
+                                 headers=AUTH, content_type="multipart/form-data")
+    assert job.status_code == 202, job.get_json()
+    warnings = [w for w in job.get_json()["warnings"] if w["code"] == "no_texture"]
+    assert [w["message"] for w in warnings] == [check["message"]]
