@@ -11,10 +11,10 @@
 import { ApiError, deleteJob, followJob, getJSON, setToken, submitJob, withToken } from "./api.js";
 import { askOrientationPermission } from "./camera.js";
 import { initCameraStep, openCamera, stopCamera } from "./camera_step.js";
-import { checkPhoto } from "./checks.js";
+import { checkPhoto, pairShapeError } from "./checks.js";
 import { timeLeft } from "./format.js";
 import { initMultiflash, startMultiflash, takesManyFlash } from "./multiflash.js";
-import { forgetJob, recentJobs, rememberJob } from "./recent.js";
+import { forgetJob, markSeen, recentJobs, rememberJob } from "./recent.js";
 import { mapFiles, showCoverage, showDownloads, showThumbnails } from "./result.js";
 import { $, checkItem } from "./ui.js";
 import { Viewer } from "./viewer.js";
@@ -35,6 +35,7 @@ const state = {
   method: null,
   role: "flash",
   photos: {},
+  routes: {},         // how each photo of the pair came: "live" (the shutter) or "app" (the camera app)
   capturing: false,
   job: null,          // the job the page shows (its last view)
   jobId: null,
@@ -43,6 +44,7 @@ const state = {
   announced: { at: 0, stage: null },
   viewer: null,
   pendingBlob: null,
+  pendingRoute: null,
   photosJob: null,    // the job the photos in state.photos were uploaded as
   reviewSeq: 0,
 };
@@ -65,6 +67,7 @@ const BAR_STEPS = { error: "upload", "mf-plan": "flash", "mf-guide": "noflash" }
 const PHOTO_SCREENS = ["camera", "review", "mf-review"];
 
 function show(step) {
+  if ($("cancel-dialog").open) $("cancel-dialog").close();
   for (const s of document.querySelectorAll(".step")) s.classList.toggle("active", s.dataset.step === step);
   const order = ["method", "flash", "noflash", "upload", "result"];
   const current = PHOTO_SCREENS.includes(step) ? state.role : BAR_STEPS[step] || step;
@@ -177,6 +180,7 @@ async function renderRecent(note) {
   const kept = recentJobs();
   const list = $("recent-list");
   $("recent").hidden = !kept.length;
+  $("resume").hidden = true;
   if (!kept.length) return;
   const answers = await Promise.all(kept.map((j) => getJSON(`/jobs/${encodeURIComponent(j.id)}`).catch((e) => e)));
   list.textContent = "";
@@ -211,10 +215,37 @@ async function renderRecent(note) {
     list.append(li);
   });
   $("recent").hidden = !list.children.length;
+  offerResume(kept, answers);
   const word = !dropped ? ""
     : dropped === 1 ? "One capture was deleted on the server (or expired), so it is no longer listed."
     : `${dropped} captures were deleted on the server (or expired), so they are no longer listed.`;
   $("recent-note").textContent = [note, word].filter(Boolean).join(" ");
+}
+
+const RESUME_WORDS = {
+  queued: ["is waiting for the server", "Show its progress"],
+  running: ["is still running", "Show its progress"],
+  succeeded: ["is ready", "Show the result"],
+  failed: ["did not work", "See why"],
+};
+
+// At the top of the first screen: the newest capture of this phone that runs, waits, or ended without the
+// page showing its end (kept: recentJobs(), answers: the server's job or an error for each).
+function offerResume(kept, answers) {
+  const index = kept.findIndex((k, i) => {
+    const job = answers[i];
+    return job && !(job instanceof Error) && RESUME_WORDS[job.state]
+      && (job.state === "queued" || job.state === "running" || !k.seen);
+  });
+  $("resume").hidden = index < 0;
+  if (index < 0) return;
+  const job = answers[index];
+  const [words, action] = RESUME_WORDS[job.state];
+  const percent = job.state === "running" ? `: ${Math.round((job.progress || 0) * 100)} %` : ".";
+  $("resume-text").textContent = `Your ${methodLabel(job.method)} capture ${words}${percent}`;
+  $("resume-link").textContent = action;
+  $("resume-link").href = `#/job/${kept[index].id}`;
+  $("resume-link").dataset.job = kept[index].id;
 }
 
 // ---------------------------------------------------------------- 2./3. camera
@@ -222,6 +253,7 @@ async function renderRecent(note) {
 // A new capture of the chosen method: the pair's flash photo, or a multi-flash series.
 function startCapture() {
   state.photos = {};
+  state.routes = {};
   state.capturing = true;
   if (location.hash !== "#/capture") history.pushState(null, "", "#/capture");
   if (takesManyFlash(state.method)) startMultiflash(state.method);
@@ -241,15 +273,19 @@ function openPairCamera(role) {
     fileNote: `Opens your phone's own camera: turn its flash <b>${role === "flash" ? "on" : "off"}</b> for this photo.`,
     light: role === "flash" ? "flash" : "off",
     lock: role === "flash" && pair,
+    // the pair must match: a flash photo from the camera app has its no-flash photo from there too
+    appOnly: role === "noflash" && state.routes.flash === "app"
+      ? "Photo 1 came from your camera app, so take this one with it too: the two photos must match." : null,
     onPhoto: review,
   });
 }
 
 // ---------------------------------------------------------------- review
 
-async function review(blob) {
+async function review(blob, route) {
   const seq = ++state.reviewSeq;
   state.pendingBlob = blob;
+  state.pendingRoute = route;
   const img = $("review-img");
   img.hidden = false;
   img.onerror = () => { img.hidden = true; };
@@ -262,6 +298,10 @@ async function review(blob) {
   $("accept").hidden = false;
   show("review");
   const verdict = await checkPhoto(blob, state.role, state.method.name);
+  if (verdict.ok && state.role === "noflash" && state.photos.flash) {
+    const mismatch = await pairShapeError(state.photos.flash, blob, { ...state.routes, noflash: route });
+    if (mismatch) { verdict.ok = false; verdict.errors.push(mismatch); }
+  }
   if (seq !== state.reviewSeq) return; // retaken meanwhile
   list.textContent = "";
   for (const e of verdict.errors) list.append(checkItem("error", e.code, e.message));
@@ -279,6 +319,7 @@ async function review(blob) {
 
 function accept() {
   state.photos[state.role] = state.pendingBlob;
+  state.routes[state.role] = state.pendingRoute;
   state.pendingBlob = null;
   if (state.role === "flash" && needsGuide(state.method)) { openPairCamera("noflash"); return; }
   const form = new FormData();
@@ -424,6 +465,7 @@ async function openJob(id) {
 }
 
 function showFailure(job) {
+  markSeen(job.id);
   fail(new ApiError(0, job.error.code, job.error.message));
 }
 
@@ -438,6 +480,7 @@ function jobGone() {
 
 async function showResult(job) {
   show("result");
+  markSeen(job.id);
   const links = job.links;
   showDownloads(job);
   listWarnings($("result-warnings"), job.warnings);
@@ -495,7 +538,11 @@ function init() {
   });
   $("retake").addEventListener("click", () => openPairCamera(state.role));
   $("accept").addEventListener("click", accept);
-  $("cancel").addEventListener("click", async () => {
+  // Cancel deletes the job: an in-page dialog asks first ("Keep going" has the focus).
+  $("cancel").addEventListener("click", () => $("cancel-dialog").showModal());
+  $("cancel-keep").addEventListener("click", () => $("cancel-dialog").close());
+  $("cancel-confirm").addEventListener("click", async () => {
+    $("cancel-dialog").close();
     const id = state.jobId;
     leaveJob();
     if (id) {

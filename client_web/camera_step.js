@@ -20,7 +20,7 @@ export function initCameraStep(showStep) {
   $("file-input").addEventListener("change", (e) => {
     const file = e.target.files && e.target.files[0];
     e.target.value = "";
-    if (file && shot) shot.onPhoto(file);
+    if (file && shot) shot.onPhoto(file, "app");
   });
 }
 
@@ -30,8 +30,10 @@ export function initCameraStep(showStep) {
 //   lock: freeze exposure and white balance once the camera runs (a pair's first photo);
 //   tilt: [fewest, most] degrees the phone should be tilted by (the level's words), null: held flat;
 //   target(svg): draws where this photo is taken from into the screen's small diagram (optional);
-//   onPhoto(blob): the photo, from the shutter or the camera app.
-export async function openCamera({ title, hint, fileNote, light, lock = false, tilt = null, target = null, onPhoto }) {
+//   appOnly: the reason (text) this photo goes through the camera app only, without the live camera (optional);
+//   onPhoto(blob, route): the photo and how it came, "live" (the shutter) or "app" (the camera app).
+export async function openCamera({ title, hint, fileNote, light, lock = false, tilt = null, target = null, appOnly = null,
+                                   onPhoto }) {
   const seq = ++opened;
   shot = { light, tilt, onPhoto };
   $("camera-title").textContent = title;
@@ -51,6 +53,11 @@ export async function openCamera({ title, hint, fileNote, light, lock = false, t
   $("camera-message").textContent = "Starting the camera…";
   useCameraApp(false);
   show("camera");
+  if (appOnly) {
+    stopCamera();
+    cameraUnavailable(appOnly, "");
+    return;
+  }
   if (!Camera.supported()) {
     cameraUnavailable(window.isSecureContext
       ? "This browser gives no camera access to web pages."
@@ -96,7 +103,7 @@ function cameraUnavailable(reason, advice = "Take the photo with your camera app
   $("viewfinder").hidden = true;
   $("shutter").hidden = true;
   $("camera-message").hidden = false;
-  $("camera-message").textContent = `${reason} ${advice}`;
+  $("camera-message").textContent = [reason, advice].filter(Boolean).join(" ");
   $("flash-note").textContent = "";
   useCameraApp(true);
 }
@@ -136,5 +143,5 @@ async function shoot() {
     $("flash-note").textContent = `The photo could not be taken (${e.message || e}). Try again or use the camera app.`;
     return;
   }
-  onPhoto(blob);
+  onPhoto(blob, "live");
 }

@@ -1,8 +1,44 @@
 // The capture checks of a photo before "Use photo": the server's own checks (POST /api/v1/checks, the
 // code path of a job submission), so the phone and the server always agree. Only what needs no
-// server runs here: a file this browser cannot decode is refused when the server cannot be asked.
+// server runs here: a file this browser cannot decode is refused when the server cannot be asked, and
+// a pair whose shapes differ (the server's size_mismatch, with its threshold) before it is uploaded.
 
-import { checkPhotoOnServer } from "./api.js";
+import { checkPhotoOnServer, getJSON } from "./api.js";
+
+let limits = null;  // the server's thresholds (GET /api/v1/checks), asked once
+
+async function checkLimits() {
+  if (!limits) limits = getJSON("/checks").then((answer) => answer.limits).catch(() => { limits = null; return null; });
+  return limits;
+}
+
+// [width, height] of a photo upright (EXIF orientation applied, as the server reads it), or null.
+async function photoSize(blob) {
+  try {
+    const bitmap = await createImageBitmap(blob, { imageOrientation: "from-image" });
+    const size = [bitmap.width, bitmap.height];
+    bitmap.close();
+    return size;
+  } catch {
+    return null;
+  }
+}
+
+const ROUTE_WORDS = { app: "with the camera app", live: "with this page's shutter" };
+
+// The pair's shape check at the second photo's review: {code: "size_mismatch", message} when the two
+// photos' aspect ratios differ by more than the server's max_aspect_difference (it would refuse the
+// upload), else null. routes: how each photo came ({flash, noflash}: "live" or "app"), for the advice.
+export async function pairShapeError(flash, noflash, routes = {}) {
+  const [a, b, limit] = await Promise.all([photoSize(flash), photoSize(noflash), checkLimits()]);
+  if (!a || !b || !limit) return null;  // the server checks it after the upload
+  if (Math.abs((a[0] / a[1]) / (b[0] / b[1]) - 1) <= limit.max_aspect_difference) return null;
+  const how = routes.flash && routes.flash !== routes.noflash ? ` Photo 1 was taken ${ROUTE_WORDS[routes.flash]}: `
+    + `take this one ${ROUTE_WORDS[routes.flash]} too.` : "";
+  return { code: "size_mismatch", message: `This photo (${b[0]} x ${b[1]}) and the flash photo (${a[0]} x ${a[1]}) `
+    + "have different shapes, so the server cannot use them together. Take this one the same way as the flash "
+    + `photo, holding the phone the same way (both upright or both sideways).${how}` };
+}
 
 // True if this browser can decode the blob as an image.
 export async function decodable(blob) {

@@ -1,5 +1,5 @@
 // This phone's captures, kept in localStorage so that a reload, Back or a closed tab can return to
-// them: [{id, method, created (ms since 1970)}], newest first, at most KEEP.
+// them: [{id, method, created (ms since 1970), seen (its end was shown here)}], newest first, at most KEEP.
 
 const KEY = "svbrdf.jobs";
 const KEEP = 12;
@@ -23,6 +23,13 @@ export function rememberJob(job) {
   if (list.some((j) => j.id === job.id)) return;
   const created = job.created_at ? Date.parse(job.created_at) : Date.now();
   save([{ id: job.id, method: job.method, created }, ...list]);
+}
+
+// The page showed the job's end (its result or its failure): the first screen no longer offers it.
+export function markSeen(id) {
+  const list = recentJobs();
+  const job = list.find((j) => j.id === id);
+  if (job && !job.seen) { job.seen = true; save(list); }
 }
 
 export function forgetJob(id) {

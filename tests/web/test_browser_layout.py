@@ -6,7 +6,7 @@ sideways, as Chrome's device list has it).
 
 import pytest
 
-from .conftest import ARTIFACTS, FLASH_CONTROL_JS, NO_CAMERA_JS, TOWEL, open_page
+from .conftest import ARTIFACTS, FLASH_CONTROL_JS, NO_CAMERA_JS, TOWEL, open_page, with_job_options
 
 IN_VIEW_JS = """(id) => {
     const r = document.getElementById(id).getBoundingClientRect();
@@ -109,3 +109,60 @@ def test_result_canvas_lets_the_page_scroll(page, api, capture_pair):
         cdp.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": [{"x": x, "y": y - 25 * i}]})
     cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
     page.wait_for_function("window.scrollY > 50")  # with touch-action: none it stays at 0
+
+
+OVERLAPS_JS = """(ids) => {
+    const boxes = ids.map((id) => [id, document.getElementById(id)])
+        .filter(([, el]) => el && el.getClientRects().length && getComputedStyle(el).visibility !== 'hidden')
+        .map(([id, el]) => [id, el.getBoundingClientRect()]);
+    const hits = [];
+    for (let i = 0; i < boxes.length; i++) for (let j = i + 1; j < boxes.length; j++) {
+        const [a, ra] = boxes[i], [b, rb] = boxes[j];
+        if (ra.left < rb.right - 1 && rb.left < ra.right - 1 && ra.top < rb.bottom - 1 && rb.top < ra.bottom - 1)
+            hits.push([a, b]);
+    }
+    return hits;
+}"""
+CAMERA_TEXTS = ["camera-title", "camera-hint", "camera-message", "flash-note", "shutter", "camera-app", "file-note"]
+"""The words and buttons of the camera screen, none of which may cover another."""
+
+
+def assert_in_view(page, screen, *ids):
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    size = page.viewport_size
+    page.screenshot(path=str(ARTIFACTS / f"layout-{screen}-{size['width']}x{size['height']}.png"))
+    for element_id in ids:
+        assert in_view(page, element_id), (screen, element_id, page.evaluate(
+            f"JSON.stringify(document.getElementById('{element_id}').getBoundingClientRect())"))
+
+
+@pytest.mark.parametrize("width, height", [(640, 360), (360, 640)], ids=["landscape-640x360", "portrait-360x640"])
+def test_every_screens_main_action_is_in_view(browser, server, width, height):
+    """First screen, both camera screens, the reviews, progress and result: the main action without scrolling."""
+    page = open_page(browser, server, viewport={"width": width, "height": height})
+    try:
+        page.add_init_script(FLASH_CONTROL_JS)
+        with_job_options(page, {"steps": 16, "delay": 0.25})
+        page.goto("/")
+        page.wait_for_selector(".choice input:checked")
+        page.click(".choice[data-method='fake_pair']")
+        assert_in_view(page, "method", "start")
+        page.click("#start")
+        for role in ("flash", "noflash"):
+            page.wait_for_function(f"window.svbrdf.role === '{role}' && !document.getElementById('shutter').disabled"
+                                   " && document.getElementById('video').videoWidth > 0")
+            assert_in_view(page, f"camera-{role}", "shutter", "camera-app")
+            assert page.evaluate(OVERLAPS_JS, CAMERA_TEXTS) == []
+            page.click("#shutter")
+            page.wait_for_selector("#review-checks li:not(.pending)")
+            page.wait_for_selector("#accept:not([hidden])")
+            assert_in_view(page, f"review-{role}", "accept", "retake")
+            page.click("#accept")
+        page.wait_for_function("document.getElementById('job-stage').textContent.includes('%')")
+        assert_in_view(page, "progress", "job-stage", "cancel")
+        page.wait_for_function("document.body.dataset.step === 'result' && window.svbrdf.viewer"
+                               " && window.svbrdf.viewer.frame > 0")
+        assert_in_view(page, "result", "viewer")
+        assert page.errors == []
+    finally:
+        page.context.close()
