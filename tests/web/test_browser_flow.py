@@ -224,3 +224,92 @@ def test_keyboard_only_completion_of_the_camera_app_path(page):
     page.keyboard.press("ArrowLeft")
     page.wait_for_function(f"window.svbrdf.viewer.frame > {frame}")
     assert page.errors == []
+
+
+def _wide_photo(tmp_path):
+    """The towel's no-flash photo cropped to 16:9 (800 x 450): the shape of a 3840 x 2160 live-camera frame."""
+    from PIL import Image
+
+    path = tmp_path / "wide.jpg"
+    Image.open(TOWEL / "ambient.jpg").crop((0, 75, 800, 525)).save(path, quality=92)
+    return path
+
+
+def test_a_pair_from_the_camera_app_stays_one_pair(page, api, tmp_path):
+    """Photo 1 from the camera app (no flash control): photo 2 is offered there too; a photo of another shape is
+    refused at its review, before any upload, and the matching one ends in an accepted job."""
+    page.goto("/")
+    page.click(".choice[data-method='fake_pair']")
+    page.click("#start")
+    page.wait_for_selector("#camera-app.primary")
+    page.set_input_files("#file-input", str(TOWEL / "point.jpg"))
+    page.wait_for_selector("#accept:not([disabled]):not([hidden])")
+    page.click("#accept")
+    page.wait_for_function("window.svbrdf.role === 'noflash'")
+    page.wait_for_selector("#camera-app.primary")
+    assert not page.is_visible("#shutter")
+    page.set_input_files("#file-input", str(_wide_photo(tmp_path)))
+    verdict = wait_for_verdict(page)
+    assert ["size_mismatch", "error"] in verdict, verdict
+    assert page.is_hidden("#accept") and "different shapes" in page.inner_text("#review-checks")
+    assert "primary" in page.get_attribute("#retake", "class")
+    page.click("#retake")
+    page.wait_for_selector("#camera-app.primary")
+    page.set_input_files("#file-input", str(TOWEL / "ambient.jpg"))
+    page.wait_for_selector("#accept:not([disabled]):not([hidden])")
+    page.click("#accept")
+    page.wait_for_function("location.hash.startsWith('#/job/')")
+    assert api.wait(page.evaluate("location.hash.slice(6)"))["state"] == "succeeded"
+    assert page.errors == []
+
+
+def test_a_live_flash_photo_and_a_camera_app_photo_of_another_shape_are_refused_at_review(page, tmp_path):
+    page.add_init_script(FLASH_CONTROL_JS)
+    page.goto("/")
+    page.click(".choice[data-method='fake_pair']")
+    page.click("#start")
+    page.wait_for_function("!document.getElementById('shutter').disabled"
+                           " && document.getElementById('video').videoWidth > 0")
+    shoot_live(page, "flash")
+    wait_for_verdict(page)
+    page.click("#accept")
+    page.wait_for_function("window.svbrdf.role === 'noflash' && !document.getElementById('shutter').disabled")
+    page.set_input_files("#file-input", str(_wide_photo(tmp_path)))
+    verdict = wait_for_verdict(page)
+    assert ["size_mismatch", "error"] in verdict, verdict
+    assert "with this page's shutter" in page.inner_text("#review-checks")
+    assert page.evaluate("location.hash") == "#/capture" and page.is_hidden("#accept")
+
+
+def test_the_relit_views_focus_ring_is_not_clipped(page, api, capture_pair):
+    """The wrapper clips its canvas to rounded corners: the ring is drawn inside the canvas, within that clip."""
+    job = api.wait(api.post_job(capture_pair["flash"], capture_pair["noflash"], method="fake_pair").json()["id"])
+    page.goto(f"/#/job/{job['id']}")
+    wait_for_result(page)
+    page.focus("#result-title")
+    tab_to(page, "viewer", limit=4)
+    ring = page.evaluate("""() => {
+        const canvas = document.getElementById('viewer'), wrap = canvas.parentElement;
+        const s = getComputedStyle(canvas), w = getComputedStyle(wrap);
+        const out = parseFloat(s.outlineOffset) + parseFloat(s.outlineWidth);   // how far the ring reaches out
+        const r = canvas.getBoundingClientRect(), c = wrap.getBoundingClientRect(), b = parseFloat(w.borderTopWidth);
+        return {overflow: w.overflow, out, inside: r.left - out >= c.left + b - 0.5 && r.right + out <= c.right - b + 0.5
+                && r.top - out >= c.top + b - 0.5 && r.bottom + out <= c.bottom - b + 0.5};
+    }""")
+    assert ring["overflow"] == "hidden" and ring["out"] <= 0 and ring["inside"], ring
+
+
+def test_result_warnings_come_above_the_downloads(page, api):
+    """A blank photo's warning goes with the job and is shown before the downloads."""
+    from .conftest import jpeg_bytes
+    import numpy as np
+
+    blank = jpeg_bytes(np.full((384, 512, 3), 0.3, np.float32))
+    job = api.wait(api.post_job(blank, method="fake_flash").json()["id"])
+    assert "no_texture" in [w["code"] for w in job["warnings"]]
+    page.goto(f"/#/job/{job['id']}")
+    wait_for_result(page)
+    tops = page.evaluate("[document.querySelector('#result-warnings li'), document.getElementById('downloads')]"
+                         ".map(e => e.getBoundingClientRect().top)")
+    assert tops[0] < tops[1], tops
+    assert "blank" in page.inner_text("#result-warnings")

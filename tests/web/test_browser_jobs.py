@@ -4,7 +4,8 @@ The fast test method ``fake_pair`` runs slowly on request (``steps`` and
 ``delay`` options added to the page's upload), so a reload lands mid-job.
 """
 
-from .conftest import NO_CAMERA_JS, TOWEL, open_page, with_job_options
+from .conftest import NO_CAMERA_JS, PHONE, TOWEL, open_page, with_job_options
+from .test_browser_layout import in_view
 
 SLOW = {"steps": 24, "delay": 0.25}
 """About 6 s of progress reports."""
@@ -121,3 +122,55 @@ def test_a_deleted_job_is_dropped_with_a_word(browser, server, api, capture_pair
         assert page.errors == []
     finally:
         page.context.close()
+
+
+def test_cancel_asks_first_and_only_confirming_deletes_the_job(page, api):
+    page.add_init_script(NO_CAMERA_JS)
+    native = []
+    page.on("dialog", lambda dialog: (native.append(dialog.type), dialog.dismiss()))
+    job_id = submit_from_files(page, {"steps": 200, "delay": 0.1})
+    page.wait_for_function("document.getElementById('job-stage').textContent.includes('%')")
+    is_open = "document.getElementById('cancel-dialog').open"
+    page.click("#cancel")
+    assert page.evaluate(is_open) and page.evaluate("document.activeElement.id") == "cancel-keep"
+    page.click("#cancel-keep")
+    assert not page.evaluate(is_open)
+    page.click("#cancel")
+    page.keyboard.press("Escape")
+    assert not page.evaluate(is_open) and page.evaluate("document.body.dataset.step") == "upload"
+    assert api.get(f"/jobs/{job_id}").status_code == 200
+    page.click("#cancel")
+    page.click("#cancel-confirm")
+    page.wait_for_function("document.body.dataset.step === 'method' && location.hash === '#/'")
+    assert api.get(f"/jobs/{job_id}").status_code == 404
+    assert native == []  # no window.confirm
+    assert page.errors == []
+
+
+def test_reopening_the_page_offers_the_running_then_the_finished_job(browser, server, api):
+    context = browser.new_context(**{**PHONE, "viewport": {"width": 360, "height": 640}}, base_url=server.url,
+                                  bypass_csp=True)
+    try:
+        page = context.new_page()
+        page.add_init_script(NO_CAMERA_JS)
+        job_id = submit_from_files(page, {"steps": 40, "delay": 0.25})
+        page.close()                                # the tab is closed while the job runs
+        page = context.new_page()
+        page.goto("/")
+        page.wait_for_selector("#resume:not([hidden])")
+        assert page.get_attribute("#resume-link", "data-job") == job_id
+        assert in_view(page, "resume-link")
+        assert any(words in page.inner_text("#resume") for words in ("still running", "waiting")), page.inner_text("#resume")
+        page.close()
+        api.wait(job_id)                            # it ends while no tab shows it
+        page = context.new_page()
+        page.goto("/")
+        page.wait_for_selector("#resume:not([hidden])")
+        assert "is ready" in page.inner_text("#resume") and in_view(page, "resume-link")
+        page.click("#resume-link")
+        wait_for_result(page)
+        page.click("#again")                        # once shown, it is only under Recent captures
+        page.wait_for_selector(f"#recent-list a[data-job='{job_id}']")
+        assert page.is_hidden("#resume")
+    finally:
+        context.close()

@@ -82,9 +82,11 @@ def test_without_flash_control_the_camera_app_is_the_one_path(browser, server):
         page.set_input_files("#file-input", str(TOWEL / "point.jpg"))
         page.wait_for_selector("#accept:not([disabled]):not([hidden])")
         page.click("#accept")
-        # the no-flash photo needs no flash: the live camera and its shutter
-        page.wait_for_function("!document.getElementById('shutter').disabled && !document.getElementById('shutter').hidden")
-        assert page.is_visible("#viewfinder") and "small" in page.get_attribute("#camera-app", "class")
+        # the no-flash photo needs no flash, but the pair must match: the camera app again
+        page.wait_for_function("window.svbrdf.role === 'noflash'")
+        page.wait_for_selector("#camera-app.primary")
+        assert not page.is_visible("#shutter") and not page.is_visible("#viewfinder")
+        assert "Photo 1 came from your camera app" in page.inner_text("#camera-message")
         assert page.errors == []
     finally:
         page.context.close()
