@@ -25,7 +25,7 @@ from ._capture import Capture, read_capture
 from ._geometry import BadGeometry, CaptureGeometry, PhotoGeometry, read_geometry
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
-                      check_flash_photo, check_pair, check_photo, validate_capture)
+                      check_flash_photo, check_pair, check_photo, texture_contrast, validate_capture)
 from ._colour import linear_to_srgb, luminance, srgb_to_linear
 from ._decode import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT, heif_supported, load_photo
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
@@ -35,6 +35,7 @@ from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clipped_mask, dark_
                      off_centre_distance)
 from ._photo import COLORSPACES, Photo
 from ._plane import MIN_INLIERS, MIN_OVERLAP, PlaneMatch, feature_mask, match_plane, plane_overlap
+from ._stationarity import NOT_STATIONARY_AREA, UNLIKE_LIMITS, Stationarity, stationarity_issue, stationarity_map
 from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, TextureScale, scale_structure,
                      structure_image, texture_scale)
 
@@ -90,6 +91,12 @@ __all__ = [
     "TextureScale",
     "structure_image",
     "texture_scale",
+    # one material everywhere?
+    "Stationarity",
+    "stationarity_map",
+    "stationarity_issue",
+    "UNLIKE_LIMITS",
+    "NOT_STATIONARY_AREA",
     # checks
     "Issue",
     "CheckLimits",
@@ -99,6 +106,7 @@ __all__ = [
     "BLUR_SCALES",
     "BLUR_FLOOR",
     "blur_px",
+    "texture_contrast",
     "check_photo",
     "check_flash_photo",
     "check_pair",

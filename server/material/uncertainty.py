@@ -47,7 +47,8 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["Noise", "TOLERANCES", "normal_angle_std_deg", "diffuse_relative_std", "summary_confidence"]
+__all__ = ["Noise", "TOLERANCES", "normal_angle_std_deg", "diffuse_relative_std", "summary_confidence",
+           "GUESS_LEVEL"]
 
 TOLERANCES = {"normal_deg": 10.0, "diffuse_rel": 0.2, "roughness": 0.2}
 """Standard deviations at which each quantity counts one unit against the confidence."""
@@ -116,6 +117,10 @@ def diffuse_relative_std(diffuse, specular, cov_log_diffuse):
     """
     variance = np.maximum(np.diagonal(cov_log_diffuse, axis1=-2, axis2=-1), 0.0) * diffuse ** 2
     return np.sqrt(np.mean(variance, axis=-1)) / (diffuse.mean(axis=-1) + specular.mean(axis=-1))
+
+
+GUESS_LEVEL = 0.5
+"""Confidence below which a texel's maps count as a guess (the phone page's tint, a method's ``guess_fraction``)."""
 
 
 def summary_confidence(normal_std_deg, diffuse_rel_std, roughness_std):

@@ -23,8 +23,8 @@ oneshot``), and its steps, in the order of the pipeline:
 - ``_homogeneous``: the homogeneous fit and the flash lighting over its mirror point;
 - ``_specular_colour``: grey or RGB specular, from the highlight's colour;
 - ``_texture_scale``, ``_tiles``: the texture's scale in the photo, the tile size and its placement;
-- ``_stationarity``: how alike the tiles are;
-- ``_checks``: the input checks (:class:`NoHighlight`, clipped highlight, too small, not stationary);
+- ``_checks``: the input checks (:class:`NoHighlight`, clipped highlight, too small; not stationary is
+  :func:`server.capture.stationarity_map`);
 - ``_problem``: all of the above as one problem (:func:`build_problem`);
 - ``_maps``: channels (log albedos, roughness variable, height) to maps;
 - ``_precondition``: the ``fourier`` preconditioner and the ``none`` and

@@ -11,9 +11,9 @@ too small              error      fewer than ``MIN_TILES`` tiles fit, or the pho
                                   smaller than one tile
 few tiles              warning    fewer than ``n_tiles`` fit at the spacing (spacing halved)
 highlight off centre   warning    mirror point farther than 35% of the half-diagonal
-not stationary         warning    :func:`~server.oneshot._stationarity.stationarity_measure`
-                                  (relative spread of the descriptor's Gram matrices) of the
-                                  tiles of the photo over the homogeneous fit's shading > 0.22
+not stationary         warning    :func:`server.capture.stationarity_map` of the photo over
+                                  the homogeneous fit's shading: more than 20% of it in tiles
+                                  unlike the rest (the measure every method warns with)
 =====================  =========  ==========================================================
 
 The highlight, the clipped pixels and the off-centre distance are found as in
@@ -30,7 +30,6 @@ import numpy as np
 
 from server.capture import (CLIP_LEVEL, HIGHLIGHT_SIGMA, CaptureError, ImageTooSmall, Issue, OverExposed, clipped_mask,
                             find_highlight, luminance, off_centre_distance)
-from server.oneshot._stationarity import STATIONARITY_WARNING
 
 MIN_TILES = 4
 """Fewest tiles a fit runs with."""
@@ -144,15 +143,4 @@ def check_clipped(image, origins, tile):
         return [_warning(
             "clipped_highlight", f"{in_tiles:.0%} of the fitted tiles is overexposed; the fit treats those pixels "
             "as 'at least white', so the highlight's strength is uncertain.", in_tiles, CLIPPED_WARNING)]
-    return []
-
-
-def check_stationarity(stationarity):
-    """``not_stationary`` above :data:`~server.oneshot._stationarity.STATIONARITY_WARNING`."""
-    if stationarity > STATIONARITY_WARNING:
-        return [_warning(
-            "not_stationary", "The material does not look the same everywhere in the photo (large patterns, "
-            "separate regions or objects); the result is a tile that averages them and will not reproduce the "
-            "layout. The method works best on uniform textures such as fabric, leather, wood grain or stone.",
-            stationarity, STATIONARITY_WARNING)]
     return []

@@ -16,7 +16,8 @@
    fewer or smaller where the photo holds too few;
 5. the homogeneous fit lit over the mirror point
    (:func:`~server.oneshot._homogeneous.flash_lighting`), and the tiles'
-   stationarity over its shading (:mod:`~server.oneshot._stationarity`).
+   stationarity of the photo over its shading (:func:`server.capture.stationarity_map`,
+   the measure every method warns with).
 
 Geometry (docs/conventions.md): the camera looks straight down from
 ``(0, 0, 1)``; the fit is lit from ``eye = light = (ox, oy, 1)``, the
@@ -32,11 +33,11 @@ import dataclasses
 import numpy as np
 
 from server.material import SVBRDF, Camera, PointLight, render
+from server.capture import stationarity_issue, stationarity_map
 from server.oneshot._checks import (MIN_TILES, _too_small, check_clipped, check_highlight, check_off_centre,
-                                    check_stationarity, check_tile_count, highlight_contrast)
+                                    check_tile_count, highlight_contrast)
 from server.oneshot._homogeneous import _spread, flash_lighting, homogeneous_fit
 from server.oneshot._specular_colour import SPECULAR_CHOICES, SpecularChoice, choose_specular, highlight_colour
-from server.oneshot._stationarity import stationarity_measure
 from server.oneshot._texture_scale import MIN_SCALE_SIDE, measure_texture_scale
 from server.oneshot._tiles import MIN_TILE, _smaller_tile, choose_scale, place_tiles
 from server.oneshot._working import WORKING_SIDE, _offset_pixel, _pixel_offset, working_photo
@@ -69,8 +70,8 @@ class Problem:
     contrast : float
         log(peak / median) of the blurred luminance.
     stationarity : float
-        :func:`~server.oneshot._stationarity.stationarity_measure` of the tiles (0 when every tile has the
-        same statistics).
+        The share of the photo over its shading in tiles unlike the rest
+        (:func:`server.capture.stationarity_map`; 0 when every tile looks alike).
     warnings : list of dict
         :class:`server.capture.Issue` dicts.
     specular : {"grey", "rgb"}
@@ -113,7 +114,7 @@ class Problem:
 
 
 def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=None, model, highlight,
-                  specular="auto", step=32, descriptor_options=None):
+                  specular="auto", step=32):
     """Set up the fit: the steps of the module docstring, in order.
 
     Parameters
@@ -142,9 +143,6 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     highlight : {"fit", "centre"} or (float, float)
         Where the mirror point is: fitted, the camera's foot, or a (row, col)
         pixel of the photo.
-    descriptor_options : dict, optional
-        ``model_dir``, ``threads``, ``provider`` of :mod:`server.descriptor`
-        for the stationarity check (:mod:`server.oneshot._stationarity`).
 
     Returns
     -------
@@ -217,13 +215,13 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     material, eye, light = flash_lighting(material, offset, cam.distance)
     shading = render(_spread(material, (rows, cols)), cam.surface_points(), eye, light)
     albedo = image / np.maximum(shading, 1e-6) * material.diffuse[0, 0]
-    stationarity = stationarity_measure(np.stack([albedo[r:r + tile, c:c + tile] for r, c in origins]),
-                                        **(descriptor_options or {}))
-    warnings += check_stationarity(stationarity)
+    stationarity = stationarity_map(albedo, int(tile))
+    unlike = stationarity_issue(stationarity, photo="flash")
+    warnings += [] if unlike is None else [unlike.as_dict()]
 
     return Problem(photo=image, camera=cam, eye=eye, light=light, tile=int(tile), origins=origins,
                    highlight=(float(centre[0]), float(centre[1])), homogeneous=material, scale=float(scale),
-                   contrast=float(contrast), stationarity=float(stationarity), warnings=warnings,
+                   contrast=float(contrast), stationarity=stationarity.fraction, warnings=warnings,
                    specular=specular_choice.mode,
                    choices={"scale": scale_choice.as_dict(), "specular": specular_choice.as_dict(),
                             "texture_scale": None if measured is None else measured.as_dict()})

@@ -187,8 +187,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
                             spacing=settings["spacing"], working_side=settings["working_side"],
                             model=settings["model"], highlight=settings["highlight"], specular=settings["specular"],
-                            step=16 * 2 ** (settings["levels"] - 1),
-                            descriptor_options={k: v for k, v in extra.items() if k != "layer_weights"})
+                            step=16 * 2 ** (settings["levels"] - 1))
     setup_s = time.perf_counter() - started
 
     factors = [2 ** level for level in reversed(range(settings["levels"]))]

@@ -1,15 +1,15 @@
-"""Step 1a: the two-shot method's own input checks, the flash's light and the material's stationarity.
+"""Step 1a: the two-shot method's own input check, the flash's light.
 
 The two-shot method needs what :mod:`server.capture` cannot judge alone:
 
 - the flash must visibly light the sample: the flash / no-flash ratio has to
   show the flash's bright spot (fall-off plus highlight), else
   :class:`NoHighlight` (:func:`check_highlight`; the spot is found by
-  :func:`server.capture.find_highlight`);
-- the material must look alike in every tile (stationarity): tiles whose
-  colour or contrast in the guide differ from the master's, or which match
-  it much worse than the others, are reported by :func:`stationarity_issue`
-  as a warning; the result still arrives, with low confidence there.
+  :func:`server.capture.find_highlight`).
+
+Whether the material looks alike in every tile is the shared
+:func:`server.capture.stationarity_map` of the guide, against the master
+tile: its ``not_stationary`` warning, and confidence 0 in the unlike tiles.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 
 from server.capture import CaptureError, Issue, find_highlight, luminance
 
-__all__ = ["NoHighlight", "highlight_contrast", "check_highlight", "tile_statistics", "stationarity_issue",
-           "MIN_HIGHLIGHT_CONTRAST", "RATIO_SIGMA", "RATIO_PERCENTILES", "STATIONARITY_LIMITS"]
+__all__ = ["NoHighlight", "highlight_contrast", "check_highlight", "MIN_HIGHLIGHT_CONTRAST", "RATIO_SIGMA",
+           "RATIO_PERCENTILES"]
 
 MIN_HIGHLIGHT_CONTRAST = 0.25
 """Smallest log contrast of the blurred flash / no-flash ratio (see :func:`highlight_contrast`)."""
@@ -30,9 +30,6 @@ RATIO_SIGMA = 2.0 / 64
 
 RATIO_PERCENTILES = (10, 99)
 """Percentiles of the blurred ratio whose log ratio is the contrast of :func:`highlight_contrast`."""
-
-STATIONARITY_LIMITS = {"chroma": 0.2, "contrast": 0.6, "cost": 1.3}
-"""When a tile counts as unlike the master (see :func:`stationarity_issue`)."""
 
 
 class NoHighlight(CaptureError):
@@ -94,65 +91,3 @@ def check_highlight(flash, guide, mask=None, *, min_contrast=MIN_HIGHLIGHT_CONTR
                       "is in view, and take the flash photo again.", contrast, min_contrast, "pair")
         raise NoHighlight(issue.message, issue=issue)
     return {"contrast": contrast, "peak": list(peak)}
-
-
-def tile_statistics(guide, structure, tiling):
-    """Per-tile appearance of the guide: log chromaticity (T, 2) and log contrast (T,).
-
-    Chromaticity is ``log(R / G)``, ``log(B / G)`` of the tile's mean colour,
-    unaffected by the brightness of the room light; contrast is the log
-    standard deviation of the structure image (:func:`server.capture.structure_image`).
-    """
-    guide = np.asarray(guide, np.float64)
-    chroma, contrast = [], []
-    for t in range(tiling.n_tiles):
-        window = tiling.window(t)
-        mean = guide[window].reshape(-1, 3).mean(axis=0) + 1e-4
-        chroma.append(np.log([mean[0] / mean[1], mean[2] / mean[1]]))
-        contrast.append(np.log(float(np.std(structure[window])) + 1e-6))
-    return np.array(chroma), np.array(contrast)
-
-
-def stationarity_issue(guide, structure, tile_costs, tiling, *, limits=STATIONARITY_LIMITS):
-    """A warning when some tiles do not look like the master tile.
-
-    A tile is *unlike* the master when its colour, its contrast or how well it
-    matches the master differs by more than ``limits``: the log-chromaticity
-    distance (``chroma``), the absolute log contrast ratio (``contrast``) or
-    the ratio of its mean match distance to the median over the other tiles
-    (``cost``).
-
-    Parameters
-    ----------
-    guide : (H, W, 3) ndarray
-        Aligned no-flash photo at the working resolution.
-    structure : (H, W) ndarray
-        Its structure image.
-    tile_costs : (T,) array_like
-        Mean Hamming distance of each tile's best matches to the master tile.
-    tiling : Tiling
-    limits : dict
-        ``chroma``, ``contrast``, ``cost`` as above.
-
-    Returns
-    -------
-    Issue or None
-        Code ``not_stationary``, severity warning; ``value`` is the fraction
-        of unlike tiles.
-    """
-    chroma, contrast = tile_statistics(guide, structure, tiling)
-    costs = np.asarray(tile_costs, np.float64)
-    m = tiling.master
-    others = np.arange(tiling.n_tiles) != m
-    typical = float(np.median(costs[others])) if others.any() else 0.0
-    unlike = ((np.linalg.norm(chroma - chroma[m], axis=1) > limits["chroma"])
-              | (np.abs(contrast - contrast[m]) > limits["contrast"])
-              | (costs > limits["cost"] * max(typical, 1.0)))
-    fraction = float(np.mean(unlike[others])) if others.any() else 0.0
-    if fraction == 0.0:
-        return None
-    return Issue("not_stationary", "warning",
-                 f"{fraction:.0%} of the photo does not look like the rest (the two-shot method assumes the "
-                 "same material everywhere). The result is still computed; the confidence map shows where it "
-                 "is a guess. For a better result, frame a uniform patch of the material.",
-                 fraction, None, "pair")

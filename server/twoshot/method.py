@@ -8,9 +8,10 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
+from server.capture import (align_pair, clipped_mask, scale_structure, stationarity_issue, stationarity_map,
+                            structure_image, texture_scale, validate_capture)
 from server.material import Camera, parameters
-from server.material.uncertainty import Noise
+from server.material.uncertainty import GUESS_LEVEL, Noise
 from server.methods import METHODS, FitResult
 
 from . import _lm
@@ -20,7 +21,7 @@ from .initial_fit import TileFit, initial_fit, render_stack
 from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
-from ._checks import check_highlight, stationarity_issue
+from ._checks import check_highlight
 from ._master import choose_master
 from ._tile_size import TileChoice, choose_tile, working_side_for
 from ._vignetting import estimate_vignetting
@@ -233,8 +234,11 @@ def fit(capture, *, progress=None, **options):
     quality = match_quality(matches, descriptors[mr, mc], descriptors, tiling.origins, (tiling.tile,) * 2,
                             n_sample=500, rng=rng)
     tile_costs = stack.cost.reshape(stack.n_tiles, -1).mean(axis=1)
-    warnings = [issue for issue in [choice.warning, stationarity_issue(guide, structure, tile_costs, tiling)]
-                if issue is not None]
+    stationarity = stationarity_map(guide, tiling.tile, valid=covered, reference=((mr.start + mr.stop) // 2,
+                                                                          (mc.start + mc.stop) // 2))
+    unlike = stationarity_issue(stationarity, photo="pair", where="The pink tint of \"Show where the maps are a "
+                                "guess\" marks those parts.")
+    warnings = [issue for issue in [choice.warning, unlike] if issue is not None]
     lap("transport")
 
     model = opts["model"]
@@ -274,7 +278,8 @@ def fit(capture, *, progress=None, **options):
     back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
                              screen=opts["screen"], flatten_sigma=tile / 4.0)
     # how far each pixel's transported answer can be trusted to describe it at all
-    likeness = back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
+    likeness = (back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
+                * stationarity.likeness)                                  # unlike the master: a guess
     lap("reverse")
 
     step("photometric")
@@ -335,7 +340,9 @@ def fit(capture, *, progress=None, **options):
         "photometric": photometric,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
         "noise_model": Noise().as_dict(),
-        "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
+        "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence)),
+                       "guess_level": GUESS_LEVEL, "guess_fraction": float(np.mean(confidence < GUESS_LEVEL))},
+        "stationarity": {"unlike_fraction": stationarity.fraction, "tiles": stationarity.tiles},
         "warnings": [issue.as_dict() for issue in warnings],
     }
     step("output", 1.0)

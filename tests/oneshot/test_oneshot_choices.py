@@ -82,7 +82,7 @@ def test_given_sizes_are_kept():
 
 def test_the_fit_uses_the_scale_it_measured(tiny_models):
     photo, camera = _flash_photo(_mosaic(128.0, pattern="squares", relief=0.5))
-    problem = build_problem(photo, camera, descriptor_options={"model_dir": tiny_models}, **SETUP)
+    problem = build_problem(photo, camera, **SETUP)
     assert problem.choices["scale"]["period_px"] == pytest.approx(128.0, rel=0.05)
     assert problem.choices["texture_scale"]["period_px"] == pytest.approx(128.0, rel=0.05)
     # two repeats want half the 256 x 192 frame: where 4 such tiles do not fit, a smaller tile and the warning
@@ -111,8 +111,7 @@ def _homogeneous(diffuse, specular, roughness, shape=(128, 160)):
 def test_the_specular_colour_is_decided_from_the_highlight(tiny_models, name, diffuse, specular, roughness, mode):
     photo, camera = _flash_photo(_homogeneous(diffuse, specular, roughness), fov=50.0)
     photo = photo * (0.8 / max(float(np.quantile(photo, 0.995)), 1e-6))       # exposed like a phone photo
-    problem = build_problem(np.minimum(photo, 1.0), camera, tile=32, working_side=160,
-                            descriptor_options={"model_dir": tiny_models}, **SETUP)
+    problem = build_problem(np.minimum(photo, 1.0), camera, tile=32, working_side=160, **SETUP)
     choice = problem.choices["specular"]
     assert (problem.specular, choice["mode"]) == (mode, mode), choice["reason"]
     assert choice["reason"].startswith("the highlight is coloured" if mode == "rgb" else "the highlight has the light")
@@ -122,19 +121,17 @@ def test_the_specular_colour_is_decided_from_the_highlight(tiny_models, name, di
 
 def test_a_gold_foil_in_a_mosaic_of_cards_makes_the_specular_coloured(tiny_models):
     photo, camera = _flash_photo(_mosaic(96.0, pattern="scales", relief=1.0))
-    problem = build_problem(photo, camera, descriptor_options={"model_dir": tiny_models}, **SETUP)
+    problem = build_problem(photo, camera, **SETUP)
     assert problem.specular == "rgb", problem.choices["specular"]["reason"]
 
 
 def test_given_specular_colours_are_kept(tiny_models):
     photo, camera = _flash_photo(_homogeneous((0.5, 0.05, 0.05), 0.04, 0.3), fov=50.0)
     for mode in ("grey", "rgb"):
-        problem = build_problem(photo, camera, tile=32, working_side=160, specular=mode,
-                                descriptor_options={"model_dir": tiny_models}, **SETUP)
+        problem = build_problem(photo, camera, tile=32, working_side=160, specular=mode, **SETUP)
         assert problem.specular == mode and problem.choices["specular"]["reason"] == "given"
     with pytest.raises(ValueError, match="specular must be"):
-        build_problem(photo, camera, tile=32, working_side=160, specular="gold",
-                      descriptor_options={"model_dir": tiny_models}, **SETUP)
+        build_problem(photo, camera, tile=32, working_side=160, specular="gold", **SETUP)
 
 
 def _tiles(rng, count=2, size=4):

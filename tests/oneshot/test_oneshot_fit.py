@@ -31,7 +31,7 @@ def test_objective_gradient_matches_finite_differences(synthetic_capture, tiny_m
     settings = method._check_options(dict(SMALL, preconditioner=preconditioner, descriptor=descriptor, prior_weight=0.5))
     extra = {"model_dir": tiny_models}
     problem = build_problem(photo, camera, tile=32, n_tiles=4, spacing=0.75, working_side=96, model="ggx",
-                            highlight="fit", descriptor_options={"model_dir": tiny_models})
+                            highlight="fit")
     level = _fit._make_level(problem, 1, settings, extra)
     objective = _fit.Objective(level, problem, model="ggx", prior_weight=0.5, colour_weight=0.5)
     x = _fit._start(level, problem, np.random.default_rng(0), 0.5)

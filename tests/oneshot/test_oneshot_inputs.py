@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from server.capture import Capture, CaptureError, ImageTooSmall, OverExposed, Photo
+from server.capture import NOT_STATIONARY_AREA, Capture, CaptureError, ImageTooSmall, OverExposed, Photo
 from server.material import SVBRDF, Camera, flash_light, render
 from server.oneshot import NoHighlight, fit
 from server.oneshot._problem import build_problem
-from server.oneshot._stationarity import STATIONARITY_WARNING, stationarity_measure
 from server.oneshot._tiles import place_tiles
 
 
@@ -88,36 +87,34 @@ def _benchmark_flash(*names, size=256):
 DEFAULT_SETUP = {"tile": 64, "n_tiles": 15, "spacing": 0.75, "working_side": 256, "model": "ggx", "highlight": "fit"}
 
 
-def test_a_stationary_synthetic_photo_does_not_warn(real_models):
+def test_a_stationary_synthetic_photo_does_not_warn():
     photo, camera = _benchmark_flash("leather_brown")
-    problem = build_problem(photo, camera, descriptor_options={"model_dir": real_models}, **DEFAULT_SETUP)
-    assert problem.stationarity < 0.7 * STATIONARITY_WARNING
+    problem = build_problem(photo, camera, **DEFAULT_SETUP)
+    assert problem.stationarity <= NOT_STATIONARY_AREA / 2
     assert "not_stationary" not in [w["code"] for w in problem.warnings]
 
 
-def test_two_materials_side_by_side_warn_and_the_result_is_delivered(real_models):
+def test_two_materials_side_by_side_warn_and_the_result_is_delivered(tiny_models):
     photo, camera = _benchmark_flash("paint_blue", "plastic_red")
-    # the check runs the real network; the cheap spectrum descriptor keeps the fit itself short
-    result = fit(_capture(photo, camera), model_dir=real_models, descriptor="spectrum", levels=1, iterations=1,
+    result = fit(_capture(photo, camera), model_dir=tiny_models, descriptor="spectrum", levels=1, iterations=1,
                  **{k: DEFAULT_SETUP[k] for k in ("tile", "n_tiles", "working_side")})
     warning = [w for w in result.info["warnings"] if w["code"] == "not_stationary"]
-    assert warning and "does not look the same everywhere" in warning[0]["message"]
-    assert warning[0]["severity"] == "warning" and warning[0]["threshold"] == pytest.approx(STATIONARITY_WARNING)
-    assert warning[0]["value"] > STATIONARITY_WARNING
+    assert warning and "does not look like the rest" in warning[0]["message"]
+    assert warning[0]["severity"] == "warning" and warning[0]["threshold"] == pytest.approx(NOT_STATIONARY_AREA)
+    assert warning[0]["value"] > NOT_STATIONARY_AREA
     assert result.info["stationarity"] == pytest.approx(warning[0]["value"])
     assert result.svbrdf.shape == (64, 64) and np.all(np.isfinite(result.svbrdf.diffuse))
 
 
-def test_stationarity_measure_is_the_relative_gram_spread(tiny_models):
-    rng = np.random.default_rng(5)
-    texture = np.clip(0.3 + 0.1 * rng.standard_normal((1, 32, 32, 3)), 0, 1)
-    assert stationarity_measure(np.repeat(texture, 3, axis=0), model_dir=tiny_models) == pytest.approx(0.0, abs=1e-6)
-    ramp = np.clip(texture * np.linspace(0.2, 1.8, 32)[:, None, None], 0, 1)      # a different structure
-    regions = np.concatenate([texture, texture, ramp, ramp])
-    assert 0.0 < stationarity_measure(regions, model_dir=tiny_models) < 1.0
-    with pytest.raises(ValueError, match="tiles must be"):
-        stationarity_measure(texture, model_dir=tiny_models)
+@pytest.mark.parametrize("name, stationary", [("IMG_20180104_230238.png", False), ("IMG_20180105_091814.png", False),
+                                              ("IMG_20180104_210434.png", True), ("IMG_20180115_135633.png", True)])
+def test_the_carved_wood_warns_and_plain_surfaces_do_not(real_data, name, stationary):
+    """The data notes call the carved wood non-stationary: the warning every method gives (server.capture)."""
+    from server.capture import load_photo
 
+    photo = load_photo(real_data / "flash_single" / name, colorspace="linear")
+    problem = build_problem(photo.linear, Camera.from_fov(photo.width, photo.height, 45.0), **DEFAULT_SETUP)
+    assert ("not_stationary" in [w["code"] for w in problem.warnings]) is not stationary, problem.stationarity
 
 def test_tiles_are_placed_around_the_highlight_and_spaced():
     origins = place_tiles((96, 128), 32, (40.0, 70.0), 9, 0.75)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from server.capture import CaptureError
-from server.twoshot._checks import NoHighlight, check_highlight, highlight_contrast, stationarity_issue
+from server.twoshot._checks import NoHighlight, check_highlight, highlight_contrast
 from server.twoshot.tiling import MIN_TILES, TooFewTiles, plan_tiles, working_scale
 
 
@@ -65,19 +65,3 @@ def test_photo_without_the_flash_is_refused(capture):
     assert info.value.code == "no_highlight" and info.value.issue.value == pytest.approx(contrast)
 
 
-def test_stationarity_warning_only_for_unlike_tiles():
-    t = plan_tiles((128, 256), tile=64)
-    rng = np.random.default_rng(0)
-    structure = rng.standard_normal((128, 256)).astype(np.float32)
-    guide = np.full((128, 256, 3), (0.3, 0.2, 0.1), np.float32)
-    costs = np.full(t.n_tiles, 40.0)
-    costs[t.master] = 0.0
-    assert stationarity_issue(guide, structure, costs, t) is None
-    guide[:, 192:] = (0.1, 0.2, 0.3)                       # another colour in the last column of tiles
-    issue = stationarity_issue(guide, structure, costs, t)
-    assert issue.code == "not_stationary" and issue.severity == "warning"
-    assert issue.value == pytest.approx(2 / 7)
-    guide[:, 192:] = (0.3, 0.2, 0.1)
-    structure[:64, :64] *= 3.0                              # much more contrast in one tile
-    costs[-1] = 80.0                                       # and one tile that matches badly
-    assert stationarity_issue(guide, structure, costs, t).value == pytest.approx(2 / 7)
