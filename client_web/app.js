@@ -486,10 +486,16 @@ async function showResult(job) {
   listWarnings($("result-warnings"), job.warnings);
   showThumbnails(job);
   showCoverage(job);
-  $("confidence-toggle").hidden = !links.confidence;
   $("show-confidence").checked = false;
   let manifest = null;
   try { manifest = await (await fetch(withToken(links.manifest))).json(); } catch { /* default geometry */ }
+  // the tint marks the texels below the method's guess level (server.material.uncertainty.GUESS_LEVEL)
+  const guessLevel = manifest && manifest.method && manifest.method.confidence
+    ? manifest.method.confidence.guess_level : null;
+  const tinted = Boolean(links.confidence) && Number.isFinite(guessLevel);
+  $("confidence-toggle").hidden = !tinted;
+  const share = tinted ? manifest.method.confidence.guess_fraction : null;  // the share the tint covers
+  $("guess-share").textContent = Number.isFinite(share) ? `(${Math.round(share * 100)} % of them)` : "";
   const cam = manifest && manifest.capture && manifest.capture.camera;
   const size = manifest && manifest.size ? manifest.size : { width: 1024, height: 768 };
   const repeat = job.tiled ? TILE_REPEAT : 1;
@@ -513,9 +519,9 @@ async function showResult(job) {
   viewer.setShowConfidence(false);
   const textures = {};
   for (const file of mapFiles(job)) textures[file.map] = withToken(file.texture);
-  if (links.confidence) textures.confidence = withToken(links.confidence);
+  if (tinted) textures.confidence = withToken(links.confidence);
   try {
-    await viewer.load(textures, geometry, { repeat });
+    await viewer.load(textures, geometry, { repeat, guessLevel });
     canvas.classList.remove("hidden");
     $("viewer-fallback").classList.add("hidden");
   } catch (e) {

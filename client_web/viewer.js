@@ -10,7 +10,8 @@
 //
 // A tileable result (one-shot: `tiled`) is repeated REPEAT x REPEAT times over the view, as a material
 // is on a surface; the lighting geometry then spans the whole view. An optional confidence map (grey,
-// white = trusted) can be shown as a tint over the texels that are a guess.
+// white = trusted) can be shown as a tint over the texels that are a guess: those below the method's guess
+// level, so that the tint covers the share its guess_fraction and its not_stationary warning speak of.
 
 const VERT = `#version 300 es
 in vec2 aPos;
@@ -29,7 +30,8 @@ uniform bool uAnisotropic;
 uniform vec2 uSize;       // size of the view in texels (W, H): the maps, times uRepeat for a tile
 uniform float uFocal;     // focal length in texels
 uniform float uRepeat;    // times the maps repeat across the view (1 for full maps)
-uniform float uShowConfidence;  // 0: off, 1: tint the untrusted texels
+uniform float uShowConfidence;  // 0: off, 1: tint the texels that are a guess
+uniform float uGuessLevel;      // confidence below which a texel is a guess (the method's guess_level)
 uniform vec3 uLight, uEye;
 uniform float uIntensity, uExposure;
 const float PI = 3.141592653589793;
@@ -99,7 +101,7 @@ void main() {
     radiance = uIntensity / r2 * ci * (rho / PI + F * K);
   }
   vec3 shown = linearToSrgb(radiance * uExposure);
-  float guess = uShowConfidence * (1.0 - texture(uConfidence, uv).r);
+  float guess = uShowConfidence * (1.0 - step(uGuessLevel, texture(uConfidence, uv).r));
   outColor = vec4(mix(shown, vec3(1.0, 0.2, 0.6), 0.75 * guess), 1.0);
 }`;
 
@@ -127,7 +129,9 @@ function loadImage(url) {
 export class Viewer {
   // canvas: the <canvas>. load() takes maps: {diffuse, specular, roughness, normal, anisotropy?,
   // confidence?} texture URLs (the `texture` URLs of the job's files, keyed by map; links.confidence); geometry: {width, height, focalPx} of the view in texels (for a tile:
-  // the tile's size times `repeat`); repeat: how often the maps repeat across the view.
+  // the tile's size times `repeat`); repeat: how often the maps repeat across the view; guessLevel: the
+  // confidence below which a texel is tinted as a guess (the manifest's method.confidence.guess_level, the
+  // same level as the method's guess_fraction; without it there is no tint).
   constructor(canvas) {
     this.canvas = canvas;
     this.gl = canvas.getContext("webgl2", { preserveDrawingBuffer: true, antialias: false });
@@ -140,7 +144,7 @@ export class Viewer {
 
   get supported() { return !!this.gl; }
 
-  async load(maps, geometry, { repeat = 1 } = {}) {
+  async load(maps, geometry, { repeat = 1, guessLevel = null } = {}) {
     const gl = this.gl;
     if (!gl) throw new Error("WebGL2 is not available");
     if (this.program) gl.deleteProgram(this.program);  // loading again (another result) replaces everything
@@ -181,7 +185,8 @@ export class Viewer {
     });
     gl.uniform1i(gl.getUniformLocation(program, "uAnisotropic"), maps.anisotropy ? 1 : 0);
     gl.uniform1f(gl.getUniformLocation(program, "uRepeat"), repeat);
-    this.hasConfidence = !!maps.confidence;
+    this.hasConfidence = !!maps.confidence && Number.isFinite(guessLevel);
+    gl.uniform1f(gl.getUniformLocation(program, "uGuessLevel"), this.hasConfidence ? guessLevel : 0);
     this.uShowConfidence = gl.getUniformLocation(program, "uShowConfidence");
     this.size = [geometry.width, geometry.height];
     this.focal = geometry.focalPx;

@@ -165,7 +165,10 @@ def fit(capture, *, progress=None, **options):
     -------
     FitResult
         ``svbrdf``: maps of the photo's size, aligned with the flash photo;
-        ``extra_images["confidence"]``: (H, W) in [0, 1];
+        ``extra_images["confidence"]``: (H, W) in [0, 1], 0 in the tiles
+        unlike the master (:func:`server.capture.stationarity_map`); below
+        :data:`server.material.uncertainty.GUESS_LEVEL` the maps are a guess
+        (``info["confidence"]["guess_fraction"]``, the viewer's tint);
         ``extra_results["master_tile"]``: the fitted master tile;
         ``info``: settings, per-step timings, alignment, tiling, match
         quality, iterations, confidence summary, method warnings.
@@ -236,9 +239,7 @@ def fit(capture, *, progress=None, **options):
     tile_costs = stack.cost.reshape(stack.n_tiles, -1).mean(axis=1)
     stationarity = stationarity_map(guide, tiling.tile, valid=covered, reference=((mr.start + mr.stop) // 2,
                                                                           (mc.start + mc.stop) // 2))
-    unlike = stationarity_issue(stationarity, photo="pair", where="The pink tint of \"Show where the maps are a "
-                                "guess\" marks those parts.")
-    warnings = [issue for issue in [choice.warning, unlike] if issue is not None]
+    warnings = [] if choice.warning is None else [choice.warning]
     lap("transport")
 
     model = opts["model"]
@@ -308,6 +309,11 @@ def fit(capture, *, progress=None, **options):
     step("output")
     maps = _upsample(maps, full_shape)
     confidence = _resize(confidence, (flash.width, flash.height), cv2.INTER_LINEAR)
+    guess = float(np.mean(confidence < GUESS_LEVEL))   # what the viewer's tint covers: the unlike tiles and more
+    unlike = stationarity_issue(stationarity, photo="pair", where=f"With the rest of the fit's uncertainty the maps "
+                                f"are a guess over {guess:.0%} of it: the pink tint of \"Show where the maps are a "
+                                "guess\".")
+    warnings += [] if unlike is None else [unlike]
     provenance = {"albedo_scale": {
         "calibrated": False, "note": "relative: the flash is given intensity 1 at its fitted place (1 camera height "
         "above the sample, offset from the lens as in the manifest's method.flash) and the photo values are used as "
@@ -341,7 +347,7 @@ def fit(capture, *, progress=None, **options):
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
         "noise_model": Noise().as_dict(),
         "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence)),
-                       "guess_level": GUESS_LEVEL, "guess_fraction": float(np.mean(confidence < GUESS_LEVEL))},
+                       "guess_level": GUESS_LEVEL, "guess_fraction": guess},
         "stationarity": {"unlike_fraction": stationarity.fraction, "tiles": stationarity.tiles},
         "warnings": [issue.as_dict() for issue in warnings],
     }

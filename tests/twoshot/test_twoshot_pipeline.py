@@ -105,6 +105,12 @@ def test_non_stationary_photo_warns_and_still_delivers():
     assert result.info["tiling"]["master_origin"][1] + TILE <= half        # the master is in the left half
     confidence = result.extra_images["confidence"]
     assert confidence[:, half + 8:].mean() < 0.25 * confidence[:, :half - 8].mean()   # the guess is marked
+    # the warning and the viewer's tint agree: the unlike half is below the guess level, and the
+    # warning gives the share the tint covers (the same measure and level as info["confidence"])
+    info = result.info["confidence"]
+    assert np.all(confidence[:, half + 16:] < info["guess_level"])
+    assert info["guess_fraction"] >= warning["value"] - 0.05
+    assert f"a guess over {info['guess_fraction']:.0%} of it" in warning["message"]
 
 
 def test_too_small_for_the_tiles(photos, capture):

@@ -132,13 +132,29 @@ def test_two_shot_flow_on_the_real_pipeline(page, api, tmp_path):
     maps = [f for f in job["files"] if f["role"] == "map" and "thumbnail" in f]
     assert thumbnails == [[f["map"], f["url"].split("?")[0]] for f in maps]
     assert [name for name, _ in thumbnails][:4] == ["diffuse", "specular", "roughness", "normal"]
-    # the confidence map as an overlay
+    # the confidence map as an overlay: it tints the share of the maps the method calls a guess
     assert page.is_visible("#confidence-toggle")
     before = canvas_mean(page)
+    page.evaluate("window.untinted = window.svbrdf.viewer.pixels().slice()")
     frame = page.evaluate("window.svbrdf.viewer.frame")
     page.check("#show-confidence")
     page.wait_for_function(f"window.svbrdf.viewer.frame > {frame}")
     assert canvas_mean(page) != before
+    tinted = page.evaluate("""() => {
+        const now = window.svbrdf.viewer.pixels(), old = window.untinted;
+        let changed = 0;
+        for (let i = 0; i < now.length; i += 4)
+            if (Math.abs(now[i] - old[i]) + Math.abs(now[i + 1] - old[i + 1]) + Math.abs(now[i + 2] - old[i + 2]) > 12)
+                changed++;
+        return changed / (now.length / 4);
+    }""")
+    manifest = api.session.get(api.root + job["links"]["manifest"].split("?")[0]).json()
+    guess = manifest["method"]["confidence"]
+    assert abs(tinted - guess["guess_fraction"]) < 0.05, (tinted, guess)
+    assert f"({int(guess['guess_fraction'] * 100 + 0.5)} % of them)" in page.inner_text("#confidence-toggle")
+    for warning in job["warnings"]:
+        if warning["code"] == "not_stationary":       # the warning names the share the tint covers
+            assert f"a guess over {guess['guess_fraction']:.0%}" in warning["message"], warning
     page.uncheck("#show-confidence")
     # the light follows the pointer
     box = page.locator("#viewer").bounding_box()
