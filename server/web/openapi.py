@@ -156,8 +156,9 @@ _SCHEMAS = {
             "warnings": {"type": "array", "items": {"$ref": "#/components/schemas/CheckIssue"}},
             "measures": {"type": "object", "additionalProperties": True,
                          "description": "`width`, `height`, `short_side` (px), `luminance_p99` (linear), "
-                                        "`blur_px` (estimated blur, px at the analysis size), "
-                                        "`clipped_fraction` (flash photos)."},
+                                        "`blur_px` (estimated blur, px at the analysis size), `texture` "
+                                        "(detail contrast; below `texture_warning` a `no_texture` warning), "
+                                        "`clipped_fraction` and `highlight_contrast` (flash photos)."},
             "overlap": {"type": "object", "nullable": True, "required": ["overlap", "inliers", "ok", "message"],
                         "description": "With a `reference`: how much of the photo lands on the reference "
                                        "(server.capture.plane_overlap); null when the photo cannot be decoded. "
