@@ -12,17 +12,21 @@ import json
 import numpy as np
 from PIL import Image
 
-from .conftest import ARTIFACTS, NO_CAMERA_JS, jpeg_bytes
+from .conftest import ARTIFACTS, NO_CAMERA_JS, TOWEL
 
 
 def test_rejected_upload_shows_the_servers_message(page, capture_pair, tmp_path, api):
+    """Two photos of the same shape but not of the same spot: the server refuses the pair, the page says why.
+
+    (A pair of different shapes is refused earlier, at the second photo's review: test_browser_flow.py.)
+    """
     page.add_init_script(NO_CAMERA_JS)
     page.goto("/")
     page.click(".choice[data-method='fake_pair']")
     page.click("#start")
     flash, other = tmp_path / "flash.jpg", tmp_path / "other.jpg"
     flash.write_bytes(capture_pair["flash"])
-    other.write_bytes(jpeg_bytes(np.ascontiguousarray(capture_pair["noflash_linear"][:, :384])))
+    Image.open(TOWEL / "ambient.jpg").resize((512, 384)).save(other, quality=92)   # another spot
     for path in (flash, other):
         page.wait_for_selector("#camera-app.primary")
         page.set_input_files("#file-input", str(path))
@@ -33,7 +37,7 @@ def test_rejected_upload_shows_the_servers_message(page, capture_pair, tmp_path,
     page.screenshot(path=str(ARTIFACTS / "rejected-upload.png"), full_page=True)
     expected = api.post_job(capture_pair["flash"], other.read_bytes(), method="fake_pair").json()["error"]
     assert page.inner_text("#error-message") == expected["message"]
-    assert "size_mismatch" in page.inner_text("#error-code")
+    assert expected["code"] == "not_aligned" and "not_aligned" in page.inner_text("#error-code")
     page.click("#error-home")
     page.wait_for_function("document.body.dataset.step === 'method'")
 
