@@ -8,9 +8,10 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import align_pair, clipped_mask, scale_structure, structure_image, texture_scale, validate_capture
+from server.capture import (align_pair, clipped_mask, scale_structure, stationarity_issue, stationarity_map,
+                            structure_image, texture_scale, validate_capture)
 from server.material import Camera, parameters
-from server.material.uncertainty import Noise
+from server.material.uncertainty import GUESS_LEVEL, Noise
 from server.methods import METHODS, FitResult
 
 from . import _lm
@@ -20,7 +21,7 @@ from .initial_fit import TileFit, initial_fit, render_stack
 from .photometric import photometric_refine
 from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
-from ._checks import check_highlight, stationarity_issue
+from ._checks import check_highlight
 from ._master import choose_master
 from ._tile_size import TileChoice, choose_tile, working_side_for
 from ._vignetting import estimate_vignetting
@@ -164,7 +165,10 @@ def fit(capture, *, progress=None, **options):
     -------
     FitResult
         ``svbrdf``: maps of the photo's size, aligned with the flash photo;
-        ``extra_images["confidence"]``: (H, W) in [0, 1];
+        ``extra_images["confidence"]``: (H, W) in [0, 1], 0 in the tiles
+        unlike the master (:func:`server.capture.stationarity_map`); below
+        :data:`server.material.uncertainty.GUESS_LEVEL` the maps are a guess
+        (``info["confidence"]["guess_fraction"]``, the viewer's tint);
         ``extra_results["master_tile"]``: the fitted master tile;
         ``info``: settings, per-step timings, alignment, tiling, match
         quality, iterations, confidence summary, method warnings.
@@ -233,8 +237,9 @@ def fit(capture, *, progress=None, **options):
     quality = match_quality(matches, descriptors[mr, mc], descriptors, tiling.origins, (tiling.tile,) * 2,
                             n_sample=500, rng=rng)
     tile_costs = stack.cost.reshape(stack.n_tiles, -1).mean(axis=1)
-    warnings = [issue for issue in [choice.warning, stationarity_issue(guide, structure, tile_costs, tiling)]
-                if issue is not None]
+    stationarity = stationarity_map(guide, tiling.tile, valid=covered, reference=((mr.start + mr.stop) // 2,
+                                                                          (mc.start + mc.stop) // 2))
+    warnings = [] if choice.warning is None else [choice.warning]
     lap("transport")
 
     model = opts["model"]
@@ -274,7 +279,8 @@ def fit(capture, *, progress=None, **options):
     back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
                              screen=opts["screen"], flatten_sigma=tile / 4.0)
     # how far each pixel's transported answer can be trusted to describe it at all
-    likeness = back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
+    likeness = (back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
+                * stationarity.likeness)                                  # unlike the master: a guess
     lap("reverse")
 
     step("photometric")
@@ -303,6 +309,11 @@ def fit(capture, *, progress=None, **options):
     step("output")
     maps = _upsample(maps, full_shape)
     confidence = _resize(confidence, (flash.width, flash.height), cv2.INTER_LINEAR)
+    guess = float(np.mean(confidence < GUESS_LEVEL))   # what the viewer's tint covers: the unlike tiles and more
+    unlike = stationarity_issue(stationarity, photo="pair", where=f"With the rest of the fit's uncertainty the maps "
+                                f"are a guess over {guess:.0%} of it: the pink tint of \"Show where the maps are a "
+                                "guess\".")
+    warnings += [] if unlike is None else [unlike]
     provenance = {"albedo_scale": {
         "calibrated": False, "note": "relative: the flash is given intensity 1 at its fitted place (1 camera height "
         "above the sample, offset from the lens as in the manifest's method.flash) and the photo values are used as "
@@ -335,7 +346,9 @@ def fit(capture, *, progress=None, **options):
         "photometric": photometric,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
         "noise_model": Noise().as_dict(),
-        "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence))},
+        "confidence": {"median": float(np.median(confidence)), "mean": float(np.mean(confidence)),
+                       "guess_level": GUESS_LEVEL, "guess_fraction": guess},
+        "stationarity": {"unlike_fraction": stationarity.fraction, "tiles": stationarity.tiles},
         "warnings": [issue.as_dict() for issue in warnings],
     }
     step("output", 1.0)
