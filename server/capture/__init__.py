@@ -24,8 +24,9 @@ the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 from ._capture import Capture, read_capture
 from ._geometry import BadGeometry, CaptureGeometry, PhotoGeometry, read_geometry
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
-from ._checks import (BLUR_FLOOR, BLUR_SCALES, DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, blur_px,
-                      check_flash_photo, check_pair, check_photo, texture_contrast, validate_capture)
+from ._checks import (DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, check_flash_photo, check_pair, check_photo,
+                      validate_capture)
+from ._image_measures import BLUR_FLOOR, BLUR_SCALES, blur_px, texture_contrast
 from ._colour import linear_to_srgb, luminance, srgb_to_linear
 from ._decode import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT, heif_supported, load_photo
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__

@@ -44,7 +44,7 @@ relative: the first photo's exposure is 1. An auto-exposed photo of a dark
 metal is exposed for its dim surround, and its highlight then calls for an F0
 far above 1 on that scale; the fit therefore runs with the first photo's
 exposure at :data:`ALBEDO_HEADROOM` and scales the maps back at the end, by
-``ALBEDO_HEADROOM / max(1, a)`` with ``a`` the 99.9th percentile of the
+``ALBEDO_HEADROOM / max(1, a)`` with ``a`` the :data:`ALBEDO_PERCENTILE` percentile of the
 largest albedo (diffuse or F0 channel) on the scale of an exposure of 1.
 
 A no-flash guide, when given, only pulls the diffuse chromaticity toward its
@@ -100,6 +100,15 @@ ALBEDO_HEADROOM = 8.0
 than with an exposure of 1, so that a metal whose highlight an auto-exposed photo shows far brighter than a white
 diffuse surface keeps an F0 within its range (at most 1); the maps are brought back to the scale of an exposure of 1
 at the end, or lower where that would put an albedo above 1 (module docstring)."""
+ALBEDO_PERCENTILE = 97.5
+"""Percentile of the texels' largest albedo that the maps' scale keeps at or below 1 (the few texels above it, a
+poorly seen edge or a glint, are clipped rather than darkening the whole map)."""
+AUTO_ANISOTROPY_GAIN = 0.1
+"""``anisotropic="auto"``: an anisotropic lobe wins a texel when its smoothed search cost is this much lower
+(relative) than the best isotropic lobe's (:func:`~server.multiflash._fit_start.start_specular`)."""
+AUTO_ANISOTROPY_SHARE = 0.1
+"""``anisotropic="auto"``: the fit is anisotropic when anisotropic lobes win at least this share of the seen texels
+(a brushed swatch on an isotropic table is a part of the map)."""
 CLUSTER_ITERATIONS = 4
 """Gauss-Newton steps of the clusters' specular and roughness per coarse round (twice after the clustering)."""
 
@@ -145,13 +154,15 @@ class _Progress:
         return lambda fraction: self(low + (high - low) * min(1.0, max(0.0, fraction)))
 
 
-def _check(observations, specular, iterations, fit_texels, coarse_side, priors):
+def _check(observations, specular, anisotropic, iterations, fit_texels, coarse_side, priors):
     if not isinstance(observations, Observations):
         raise ValueError(f"observations must be an Observations, got {type(observations).__name__}")
     if observations.count < 2:
         raise ValueError(f"the fit needs at least 2 photos, got {observations.count}")
     if specular not in SPECULAR_MODES:
         raise ValueError(f"specular must be one of {SPECULAR_MODES}, got {specular!r}")
+    if isinstance(anisotropic, str) and anisotropic != "auto":
+        raise ValueError(f"anisotropic must be a bool or 'auto', got {anisotropic!r}")
     for name, value, low in (("iterations", iterations, 1), ("fit_texels", fit_texels, 16),
                              ("coarse_side", coarse_side, 8)):
         if int(value) != value or value < low:
@@ -230,20 +241,21 @@ def _guide(observations, diffuse, specular, usable):
 
 
 def _start(observations, state, layout, noise):
-    """The closed-form start: unknowns (n, P) of the coarse grid; updates ``state.exposures``."""
+    """The closed-form start: unknowns (n, P) of the coarse grid and the anisotropic lobes' gain (n,)
+    (:func:`~server.multiflash._fit_start.start_specular`); updates ``state.exposures``."""
     images, seen, clipped, points = _flat(observations)
     images, seen = np.nan_to_num(images.astype(np.float64)), seen.astype(np.float64)
     usable = (seen > 0) & ~clipped
     gain, half = flat_geometry(points, state.eyes, state.lights())
     state.exposures = ALBEDO_HEADROOM * start_exposures(images, usable, gain, half, observations.exposures)
     diffuse, _ = start_diffuse(images, usable, gain, half, state.exposures)
-    diffuse, f0, rough, anisotropy, rotation = start_specular(
+    diffuse, f0, rough, anisotropy, rotation, gain = start_specular(
         images, usable, seen, points, state.eyes, state.lights(), state.exposures, diffuse, gain, noise,
         observations.shape, anisotropic=layout.anisotropic)
     theta = parameters.encode(diffuse[:, None], np.repeat(f0[:, None, None], 3, axis=2), rough[:, None],
                               anisotropy=anisotropy[:, None], rotation=rotation[:, None],
                               anisotropic=layout.anisotropic)[:, 0]
-    return layout.reduce(theta)
+    return layout.reduce(theta), gain
 
 
 def _covariance(problem, x, weight, *, last=False):
@@ -280,12 +292,22 @@ def _precision(problem, x, weight):
 
 
 def _coarse(observations, state, options, noise, tick, level):
-    """Steps 1 and 2 of the module docstring: the coarse unknowns (n, P) of the tied layout and the clusters."""
+    """Steps 1 and 2 of the module docstring: the coarse unknowns (n, P) of the tied layout, the clusters and the
+    start's anisotropy vectors (n, 2) (None for an isotropic fit)."""
     started = time.perf_counter()
     shape = observations.shape
-    free = Layout(free_colour=options["specular"] == "rgb", anisotropic=options["anisotropic"])
-    x = _start(observations, state, free, noise)
+    free = Layout(free_colour=options["specular"] == "rgb", anisotropic=options["anisotropic"] != "off")
+    x, gain = _start(observations, state, free, noise)
+    if options["anisotropic"] == "auto":
+        seen_any = np.any(observations.seen > 0, axis=0).ravel()
+        share = float(np.mean(gain[seen_any] > AUTO_ANISOTROPY_GAIN)) if np.any(seen_any) else 0.0
+        options["anisotropic"] = "on" if share >= AUTO_ANISOTROPY_SHARE else "off"
+        level["anisotropic_share"] = round(share, 4)
+        if options["anisotropic"] == "off":
+            free = Layout(free_colour=free.free_colour, anisotropic=False)
+            x, _ = _start(observations, state, free, noise)
     n = len(x)
+    aniso = x[:, [free.index["w0"], free.index["w1"]]].copy() if free.anisotropic else None
     problem = _problem(free, observations, state, noise)
     _, seen, clipped, _ = _flat(observations)
     usable = np.sum(seen * ~clipped, axis=0)
@@ -296,7 +318,8 @@ def _coarse(observations, state, options, noise, tick, level):
     for budget in budgets:
         guide = _guide(observations, *_maps(problem, x), usable)
         weight, target = prior_arrays(problem.layout, n, priors=options["priors"], clusters=clusters, labels=labels,
-                                      usable=usable, guide=guide, albedo_scale=1.0 / ALBEDO_HEADROOM)
+                                      usable=usable, guide=guide, albedo_scale=1.0 / ALBEDO_HEADROOM,
+                                      anisotropy=aniso)
         result = _solve(problem, x, weight, target, budget,
                         lambda f, d=done, b=budget: tick((d + f * b) / sum(budgets)))
         done += budget
@@ -314,12 +337,12 @@ def _coarse(observations, state, options, noise, tick, level):
             clusters = cluster_statistics(centres, labels, seen_any, diffuse, problem.theta(x)[:, 3:6],
                                           x[:, free.index["z"]], _precision(problem, x, weight),
                                           coloured=options["specular"] == "rgb")
-            tied = Layout(free_colour=False, anisotropic=options["anisotropic"])
+            tied = Layout(free_colour=False, anisotropic=options["anisotropic"] == "on")
             log_colour = np.log(clusters.colour[labels])
             x = tied.reduce(problem.theta(x), log_colour)
             problem = _problem(tied, observations, state, noise, log_colour=log_colour)
             weight, target = prior_arrays(tied, n, priors=options["priors"], guide=guide,
-                                          albedo_scale=1.0 / ALBEDO_HEADROOM)
+                                          albedo_scale=1.0 / ALBEDO_HEADROOM, anisotropy=aniso)
             steps = 2 * CLUSTER_ITERATIONS
         values = cluster_step(problem, x, weight, target, labels, np.column_stack([clusters.specular,
                                                                                    clusters.roughness]),
@@ -327,19 +350,25 @@ def _coarse(observations, state, options, noise, tick, level):
         clusters = dataclasses.replace(clusters, specular=values[:, 0], roughness=values[:, 1])
     level.update({"shape": list(shape), "iterations": iterations, "cost": costs,
                   "seconds": round(time.perf_counter() - started, 3)})
-    return x, clusters
+    return x, clusters, aniso
 
 
-def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise, tick, level):
-    """Step 3 of the module docstring: tied unknowns (n, P) of the fine grid, its confidence (n,) and colours."""
+def _fine(observations, coarse_shape, x_coarse, clusters, aniso, state, options, noise, tick, level):
+    """Step 3 of the module docstring: tied unknowns (n, P) of the fine grid, its confidence (n,) and colours.
+
+    ``aniso``: the start's anisotropy vectors (coarse n, 2) or None.
+    """
     started = time.perf_counter()
     shape = observations.shape
     rows, cols = shape
     n = rows * cols
-    tied = Layout(free_colour=False, anisotropic=options["anisotropic"])
+    tied = Layout(free_colour=False, anisotropic=options["anisotropic"] == "on")
     grid = x_coarse.reshape(coarse_shape + (tied.size,))
     x = cv2.resize(grid, (cols, rows), interpolation=cv2.INTER_LINEAR).reshape(n, tied.size) \
         if coarse_shape != shape else x_coarse.copy()
+    if aniso is not None and coarse_shape != shape:
+        aniso = cv2.resize(aniso.reshape(coarse_shape + (2,)), (cols, rows), interpolation=cv2.INTER_LINEAR)
+        aniso = aniso.reshape(n, 2)
     theta = tied.expand(x)
     labels = assign(diffuse_features(np.exp(theta[:, 0:3])), clusters.centres)
     log_colour = np.log(clusters.colour[labels])
@@ -348,9 +377,9 @@ def _fine(observations, coarse_shape, x_coarse, clusters, state, options, noise,
     seen_any = np.any(seen > 0, axis=0)
     guide = _guide(observations, np.exp(theta[:, 0:3]), np.exp(theta[:, 3:6] + log_colour), usable)
     weight, target = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels,
-                                  usable=usable, guide=guide)
+                                  usable=usable, guide=guide, anisotropy=aniso)
     nominal, _ = prior_arrays(tied, n, priors=options["priors"], clusters=clusters, labels=labels, usable=usable,
-                              guide=guide, boost=False)
+                              guide=guide, boost=False, anisotropy=aniso)
     iterations = max(2, options["iterations"] // 4)
     step = max(cols, (BLOCK_TEXELS // cols) * cols)
     blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
@@ -377,7 +406,7 @@ def _albedo_scale(theta, seen):
     largest = np.max(theta[..., 0:6], axis=-1)[np.any(seen > 0, axis=0)]
     if largest.size == 0:
         return 1.0
-    level = float(np.exp(np.percentile(largest, 99.9))) * ALBEDO_HEADROOM
+    level = float(np.exp(np.percentile(largest, ALBEDO_PERCENTILE))) * ALBEDO_HEADROOM
     return 1.0 / max(1.0, level)
 
 
@@ -413,8 +442,10 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
         N >= 2 photos on the texel grid (H, W), with their cameras and flashes.
     specular : {"rgb", "grey"}
         ``"rgb"``: a metal cluster keeps its specular colour; ``"grey"``: F0 is grey everywhere.
-    anisotropic : bool
-        Also fit anisotropy (strength and rotation).
+    anisotropic : bool or "auto"
+        Also fit anisotropy (strength and rotation); ``"auto"``: where the
+        coarse lobe search finds anisotropic lobes on at least
+        :data:`AUTO_ANISOTROPY_SHARE` of the seen texels (``report["anisotropic"]`` says which).
     iterations : int
         Levenberg-Marquardt iterations of the coarse level's cluster pass
         (its earlier rounds take half, the fine level a quarter; at least 2 each), >= 1.
@@ -442,7 +473,7 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     ValueError
         For a bad argument.
     """
-    _check(observations, specular, iterations, fit_texels, coarse_side, priors)
+    _check(observations, specular, anisotropic, iterations, fit_texels, coarse_side, priors)
     started = time.perf_counter()
     tick = _Progress(progress)
     tick(0.0)
@@ -457,7 +488,8 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     state = SharedState(np.ones(observations.count), eyes, rotations, offset if fit_offset else None, lights,
                         vignetting)
     fit_shape, coarse_shape = _grid_shapes(observations.shape, int(fit_texels), int(coarse_side))
-    options = {"specular": specular, "anisotropic": bool(anisotropic), "iterations": int(iterations),
+    mode = "auto" if isinstance(anisotropic, str) else ("on" if anisotropic else "off")
+    options = {"specular": specular, "anisotropic": mode, "iterations": int(iterations),
                "fit_offset": fit_offset, "priors": float(priors)}
     coarse_obs = observations if coarse_shape == tuple(observations.shape) else observations.resized(coarse_shape)
     fine_obs = observations if fit_shape == tuple(observations.shape) else observations.resized(fit_shape)
@@ -465,14 +497,14 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
     fine_work = fit_shape[0] * fit_shape[1] * max(2, iterations // 4)
     split = 0.98 * coarse_work / (coarse_work + fine_work)
     levels = [{"level": "coarse"}, {"level": "fine"}]
-    x, clusters = _coarse(coarse_obs, state, options, noise, tick.span(0.0, split), levels[0])
+    x, clusters, aniso = _coarse(coarse_obs, state, options, noise, tick.span(0.0, split), levels[0])
     hit = fit_offset and state.clip_offset()
-    x, confidence, log_colour = _fine(fine_obs, coarse_shape, x, clusters, state, options, noise,
+    x, confidence, log_colour = _fine(fine_obs, coarse_shape, x, clusters, aniso, state, options, noise,
                                       tick.span(split, 0.98), levels[1])
-    tied = Layout(free_colour=False, anisotropic=bool(anisotropic))
+    tied = Layout(free_colour=False, anisotropic=options["anisotropic"] == "on")
     theta = tied.expand(x, log_colour).reshape(fit_shape + (-1,))
     albedo_scale = _albedo_scale(theta, fine_obs.seen)
-    theta[..., 0:6] += np.log(ALBEDO_HEADROOM * albedo_scale)
+    theta[..., 0:6] = np.minimum(theta[..., 0:6] + np.log(ALBEDO_HEADROOM * albedo_scale), 0.0)   # albedos <= 1
     confidence = confidence.reshape(fit_shape).astype(np.float32)
     if fit_shape != tuple(observations.shape):
         theta = parameters.resized(theta, observations.shape)
@@ -492,7 +524,7 @@ def fit_maps(observations, *, specular="rgb", anisotropic=False, iterations=8, f
         "levels": levels,
         "fit_shape": list(fit_shape),
         "specular": specular,
-        "anisotropic": bool(anisotropic),
+        "anisotropic": options["anisotropic"] == "on",
         "noise": noise.as_dict(),
         "priors": float(priors),
         "warnings": _warnings(observations, state, fit_shape, hit),

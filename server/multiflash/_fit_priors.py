@@ -38,8 +38,12 @@ Every prior is on one unknown of :class:`~server.multiflash._fit_model.Layout`,
   ``g(n) = 1 + (ONE_PHOTO_GAIN - 1) exp(-(n - 1))`` for n usable (seen,
   unclipped) observations: one photo and the cluster decides, many photos
   and the data does;
-- slopes toward 0 and the anisotropy vector toward 0 (:data:`SLOPE_SIGMA`,
-  :data:`ANISOTROPY_SIGMA`), weak;
+- slopes toward 0 (:data:`SLOPE_SIGMA`), weak;
+- the anisotropy vector ``w`` toward the start's (the lobe search's, which
+  the texels around each one chose; 0 without one) with
+  ``ANISOTROPY_SIGMA (1 + |w_start| / 2)``: the vector's length grows as
+  ``s**2 / alpha``, so a strong, narrow lobe has ``|w|`` near 10 and a prior
+  toward 0 with a fixed sigma would undo it;
 - with a guide, the diffuse chromaticity toward the guide's
   (:func:`guide_chroma`, :data:`GUIDE_SIGMA`, weighted by ``guide_seen``).
 """
@@ -237,7 +241,7 @@ def cluster_statistics(centres, labels, seen, diffuse, log_specular, roughness_l
 
 
 def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, guide=None, boost=True,
-                 albedo_scale=1.0):
+                 albedo_scale=1.0, anisotropy=None):
     """Pointwise prior weights (1 / sigma) and targets (n, P) (module docstring).
 
     Parameters
@@ -258,6 +262,8 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
         about any of its texels: the prior the confidence counts).
     albedo_scale : float
         The fit's albedo units per albedo (the start's F0 target is 0.04 times it).
+    anisotropy : (n, 2) ndarray, optional
+        The start's anisotropy vectors ``(w0, w1)``, the anisotropy prior's target; default 0.
 
     Returns
     -------
@@ -280,7 +286,10 @@ def prior_arrays(layout, n, *, priors, clusters=None, labels=None, usable=None, 
         weight[:, [index["s1"], index["s2"]]] = 1.0 / SPECULAR_CHROMA_SIGMA
     weight[:, [index["p"], index["q"]]] = 1.0 / SLOPE_SIGMA
     if layout.anisotropic:
-        weight[:, [index["w0"], index["w1"]]] = 1.0 / ANISOTROPY_SIGMA
+        start = np.zeros((n, 2)) if anisotropy is None else np.asarray(anisotropy, np.float64)
+        columns = [index["w0"], index["w1"]]
+        weight[:, columns] = (1.0 / (ANISOTROPY_SIGMA * (1.0 + 0.5 * np.linalg.norm(start, axis=1))))[:, None]
+        target[:, columns] = start
     if guide is not None:
         chroma, trust = guide
         weight[:, [index["d1"], index["d2"]]] = np.sqrt(trust)[:, None] / GUIDE_SIGMA

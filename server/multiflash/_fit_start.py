@@ -179,6 +179,9 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
     diffuse : (n, 3) ndarray
     specular, roughness, anisotropy, rotation : (n,) ndarray
         F0, roughness, anisotropy strength and tangent rotation (radians; both 0 for an isotropic lobe).
+    anisotropic_gain : (n,) ndarray
+        How much lower the best lobe's smoothed cost is than the best isotropic one's, relative
+        (``1 - best / isotropic``; 0 without ``anisotropic``).
     """
     n = points.shape[0]
     value = images.mean(axis=-1)
@@ -195,7 +198,10 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
     level0 = np.maximum(diffuse.mean(axis=-1), 1e-4)          # kept where no photo saw the texel unclipped
     level = level0.copy()
     choice = np.zeros((n, 4))                                 # F0, roughness, anisotropy, rotation
+    isotropic = None
     for r, a, phi in _lobes(anisotropic):
+        if a > 0 and isotropic is None:
+            isotropic = best.copy()
         lobe = SVBRDF.constant((n, 1), diffuse=0.0, specular=1.0, roughness=r,
                                anisotropy=a if anisotropic else None, anisotropy_rotation=phi)
         basis = np.stack([render(lobe, points[:, None], eye, PointLight(light), dtype=np.float64)[:, 0].mean(axis=-1)
@@ -213,4 +219,5 @@ def start_specular(images, usable, seen, points, eyes, lights, exposures, diffus
             level = np.where(better, rho, level)
             choice[better] = (f0, r, a, phi)
     colour = diffuse / np.maximum(diffuse.mean(axis=-1, keepdims=True), 1e-6)
-    return (colour * level[:, None],) + tuple(choice.T)
+    gain = np.zeros(n) if isotropic is None else 1.0 - best / np.maximum(isotropic, 1e-300)
+    return (colour * level[:, None],) + tuple(choice.T) + (gain,)

@@ -17,7 +17,8 @@ OPTIONS = (
            "where they are smaller)"),
     Option("specular", {"enum": ["rgb", "grey"]}, "rgb", "specular colour per texel ('rgb': metals keep their "
            "colour) or grey (dielectrics only)"),
-    Option("anisotropic", BOOLEAN, False, "fit anisotropy (brushed metals, woven fabrics)"),
+    Option("anisotropic", {"enum": ["auto", "on", "off"]}, "auto", "fit anisotropy (brushed metals, woven "
+           "fabrics): 'auto' where the photos' highlights call for it"),
     Option("iterations", integer(1, 100), 8, "Levenberg-Marquardt iterations of the full-resolution fit"),
     Option("fit_texels", integer(4096, 40_000_000), 1_100_000, "most texels the photometric fit solves at (larger "
            "maps are upsampled from it)"),

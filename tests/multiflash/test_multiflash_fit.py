@@ -196,6 +196,31 @@ def test_the_lens_vignetting_is_fitted_not_read_as_a_lobe():
     assert fit_maps(obs, fit_vignetting=False, iterations=2).report["vignetting"] is None
 
 
+def test_albedos_above_one_on_the_first_photos_scale_are_scaled_into_range():
+    obs, truth = synthetic(noise=0.0, clip=False, border=False)
+    obs.images *= 4.0                        # exposed 4 x brighter: on the first photo's scale the diffuse is 2.2
+    fit = fit_maps(obs)
+    est, scale = fit.svbrdf, fit.report["albedo_scale"]
+    assert 0.3 < scale < 0.6 and est.diffuse.max() <= 1.0 and est.specular.max() <= 1.0
+    assert np.abs(est.diffuse / (4.0 * scale) - truth.diffuse)[INNER].mean() < 0.05 * truth.diffuse.mean()
+    assert abs(fit.report["clusters"][0]["diffuse"][0] / est.diffuse[..., 0].max() - 1) < 0.5    # the maps' units
+
+
+def test_auto_anisotropy_follows_the_highlights():
+    brushed = SVBRDF.constant(SHAPE, diffuse=(0.03, 0.03, 0.03), specular=0.6, roughness=0.3, anisotropy=0.8,
+                              anisotropy_rotation=0.5)
+    obs, _ = synthetic(truth=brushed, clip=False, border=False)
+    fit = fit_maps(obs, anisotropic="auto", iterations=4)
+    assert fit.report["anisotropic"] and fit.report["levels"][0]["anisotropic_share"] > 0.5
+    assert np.median(fit.svbrdf.anisotropy) > 0.5
+    axis = np.median(np.mod(fit.svbrdf.anisotropy_rotation, np.pi))
+    assert abs(axis - 0.5) < np.radians(10)
+    plain, _ = synthetic(3, clip=False, border=False)
+    assert not fit_maps(plain, anisotropic="auto", iterations=2).report["anisotropic"]
+    with pytest.raises(ValueError, match="anisotropic"):
+        fit_maps(plain, anisotropic="sometimes")
+
+
 def test_two_photos_still_give_finite_maps():
     obs, _ = synthetic(2)
     fit = fit_maps(obs, iterations=4)

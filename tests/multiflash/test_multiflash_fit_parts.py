@@ -168,9 +168,9 @@ def test_start_finds_specular_and_roughness():
     usable, seen = np.ones((obs.count, n), bool), np.ones((obs.count, n))
     gain, half = flat_geometry(points, obs.eyes, lights)
     diffuse, _ = start_diffuse(images, usable, gain, half, np.array(EXPOSURES))
-    start, f0, rough, anisotropy, _ = start_specular(images, usable, seen, points, obs.eyes, lights,
-                                                     np.array(EXPOSURES), diffuse, gain, Noise(), shape)
-    assert np.all(anisotropy == 0)
+    start, f0, rough, anisotropy, _, gain = start_specular(images, usable, seen, points, obs.eyes, lights,
+                                                           np.array(EXPOSURES), diffuse, gain, Noise(), shape)
+    assert np.all(anisotropy == 0) and np.all(gain == 0)
     assert abs(np.median(rough) - 0.3) < 0.11 and 0.02 < np.median(f0) < 0.12
     assert np.allclose(np.median(start, axis=0), (0.4, 0.3, 0.2), rtol=0.1)         # the level refitted, the colour kept
 
