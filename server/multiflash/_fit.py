@@ -103,10 +103,12 @@ at the end, or lower where that would put an albedo above 1 (module docstring)."
 ALBEDO_PERCENTILE = 97.5
 """Percentile of the texels' largest albedo that the maps' scale keeps at or below 1 (the few texels above it, a
 poorly seen edge or a glint, are clipped rather than darkening the whole map)."""
-AUTO_ANISOTROPY_GAIN = 0.1
+AUTO_ANISOTROPY_GAIN = 0.5
 """``anisotropic="auto"``: an anisotropic lobe wins a texel when its smoothed search cost is this much lower
-(relative) than the best isotropic lobe's (:func:`~server.multiflash._fit_start.start_specular`)."""
-AUTO_ANISOTROPY_SHARE = 0.1
+(relative) than the best isotropic lobe's (:func:`~server.multiflash._fit_start.start_specular`; an anisotropic
+lobe wins by a little almost anywhere, having more shapes to choose from: brushed metal by 0.5 to 0.75 on most of
+its texels, paint and plastic on 1 % or fewer)."""
+AUTO_ANISOTROPY_SHARE = 0.15
 """``anisotropic="auto"``: the fit is anisotropic when anisotropic lobes win at least this share of the seen texels
 (a brushed swatch on an isotropic table is a part of the map)."""
 CLUSTER_ITERATIONS = 4

@@ -58,8 +58,8 @@ ROUGHNESS_GRID = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8)
 SPECULAR_GRID = tuple(float(v) for v in np.minimum(0.0025 * np.sqrt(2.0) ** np.arange(19), 1.0))
 """F0 values of the lobe search, 0.0025 to 1 in steps of sqrt(2): the albedo scale is the exposures' (relative),
 so the grid spans dielectrics and metals under any of them."""
-ANISOTROPY_GRID = (0.5, 0.85)
-"""Anisotropy strengths of the lobe search (anisotropic fits only)."""
+ANISOTROPY_GRID = (0.7,)
+"""Anisotropy strength of the lobe search's anisotropic lobes (anisotropic and automatic fits only)."""
 ROTATION_GRID = tuple(float(v) for v in np.radians(np.arange(0.0, 180.0, 15.0)))
 """Tangent rotations (radians) of the lobe search (anisotropic fits only; an axis has period pi)."""
 SEARCH_SIGMA = 1.0 / 24.0
