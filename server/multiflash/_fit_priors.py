@@ -123,7 +123,8 @@ class Clusters:
         """JSON-ready list of the clusters; ``roughness_of`` maps a logit to a roughness, albedos are multiplied by
         ``albedo_scale`` (the maps' units over the fit's)."""
         return [{"share": round(float(s), 4), "diffuse": [round(float(albedo_scale * v), 4) for v in d],
-                 "specular": round(float(albedo_scale * np.exp(f)), 4), "specular_colour": [round(float(v), 4) for v in c],
+                 "specular": round(float(albedo_scale * np.exp(f)), 4),
+                 "specular_colour": [round(float(v), 4) for v in c],
                  "roughness": round(float(roughness_of(r)), 4), "metal": bool(m)}
                 for s, d, f, c, r, m in zip(self.share, self.diffuse, self.specular, self.colour, self.roughness,
                                             self.metal)]

@@ -113,7 +113,8 @@ def fit(capture, *, progress=None, **options):
     observations = observe(capture, placement, clip_level=settings["clip_level"])
     registration = registration_report(observations, placement)
     registered = time.perf_counter()
-    fitted = fit_maps(observations, specular=settings["specular"], anisotropic={"auto": "auto", "on": True, "off": False}[settings["anisotropic"]],
+    anisotropic = {"auto": "auto", "on": True, "off": False}[settings["anisotropic"]]
+    fitted = fit_maps(observations, specular=settings["specular"], anisotropic=anisotropic,
                       iterations=settings["iterations"], fit_texels=settings["fit_texels"],
                       fit_flash_offset=settings["flash_position"] == "fit" and not observations.lights_known,
                       priors=settings["priors"], progress=steps.stage("fit"))

@@ -4,7 +4,7 @@ Read by the registry (:mod:`server.methods`), the command line
 (:mod:`server.multiflash.command`) and the API's method list.
 """
 
-from server.methods import BOOLEAN, Option, PhotoNeeds, integer, number
+from server.methods import Option, PhotoNeeds, integer, number
 
 INPUTS = "photos"
 PHOTOS = PhotoNeeds(flash_min=2, flash_max=12, guide="optional")
