@@ -22,6 +22,7 @@ the user's photos are :class:`CaptureError` subclasses (``ValueError``) with a
 """
 
 from ._capture import Capture, read_capture
+from ._clusters import MAX_CLUSTERS, MIN_CLUSTER_SHARE, ColourClusters, colour_clusters, is_metal
 from ._geometry import BadGeometry, CaptureGeometry, PhotoGeometry, read_geometry
 from ._align import DETECTORS, STRATEGIES, Alignment, align_pair
 from ._checks import (DEFAULT_LIMITS, ROLES, CheckLimits, Issue, PhotoCheck, check_flash_photo, check_pair, check_photo,
@@ -92,6 +93,12 @@ __all__ = [
     "TextureScale",
     "structure_image",
     "texture_scale",
+    # the materials a texture holds
+    "ColourClusters",
+    "colour_clusters",
+    "is_metal",
+    "MAX_CLUSTERS",
+    "MIN_CLUSTER_SHARE",
     # one material everywhere?
     "Stationarity",
     "stationarity_map",

@@ -17,6 +17,8 @@ SPECULAR = {"rgb": 3, "grey": 1}
 
 START_CHROMA = 0.3
 """Share of the starting noise of the diffuse channels that differs between them."""
+START_TILE_NOISE = 0.1
+"""Share of the starting noise on the albedos of a start tile cut from the photo."""
 
 
 @dataclasses.dataclass
@@ -186,16 +188,25 @@ def _make_level(problem, factor, settings, extra):
 
 
 def _start(level, problem, rng, noise):
-    """Variables of the homogeneous fit plus stationary noise shaped by the preconditioner.
+    """Variables of the start tile (or the homogeneous fit) plus stationary noise shaped by the preconditioner.
 
-    The noise of the three diffuse channels is mostly shared (chroma at :data:`START_CHROMA` of
-    it): textures vary more in brightness than in hue.
+    The start tile cut from the photo (``problem.start``, block-averaged to the level's size) gets
+    :data:`START_TILE_NOISE` of the noise on its albedos and the whole of it on the other channels; the
+    homogeneous fit gets it all. The noise of the three diffuse channels is mostly shared (chroma at
+    :data:`START_CHROMA` of it): textures vary more in brightness than in hue.
     """
-    u = level.layout.channels_of(problem.homogeneous)
     wiggle = noise * level.precond.forward(rng.standard_normal(level.precond.n_vars))
     common = wiggle[0:3].mean(axis=0)
     wiggle[0:3] = common + START_CHROMA * (wiggle[0:3] - common)
-    return level.precond.inverse(u + wiggle)
+    if problem.start is None:
+        return level.precond.inverse(level.layout.channels_of(problem.homogeneous) + wiggle)
+    factor = problem.tile // level.size
+    start = problem.start.replace(**{name: _block_mean(value.reshape((1,) + value.shape[:2] + (-1,)), factor)[0]
+                                     .reshape((level.size, level.size) + value.shape[2:])
+                                     for name, value in problem.start.maps().items()})
+    albedos = [g in ("diffuse", "specular") for g in level.layout.groups]
+    wiggle[albedos] *= START_TILE_NOISE
+    return level.precond.inverse(level.layout.channels_of(start) + wiggle)
 
 
 def decrease_rate(losses, patience):

@@ -17,7 +17,10 @@
 5. the homogeneous fit lit over the mirror point
    (:func:`~server.oneshot._homogeneous.flash_lighting`), and the tiles'
    stationarity of the photo over its shading (:func:`server.capture.stationarity_map`,
-   the measure every method warns with).
+   the measure every method warns with);
+6. the photo's materials and the start tile cut from it
+   (:func:`~server.oneshot._start_tile.start_tile`): a metal found among them
+   makes an automatic specular colour RGB.
 
 Geometry (docs/conventions.md): the camera looks straight down from
 ``(0, 0, 1)``; the fit is lit from ``eye = light = (ox, oy, 1)``, the
@@ -38,6 +41,7 @@ from server.oneshot._checks import (MIN_TILES, _too_small, check_clipped, check_
                                     check_tile_count, highlight_contrast)
 from server.oneshot._homogeneous import _spread, flash_lighting, homogeneous_fit
 from server.oneshot._specular_colour import SPECULAR_CHOICES, SpecularChoice, choose_specular, highlight_colour
+from server.oneshot._start_tile import MaterialChoice, start_tile
 from server.oneshot._texture_scale import MIN_SCALE_SIDE, measure_texture_scale
 from server.oneshot._tiles import MIN_TILE, _smaller_tile, choose_scale, place_tiles
 from server.oneshot._working import WORKING_SIDE, _offset_pixel, _pixel_offset, working_photo
@@ -76,6 +80,10 @@ class Problem:
         :class:`server.capture.Issue` dicts.
     specular : {"grey", "rgb"}
         The specular colour the fit uses.
+    start : SVBRDF or None
+        The tile the fit starts from (:func:`~server.oneshot._start_tile.start_tile`).
+    materials : MaterialChoice or None
+        The photo's materials, their metalness, and where the start was cut.
     choices : dict
         Why the tile, working size and specular colour are what they are:
         ``"scale"`` (:meth:`~server.oneshot._tiles.ScaleChoice.as_dict`), ``"specular"``
@@ -98,6 +106,8 @@ class Problem:
     warnings: list
     specular: str = "grey"
     choices: dict = dataclasses.field(default_factory=dict)
+    start: SVBRDF | None = None
+    materials: MaterialChoice | None = None
 
     def window(self, k):
         """(rows, cols) slices of tile ``k``."""
@@ -219,9 +229,16 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     unlike = stationarity_issue(stationarity, photo="flash")
     warnings += [] if unlike is None else [unlike.as_dict()]
 
+    grey_f0 = float(grey_fit[0].specular.mean()) / float(light.intensity[0])
+    start, materials = start_tile(image, cam, material, grey_f0, eye, light, tile, centre)
+    if specular == "auto" and materials.has_metal and specular_choice.mode == "grey":
+        specular_choice = dataclasses.replace(
+            specular_choice, mode="rgb", reason="a material of the photo is a metal (its highlight is coloured "
+            "like its own hue, which no albedo plus a white lobe explains): " + specular_choice.reason)
+
     return Problem(photo=image, camera=cam, eye=eye, light=light, tile=int(tile), origins=origins,
                    highlight=(float(centre[0]), float(centre[1])), homogeneous=material, scale=float(scale),
                    contrast=float(contrast), stationarity=stationarity.fraction, warnings=warnings,
-                   specular=specular_choice.mode,
+                   specular=specular_choice.mode, start=start, materials=materials,
                    choices={"scale": scale_choice.as_dict(), "specular": specular_choice.as_dict(),
                             "texture_scale": None if measured is None else measured.as_dict()})

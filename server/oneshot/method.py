@@ -161,7 +161,9 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
         beside the photo with the re-rendered tiles pasted in; ``info``:
         settings, tiles, loss curves, per-level iterations and timings,
-        ``speed``, ``tile_choice``, ``specular_choice``, ``colour_check``
+        ``speed``, ``tile_choice``, ``specular_choice``, ``materials`` (the
+        photo's colour clusters in the fit's units, their metalness, share of
+        the photo and of the tile: :mod:`server.oneshot._start_tile`), ``colour_check``
         (CIE Delta E 2000 of the re-rendered tiles' mean colour against the
         photo's) and ``warnings``.
 
@@ -247,6 +249,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     report("result", 0.95)
     _, tile, _ = final_objective.maps(x)
     renderings = final_objective.render_tiles(tile)
+    materials = problem.materials.as_dict(problem.materials.tile_shares(tile))
     tile, factor = _finish(tile)
     tile.metadata["tileable"] = True
     expand = settings["expand"] or problem.photo.shape[:2]
@@ -278,6 +281,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         "final_colour_terms": final_objective.last.get("colour_terms", {}),
         "tile_choice": problem.choices["scale"], "texture_scale": problem.choices["texture_scale"],
         "specular_choice": problem.choices["specular"],
+        "materials": materials,
         "colour_check": colour_check(problem.photo_tiles(), renderings),
         "speed": {"seconds_per_iteration": fine["seconds_per_iteration"],
                   "descriptor_seconds_per_call": fine["descriptor_seconds_per_call"],
