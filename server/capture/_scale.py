@@ -97,6 +97,21 @@ class TextureScale:
         return dataclasses.asdict(self)
 
 
+def _checked_input(structure, valid):
+    """``structure`` as float64 and ``valid`` as bool of its shape (all True when None); ValueError if unfit."""
+    structure = np.asarray(structure, np.float64)
+    if structure.ndim != 2 or min(structure.shape) < 16:
+        raise ValueError(f"structure must be a 2-D image of at least 16 x 16 pixels, got shape {structure.shape}")
+    if valid is None:
+        return structure, np.ones(structure.shape, bool)
+    valid = np.asarray(valid, bool)
+    if valid.shape != structure.shape:
+        raise ValueError(f"valid must have the structure's shape {structure.shape}, got {valid.shape}")
+    if valid.sum() < 64:
+        raise ValueError("valid must mark at least 64 pixels")
+    return structure, valid
+
+
 def _autocorrelation(structure, valid):
     """Hann-windowed, overlap-normalised autocorrelation, 1 at lag 0.
 
@@ -205,17 +220,7 @@ def texture_scale(structure, valid=None, *, min_strength=0.2, prominence=0.1):
     >>> round(s.period_cols_px), s.period_rows_px, s.period_px == s.period_cols_px
     (40, None, True)
     """
-    structure = np.asarray(structure, np.float64)
-    if structure.ndim != 2 or min(structure.shape) < 16:
-        raise ValueError(f"structure must be a 2-D image of at least 16 x 16 pixels, got shape {structure.shape}")
-    if valid is None:
-        valid = np.ones(structure.shape)
-    else:
-        valid = np.asarray(valid, bool)
-        if valid.shape != structure.shape:
-            raise ValueError(f"valid must have the structure's shape {structure.shape}, got {valid.shape}")
-        if valid.sum() < 64:
-            raise ValueError("valid must mark at least 64 pixels")
+    structure, valid = _checked_input(structure, valid)
     structure = np.where(valid, structure, 0.0)
     rho, overlap = _autocorrelation(structure, valid.astype(np.float64))
     rows, cols = structure.shape

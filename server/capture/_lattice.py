@@ -1,0 +1,472 @@
+"""The 2-D lattice of a periodic texture: two basis vectors from the autocorrelation, and the tiles it allows.
+
+Used by the tile methods (``server.oneshot``, ``server.twoshot``) to cut tiles
+that hold whole repeats of a periodic texture at any angle: square grids,
+rectangular and staggered ones (running bond, fish scale), hexagonal ones.
+
+Conventions: vectors are ``(x, y)`` in pixels of the image measured, x along
+the columns (to the right), y along the rows (**down** the image, the
+direction of increasing row index; this is the array's convention, not the
+world's y-up of docs/conventions.md). A lattice is the set of integer
+combinations ``i * v1 + j * v2`` of its basis; a basis is reported reduced
+(Lagrange--Gauss: ``v1`` the shortest lattice vector, ``v2`` the shortest
+not parallel to it, ``|v1| <= |v2|``, ``v1 . v2 >= 0``, ``v1`` pointing to
+``y > 0`` or along ``+x``), so two measurements of one lattice give
+comparable bases.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import ndimage
+
+from ._scale import _autocorrelation, _correlation_length, _checked_input
+
+__all__ = ["Lattice", "Supercell", "SquareTile", "measure_lattice", "reduce_basis", "supercell", "square_tile"]
+
+_BETWEEN = np.array([[0.5, 0.0], [0.0, 0.5], [0.5, 0.5], [0.5, -0.5]])
+"""Offsets (in basis coefficients) of the points half-way between lattice points, where a lattice shows no peak."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Lattice:
+    """A periodic texture's lattice (see :func:`measure_lattice`).
+
+    Attributes
+    ----------
+    basis_px : ((float, float), (float, float))
+        The reduced basis ``((x1, y1), (x2, y2))``, pixels of the image
+        measured; x along the columns, y down the rows.
+    strength : float
+        How clearly periodic, in [0, 1]: the mean normalised autocorrelation
+        at the lattice points checked.
+    noise_floor : float
+        Robust spread of the autocorrelation's departure from periodicity
+        (the same units as ``strength``); the peaks were judged against it.
+    """
+
+    basis_px: tuple
+    strength: float
+    noise_floor: float
+
+    @property
+    def cell_area_px(self):
+        """Area of one cell, square pixels."""
+        (x1, y1), (x2, y2) = self.basis_px
+        return abs(x1 * y2 - x2 * y1)
+
+    def as_dict(self):
+        """JSON-ready description: ``{"basis_px": [[x1, y1], [x2, y2]], "strength": s}``."""
+        return {"basis_px": [[float(v) for v in vector] for vector in self.basis_px],
+                "strength": float(self.strength)}
+
+    def scaled(self, factor):
+        """The same lattice in pixels of a copy resized by ``factor`` (lengths measured on it times ``factor``)."""
+        basis = np.asarray(self.basis_px, np.float64) * float(factor)
+        return dataclasses.replace(self, basis_px=_as_tuple(basis))
+
+
+@dataclasses.dataclass(frozen=True)
+class Supercell:
+    """The smallest axis-aligned rectangle whose sides are lattice vectors (see :func:`supercell`).
+
+    Attributes
+    ----------
+    width_px, height_px : float
+        Sides W (along the columns) and H (along the rows), pixels.
+    width_coefficients, height_coefficients : (int, int)
+        Integers ``(i, j)`` with ``i * v1 + j * v2`` close to ``(W, 0)``,
+        resp. ``(0, H)``.
+    mismatch : float
+        The larger of the two relative departures ``|i v1 + j v2 - side| / side``.
+    """
+
+    width_px: float
+    height_px: float
+    width_coefficients: tuple
+    height_coefficients: tuple
+    mismatch: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SquareTile:
+    """A square side holding whole supercells (see :func:`square_tile`).
+
+    Attributes
+    ----------
+    side_px : float
+        The side S, pixels.
+    counts : (int, int)
+        ``(m, n)``: S is about ``m`` supercell widths and ``n`` heights.
+    mismatch : float
+        ``|m W - n H| / S``: relative error of the worse of the two.
+    """
+
+    side_px: float
+    counts: tuple
+    mismatch: float
+
+
+def _as_tuple(basis):
+    return tuple(tuple(float(v) for v in vector) for vector in basis)
+
+
+def reduce_basis(basis):
+    """Lagrange--Gauss reduction of a 2-D lattice basis to its shortest pair.
+
+    Parameters
+    ----------
+    basis : (2, 2) array_like
+        Two independent vectors ``((x1, y1), (x2, y2))``, any units.
+
+    Returns
+    -------
+    (2, 2) ndarray of float64
+        The reduced basis of the same lattice, in the module's orientation
+        (``|v1| <= |v2|``, ``v1 . v2 >= 0``, ``v1`` with ``y > 0`` or along ``+x``,
+        and so ``v2`` too when the two are within a degree of perpendicular).
+
+    Raises
+    ------
+    ValueError
+        For a basis that is not (2, 2) or whose vectors are parallel.
+
+    Examples
+    --------
+    >>> reduce_basis([[10, 0], [23, 1]]).tolist()
+    [[3.0, 1.0], [-1.0, 3.0]]
+    """
+    basis = np.array(basis, np.float64)
+    if basis.shape != (2, 2):
+        raise ValueError(f"basis must be two 2-D vectors, shape (2, 2), got {basis.shape}")
+    scale = float(np.abs(basis).max())
+    if scale == 0 or abs(np.linalg.det(basis)) < 1e-9 * scale ** 2:
+        raise ValueError(f"basis vectors must not be parallel, got {basis.tolist()}")
+    u, v = basis
+    if u @ u > v @ v:
+        u, v = v, u
+    while True:
+        v = v - np.round((u @ v) / (u @ u)) * u
+        if v @ v >= u @ u:
+            break
+        u, v = v, u
+    if u[1] < 0 or (u[1] == 0 and u[0] < 0):
+        u = -u
+    square = 0.02 * np.sqrt((u @ u) * (v @ v))          # within about a degree of perpendicular
+    along = u @ v
+    if along < -square or (abs(along) <= square and (v[1] < 0 or (v[1] == 0 and v[0] < 0))):
+        v = -v
+    return np.array([u, v])
+
+
+def _lag_block(array, ly, lx):
+    """Lags ``-ly..ly`` (rows) by ``-lx..lx`` (cols) of a wrapped-lag array; lag (0, 0) at ``[ly, lx]``."""
+    return array[np.ix_(np.r_[-ly:ly + 1] % array.shape[0], np.r_[-lx:lx + 1] % array.shape[1])]
+
+
+def _peak_near(block, origin, point, radius):
+    """Highest value of ``block`` within ``radius`` of lag ``point`` (x, y), sub-pixel: (position, height).
+
+    None when the search disc leaves the block.
+    """
+    cy, cx = origin[0] + point[1], origin[1] + point[0]
+    r = int(np.ceil(radius))
+    y0, x0 = int(round(cy)) - r, int(round(cx)) - r
+    if y0 < 1 or x0 < 1 or y0 + 2 * r + 2 > block.shape[0] or x0 + 2 * r + 2 > block.shape[1]:
+        return None
+    window = block[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1]
+    yy, xx = np.mgrid[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1]
+    window = np.where((yy - cy) ** 2 + (xx - cx) ** 2 <= radius ** 2, window, -np.inf)
+    k = np.unravel_index(int(np.argmax(window)), window.shape)
+    py, px = y0 + k[0], x0 + k[1]
+    offsets = []
+    for neighbours in (block[py - 1:py + 2, px], block[py, px - 1:px + 2]):
+        left, mid, right = neighbours
+        curvature = left - 2.0 * mid + right
+        offsets.append(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5) if curvature < 0 else 0.0)
+    position = np.array([px + offsets[1] - origin[1], py + offsets[0] - origin[0]])
+    return position, float(block[py, px])
+
+
+def _first_basis(block, usable, origin, min_radius, min_strength):
+    """The two shortest strong, non-parallel autocorrelation peaks (x, y), or None."""
+    ly, lx = origin
+    dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
+    peaks = ((block == ndimage.maximum_filter(block, size=5, mode="nearest")) & usable
+             & (np.hypot(dx, dy) >= min_radius) & ((dy > 0) | ((dy == 0) & (dx > 0))) & (block >= min_strength))
+    if not peaks.any():
+        return None
+    vectors = np.stack([dx[peaks], dy[peaks]], axis=1).astype(np.float64)
+    heights = block[peaks]
+    vectors = vectors[heights >= 0.5 * heights.max()]
+    vectors = vectors[np.argsort(np.hypot(*vectors.T), kind="stable")]
+    first = vectors[0]
+    sines = np.abs(first[0] * vectors[:, 1] - first[1] * vectors[:, 0]) / (np.hypot(*first) * np.hypot(*vectors.T))
+    others = np.flatnonzero(sines > 0.25)
+    if len(others) == 0:
+        return None
+    return reduce_basis([first, vectors[others[0]]])
+
+
+def _lattice_points(basis, reach, inside):
+    """Coefficients (k, 2) of the lattice points ``i v1 + j v2``, ``|i|, |j| <= reach``, in the half plane, inside."""
+    i, j = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+    coefficients = np.stack([i.ravel(), j.ravel()], axis=1).astype(np.float64)
+    points = coefficients @ basis
+    keep = ((points[:, 1] > 0) | ((points[:, 1] == 0) & (points[:, 0] > 0))) & inside(points)
+    return coefficients[keep]
+
+
+def _refine(block, origin, basis, inside, radius_fraction=0.12, reach=3):
+    """Least-squares basis through the sub-pixel peaks found near the lattice points: (basis, coefficients, heights)."""
+    for _ in range(2):
+        coefficients = _lattice_points(basis, reach, inside)
+        radius = max(1.5, radius_fraction * np.hypot(*basis[0]))
+        found = [(c, _peak_near(block, origin, c @ basis, radius)) for c in coefficients]
+        found = [(c, peak) for c, peak in found if peak is not None and peak[1] > 0]
+        if len(found) < 2:
+            return basis, coefficients, np.zeros(len(coefficients))
+        k = np.array([c for c, _ in found])
+        positions = np.array([peak[0] for _, peak in found])
+        weights = np.sqrt(np.array([peak[1] for _, peak in found]))
+        fitted, *_ = np.linalg.lstsq(k * weights[:, None], positions * weights[:, None], rcond=None)
+        if np.linalg.matrix_rank(k) < 2:
+            break
+        basis = reduce_basis(fitted)
+    return basis, k, np.array([peak[1] for _, peak in found])
+
+
+def _noise_floor(block, weight, origin, basis, min_overlap):
+    """Robust spread of ``rho(d) - rho(d + v)`` over the usable lags, for each basis vector v (the larger).
+
+    A periodic texture's autocorrelation repeats on its lattice, so the
+    difference is noise; for anything else it is as large as rho's own swings.
+    """
+    ly, lx = origin
+    dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
+    spreads = []
+    for vx, vy in basis:
+        shifted = ndimage.map_coordinates(block, [dy + vy + ly, dx + vx + lx], order=1, mode="constant", cval=np.nan)
+        shifted_weight = ndimage.map_coordinates(weight, [dy + vy + ly, dx + vx + lx], order=1, mode="constant")
+        keep = (weight > min_overlap) & (shifted_weight > min_overlap) & np.isfinite(shifted)
+        if keep.sum() < 32:
+            return np.inf
+        difference = (block - shifted)[keep]
+        spreads.append(1.4826 * np.median(np.abs(difference - np.median(difference))) / np.sqrt(2.0))
+    return float(max(spreads))
+
+
+def _bilinear(block, origin, points):
+    ly, lx = origin
+    return ndimage.map_coordinates(block, [points[:, 1] + ly, points[:, 0] + lx], order=1, mode="nearest")
+
+
+def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15, significance=5.0,
+                    min_overlap=0.02):
+    """The two basis vectors of a periodic texture, from the 2-D autocorrelation of its structure image.
+
+    Parameters
+    ----------
+    structure : (H, W) ndarray
+        Grey structure image (log luminance less a wide local mean:
+        :func:`scale_structure`), at least 16 x 16 pixels.
+    valid : (H, W) ndarray of bool, optional
+        Pixels with data (False on clipped highlights, say); the others get
+        weight 0.
+    min_repeats : float
+        The lattice must repeat at least this many times along each image
+        axis: basis peaks are looked for at lags up to ``W / min_repeats``
+        (columns) and ``H / min_repeats`` (rows).
+    min_strength : float
+        Lowest mean autocorrelation (in [0, 1]) at the lattice points.
+    significance : float
+        How many noise floors the lattice peaks must stand above zero, and
+        above the points half-way between them.
+    min_overlap : float
+        Lags whose window overlap (relative to lag 0) is below this are not
+        used.
+
+    Returns
+    -------
+    Lattice or None
+        The reduced basis in pixels of ``structure``; None for a texture
+        with no 2-D lattice (stochastic, 1-D stripes or grain, too coarse
+        for ``min_repeats``).
+
+    Raises
+    ------
+    ValueError
+        For a ``structure`` that is not 2-D of at least 16 x 16, a ``valid`` of
+        another shape, or one with fewer than 64 valid pixels.
+
+    Notes
+    -----
+    The autocorrelation :math:`\\rho` is :func:`texture_scale`'s
+    (Hann-windowed, ``valid``-weighted, overlap-normalised). Its local maxima
+    beyond the central lobe, of at least half the highest, give a first basis
+    (the shortest such peak and the shortest one not parallel to it,
+    Lagrange--Gauss reduced). The basis is refined twice by a weighted least
+    squares fit of ``i v1 + j v2`` to the sub-pixel peaks found near the
+    lattice points with ``|i|, |j| <= 3``.
+
+    The noise floor :math:`\\sigma` is the robust spread (1.4826 MAD, per
+    sample) of :math:`\\rho(\\Delta) - \\rho(\\Delta + v)` over the lags, the
+    larger for the two basis vectors: a periodic texture's autocorrelation
+    is periodic, so this is noise (and the drift of a mild perspective),
+    while a stochastic texture's is as large as :math:`\\rho` itself. The
+    lattice is reported when the peaks at the lattice points with
+    ``|i|, |j| <= 2`` (at least three of them) average at least
+    ``min_strength`` and ``significance`` :math:`\\sigma`, none is below
+    :math:`2 \\sigma`, and :math:`\\rho` half-way between lattice points
+    (at ``(i + 1/2) v1 + j v2``, ``i v1 + (j + 1/2) v2`` and the cell
+    centres) stays ``significance`` :math:`\\sigma` below that average.
+
+    Examples
+    --------
+    >>> rows, cols = np.mgrid[0:192, 0:256]
+    >>> dots = np.cos(2 * np.pi * cols / 32.0) + np.cos(2 * np.pi * rows / 24.0)
+    >>> [[round(v) for v in vector] for vector in measure_lattice(dots).basis_px]
+    [[0, 24], [32, 0]]
+    >>> measure_lattice(np.random.default_rng(0).normal(size=(192, 256))) is None
+    True
+    """
+    structure, valid = _checked_input(structure, valid)
+    rho, overlap = _autocorrelation(np.where(valid, structure, 0.0), valid.astype(np.float64))
+    rows, cols = structure.shape
+    ly = min(int(rows / float(min_repeats)), rows - 2)
+    lx = min(int(cols / float(min_repeats)), cols - 2)
+    origin = (ly, lx)
+    block, weight = _lag_block(rho, ly, lx), _lag_block(overlap, ly, lx)
+    usable = weight > min_overlap
+    block = np.where(usable, block, 0.0)
+    central = max(2.0, _correlation_length(rho, min(rows, cols) // 2))
+
+    def inside(points):
+        return ((np.abs(points[:, 0]) <= lx - 2) & (np.abs(points[:, 1]) <= ly - 2)
+                & (_bilinear(weight, origin, points) > min_overlap))
+
+    basis = _first_basis(block, usable, origin, central, min_strength)
+    if basis is None:
+        return None
+    basis, _, _ = _refine(block, origin, basis, inside)
+    coefficients = _lattice_points(basis, 2, inside)
+    if len(coefficients) < 3:
+        return None
+    radius = max(1.5, 0.06 * np.hypot(*basis[0]))
+    peaks = [_peak_near(block, origin, c @ basis, radius) for c in coefficients]
+    if any(peak is None for peak in peaks):
+        return None
+    heights = np.array([peak[1] for peak in peaks])
+    between = (coefficients[:, None, :] + _BETWEEN[None]).reshape(-1, 2) @ basis
+    between = between[inside(between)]
+    floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))
+    strength = float(heights.mean())
+    if (strength < min_strength or strength < significance * floor or heights.min() < 2.0 * floor
+            or len(between) == 0 or _bilinear(block, origin, between).max() > strength - significance * floor):
+        return None
+    return Lattice(basis_px=_as_tuple(basis), strength=float(np.clip(strength, 0.0, 1.0)), noise_floor=floor)
+
+
+def supercell(lattice, max_side=None, tolerance=0.03, *, max_coefficient=64):
+    """The smallest axis-aligned rectangle whose two sides are lattice vectors, to within ``tolerance``.
+
+    Square and rectangular lattices give their cell; a staggered one (running
+    bond, hexagonal) two rows; a skewed or rotated one the smallest
+    rectangular super-cell that fits.
+
+    Parameters
+    ----------
+    lattice : Lattice or (2, 2) array_like
+        The lattice, or its basis ``((x1, y1), (x2, y2))`` in pixels.
+    max_side : float, optional
+        Longest side accepted (pixels); no bound when None (but see
+        ``max_coefficient``).
+    tolerance : float
+        Largest relative departure of a side from a lattice vector
+        (``|i v1 + j v2 - (W, 0)| / W``).
+    max_coefficient : int
+        Largest ``|i|``, ``|j|`` tried.
+
+    Returns
+    -------
+    Supercell or None
+        None when no such rectangle has both sides within ``max_side``.
+
+    Examples
+    --------
+    >>> bond = supercell([[30, 0], [15, 10]])       # running bond: bricks 30 x 10 px
+    >>> bond.width_px, bond.height_px, bond.height_coefficients
+    (30.0, 20.0, (1, -1))
+    """
+    basis = reduce_basis(lattice.basis_px if isinstance(lattice, Lattice) else lattice)
+    n = int(max_coefficient)
+    i, j = np.mgrid[-n:n + 1, -n:n + 1]
+    coefficients = np.stack([i.ravel(), j.ravel()], axis=1)
+    points = coefficients @ basis
+    length = np.hypot(*points.T)
+    limit = np.inf if max_side is None else float(max_side)
+    sides = []
+    for axis in (0, 1):
+        error = np.abs(points[:, 1 - axis]) / np.maximum(length, 1e-12)
+        fits = np.flatnonzero((points[:, axis] > 0) & (error <= tolerance) & (points[:, axis] <= limit))
+        if len(fits) == 0:
+            return None
+        best = fits[np.argmin(points[fits, axis])]
+        sides.append((float(points[best, axis]), tuple(int(c) for c in coefficients[best]), float(error[best])))
+    (width, width_c, width_e), (height, height_c, height_e) = sides
+    return Supercell(width_px=width, height_px=height, width_coefficients=width_c, height_coefficients=height_c,
+                     mismatch=max(width_e, height_e))
+
+
+def square_tile(cell, min_side, max_side, tolerance=0.03):
+    """The smallest square side between ``min_side`` and ``max_side`` that holds whole supercells both ways.
+
+    Parameters
+    ----------
+    cell : Supercell
+        From :func:`supercell`.
+    min_side, max_side : float
+        Range of the side, pixels.
+    tolerance : float
+        Largest relative mismatch ``|m W - n H| / S`` accepted.
+
+    Returns
+    -------
+    SquareTile or None
+        The smallest side within ``tolerance``; when W and H are
+        incommensurate in the range (nothing within ``tolerance``), the side
+        of least mismatch, with that mismatch: a caller may then cut the
+        rectangle ``m W`` by ``n H`` (whole repeats both ways) and resample
+        it to a square, a scale change of ``mismatch`` along one axis. None
+        when no whole supercell fits (``W`` or ``H`` above ``max_side``).
+
+    Raises
+    ------
+    ValueError
+        For ``min_side > max_side`` or a non-positive ``max_side``.
+
+    Examples
+    --------
+    >>> tile = square_tile(Supercell(30.0, 20.0, (1, 0), (-1, 2), 0.0), 50, 200)
+    >>> tile.side_px, tile.counts
+    (60.0, (2, 3))
+    """
+    if not 0 < max_side or min_side > max_side:
+        raise ValueError(f"need 0 < min_side <= max_side, got min_side={min_side}, max_side={max_side}")
+    width, height = float(cell.width_px), float(cell.height_px)
+    m = np.arange(1, int(max_side // width) + 1)
+    if len(m) == 0:
+        return None
+    n = np.maximum(np.round(m * width / height), 1)
+    side = 0.5 * (m * width + n * height)
+    mismatch = np.abs(m * width - n * height) / side
+    keep = (n * height <= max_side) & (side >= min_side)
+    if not keep.any():
+        keep = n * height <= max_side
+        if not keep.any():
+            return None
+    good = np.flatnonzero(keep & (mismatch <= tolerance))
+    k = good[0] if len(good) else np.flatnonzero(keep)[np.argmin(mismatch[keep])]
+    return SquareTile(side_px=float(side[k]), counts=(int(m[k]), int(n[k])), mismatch=float(mismatch[k]))
