@@ -37,6 +37,7 @@ from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clipped_mask, dark_
 from ._photo import COLORSPACES, Photo
 from ._plane import MIN_INLIERS, MIN_OVERLAP, PlaneMatch, feature_mask, match_plane, plane_overlap
 from ._stationarity import NOT_STATIONARY_AREA, UNLIKE_LIMITS, Stationarity, stationarity_issue, stationarity_map
+from ._lattice import Lattice, SquareTile, Supercell, measure_lattice, reduce_basis, square_tile, supercell
 from ._scale import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, TextureScale, scale_structure,
                      structure_image, texture_scale)
 
@@ -92,6 +93,14 @@ __all__ = [
     "TextureScale",
     "structure_image",
     "texture_scale",
+    # the 2-D lattice of a periodic texture
+    "Lattice",
+    "measure_lattice",
+    "reduce_basis",
+    "Supercell",
+    "supercell",
+    "SquareTile",
+    "square_tile",
     # one material everywhere?
     "Stationarity",
     "stationarity_map",

@@ -152,13 +152,19 @@ def reduce_basis(basis):
         if v @ v >= u @ u:
             break
         u, v = v, u
-    if u[1] < 0 or (u[1] == 0 and u[0] < 0):
-        u = -u
-    square = 0.02 * np.sqrt((u @ u) * (v @ v))          # within about a degree of perpendicular
+    u = u if _upper(u) else -u
     along = u @ v
-    if along < -square or (abs(along) <= square and (v[1] < 0 or (v[1] == 0 and v[0] < 0))):
+    if abs(along) <= 0.02 * np.sqrt((u @ u) * (v @ v)):          # within about a degree of perpendicular
+        v = v if _upper(v) else -v
+    elif along < 0:
         v = -v
     return np.array([u, v])
+
+
+def _upper(vector):
+    """Whether ``vector`` points down the rows (y > 0), or within a degree of ``+x``."""
+    x, y = vector
+    return y > 0.02 * abs(x) or (abs(y) <= 0.02 * abs(x) and x > 0)
 
 
 def _lag_block(array, ly, lx):
