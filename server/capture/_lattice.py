@@ -196,24 +196,25 @@ def _peak_near(block, origin, point, radius):
     return position, float(block[py, px])
 
 
-def _first_basis(block, usable, origin, min_radius, min_strength):
-    """The two shortest strong, non-parallel autocorrelation peaks (x, y), or None."""
+def _first_bases(block, usable, origin, min_radius, min_strength, count=4):
+    """Reduced bases from pairs of the ``count`` shortest strong, non-parallel autocorrelation peaks (x, y)."""
     ly, lx = origin
     dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
     peaks = ((block == ndimage.maximum_filter(block, size=5, mode="nearest")) & usable
              & (np.hypot(dx, dy) >= min_radius) & ((dy > 0) | ((dy == 0) & (dx > 0))) & (block >= min_strength))
     if not peaks.any():
-        return None
+        return []
     vectors = np.stack([dx[peaks], dy[peaks]], axis=1).astype(np.float64)
     heights = block[peaks]
     vectors = vectors[heights >= 0.5 * heights.max()]
-    vectors = vectors[np.argsort(np.hypot(*vectors.T), kind="stable")]
-    first = vectors[0]
-    sines = np.abs(first[0] * vectors[:, 1] - first[1] * vectors[:, 0]) / (np.hypot(*first) * np.hypot(*vectors.T))
-    others = np.flatnonzero(sines > 0.25)
-    if len(others) == 0:
-        return None
-    return reduce_basis([first, vectors[others[0]]])
+    vectors = vectors[np.argsort(np.hypot(*vectors.T), kind="stable")][:count]
+    bases = []
+    for a in range(len(vectors)):
+        for b in range(a + 1, len(vectors)):
+            u, v = vectors[a], vectors[b]
+            if abs(u[0] * v[1] - u[1] * v[0]) > 0.25 * np.hypot(*u) * np.hypot(*v):
+                bases.append(reduce_basis([u, v]))
+    return bases
 
 
 def _lattice_points(basis, reach, inside):
@@ -353,26 +354,91 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
         return ((np.abs(points[:, 0]) <= lx - 2) & (np.abs(points[:, 1]) <= ly - 2)
                 & (_bilinear(weight, origin, points) > min_overlap))
 
-    basis = _first_basis(block, usable, origin, central, min_strength)
-    if basis is None:
+    found = [_verified(block, weight, origin, basis, inside, min_overlap=min_overlap, min_strength=min_strength,
+                       significance=significance)
+             for basis in _first_bases(block, usable, origin, central, min_strength)]
+    found = [lattice for lattice in found if lattice is not None]
+    if not found:
         return None
+    smallest = min(lattice.cell_area_px for lattice in found)         # the finest lattice that passes, ...
+    return max((lattice for lattice in found if lattice.cell_area_px <= 1.1 * smallest),
+               key=lambda lattice: lattice.strength)                   # ... its clearest measurement
+
+
+def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength, significance):
+    """The lattice refined from a first basis, if its peaks pass the tests of :func:`measure_lattice`; else None."""
     basis, _, _ = _refine(block, origin, basis, inside)
-    coefficients = _lattice_points(basis, 2, inside)
-    if len(coefficients) < 3:
-        return None
-    radius = max(1.5, 0.06 * np.hypot(*basis[0]))
-    peaks = [_peak_near(block, origin, c @ basis, radius) for c in coefficients]
-    if any(peak is None for peak in peaks):
-        return None
-    heights = np.array([peak[1] for peak in peaks])
-    between = (coefficients[:, None, :] + _BETWEEN[None]).reshape(-1, 2) @ basis
-    between = between[inside(between)]
-    floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))
+    for _ in range(3):
+        measured = _lattice_heights(block, origin, basis, inside)
+        if measured is None:
+            return None
+        floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.25))
+        coarser = _coarser(basis, *measured, significance * floor)
+        if coarser is None:
+            break
+        basis, _, _ = _refine(block, origin, coarser, inside)
+    coefficients, heights = measured
+    dips = _dips(block, origin, basis, inside, coefficients, heights)
     strength = float(heights.mean())
     if (strength < min_strength or strength < significance * floor or heights.min() < 2.0 * floor
-            or len(between) == 0 or _bilinear(block, origin, between).max() > strength - significance * floor):
+            or len(dips) == 0 or dips.mean() < significance * floor or dips.min() < 2.0 * floor):
         return None
     return Lattice(basis_px=_as_tuple(basis), strength=float(np.clip(strength, 0.0, 1.0)), noise_floor=floor)
+
+
+def _dips(block, origin, basis, inside, coefficients, heights):
+    """How far rho drops half-way between neighbouring lattice points: the lower end's peak less the midpoint's rho.
+
+    Midpoints of ``c`` and ``c + 2 o`` for the offsets ``o`` of ``_BETWEEN``
+    (lattice edges and cell diagonals), where both ends were measured (or
+    one end is lag zero and the other was).
+    """
+    known = {tuple(c): h for c, h in zip(coefficients.astype(int).tolist(), heights)}
+    known.update({tuple(-c for c in key): h for key, h in list(known.items())})
+    mids, ends = [], []
+    for c in coefficients:
+        for offset in _BETWEEN:
+            pair = [known.get(tuple(int(v) for v in end)) for end in (c, c + 2 * offset) if np.any(end != 0)]
+            if pair and None not in pair:
+                mids.append(c + offset)
+                ends.append(min(pair))
+    if not mids:
+        return np.zeros(0)
+    mids, ends = np.array(mids) @ basis, np.array(ends)
+    keep = inside(mids)
+    return ends[keep] - _bilinear(block, origin, mids[keep])
+
+
+def _lattice_heights(block, origin, basis, inside):
+    """Coefficients and autocorrelation peaks of the lattice points ``|i|, |j| <= 2`` (None if fewer than three)."""
+    coefficients = _lattice_points(basis, 2, inside)
+    radius = max(1.5, 0.06 * np.hypot(*basis[0]))
+    peaks = [_peak_near(block, origin, c @ basis, radius) for c in coefficients]
+    found = [k for k, peak in enumerate(peaks) if peak is not None]
+    if len(found) < 3:
+        return None
+    return coefficients[found], np.array([peaks[k][1] for k in found])
+
+
+_INDEX_TWO = (np.array([[2, 0], [0, 1]]), np.array([[1, 0], [0, 2]]), np.array([[1, 1], [1, -1]]))
+"""The three sublattices of index 2 (``(2 v1, v2)``, ``(v1, 2 v2)``, ``(v1 + v2, v1 - v2)``), as coefficient matrices."""
+
+
+def _coarser(basis, coefficients, heights, margin):
+    """The index-2 sublattice whose points' peaks beat the others' by more than ``margin`` (the most), or None.
+
+    The first basis may be too fine when part of the motif repeats at a half
+    step (bricks half-way along a course): its extra points are weaker.
+    """
+    i, j = coefficients.T.astype(np.int64)
+    best, best_gain = None, margin
+    for matrix, on in zip(_INDEX_TWO, (i % 2 == 0, j % 2 == 0, (i + j) % 2 == 0)):
+        if on.sum() < 2 or (~on).sum() < 1:
+            continue
+        gain = heights[on].mean() - heights[~on].mean()
+        if gain > best_gain:
+            best, best_gain = matrix @ basis, gain
+    return None if best is None else reduce_basis(best)
 
 
 def supercell(lattice, max_side=None, tolerance=0.03, *, max_coefficient=64):

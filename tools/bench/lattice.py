@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 
 from server.capture import clipped_mask, linear_to_srgb, measure_lattice, reduce_basis, scale_structure, srgb_to_linear
 
-__all__ = ["SHAPE", "TOLERANCE", "LatticeCase", "lattice_cases", "render_case", "same_lattice", "run_case",
+__all__ = ["SHAPE", "TOLERANCE", "LatticeCase", "lattice_cases", "render_case", "same_lattice", "highlight_mask", "run_case",
            "run_lattice_bench", "main"]
 
 SHAPE = (384, 512)
@@ -111,7 +111,7 @@ def _periodic_albedo(family, basis, x, y, rng):
         edge = np.minimum.reduce([frac[0] * lengths[0], (1 - frac[0]) * lengths[0],
                                   frac[1] * lengths[1], (1 - frac[1]) * lengths[1]])
         tile = _smooth_step(grout_px, 1.5, edge)
-        mottle = 0.85 + 0.15 * np.sin(2 * np.pi * frac[0]) * np.cos(4 * np.pi * frac[1])
+        mottle = 0.85 + 0.15 * np.sin(2 * np.pi * frac[0] + 1.0) * np.cos(2 * np.pi * frac[1])
         a = colours[0] * (tile * mottle)[..., None] + 0.3 * colours[1] * (1 - tile)[..., None]
         return a
     if family == "running_bond":
@@ -233,10 +233,27 @@ def same_lattice(measured, truth, tolerance=TOLERANCE):
     return worst <= tolerance, worst
 
 
+def highlight_mask(image):
+    """Pixels away from the clipped highlight: clipped pixels, and a halo of 1.5 times the largest clipped spot's radius, are left out.
+
+    What a caller does before measuring a flash photo: the bright, unclipped
+    ring round a clipped spot is not texture either.
+    """
+    clipped = clipped_mask(image, axis=-1).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(clipped, connectivity=8)
+    if count < 2:
+        return ~clipped.astype(bool)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    radius = int(np.ceil(1.5 * np.sqrt(stats[largest, cv2.CC_STAT_AREA] / np.pi))) + 2
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    halo = cv2.dilate((labels == largest).astype(np.uint8), disc).astype(bool)
+    return ~(halo | clipped.astype(bool))
+
+
 def run_case(case):
     """Measure one case: a JSON-ready dict with the truth, the measurement, the error, whether it passed, the time."""
     image, truth = render_case(case)
-    valid = ~clipped_mask(image, axis=-1)
+    valid = highlight_mask(image)
     structure = scale_structure(image)
     start = time.perf_counter()
     lattice = measure_lattice(structure, valid)
