@@ -152,6 +152,8 @@ def reduce_basis(basis):
         if v @ v >= u @ u:
             break
         u, v = v, u
+    if abs(u @ u - v @ v) <= 1e-9 * (u @ u) and np.arctan2(v[1], v[0]) % np.pi < np.arctan2(u[1], u[0]) % np.pi:
+        u, v = v, u                                   # a tie: v1 the one nearer +x, turning toward +y
     u = u if _upper(u) else -u
     along = u @ v
     if abs(along) <= 0.02 * np.sqrt((u @ u) * (v @ v)):          # within about a degree of perpendicular
@@ -252,15 +254,16 @@ def _noise_floor(block, weight, origin, basis, min_overlap):
     difference is noise; for anything else it is as large as rho's own swings.
     """
     ly, lx = origin
-    dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
+    dy, dx = np.mgrid[-ly:ly + 1:2, -lx:lx + 1:2]                 # every other lag: plenty for a spread
+    here, here_weight = block[::2, ::2], weight[::2, ::2]
     spreads = []
     for vx, vy in basis:
         shifted = ndimage.map_coordinates(block, [dy + vy + ly, dx + vx + lx], order=1, mode="constant", cval=np.nan)
-        shifted_weight = ndimage.map_coordinates(weight, [dy + vy + ly, dx + vx + lx], order=1, mode="constant")
-        keep = (weight > min_overlap) & (shifted_weight > min_overlap) & np.isfinite(shifted)
+        shifted_weight = ndimage.map_coordinates(weight, [dy + vy + ly, dx + vx + lx], order=0, mode="constant")
+        keep = (here_weight > min_overlap) & (shifted_weight > min_overlap) & np.isfinite(shifted)
         if keep.sum() < 32:
             return np.inf
-        difference = (block - shifted)[keep]
+        difference = (here - shifted)[keep]
         spreads.append(1.4826 * np.median(np.abs(difference - np.median(difference))) / np.sqrt(2.0))
     return float(max(spreads))
 
