@@ -376,6 +376,8 @@ def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength
         if measured is None:
             return None
         floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.25))
+        if not np.isfinite(floor):                    # a long basis, or much masked: fewer, noisier lags
+            floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))
         coarser = _coarser(basis, *measured, significance * floor)
         if coarser is None:
             break
@@ -392,14 +394,15 @@ def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength
 def _dips(block, origin, basis, inside, coefficients, heights):
     """How far rho drops half-way between neighbouring lattice points: the lower end's peak less the midpoint's rho.
 
-    Midpoints of ``c`` and ``c + 2 o`` for the offsets ``o`` of ``_BETWEEN``
-    (lattice edges and cell diagonals), where both ends were measured (or
-    one end is lag zero and the other was).
+    Midpoints of ``c`` and ``c + 2 o`` for lag zero and the measured lattice
+    points ``c`` and the offsets ``o`` of ``_BETWEEN`` (lattice edges and
+    cell diagonals), where both ends were measured (or one end is lag zero
+    and the other was).
     """
     known = {tuple(c): h for c, h in zip(coefficients.astype(int).tolist(), heights)}
     known.update({tuple(-c for c in key): h for key, h in list(known.items())})
     mids, ends = [], []
-    for c in coefficients:
+    for c in np.vstack([np.zeros((1, 2)), coefficients]):
         for offset in _BETWEEN:
             pair = [known.get(tuple(int(v) for v in end)) for end in (c, c + 2 * offset) if np.any(end != 0)]
             if pair and None not in pair:
@@ -434,11 +437,12 @@ def _coarser(basis, coefficients, heights, margin):
     step (bricks half-way along a course): its extra points are weaker.
     """
     i, j = coefficients.T.astype(np.int64)
+    capped = np.minimum(heights, 1.0)                 # past 1 is the noise of a lag resting on little overlap
     best, best_gain = None, margin
     for matrix, on in zip(_INDEX_TWO, (i % 2 == 0, j % 2 == 0, (i + j) % 2 == 0)):
         if on.sum() < 2 or (~on).sum() < 1:
             continue
-        gain = heights[on].mean() - heights[~on].mean()
+        gain = capped[on].mean() - capped[~on].mean()
         if gain > best_gain:
             best, best_gain = matrix @ basis, gain
     return None if best is None else reduce_basis(best)
