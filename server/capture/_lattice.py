@@ -198,8 +198,8 @@ def _peak_near(block, origin, point, radius):
     return position, float(block[py, px])
 
 
-def _first_bases(block, usable, origin, min_radius, min_strength, count=4):
-    """Reduced bases from pairs of the ``count`` shortest strong, non-parallel autocorrelation peaks (x, y)."""
+def _first_bases(block, usable, origin, min_radius, min_strength, count=6):
+    """Distinct reduced bases from pairs of the ``count`` shortest strong, non-parallel autocorrelation peaks (x, y)."""
     ly, lx = origin
     dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
     peaks = ((block == ndimage.maximum_filter(block, size=5, mode="nearest")) & usable
@@ -216,7 +216,7 @@ def _first_bases(block, usable, origin, min_radius, min_strength, count=4):
             u, v = vectors[a], vectors[b]
             if abs(u[0] * v[1] - u[1] * v[0]) > 0.25 * np.hypot(*u) * np.hypot(*v):
                 bases.append(reduce_basis([u, v]))
-    return bases
+    return list({tuple(np.round(basis).ravel()): basis for basis in bases}.values())   # one per lattice
 
 
 def _lattice_points(basis, reach, inside):
