@@ -13,6 +13,13 @@ combinations ``i * v1 + j * v2`` of its basis; a basis is reported reduced
 not parallel to it, ``|v1| <= |v2|``, ``v1 . v2 >= 0``, ``v1`` pointing to
 ``y > 0`` or along ``+x``), so two measurements of one lattice give
 comparable bases.
+
+A flash photo's clipped highlight, and the bright unclipped ring round it,
+are not texture: leave both out through ``valid``. Typical use::
+
+    lattice = measure_lattice(scale_structure(image), valid)   # None: no 2-D lattice
+    cell = supercell(lattice, max_side=side)                    # W x H, both lattice vectors
+    tile = square_tile(cell, min_side, max_side)                # S ~ m W ~ n H, with its mismatch
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import dataclasses
 import numpy as np
 from scipy import ndimage
 
-from ._scale import _autocorrelation, _correlation_length, _checked_input
+from ._scale import _autocorrelation, _checked_input, _correlation_length
 
 __all__ = ["Lattice", "Supercell", "SquareTile", "measure_lattice", "reduce_basis", "supercell", "square_tile"]
 
@@ -229,22 +236,20 @@ def _lattice_points(basis, reach, inside):
 
 
 def _refine(block, origin, basis, inside, radius_fraction=0.12, reach=3):
-    """Least-squares basis through the sub-pixel peaks found near the lattice points: (basis, coefficients, heights)."""
+    """The basis fitted (weighted least squares, twice) to the sub-pixel peaks found near its lattice points."""
     for _ in range(2):
         coefficients = _lattice_points(basis, reach, inside)
         radius = max(1.5, radius_fraction * np.hypot(*basis[0]))
         found = [(c, _peak_near(block, origin, c @ basis, radius)) for c in coefficients]
         found = [(c, peak) for c, peak in found if peak is not None and peak[1] > 0]
-        if len(found) < 2:
-            return basis, coefficients, np.zeros(len(coefficients))
-        k = np.array([c for c, _ in found])
-        positions = np.array([peak[0] for _, peak in found])
-        weights = np.sqrt(np.array([peak[1] for _, peak in found]))
-        fitted, *_ = np.linalg.lstsq(k * weights[:, None], positions * weights[:, None], rcond=None)
+        k = np.array([c for c, _ in found]).reshape(-1, 2)
         if np.linalg.matrix_rank(k) < 2:
             break
+        positions = np.array([peak[0] for _, peak in found])
+        weights = np.sqrt(np.array([peak[1] for _, peak in found]))[:, None]
+        fitted, *_ = np.linalg.lstsq(k * weights, positions * weights, rcond=None)
         basis = reduce_basis(fitted)
-    return basis, k, np.array([peak[1] for _, peak in found])
+    return basis
 
 
 def _noise_floor(block, weight, origin, basis, min_overlap):
@@ -315,23 +320,32 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
     -----
     The autocorrelation :math:`\\rho` is :func:`texture_scale`'s
     (Hann-windowed, ``valid``-weighted, overlap-normalised). Its local maxima
-    beyond the central lobe, of at least half the highest, give a first basis
-    (the shortest such peak and the shortest one not parallel to it,
-    Lagrange--Gauss reduced). The basis is refined twice by a weighted least
-    squares fit of ``i v1 + j v2`` to the sub-pixel peaks found near the
-    lattice points with ``|i|, |j| <= 3``.
+    (5 x 5) beyond the central lobe (the 1/e correlation length), of at
+    least ``min_strength`` and half the highest, are candidates; every
+    non-parallel pair of the six shortest gives a first basis
+    (Lagrange--Gauss reduced). Each is refined twice by a weighted least
+    squares fit of ``i v1 + j v2`` to the sub-pixel peaks (parabolas through
+    the neighbours) found near the lattice points with ``|i|, |j| <= 3``,
+    and replaced by one of its index-2 sublattices (``(2 v1, v2)``,
+    ``(v1, 2 v2)``, ``(v1 + v2, v1 - v2)``) while that sublattice's peaks
+    beat the others' by ``significance`` noise floors (a motif repeating in
+    part at a half step, bricks half-way along a course).
 
     The noise floor :math:`\\sigma` is the robust spread (1.4826 MAD, per
-    sample) of :math:`\\rho(\\Delta) - \\rho(\\Delta + v)` over the lags, the
+    sample) of :math:`\\rho(\\Delta) - \\rho(\\Delta + v)` over the lags resting
+    on a quarter of the window's overlap (a tenth where too few do), the
     larger for the two basis vectors: a periodic texture's autocorrelation
     is periodic, so this is noise (and the drift of a mild perspective),
-    while a stochastic texture's is as large as :math:`\\rho` itself. The
-    lattice is reported when the peaks at the lattice points with
-    ``|i|, |j| <= 2`` (at least three of them) average at least
-    ``min_strength`` and ``significance`` :math:`\\sigma`, none is below
-    :math:`2 \\sigma`, and :math:`\\rho` half-way between lattice points
-    (at ``(i + 1/2) v1 + j v2``, ``i v1 + (j + 1/2) v2`` and the cell
-    centres) stays ``significance`` :math:`\\sigma` below that average.
+    while a stochastic texture's is as large as :math:`\\rho` itself. A basis
+    passes when the peaks at the lattice points with ``|i|, |j| <= 2`` (at
+    least three of them) average at least ``min_strength`` and
+    ``significance`` :math:`\\sigma`, none is below :math:`2 \\sigma`, and
+    :math:`\\rho` drops between neighbouring lattice points (lag zero
+    included): at the midpoints of the lattice edges and cell diagonals it
+    is below the lower end's peak by ``significance`` :math:`\\sigma` on
+    average and by :math:`2 \\sigma` everywhere. Of the bases that pass, the
+    finest lattice (within 10 % of the smallest cell area) is reported, its
+    strongest measurement.
 
     Examples
     --------
@@ -370,7 +384,7 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
 
 def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength, significance):
     """The lattice refined from a first basis, if its peaks pass the tests of :func:`measure_lattice`; else None."""
-    basis, _, _ = _refine(block, origin, basis, inside)
+    basis = _refine(block, origin, basis, inside)
     for _ in range(3):
         measured = _lattice_heights(block, origin, basis, inside)
         if measured is None:
@@ -381,7 +395,7 @@ def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength
         coarser = _coarser(basis, *measured, significance * floor)
         if coarser is None:
             break
-        basis, _, _ = _refine(block, origin, coarser, inside)
+        basis = _refine(block, origin, coarser, inside)
     coefficients, heights = measured
     dips = _dips(block, origin, basis, inside, coefficients, heights)
     strength = float(heights.mean())
