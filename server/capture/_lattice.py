@@ -533,7 +533,8 @@ def square_tile(cell, min_side, max_side, tolerance=0.03):
         of least mismatch, with that mismatch: a caller may then cut the
         rectangle ``m W`` by ``n H`` (whole repeats both ways) and resample
         it to a square, a scale change of ``mismatch`` along one axis. None
-        when no whole supercell fits (``W`` or ``H`` above ``max_side``).
+        when no ``m W`` and ``n H`` both fall in ``[min_side, max_side]``
+        (about).
 
     Raises
     ------
@@ -557,9 +558,7 @@ def square_tile(cell, min_side, max_side, tolerance=0.03):
     mismatch = np.abs(m * width - n * height) / side
     keep = (n * height <= max_side) & (side >= min_side)
     if not keep.any():
-        keep = n * height <= max_side
-        if not keep.any():
-            return None
+        return None
     good = np.flatnonzero(keep & (mismatch <= tolerance))
     k = good[0] if len(good) else np.flatnonzero(keep)[np.argmin(mismatch[keep])]
     return SquareTile(side_px=float(side[k]), counts=(int(m[k]), int(n[k])), mismatch=float(mismatch[k]))
