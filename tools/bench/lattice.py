@@ -7,12 +7,17 @@ it writes ``lattice.json`` (every case) and ``lattice.md`` (the summary) to
 The set, generated in code: periodic textures (square, rectangular,
 hexagonal, running bond, fish scale; discs, tiles with grout, bricks, scales,
 two colours per cell), their shortest lattice vector 1/12 to 1/3 of the
-short side, at 0 and 27 degrees; and stochastic ones that have no lattice
-(filtered noise of three correlation lengths, terrazzo-like Voronoi chips,
-concrete-like noise with pores, wood-like grain). Every case is photographed
+short side, at 0 and 27 degrees, and the diffuse maps of ``server.synth``'s
+ceramic tiles (grid, running bond) and mosaic; and stochastic ones that
+have no lattice (filtered noise of four correlation lengths, terrazzo-like
+Voronoi chips, concrete-like noise with pores, wood-like grain, and
+``server.synth``'s leather, wood, paint and bumpy plastic). Every case is photographed
 the same way: a mild perspective (2-4 % scale change across the frame), a
 flash fall-off with a clipped highlight, noise, sRGB 8-bit JPEG at quality
-75-90. A periodic case passes when the measured lattice equals the truth
+75-90; it is measured on :func:`server.capture.scale_structure` with the
+clipped highlight and its halo left out (:func:`highlight_mask`). The true
+lattice is the one at the frame's centre (the perspective is about it).
+A periodic case passes when the measured lattice equals the truth
 (each reduced basis vector of one is within 5 % of its length of a small
 combination of the other's, both ways); a stochastic one when no lattice
 is reported.
@@ -40,8 +45,12 @@ SHAPE = (384, 512)
 """(rows, cols) of every photo."""
 TOLERANCE = 0.05
 """Relative error of a basis vector that still passes."""
-PERIODIC = ("square_discs", "square_tiles", "rect_tiles", "hex_discs", "running_bond", "fish_scale")
-STOCHASTIC = ("filtered_noise", "terrazzo", "concrete", "wood")
+PROCEDURAL = ("square_discs", "square_tiles", "rect_tiles", "hex_discs", "running_bond", "fish_scale")
+SYNTH_PERIODIC = ("synth_ceramic_grid", "synth_ceramic_bond", "synth_mosaic_scales")
+"""The diffuse maps of ``server.synth.materials``' periodic materials (axis-aligned)."""
+PERIODIC = PROCEDURAL + SYNTH_PERIODIC
+SYNTH_STOCHASTIC = ("synth_leather", "synth_wood_grain", "synth_paint", "synth_bumpy_plastic")
+STOCHASTIC = ("filtered_noise", "terrazzo", "concrete", "wood") + SYNTH_STOCHASTIC
 CELL_FRACTIONS = (1 / 12, 1 / 8, 1 / 5, 1 / 3)
 ANGLES_DEG = (0.0, 27.0)
 
@@ -65,15 +74,41 @@ class LatticeCase:
 
 
 def lattice_cases(seed=0):
-    """The benchmark set: 48 periodic cases and 16 stochastic ones, seeded by ``seed``."""
+    """The benchmark set, seeded by ``seed``: 54 periodic cases and 20 stochastic ones.
+
+    48 procedural periodic cases (6 families, 4 sizes, 2 angles), 6 of the
+    synthetic materials (3 families, 2 sizes, 0 degrees), 16 procedural
+    stochastic cases (4 families, 4 feature sizes) and 4 synthetic
+    stochastic materials.
+    """
     short = min(SHAPE)
     cases = [LatticeCase(family, short * fraction, angle, seed + k)
              for k, (family, fraction, angle) in enumerate(
-                 (f, c, a) for f in PERIODIC for c in CELL_FRACTIONS for a in ANGLES_DEG)]
+                 (f, c, a) for f in PROCEDURAL for c in CELL_FRACTIONS for a in ANGLES_DEG)]
+    cases += [LatticeCase(family, size, 0.0, seed + 60 + k)
+              for k, (family, size) in enumerate((f, n) for f in SYNTH_PERIODIC for n in (40.0, 72.0))]
     lengths = (3.0, 8.0, 16.0, 30.0)
     cases += [LatticeCase(family, length, 0.0, seed + 100 + k)
-              for k, (family, length) in enumerate((f, n) for f in STOCHASTIC for n in lengths)]
+              for k, (family, length) in enumerate((f, n) for f in STOCHASTIC[:4] for n in lengths)]
+    cases += [LatticeCase(family, 0.0, 0.0, seed + 200 + k) for k, family in enumerate(SYNTH_STOCHASTIC)]
     return cases
+
+
+def _synth_albedo(family, size, rng):
+    """The diffuse map of a ``server.synth`` material and its lattice basis (None for a stochastic one)."""
+    from server.synth import materials
+
+    seed = int(rng.integers(2 ** 31))
+    if family == "synth_ceramic_grid":
+        material, basis = materials.ceramic_tiles(SHAPE, rng=seed, feature_px=size), [[size, 0], [0, size]]
+    elif family == "synth_ceramic_bond":
+        material = materials.ceramic_tiles(SHAPE, rng=seed, feature_px=size, bond="running")
+        basis = [[size, 0], [size / 2, size]]
+    elif family == "synth_mosaic_scales":
+        material, basis = materials.periodic_mosaic(SHAPE, rng=seed, period_px=size), [[size, 0], [0, size]]
+    else:
+        material, basis = getattr(materials, family[len("synth_"):])(SHAPE, rng=seed), None
+    return np.asarray(material.diffuse, np.float32), None if basis is None else reduce_basis(basis)
 
 
 def _unit_basis(family):
@@ -196,6 +231,9 @@ def render_case(case):
     """The photo (linear RGB, :data:`SHAPE`) of ``case`` and its true reduced basis at the centre (None if stochastic)."""
     rng = np.random.default_rng(case.seed)
     rows, cols = SHAPE
+    if case.family.startswith("synth_"):
+        albedo, truth = _synth_albedo(case.family, case.cell_px, rng)
+        return _photograph(albedo, rng), truth
     if not case.periodic:
         return _photograph(_stochastic_albedo(case.family, case.cell_px, SHAPE, rng), rng), None
     theta = np.radians(case.angle_deg)
