@@ -33,7 +33,7 @@ from ._decode import DEFAULT_MAX_PIXELS, DEFAULT_UPLOAD_LIMIT, heif_supported, l
 from ._errors import *  # noqa: F401,F403  the CaptureError family, listed once in _errors.__all__
 from ._errors import __all__ as _ERRORS
 from ._exif import EXIF_KEYS, FocalLength, exposure_scale, focal_px
-from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clipped_mask, dark_mask, find_highlight,
+from ._masks import (CLIP_LEVEL, HIGHLIGHT_SIGMA, Highlight, clear_of_highlight, clipped_mask, dark_mask, find_highlight,
                      off_centre_distance)
 from ._photo import COLORSPACES, Photo
 from ._plane import MIN_INLIERS, MIN_OVERLAP, PlaneMatch, feature_mask, match_plane, plane_overlap
@@ -81,6 +81,7 @@ __all__ = [
     # clipped and dark pixels, the flash highlight
     "CLIP_LEVEL",
     "clipped_mask",
+    "clear_of_highlight",
     "dark_mask",
     "HIGHLIGHT_SIGMA",
     "Highlight",

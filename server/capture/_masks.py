@@ -90,6 +90,42 @@ def clipped_mask(image, level=CLIP_LEVEL, *, axis=None):
     return _threshold_mask(np.asarray(image) >= level, axis)
 
 
+HALO_RADII = 1.5
+""":func:`clear_of_highlight` leaves out this many radii of the largest clipped spot around it."""
+
+
+def clear_of_highlight(image, level=CLIP_LEVEL):
+    """Pixels clear of the clipped highlight: not clipped, and outside a halo round the largest clipped spot.
+
+    What a texture measure (:func:`server.capture.measure_lattice`) is given
+    for a flash photo: the bright, unclipped ring round a clipped spot is not
+    texture either. The halo's radius is :data:`HALO_RADII` times the
+    largest clipped spot's (the radius of a disc of its area), plus 2 px.
+
+    Parameters
+    ----------
+    image : (H, W, 3) ndarray
+        Linear photo.
+    level : float
+        Clip level (:func:`clipped_mask`).
+
+    Returns
+    -------
+    (H, W) ndarray of bool
+    """
+    import cv2
+
+    clipped = clipped_mask(image, level, axis=-1).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(clipped, connectivity=8)
+    if count < 2:
+        return ~clipped.astype(bool)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    radius = int(np.ceil(HALO_RADII * np.sqrt(stats[largest, cv2.CC_STAT_AREA] / np.pi))) + 2
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    halo = cv2.dilate((labels == largest).astype(np.uint8), disc).astype(bool)
+    return ~(halo | clipped.astype(bool))
+
+
 def dark_mask(image, level, *, axis=None):
     """Where a photo is dark: values at or below ``level``.
 

@@ -15,7 +15,7 @@ Voronoi chips, concrete-like noise with pores, wood-like grain, and
 the same way: a mild perspective (2-4 % scale change across the frame), a
 flash fall-off with a clipped highlight, noise, sRGB 8-bit JPEG at quality
 75-90; it is measured on :func:`server.capture.scale_structure` with the
-clipped highlight and its halo left out (:func:`highlight_mask`). The true
+clipped highlight and its halo left out (:func:`server.capture.clear_of_highlight`). The true
 lattice is the one at the frame's centre (the perspective is about it).
 A periodic case passes when the measured lattice equals the truth
 (each reduced basis vector of one is within 5 % of its length of a small
@@ -36,9 +36,9 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from server.capture import clipped_mask, linear_to_srgb, measure_lattice, reduce_basis, scale_structure, srgb_to_linear
+from server.capture import clear_of_highlight, linear_to_srgb, measure_lattice, reduce_basis, scale_structure, srgb_to_linear
 
-__all__ = ["SHAPE", "TOLERANCE", "LatticeCase", "lattice_cases", "render_case", "same_lattice", "highlight_mask", "run_case",
+__all__ = ["SHAPE", "TOLERANCE", "LatticeCase", "lattice_cases", "render_case", "same_lattice", "run_case",
            "run_lattice_bench", "main"]
 
 SHAPE = (384, 512)
@@ -271,27 +271,10 @@ def same_lattice(measured, truth, tolerance=TOLERANCE):
     return worst <= tolerance, worst
 
 
-def highlight_mask(image):
-    """Pixels away from the clipped highlight: clipped pixels, and a halo of 1.5 times the largest clipped spot's radius, are left out.
-
-    What a caller does before measuring a flash photo: the bright, unclipped
-    ring round a clipped spot is not texture either.
-    """
-    clipped = clipped_mask(image, axis=-1).astype(np.uint8)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(clipped, connectivity=8)
-    if count < 2:
-        return ~clipped.astype(bool)
-    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    radius = int(np.ceil(1.5 * np.sqrt(stats[largest, cv2.CC_STAT_AREA] / np.pi))) + 2
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    halo = cv2.dilate((labels == largest).astype(np.uint8), disc).astype(bool)
-    return ~(halo | clipped.astype(bool))
-
-
 def run_case(case):
     """Measure one case: a JSON-ready dict with the truth, the measurement, the error, whether it passed, the time."""
     image, truth = render_case(case)
-    valid = highlight_mask(image)
+    valid = clear_of_highlight(image)
     structure = scale_structure(image)
     start = time.perf_counter()
     lattice = measure_lattice(structure, valid)
