@@ -215,7 +215,7 @@ def _first_bases(block, usable, origin, min_radius, min_strength, count=6):
         return []
     vectors = np.stack([dx[peaks], dy[peaks]], axis=1).astype(np.float64)
     heights = block[peaks]
-    vectors = vectors[heights >= 0.5 * heights.max()]
+    vectors = vectors[heights >= 0.25 * heights.max()]
     vectors = vectors[np.argsort(np.hypot(*vectors.T), kind="stable")][:count]
     bases = []
     for a in range(len(vectors)):
@@ -271,6 +271,14 @@ def _noise_floor(block, weight, origin, basis, min_overlap):
         difference = (here - shifted)[keep]
         spreads.append(1.4826 * np.median(np.abs(difference - np.median(difference))) / np.sqrt(2.0))
     return float(max(spreads))
+
+
+def _floor(block, weight, origin, basis, min_overlap):
+    """:func:`_noise_floor` over the lags resting on a quarter of the overlap, or a tenth where too few do."""
+    floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.25))
+    if np.isfinite(floor):
+        return floor
+    return _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))    # a long basis, or much masked
 
 
 def _bilinear(block, origin, points):
@@ -383,26 +391,30 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
 
 
 def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength, significance):
-    """The lattice refined from a first basis, if its peaks pass the tests of :func:`measure_lattice`; else None."""
+    """The coarsest lattice passing the tests of :func:`measure_lattice` on the chain from a first basis; else None.
+
+    The chain: the refined first basis, then each sublattice :func:`_coarser`
+    picks (three at most), refined.
+    """
     basis = _refine(block, origin, basis, inside)
-    for _ in range(3):
+    passed = None
+    for _ in range(4):
         measured = _lattice_heights(block, origin, basis, inside)
         if measured is None:
-            return None
-        floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.25))
-        if not np.isfinite(floor):                    # a long basis, or much masked: fewer, noisier lags
-            floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))
-        coarser = _coarser(basis, *measured, significance * floor)
+            break
+        floor = _floor(block, weight, origin, basis, min_overlap)
+        coefficients, heights = measured
+        dips = _dips(block, origin, basis, inside, coefficients, heights)
+        strength = float(heights.mean())
+        if (strength >= max(min_strength, significance * floor) and heights.min() >= 2.0 * floor
+                and len(dips) and dips.mean() >= significance * floor and dips.min() >= 2.0 * floor):
+            passed = Lattice(basis_px=_as_tuple(basis), strength=float(np.clip(strength, 0.0, 1.0)),
+                             noise_floor=floor)
+        coarser = _coarser(block, weight, origin, basis, coefficients, heights, significance, min_overlap)
         if coarser is None:
             break
         basis = _refine(block, origin, coarser, inside)
-    coefficients, heights = measured
-    dips = _dips(block, origin, basis, inside, coefficients, heights)
-    strength = float(heights.mean())
-    if (strength < min_strength or strength < significance * floor or heights.min() < 2.0 * floor
-            or len(dips) == 0 or dips.mean() < significance * floor or dips.min() < 2.0 * floor):
-        return None
-    return Lattice(basis_px=_as_tuple(basis), strength=float(np.clip(strength, 0.0, 1.0)), noise_floor=floor)
+    return passed
 
 
 def _dips(block, origin, basis, inside, coefficients, heights):
@@ -440,26 +452,37 @@ def _lattice_heights(block, origin, basis, inside):
     return coefficients[found], np.array([peaks[k][1] for k in found])
 
 
-_INDEX_TWO = (np.array([[2, 0], [0, 1]]), np.array([[1, 0], [0, 2]]), np.array([[1, 1], [1, -1]]))
-"""The three sublattices of index 2 (``(2 v1, v2)``, ``(v1, 2 v2)``, ``(v1 + v2, v1 - v2)``), as coefficient matrices."""
+_SUBLATTICES = tuple(np.array([[a, b], [0, n // a]]) for n in (2, 3, 4) for a in range(1, n + 1) if n % a == 0
+                     for b in range(n // a))
+"""The sublattices of index 2 to 4, as coefficient matrices in Hermite normal form (rows ``(a, b)``, ``(0, d)``)."""
 
 
-def _coarser(basis, coefficients, heights, margin):
-    """The index-2 sublattice whose points' peaks beat the others' by more than ``margin`` (the most), or None.
+def _coarser(block, weight, origin, basis, coefficients, heights, significance, min_overlap):
+    """The sublattice (index 2 to 4) whose points' peaks beat the others' the most, by ``significance`` floors; or None.
 
-    The first basis may be too fine when part of the motif repeats at a half
-    step (bricks half-way along a course): its extra points are weaker.
+    A first basis may be too fine when part of the motif repeats at a
+    fraction of the period (bricks half-way along a course, scales alike in
+    shape but not in material): its extra points are weaker. The floor is
+    the sublattice's own (:func:`_noise_floor`): small when it is the
+    texture's period, whatever the finer lattice's.
     """
     i, j = coefficients.T.astype(np.int64)
     capped = np.minimum(heights, 1.0)                 # past 1 is the noise of a lag resting on little overlap
-    best, best_gain = None, margin
-    for matrix, on in zip(_INDEX_TWO, (i % 2 == 0, j % 2 == 0, (i + j) % 2 == 0)):
-        if on.sum() < 2 or (~on).sum() < 1:
+    gains, matrices = [], []
+    for matrix in _SUBLATTICES:
+        (a, b), (_, d) = matrix
+        on = (i % a == 0) & ((j - (i // a) * b) % d == 0)
+        if on.all() or np.linalg.matrix_rank(coefficients[on]) < 2:
             continue
-        gain = capped[on].mean() - capped[~on].mean()
-        if gain > best_gain:
-            best, best_gain = matrix @ basis, gain
-    return None if best is None else reduce_basis(best)
+        gains.append(capped[on].mean() - capped[~on].mean())
+        matrices.append(matrix)
+    for k in np.argsort(gains)[::-1]:
+        if gains[k] <= 0:
+            break
+        sublattice = reduce_basis(matrices[k] @ basis)
+        if gains[k] > significance * _floor(block, weight, origin, sublattice, min_overlap):
+            return sublattice
+    return None
 
 
 def supercell(lattice, max_side=None, tolerance=0.03, *, max_coefficient=64):

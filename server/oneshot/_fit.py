@@ -19,6 +19,8 @@ START_CHROMA = 0.3
 """Share of the starting noise of the diffuse channels that differs between them."""
 START_TILE_NOISE = 0.1
 """Share of the starting noise on the albedos of a start tile cut from the photo."""
+GREY_DIELECTRIC_WEIGHT = 0.5
+"""Weight of the pull of an RGB specular toward grey on the start tile's dielectric texels (:class:`Objective`)."""
 
 
 @dataclasses.dataclass
@@ -35,6 +37,7 @@ class _Level:
     descriptor: object
     colour: ColourTerm | None
     prior: StationarityPrior | None
+    dielectric: np.ndarray | None = None     # (S, S) share of dielectric texels of the start tile, RGB specular only
 
 
 def _block_mean(a, factor):
@@ -69,7 +72,15 @@ def _fold(grad, shifts):
 
 
 class Objective:
-    """Total loss and gradient in the preconditioned variables at one level, with timings."""
+    """Total loss and gradient in the preconditioned variables at one level, with timings.
+
+    The loss is the descriptor's data term, the colour term, the stationarity
+    priors and, with an RGB specular and a start tile whose materials were
+    decided (:mod:`server.oneshot._start_tile`), the pull toward grey of the
+    dielectric texels' specular: :data:`GREY_DIELECTRIC_WEIGHT` times the mean
+    over texels of ``w * sum_c (log s_c - mean_c log s_c)^2``, w the share of
+    dielectric texels there (a metal's F0 is coloured, a dielectric's is not).
+    """
 
     def __init__(self, level, problem, *, model, prior_weight, colour_weight):
         self.level = level
@@ -143,6 +154,12 @@ class Objective:
         else:
             prior, prior_grad, terms = 0.0, np.zeros_like(prior_channels), {}
         g_u = level.layout.backward(u, svbrdf, grads, prior_grad)
+        if level.dielectric is not None:
+            first = level.layout.groups.index("specular")
+            departure = u[first:first + 3] - u[first:first + 3].mean(axis=0)
+            scale = GREY_DIELECTRIC_WEIGHT / level.dielectric.size
+            prior += scale * float(np.sum(level.dielectric * departure ** 2))
+            g_u[first:first + 3] += 2.0 * scale * level.dielectric * departure
         g_x = level.precond.adjoint(g_u)
         self.timings["prior_s"] += time.perf_counter() - start
         self.timings["evaluations"] += 1
@@ -184,7 +201,12 @@ def _make_level(problem, factor, settings, extra):
     prior = (StationarityPrior(size, cutoff=settings["prior_cutoff"], term_weights=settings["prior_terms"])
              if settings["prior_weight"] > 0 else None)
     colour = ColourTerm(photo_tiles, transform.gain) if settings["colour_weight"] > 0 else None
-    return _Level(factor, size, points, photo_tiles, layout, precond, transform, descriptor, colour, prior)
+    dielectric = None
+    if layout.specular_channels == 3 and problem.materials is not None and problem.materials.has_metal:
+        share = 1.0 - problem.materials.metal_texels.astype(np.float64)
+        dielectric = _block_mean(share[None, ..., None], factor)[0, ..., 0]
+    return _Level(factor, size, points, photo_tiles, layout, precond, transform, descriptor, colour, prior,
+                  dielectric)
 
 
 def _start(level, problem, rng, noise):

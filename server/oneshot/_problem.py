@@ -9,9 +9,11 @@
    material and the mirror point of the flash, fitted to a small copy of the
    photo, grey or with a coloured specular where the highlight is coloured
    like a metal's (:mod:`~server.oneshot._specular_colour`);
-3. the tile and working size from the texture's scale, measured on the photo
-   with the homogeneous fit's shading divided out
-   (:mod:`~server.oneshot._texture_scale`, :func:`~server.oneshot._tiles.choose_scale`);
+3. the tile and working size from the texture's lattice or scale, measured on
+   the photo with the homogeneous fit's shading divided out
+   (:mod:`~server.oneshot._texture_scale`): whole lattice cells
+   (:func:`~server.oneshot._tiles.lattice_scale`) for a periodic texture,
+   else a few repeats or correlation lengths (:func:`~server.oneshot._tiles.choose_scale`);
 4. the tiles placed around the highlight (:func:`~server.oneshot._tiles.place_tiles`),
    fewer or smaller where the photo holds too few;
 5. the homogeneous fit lit over the mirror point
@@ -43,7 +45,7 @@ from server.oneshot._homogeneous import _spread, flash_lighting, homogeneous_fit
 from server.oneshot._specular_colour import SPECULAR_CHOICES, SpecularChoice, choose_specular, highlight_colour
 from server.oneshot._start_tile import MaterialChoice, start_tile
 from server.oneshot._texture_scale import MIN_SCALE_SIDE, measure_texture_scale
-from server.oneshot._tiles import MIN_TILE, _smaller_tile, choose_scale, place_tiles
+from server.oneshot._tiles import MIN_TILE, _smaller_tile, choose_scale, lattice_scale, place_tiles
 from server.oneshot._working import WORKING_SIDE, _offset_pixel, _pixel_offset, working_photo
 
 
@@ -89,7 +91,8 @@ class Problem:
         ``"scale"`` (:meth:`~server.oneshot._tiles.ScaleChoice.as_dict`), ``"specular"``
         (:meth:`~server.oneshot._specular_colour.SpecularChoice.as_dict`) and ``"texture_scale"`` (the
         measured :class:`server.capture.TextureScale` as a dict, None when
-        not measured).
+        not measured) and ``"lattice"`` (the :class:`server.capture.Lattice`
+        as a dict in pixels of the input photo, None when not periodic).
     """
 
     photo: np.ndarray
@@ -193,10 +196,15 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
         if specular_choice.mode == "rgb":
             material = coloured
             offset = coloured_offset if isinstance(highlight, str) else offset
-    measured = (None if (tile is not None and working_side is not None) or min(photo.shape[:2]) < 2 * MIN_SCALE_SIDE
-                else measure_texture_scale(photo, camera, *grey_fit))
-    scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
+    measured, lattice = ((None, None) if (tile is not None and working_side is not None)
+                         or min(photo.shape[:2]) < 2 * MIN_SCALE_SIDE
+                         else measure_texture_scale(photo, camera, *grey_fit))
+    scale_choice = (lattice_scale(photo.shape[:2], lattice, step=step)
+                    if lattice is not None and tile is None and working_side is None else None)
+    if scale_choice is None:
+        scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
     enlarged = tile is None and scale_choice.tile > MIN_TILE     # fewer tiles fit, by choice
+    whole_cells = scale_choice.cells is not None                 # a smaller tile would cut the lattice's cells
     tile = scale_choice.tile
     image, cam, scale = (preview if scale_choice.working_side == first_side
                          else working_photo(photo, camera, scale_choice.working_side))
@@ -212,7 +220,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
         return origins if len(origins) >= n_tiles else place_tiles((rows, cols), side, centre, n_tiles, spacing / 2)
 
     origins = placed(tile)
-    while enlarged and len(origins) < MIN_TILES and tile - step >= MIN_TILE:
+    while enlarged and not whole_cells and len(origins) < MIN_TILES and tile - step >= MIN_TILE:
         tile -= step
         origins = placed(tile)
     if tile != scale_choice.tile:
@@ -230,7 +238,8 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
     warnings += [] if unlike is None else [unlike.as_dict()]
 
     grey_f0 = float(grey_fit[0].specular.mean()) / float(light.intensity[0])
-    start, materials = start_tile(image, cam, material, grey_f0, eye, light, tile, centre)
+    start, materials = start_tile(image, cam, material, grey_f0, eye, light, tile, centre,
+                                  whole_cells=whole_cells and tile == scale_choice.tile)
     if specular == "auto" and materials.has_metal and specular_choice.mode == "grey":
         specular_choice = dataclasses.replace(
             specular_choice, mode="rgb", reason="a material of the photo is a metal (its highlight is coloured "
@@ -241,4 +250,5 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
                    contrast=float(contrast), stationarity=stationarity.fraction, warnings=warnings,
                    specular=specular_choice.mode, start=start, materials=materials,
                    choices={"scale": scale_choice.as_dict(), "specular": specular_choice.as_dict(),
-                            "texture_scale": None if measured is None else measured.as_dict()})
+                            "texture_scale": None if measured is None else measured.as_dict(),
+                            "lattice": None if lattice is None else lattice.as_dict()})

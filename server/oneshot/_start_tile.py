@@ -24,8 +24,9 @@ materials decided one by one:
    (and no clipped pixel, where one exists), ties to the nearest the highlight;
    for a periodic texture the tile holds whole cells, so the window is one of
    its repeats;
-5. **seamless**: the window's periodic component (Moisan's periodic plus
-   smooth decomposition), so the tile's wrap-around carries no seam;
+5. **seamless**: unless the tile holds whole lattice cells (periodic as cut),
+   the window's periodic component (Moisan's periodic plus smooth
+   decomposition), so the tile's wrap-around carries no seam;
 6. **maps**: dielectric texels keep their albedo and the grey homogeneous F0;
    metal texels get their cluster's F0 and :data:`METAL_DIFFUSE` of their albedo;
    roughness is the homogeneous fit's, the surface flat.
@@ -79,11 +80,14 @@ class MaterialChoice:
         Cluster index -> RGB F0 of each metal cluster.
     window : (int, int)
         (row, col) of the window of the working photo the start was cut from.
+    metal_texels : (S, S) ndarray of bool
+        The start tile's texels of a metal cluster.
     """
 
     clusters: ColourClusters
     metal_f0: dict
     window: tuple
+    metal_texels: np.ndarray
 
     @property
     def has_metal(self):
@@ -283,7 +287,7 @@ def _window(share, bad, tile, centre):
     return int(pick // cols) - half, int(pick % cols) - half
 
 
-def start_tile(image, camera, material, grey_f0, eye, light, tile, centre):
+def start_tile(image, camera, material, grey_f0, eye, light, tile, centre, *, whole_cells=False):
     """The start tile cut from the photo and the materials decided on it (the steps of the module docstring).
 
     Parameters
@@ -302,6 +306,9 @@ def start_tile(image, camera, material, grey_f0, eye, light, tile, centre):
         Tile side (px).
     centre : (float, float)
         (row, col) of the highlight.
+    whole_cells : bool
+        The tile holds whole cells of the texture's lattice: the window is
+        periodic already and is kept as cut.
 
     Returns
     -------
@@ -323,8 +330,8 @@ def start_tile(image, camera, material, grey_f0, eye, light, tile, centre):
     far = far if far.sum() >= 16 else np.ones(far.shape, bool)
     clusters, metals = photo_materials(albedo, far, image, lobe, diffuse, usable)
     top, left = _window(lobe_share, ~usable, tile, centre)
-    crop = _periodic_component(np.log(np.maximum(albedo[top:top + tile, left:left + tile], 1e-4)))
-    crop = np.exp(crop)
+    crop = np.log(np.maximum(albedo[top:top + tile, left:left + tile], 1e-4))
+    crop = np.exp(crop if whole_cells else _periodic_component(crop))
     labels = clusters.assign(crop)
     metal = np.isin(labels, list(metals))
     specular = np.full(crop.shape, float(grey_f0))
@@ -335,4 +342,4 @@ def start_tile(image, camera, material, grey_f0, eye, light, tile, centre):
                    roughness=np.full((tile, tile), float(material.roughness[0, 0]), np.float32),
                    normal=np.dstack([np.zeros((tile, tile, 2)), np.ones((tile, tile))]).astype(np.float32),
                    model=material.model, metadata=dict(material.metadata))
-    return start, MaterialChoice(clusters, metals, (top, left))
+    return start, MaterialChoice(clusters, metals, (top, left), metal)

@@ -23,7 +23,7 @@ import dataclasses
 
 import numpy as np
 
-from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS
+from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, square_tile, supercell
 from server.oneshot._checks import MIN_TILES, _warning
 from server.oneshot._working import WORKING_SIDE
 
@@ -35,6 +35,10 @@ REPEATS = TILE_REPEATS
 """An automatic tile holds this many repeats of a periodic texture, and ``TILE_CORRELATIONS`` correlation lengths."""
 MAX_TILE_FRACTION = 0.75
 """An automatic tile is at most this fraction of the working image's short side."""
+MAX_UPSCALE = 1.25
+"""A lattice tile's working size is at most this many times the default one (:data:`WORKING_SIDE`)."""
+CELL_MISMATCH = 0.03
+"""A lattice tile's side matches whole supercells along both axes to this (relative)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +57,10 @@ class ScaleChoice:
         None when not measured (tile and working side both given).
     repeats : float or None
         Repeats of the pattern one tile holds.
+    cells : (int, int) or None
+        For a periodic texture with a 2-D lattice: the supercells the tile
+        holds along its columns and rows (:func:`server.capture.supercell`);
+        the tile is then exactly that many whole cells, to :data:`CELL_MISMATCH`.
     reason : str
         One sentence for the manifest.
     warning : dict or None
@@ -67,6 +75,7 @@ class ScaleChoice:
     repeats: float | None
     reason: str
     warning: dict | None = None
+    cells: tuple | None = None
 
     def as_dict(self):
         """JSON-ready description."""
@@ -91,6 +100,61 @@ def _smaller_tile(choice, tile, scale):
     repeats = None if period is None else tile / period
     return dataclasses.replace(choice, tile=int(tile), repeats=repeats, warning=_too_large(tile, period),
                                reason=choice.reason + f"; made {tile} px so that {MIN_TILES} tiles fit the frame")
+
+
+def lattice_scale(shape, lattice, *, step=32):
+    """Tile side and working size for a 2-D lattice: a tile of whole supercells, the cell as large as fits.
+
+    The lattice's smallest rectangular supercell W x H (:func:`server.capture.supercell`)
+    and the smallest square of whole supercells, S = m W = n H to
+    :data:`CELL_MISMATCH` (:func:`server.capture.square_tile`), are measured
+    in photo pixels; the tile is then k such squares at the working scale that
+    makes it a multiple of ``step`` between :data:`MIN_TILE` and :data:`MAX_TILE`
+    (at most :data:`MAX_TILE_FRACTION` of the short side), choosing the
+    largest scale up to :data:`MAX_UPSCALE` times the default working size's:
+    the cell keeps as much of its detail as the tile allows.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (rows, cols) of the input photo.
+    lattice : server.capture.Lattice
+        In pixels of the input photo.
+    step : int
+        Tiles are multiples of this.
+
+    Returns
+    -------
+    ScaleChoice or None
+        None when no square of whole supercells fits the frame at a working size that keeps a tile.
+    """
+    rows, cols = (int(v) for v in shape)
+    long_side, short_side = max(rows, cols), min(rows, cols)
+    cell = supercell(lattice, max_side=short_side / 2.0)
+    square = None if cell is None else square_tile(cell, min(cell.width_px, cell.height_px), short_side / 2.0,
+                                                   tolerance=CELL_MISMATCH)
+    if square is None or square.mismatch > CELL_MISMATCH:
+        return None
+    best = None
+    top = min(1.0, MAX_UPSCALE * WORKING_SIDE / long_side)
+    for k in range(1, 9):
+        for tile in range(max(MIN_TILE, step), MAX_TILE + 1, step):
+            scale = tile / (k * square.side_px)
+            if scale > top or tile > MAX_TILE_FRACTION * short_side * scale:
+                continue
+            if best is None or scale > best[0] + 1e-9:
+                best = (scale, tile, k)
+    if best is None:
+        return None
+    scale, tile, k = best
+    side = int(round(long_side * scale))
+    m, n = (k * c for c in square.counts)
+    basis = np.round(np.asarray(lattice.basis_px), 1).tolist()
+    reason = (f"a lattice of basis {basis} px of the photo repeats in a {cell.width_px:.0f} x {cell.height_px:.0f} "
+              f"px supercell: a {tile} px tile at the {side} px working size holds {m} x {n} whole supercells "
+              f"(columns x rows, to {square.mismatch:.1%})")
+    return ScaleChoice(int(tile), side, float(max(cell.width_px, cell.height_px)), None,
+                       float(min(m, n)), reason, None, (int(m), int(n)))
 
 
 def choose_scale(shape, texture, *, tile=None, working_side=None, step=32):

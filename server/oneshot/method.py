@@ -161,7 +161,9 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
         beside the photo with the re-rendered tiles pasted in; ``info``:
         settings, tiles, loss curves, per-level iterations and timings,
-        ``speed``, ``tile_choice``, ``specular_choice``, ``materials`` (the
+        ``speed``, ``tile_choice``, ``lattice`` (``{"basis_px": [[x1, y1], [x2, y2]],
+        "strength": s}`` in pixels of the input photo, x along columns, y down
+        the rows; None when the texture is not periodic), ``specular_choice``, ``materials`` (the
         photo's colour clusters in the fit's units, their metalness, share of
         the photo and of the tile: :mod:`server.oneshot._start_tile`), ``colour_check``
         (CIE Delta E 2000 of the re-rendered tiles' mean colour against the
@@ -280,6 +282,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         "final_prior_terms": final_objective.last.get("terms", {}),
         "final_colour_terms": final_objective.last.get("colour_terms", {}),
         "tile_choice": problem.choices["scale"], "texture_scale": problem.choices["texture_scale"],
+        "lattice": problem.choices["lattice"],
         "specular_choice": problem.choices["specular"],
         "materials": materials,
         "colour_check": colour_check(problem.photo_tiles(), renderings),
