@@ -22,7 +22,10 @@ oneshot``), and its steps, in the order of the pipeline:
 - ``_working``: the working photo and its pixel <-> plane-offset conversions;
 - ``_homogeneous``: the homogeneous fit and the flash lighting over its mirror point;
 - ``_specular_colour``: grey or RGB specular, from the highlight's colour;
-- ``_texture_scale``, ``_tiles``: the texture's scale in the photo, the tile size and its placement;
+- ``_texture_scale``, ``_tiles``: the texture's lattice and scale in the photo, the tile size (whole lattice
+  cells for a periodic texture) and its placement;
+- ``_start_tile``: the photo's materials (colour clusters, metalness per material) and the start tile cut
+  from the photo;
 - ``_checks``: the input checks (:class:`NoHighlight`, clipped highlight, too small; not stationary is
   :func:`server.capture.stationarity_map`);
 - ``_problem``: all of the above as one problem (:func:`build_problem`);
