@@ -81,14 +81,37 @@ def _finish(svbrdf):
     return svbrdf.replace(diffuse=diffuse, specular=specular, normal=normal), factor
 
 
+def _draw_lattice(image, lattice, scale):
+    """Draw a lattice (photo px, :class:`server.capture.Lattice` dict) on a display image at ``scale`` (in place).
+
+    Its two basis vectors as arrows from the image centre, and the lattice points around it as dots.
+    """
+    import cv2
+
+    basis = np.asarray(lattice["basis_px"], np.float64) * scale       # (x, y) per vector, y down the rows
+    rows, cols = image.shape[:2]
+    centre = np.array([cols / 2.0, rows / 2.0])
+    i, j = np.mgrid[-6:7, -6:7]
+    points = centre + i.reshape(-1, 1) * basis[0] + j.reshape(-1, 1) * basis[1]
+    inside = (points[:, 0] >= 0) & (points[:, 0] < cols) & (points[:, 1] >= 0) & (points[:, 1] < rows)
+    for x, y in points[inside]:
+        cv2.circle(image, (int(round(x)), int(round(y))), 2, (0.1, 0.9, 1.0), -1)
+    for vector, colour in zip(basis, ((1.0, 0.3, 0.2), (0.3, 1.0, 0.3))):
+        tip = centre + vector
+        cv2.arrowedLine(image, tuple(int(round(v)) for v in centre), tuple(int(round(v)) for v in tip), colour, 1,
+                        tipLength=0.2)
+
+
 def _overlay(problem, renderings):
-    """Display image: the working photo, and the photo with the re-rendered tiles pasted at their places."""
+    """Display image: the working photo (its lattice drawn, if any), and the photo with the re-rendered tiles."""
     import cv2
 
     from server.export.previews import display_exposure, tone_map
 
     exposure = display_exposure(problem.photo)
-    photo = tone_map(problem.photo, exposure)
+    photo = np.ascontiguousarray(tone_map(problem.photo, exposure))
+    if problem.choices.get("lattice") is not None:
+        _draw_lattice(photo, problem.choices["lattice"], problem.scale)
     pasted = problem.photo.copy()
     for k in reversed(range(len(problem.origins))):
         rows, cols = problem.window(k)
@@ -159,7 +182,8 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         ``svbrdf``: the S x S tile (``metadata["tileable"] = True``, albedos
         relative); ``extra_results["expanded"]``: the tile repeated to
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
-        beside the photo with the re-rendered tiles pasted in; ``info``:
+        (the lattice drawn on it when one was found: basis arrows and lattice
+        points) beside the photo with the re-rendered tiles pasted in; ``info``:
         settings, tiles, loss curves, per-level iterations and timings,
         ``speed``, ``tile_choice``, ``lattice`` (``{"basis_px": [[x1, y1], [x2, y2]],
         "strength": s}`` in pixels of the input photo, x along columns, y down

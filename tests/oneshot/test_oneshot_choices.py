@@ -29,9 +29,10 @@ def _mosaic(period, shape=(384, 512), **params):
     return MATERIALS["periodic_mosaic"](shape, rng=4, period_px=period, **params)
 
 
-def _measure(photo, camera):
+def _measure(photo, camera, *, lattice=False):
     material, offset, _ = homogeneous_fit(photo, camera, model="ggx")
-    return measure_texture_scale(photo, camera, material, offset)
+    scale, found = measure_texture_scale(photo, camera, material, offset)
+    return (scale, found) if lattice else scale
 
 
 @pytest.mark.parametrize("period", [64.0, 128.0])
@@ -39,8 +40,11 @@ def test_the_period_of_a_periodic_mosaic_is_measured_from_its_flash_photo(period
     # (at 96 px this mosaic's bevels, lit differently at every place, keep its autocorrelation peak at 0.3,
     # under PERIOD_STRENGTH: it counts as aperiodic; the benchmark's mosaics peak at 0.98-1.0)
     photo, camera = _flash_photo(_mosaic(period, pattern="squares", relief=0.5))
-    scale = _measure(photo, camera)
+    scale, lattice = _measure(photo, camera, lattice=True)
     assert scale.period_px == pytest.approx(period, rel=0.05)
+    assert lattice is not None or period > 0.3 * min(photo.shape[:2])      # a cell of a third of the frame: 3 repeats
+    if lattice is not None:
+        np.testing.assert_allclose(sorted(np.hypot(*np.asarray(lattice.basis_px).T)), [period, period], rtol=0.05)
 
 
 def test_the_period_is_in_the_photo_pixels_whatever_the_measuring_copy():
@@ -52,8 +56,8 @@ def test_a_noise_texture_with_a_sharp_highlight_has_no_period_and_a_short_correl
     from server.synth import MATERIALS
 
     photo, camera = _flash_photo(MATERIALS["bumpy_plastic"]((384, 512), rng=5, feature_px=4.0, roughness=0.08))
-    scale = _measure(photo, camera)
-    assert scale.period_px is None and scale.correlation_px < 8.0
+    scale, lattice = _measure(photo, camera, lattice=True)
+    assert scale.period_px is None and scale.correlation_px < 8.0 and lattice is None
 
 
 def test_the_tile_holds_two_repeats_and_the_working_image_shrinks_for_large_patterns():
