@@ -166,7 +166,7 @@ def _make_level(problem, factor, settings, extra):
     size = problem.tile // factor
     points = _block_mean(problem.tile_points(), factor).reshape(-1, size, 3)
     photo_tiles = _block_mean(problem.photo_tiles().astype(np.float64), factor)
-    layout = Layout(size, SPECULAR[problem.specular])
+    layout = Layout(size, SPECULAR[problem.specular], anisotropic=problem.homogeneous.is_anisotropic)
     scales = [settings["step_scales"][g] for g in layout.groups]
     heights = [g == "height" for g in layout.groups]
     photo = problem.photo

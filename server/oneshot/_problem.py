@@ -34,6 +34,7 @@ import numpy as np
 
 from server.material import SVBRDF, Camera, PointLight, render
 from server.capture import stationarity_issue, stationarity_map
+from server.oneshot._anisotropy import choose_anisotropy
 from server.oneshot._checks import (MIN_TILES, _too_small, check_clipped, check_highlight, check_off_centre,
                                     check_tile_count, highlight_contrast)
 from server.oneshot._homogeneous import _spread, flash_lighting, homogeneous_fit
@@ -64,7 +65,8 @@ class Problem:
     highlight : (float, float)
         (row, col) pixel of the fitted mirror point.
     homogeneous : SVBRDF
-        The 1 x 1 homogeneous fit (at the chosen light intensity).
+        The 1 x 1 homogeneous fit (at the chosen light intensity); anisotropic where the
+        ``"anisotropy"`` choice is.
     scale : float
         Working size over the photo's size.
     contrast : float
@@ -81,7 +83,8 @@ class Problem:
         ``"scale"`` (:meth:`~server.oneshot._tiles.ScaleChoice.as_dict`), ``"specular"``
         (:meth:`~server.oneshot._specular_colour.SpecularChoice.as_dict`) and ``"texture_scale"`` (the
         measured :class:`server.capture.TextureScale` as a dict, None when
-        not measured).
+        not measured) and ``"anisotropy"``
+        (:meth:`~server.oneshot._anisotropy.AnisotropyChoice.as_dict`).
     """
 
     photo: np.ndarray
@@ -114,7 +117,7 @@ class Problem:
 
 
 def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=None, model, highlight,
-                  specular="auto", step=32):
+                  specular="auto", step=32, anisotropic="off"):
     """Set up the fit: the steps of the module docstring, in order.
 
     Parameters
@@ -140,6 +143,10 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
         (:func:`~server.oneshot._specular_colour.choose_specular`).
     step : int
         An automatic tile is a multiple of this.
+    anisotropic : {"off", "auto", "on"}
+        The lobe: isotropic, decided from the photo's highlight, or anisotropic
+        (:func:`~server.oneshot._anisotropy.choose_anisotropy`); an anisotropic
+        choice makes ``homogeneous`` anisotropic.
     highlight : {"fit", "centre"} or (float, float)
         Where the mirror point is: fitted, the camera's foot, or a (row, col)
         pixel of the photo.
@@ -183,6 +190,7 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
         if specular_choice.mode == "rgb":
             material = coloured
             offset = coloured_offset if isinstance(highlight, str) else offset
+    material, anisotropy_choice = choose_anisotropy(photo, camera, material, offset, model=model, mode=anisotropic)
     measured = (None if (tile is not None and working_side is not None) or min(photo.shape[:2]) < 2 * MIN_SCALE_SIDE
                 else measure_texture_scale(photo, camera, *grey_fit))
     scale_choice = choose_scale(photo.shape[:2], measured, tile=tile, working_side=working_side, step=step)
@@ -224,4 +232,5 @@ def build_problem(photo, camera, *, tile=None, n_tiles, spacing, working_side=No
                    contrast=float(contrast), stationarity=stationarity.fraction, warnings=warnings,
                    specular=specular_choice.mode,
                    choices={"scale": scale_choice.as_dict(), "specular": specular_choice.as_dict(),
-                            "texture_scale": None if measured is None else measured.as_dict()})
+                            "texture_scale": None if measured is None else measured.as_dict(),
+                            "anisotropy": anisotropy_choice.as_dict()})

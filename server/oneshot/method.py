@@ -187,7 +187,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
                             spacing=settings["spacing"], working_side=settings["working_side"],
                             model=settings["model"], highlight=settings["highlight"], specular=settings["specular"],
-                            step=16 * 2 ** (settings["levels"] - 1))
+                            step=16 * 2 ** (settings["levels"] - 1), anisotropic=settings["anisotropic"])
     setup_s = time.perf_counter() - started
 
     factors = [2 ** level for level in reversed(range(settings["levels"]))]
@@ -277,7 +277,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         "final_prior_terms": final_objective.last.get("terms", {}),
         "final_colour_terms": final_objective.last.get("colour_terms", {}),
         "tile_choice": problem.choices["scale"], "texture_scale": problem.choices["texture_scale"],
-        "specular_choice": problem.choices["specular"],
+        "specular_choice": problem.choices["specular"], "anisotropy_choice": problem.choices["anisotropy"],
         "colour_check": colour_check(problem.photo_tiles(), renderings),
         "speed": {"seconds_per_iteration": fine["seconds_per_iteration"],
                   "descriptor_seconds_per_call": fine["descriptor_seconds_per_call"],

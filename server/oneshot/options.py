@@ -30,6 +30,9 @@ OPTIONS = (
            "paper's Blinn-Phong (converted to GGX on export)"),
     Option("specular", {"enum": ["auto", "grey", "rgb"]}, "auto", "specular albedo: grey (dielectrics), RGB "
            "(coloured metals), or auto: RGB where the photo's highlight is coloured"),
+    Option("anisotropic", {"enum": ["auto", "on", "off"]}, "auto", "anisotropic lobe with a tangent per texel "
+           "(brushed metals, woven fabrics): 'auto' where the flash highlight is elongated, 'on', or 'off' "
+           "(isotropic); GGX only"),
     Option("highlight", {"anyOf": [{"enum": ["fit", "centre"]}, pair(number())]}, "fit",
            "the flash highlight: 'fit' (found by a homogeneous fit), 'centre', or a (row, col) pixel",
            syntax="pixel"),
@@ -47,7 +50,7 @@ OPTIONS = (
     Option("low_cut", number(above=0, high=64), 2.0, "low cut of the texture loss (cycles per tile)"),
     Option("spectrum_power", number(0, 4), 1.0, "photo spectrum weighting power (0 = none)"),
     Option("step_scales", {"type": ["object", "null"], "additionalProperties": number(above=0, high=10),
-                           "propertyNames": {"enum": ["diffuse", "specular", "roughness", "height"]}}, None,
+                           "propertyNames": {"enum": ["diffuse", "specular", "roughness", "height", "anisotropy"]}}, None,
            "per-group optimiser step scales", syntax="json"),
     Option("init_noise", number(above=0, high=10), 0.5, "amplitude of the starting noise"),
     Option("patience", integer(1, 1000), 15, "iterations over which the loss must fall by rel_tol to go on"),
@@ -73,5 +76,6 @@ PRESETS = {
 }
 """Named option sets over the defaults (``preset``); explicit options win."""
 
-STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.1}
-"""Default per-group step scales sigma_g (log albedo, roughness variable, slope), see ``_precondition``."""
+STEP_SCALES = {"diffuse": 0.3, "specular": 0.3, "roughness": 0.5, "height": 0.1, "anisotropy": 0.5}
+"""Default per-group step scales sigma_g (log albedo, roughness variable, slope, anisotropy vector), see
+``_precondition``."""
