@@ -10,10 +10,10 @@ the flash highlight was lit, have the same texture statistics as those tiles,
               + \\lambda\\, Q(P(\\tilde u))
 
 with T the Gram matrices of VGG activations (:mod:`server.descriptor`), R the
-renderer (:mod:`server.material`, isotropic GGX by default, the paper's
-Blinn-Phong selectable) under tile k's near-field flash lighting l_k, Q the
-stationarity priors and P the Fourier-domain preconditioner, solved by L-BFGS
-coarse to fine. Because P is periodic the tile tiles seamlessly.
+renderer (:mod:`server.material`, GGX by default, anisotropic where the
+highlight is elongated, the paper's Blinn-Phong selectable) under tile k's
+near-field flash lighting l_k, Q the stationarity priors and P the
+Fourier-domain preconditioner, solved by L-BFGS coarse to fine. Because P is periodic the tile tiles seamlessly.
 
 The method's skeleton: ``options`` (what it accepts, the presets),
 ``method`` (:func:`fit`, the one entry point), ``command`` (``svbrdf
@@ -22,11 +22,12 @@ oneshot``), and its steps, in the order of the pipeline:
 - ``_working``: the working photo and its pixel <-> plane-offset conversions;
 - ``_homogeneous``: the homogeneous fit and the flash lighting over its mirror point;
 - ``_specular_colour``: grey or RGB specular, from the highlight's colour;
+- ``_anisotropy``: isotropic or anisotropic lobe, from the highlight's elongation;
 - ``_texture_scale``, ``_tiles``: the texture's scale in the photo, the tile size and its placement;
 - ``_checks``: the input checks (:class:`NoHighlight`, clipped highlight, too small; not stationary is
   :func:`server.capture.stationarity_map`);
 - ``_problem``: all of the above as one problem (:func:`build_problem`);
-- ``_maps``: channels (log albedos, roughness variable, height) to maps;
+- ``_maps``: channels (log albedos, roughness variable, height, anisotropy vector) to maps;
 - ``_precondition``: the ``fourier`` preconditioner and the ``none`` and
   ``pyramid`` ablations;
 - ``_data``: the fixed tile transform and the ``gram`` / ``spectrum``

@@ -80,7 +80,7 @@ def anisotropy_of(w, roughness):
 
 
 def anisotropy_vector(strength, rotation, roughness):
-    """The anisotropy vectors (2, ...) of strengths, rotations (radians) and roughnesses: :func:`anisotropy_of`'s inverse."""
+    """Anisotropy vectors (2, ...) of strengths, rotations (radians) and roughnesses; :func:`anisotropy_of` inverted."""
     alpha = _alpha(roughness)
     s2 = np.minimum(np.asarray(strength, np.float64) ** 2, STRENGTH_MAX2)
     e = np.arctanh(s2) * (1.0 - alpha) / alpha

@@ -1,12 +1,13 @@
 """Preconditioners: the optimiser's variables x and the map channels u = P(x) (the thesis, 6.3.4).
 
 Every preconditioner is a linear map from the variable vector to the channel
-stack ``u`` of shape (C, S, S) (log albedos, roughness variable, height; see
-:mod:`server.oneshot._maps`), with its adjoint for the gradient and a right
-inverse for starting points and the coarse-to-fine hand-over. Channel c
-belongs to a *group* (diffuse, specular, roughness, height) with a step
-scale ``sigma_g``: a unit change of the variables changes that group by
-about ``sigma_g`` per pixel (for the height: its slope).
+stack ``u`` of shape (C, S, S) (log albedos, roughness variable, height and,
+for an anisotropic fit, the anisotropy vector; see :mod:`server.oneshot._maps`),
+with its adjoint for the gradient and a right inverse for starting points and
+the coarse-to-fine hand-over. Channel c belongs to a *group* (diffuse,
+specular, roughness, height, anisotropy) with a step scale ``sigma_g``: a
+unit change of the variables changes that group by about ``sigma_g`` per
+pixel (for the height: its slope).
 
 ``fourier`` (default): ``u_c = F^{-1} diag(W_c) F x_c`` with the unitary 2-D
 DFT F, i.e. the variables are the DFT coefficients of the maps, weighted per

@@ -3,10 +3,11 @@
 A stationary map has the same local statistics everywhere, so any local
 average of a pointwise statistic of it is constant: non-stationarity shows as
 low-frequency content of the statistic's image. For each prior channel m
-(C, S, S) -- the log albedos, the roughness variable and the two height
-slopes -- let :math:`z = (m - \\bar m) / s`, :math:`s = \\sqrt{\\sigma^2 +
-\\epsilon^2}` (whitened; the floor keeps a nearly constant channel from
-amplifying its noise). The penalised statistics are
+(C, S, S) -- the log albedos, the roughness variable, the two height slopes
+and, for an anisotropic fit, the two components of the anisotropy vector --
+let :math:`z = (m - \\bar m) / s`, :math:`s = \\sqrt{\\sigma^2 + \\epsilon^2}`
+(whitened; the floor keeps a nearly constant channel from amplifying its
+noise). The penalised statistics are
 
 =============  =========================================  ===========
 term           image g                                    non-stationarity of

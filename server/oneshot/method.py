@@ -132,6 +132,10 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         - ``model`` ("ggx" or "blinn_phong", the paper's), ``specular``
           ("auto", default: RGB where the highlight is coloured like a
           metal's, see ``info["specular_choice"]``; "grey"; "rgb");
+        - ``anisotropic`` ("auto", default: an anisotropy strength and tangent
+          per texel where the flash highlight is elongated, see
+          ``info["anisotropy_choice"]``; "on"; "off": isotropic, no anisotropy
+          maps; GGX only);
         - ``colour_weight`` (0.2): weight of the colour-distribution and
           low-frequency terms (:class:`server.oneshot._data.ColourTerm`);
         - ``highlight`` ("fit": the mirror point from a homogeneous fit,
@@ -161,7 +165,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         ``expand``; ``extra_images["overlay"]``: display-encoded (sRGB) photo
         beside the photo with the re-rendered tiles pasted in; ``info``:
         settings, tiles, loss curves, per-level iterations and timings,
-        ``speed``, ``tile_choice``, ``specular_choice``, ``colour_check``
+        ``speed``, ``tile_choice``, ``specular_choice``, ``anisotropy_choice``, ``colour_check``
         (CIE Delta E 2000 of the re-rendered tiles' mean colour against the
         photo's) and ``warnings``.
 
