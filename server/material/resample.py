@@ -22,12 +22,15 @@ def resample_tile(tile, shape):
     resampled in log space (they stay positive), roughness is clipped to
     ``[MIN_ROUGHNESS, 1]``, and normals go through their slopes ``-n_xy / n_z``
     (physical slopes do not change with the texel size) and are
-    re-normalised.
+    re-normalised. Anisotropy goes through its doubled-angle vector
+    ``s (cos 2 phi, sin 2 phi)`` (a tangent and its opposite are one value, and
+    the angle does not wrap): its length, clipped to [0, 1], is the strength
+    and half its angle, in [0, pi), the rotation.
 
     Parameters
     ----------
     tile : SVBRDF
-        Periodic maps (e.g. ``metadata["tileable"]``), isotropic.
+        Periodic maps (e.g. ``metadata["tileable"]``).
     shape : (int, int)
         (rows, cols) of the result.
 
@@ -41,8 +44,6 @@ def resample_tile(tile, shape):
     rows, cols = (int(v) for v in shape)
     if rows < 1 or cols < 1:
         raise ValueError(f"shape must be positive (rows, cols), got {shape!r}")
-    if tile.is_anisotropic:
-        raise ValueError("resample_tile takes isotropic tiles (anisotropy directions do not resample linearly)")
     if (rows, cols) == tile.shape:
         return tile.copy()
 
@@ -52,7 +53,15 @@ def resample_tile(tile, shape):
     normal = np.asarray(tile.normal, np.float64)
     slopes = periodic(-normal[..., :2] / np.maximum(normal[..., 2:], 1e-6))
     raw = np.concatenate([-slopes, np.ones((rows, cols, 1))], axis=-1)
-    return tile.replace(
+    anisotropy = {}
+    if tile.is_anisotropic:
+        doubled = 2.0 * np.asarray(tile.anisotropy_rotation, np.float64)
+        vector = periodic(np.asarray(tile.anisotropy, np.float64)[..., None]
+                          * np.stack([np.cos(doubled), np.sin(doubled)], axis=-1))
+        anisotropy = {"anisotropy": np.clip(np.hypot(vector[..., 0], vector[..., 1]), 0.0, 1.0).astype(np.float32),
+                      "anisotropy_rotation": np.mod(0.5 * np.arctan2(vector[..., 1], vector[..., 0]),
+                                                    np.pi).astype(np.float32)}
+    return tile.replace(**anisotropy,
         diffuse=np.exp(periodic(np.log(np.maximum(tile.diffuse, 1e-6)))).astype(np.float32),
         specular=np.exp(periodic(np.log(np.maximum(tile.specular, 1e-6)))).astype(np.float32),
         roughness=np.clip(periodic(tile.roughness), MIN_ROUGHNESS, 1.0).astype(np.float32),

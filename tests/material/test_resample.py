@@ -45,6 +45,15 @@ def test_bad_arguments_are_refused():
     tile = _band_limited_tile(8)
     with pytest.raises(ValueError, match="shape"):
         resample_tile(tile, (0, 8))
-    aniso = tile.replace(anisotropy=np.full((8, 8), 0.5), anisotropy_rotation=np.zeros((8, 8)))
-    with pytest.raises(ValueError, match="isotropic"):
-        resample_tile(aniso, (16, 16))
+
+
+def test_anisotropy_resamples_through_its_doubled_angle_vector():
+    tile = _band_limited_tile(16)
+    y, x = np.mgrid[0:16, 0:16] * (2 * np.pi / 16)
+    rotation = np.mod(3.0 + 0.3 * np.cos(x), np.pi)        # wraps through pi: 3.0 +- 0.3 rad
+    aniso = tile.replace(anisotropy=0.5 + 0.2 * np.sin(y), anisotropy_rotation=rotation)
+    up = resample_tile(aniso, (64, 64))
+    assert up.is_anisotropic and np.all((up.anisotropy >= 0) & (up.anisotropy <= 1))
+    np.testing.assert_allclose(up.anisotropy[::4, ::4], aniso.anisotropy, atol=0.03)
+    difference = np.mod(up.anisotropy_rotation[::4, ::4] - aniso.anisotropy_rotation + np.pi / 2, np.pi) - np.pi / 2
+    np.testing.assert_allclose(difference, 0.0, atol=0.03)
