@@ -5,8 +5,7 @@ import pytest
 
 from server.capture import Capture, Photo
 from server.material import Camera
-from server.oneshot import fit, method
-from server.oneshot import _fit
+from server.oneshot import _fit, fit, method
 from server.oneshot._anisotropy import choose_anisotropy, highlight_elongation
 from server.oneshot._homogeneous import homogeneous_fit
 from server.oneshot._maps import Layout, anisotropy_of, anisotropy_vector
@@ -24,10 +23,10 @@ def _capture(material, seed):
     return np.asarray(capture.flash, np.float32), camera
 
 
-def _brushed(brushing_deg, seed=4):
+def _brushed(brushing_deg, seed=4, shape=SHAPE):
     from server.synth import MATERIALS
 
-    return _capture(MATERIALS["brushed_metal"](SHAPE, rng=seed, brushing_deg=brushing_deg), seed)
+    return _capture(MATERIALS["brushed_metal"](shape, rng=seed, brushing_deg=brushing_deg), seed)
 
 
 def _plastic(seed=5):
@@ -131,10 +130,17 @@ def test_an_isotropic_fit_has_no_anisotropy_map(tiny_models):
     assert not result.svbrdf.is_anisotropic and not result.extra_results["expanded"].is_anisotropic
 
 
-def test_a_short_fit_of_brushed_metal_gives_an_anisotropic_tile_along_the_tangent(tiny_models):
-    photo, camera = _brushed(35.0)
-    result = fit(Capture(Photo.from_array(photo), camera=camera), model_dir=tiny_models, tile=32, n_tiles=4,
-                 levels=1, iterations=6, working_side=96)
+def test_a_short_fit_of_brushed_metal_gives_an_anisotropic_tile_along_the_tangent(tiny_models, tmp_path,
+                                                                                    monkeypatch):
+    import json
+
+    from server.reconstruct import reconstruct
+
+    monkeypatch.setenv("SVBRDF_ONNX_MODELS", str(tiny_models))
+    photo, camera = _brushed(35.0, shape=(128, 160))                  # the capture checks want 128 px
+    result, written = reconstruct("oneshot", Photo.from_array(photo), output=tmp_path / "out", focal_35mm=28.0,
+                                  options={"tile": 32, "n_tiles": 4, "levels": 1, "iterations": 6,
+                                           "working_side": 96, "expand": (64, 64)})
     tile = result.svbrdf
     assert result.info["anisotropy_choice"]["mode"] == "anisotropic"
     assert tile.is_anisotropic and float(tile.anisotropy.mean()) > 0.2
@@ -143,3 +149,6 @@ def test_a_short_fit_of_brushed_metal_gives_an_anisotropic_tile_along_the_tangen
                                        np.sum(tile.anisotropy * np.cos(doubled))))
     assert _angle_between(axis, 125.0) < 15
     assert result.info["loss_curve"][-1] < result.info["loss_curve"][0]
+    assert {"anisotropy.png", "expanded/anisotropy.png"} <= set(written)
+    gltf = json.loads((tmp_path / "out" / "material.gltf").read_text())
+    assert "KHR_materials_anisotropy" in gltf["extensionsUsed"]
