@@ -19,7 +19,8 @@ materials decided one by one:
    (:data:`METAL_SATURATION`), shows a metal's highlight; its
    colour over the unit lobe is the metal's F0. The metal's texels are the far
    pixels of that hue (a metal far from the highlight shows its own lobe's
-   tail), within :data:`METAL_HUE_DEG`, :data:`METAL_CONTRAST` times darker than the F0;
+   tail), within :data:`METAL_HUE_DEG`, :data:`METAL_CONTRAST` times darker than the F0 and no
+   brighter than :data:`METAL_TAIL` times that F0's lobe there;
 4. **window**: the tile-sized window of the photo with the least lobe share
    (and no clipped pixel, where one exists), ties to the nearest the highlight;
    for a periodic texture the tile holds whole cells, so the window is one of
@@ -29,7 +30,7 @@ materials decided one by one:
    decomposition), so the tile's wrap-around carries no seam;
 6. **maps**: dielectric texels keep their albedo and the grey homogeneous F0;
    metal texels get their cluster's F0 and :data:`METAL_DIFFUSE` of their albedo;
-   roughness is the homogeneous fit's, the surface flat.
+   roughness (and anisotropy) is the homogeneous fit's, the surface flat.
 """
 
 from __future__ import annotations
@@ -56,12 +57,17 @@ DIELECTRIC_F0 = 0.12
 the homogeneous roughness makes)."""
 METAL_SATURATION = 0.3
 """A highlight pixel no dielectric explains is a metal's when its colour is this saturated (``1 - min / max``):
-a grey metal is not told by its colour, and is left to the homogeneous fit."""
-METAL_HUE_DEG = 8.0
+a grey metal is not told by its colour, and is left to the homogeneous fit ..."""
+METAL_F0_SATURATION = 0.4
+"""... and a group of such pixels when its median F0 is this saturated (copper 0.43, brass 0.54, gold 0.71)."""
+METAL_HUE_DEG = 10.0
 """A metal's F0 and its texels' albedo point within this angle in RGB ..."""
 METAL_CONTRAST = 3.0
 """... and its F0 is this many times their albedo (channel means): far from the highlight a metal shows only its
 lobe's tail, a coloured dielectric its whole albedo."""
+METAL_TAIL = 3.0
+"""... and its texels far from the highlight are at most this many times as bright as that F0's lobe makes them
+(median): a metal shows only its lobe's tail there, a dielectric with a coloured sheen its diffuse."""
 MIN_METAL_PIXELS = 12
 """Least highlight pixels a metal is seen in (and 1 % of the highlight)."""
 METAL_DIFFUSE = 0.1
@@ -130,10 +136,18 @@ def _unit(rgb):
     return rgb / np.maximum(np.linalg.norm(rgb, axis=-1, keepdims=True), 1e-12)
 
 
+def _lobe_shape(material):
+    """The anisotropy of a 1 x 1 ``material`` as keywords of :meth:`SVBRDF.constant` (none when isotropic)."""
+    if not material.is_anisotropic:
+        return {}
+    rotation = 0.0 if material.anisotropy_rotation is None else float(material.anisotropy_rotation[0, 0])
+    return {"anisotropy": float(material.anisotropy[0, 0]), "anisotropy_rotation": rotation}
+
+
 def unit_shading(material, camera, eye, light, shape):
     """(lobe, diffuse) per unit F0 and unit albedo: the homogeneous fit's renderings with F0 = 1, albedo = 1 (H, W)."""
     full = SVBRDF.constant(shape, diffuse=0.0, specular=1.0, roughness=float(material.roughness[0, 0]),
-                           model=material.model)
+                           model=material.model, **_lobe_shape(material))
     points = camera.surface_points()
     lobe = render(full, points, eye, light, dtype=np.float64).mean(axis=-1)
     flat = full.replace(diffuse=np.ones(shape + (3,), np.float32), specular=np.zeros(shape + (3,), np.float32))
@@ -204,8 +218,9 @@ def photo_materials(albedo, far, image, lobe, diffuse, usable):
     The coloured highlight's F0s are grouped by colour
     (:func:`server.capture.colour_clusters`); a group is a metal when the far
     pixels of its hue (within :data:`METAL_HUE_DEG`) are :data:`METAL_CONTRAST`
-    times darker than its F0 (:func:`server.capture.is_metal`) and are :data:`MIN_METAL_PIXELS` and
-    :data:`server.capture.MIN_CLUSTER_SHARE` of the far pixels or more: those pixels are the metal's cluster, whatever dark dielectric
+    times darker than its F0 (:func:`server.capture.is_metal`), are :data:`MIN_METAL_PIXELS` and
+    :data:`server.capture.MIN_CLUSTER_SHARE` of the far pixels or more, and are no brighter than
+    :data:`METAL_TAIL` times the F0's lobe makes them (median): those pixels are the metal's cluster, whatever dark dielectric
     k-means would have merged them with. The other far pixels are clustered
     as dielectrics.
     """
@@ -214,11 +229,16 @@ def photo_materials(albedo, far, image, lobe, diffuse, usable):
     metal_f0, members = [], np.zeros(albedo.shape[:2], bool)
     if len(f0) >= MIN_METAL_PIXELS:
         groups = colour_clusters(f0[:, None, :])
-        for centre in groups.centres:
+        for centre in groups.centres[1.0 - groups.centres.min(axis=1) / np.maximum(groups.centres.max(axis=1), 1e-12)
+                                     >= METAL_F0_SATURATION]:
             angle = np.degrees(np.arccos(np.clip(_unit(albedo) @ _unit(centre), -1.0, 1.0)))
             mine = (far & ~members & (angle <= METAL_HUE_DEG)
                     & is_metal(METAL_CONTRAST * albedo, centre[None, None]))
-            if mine.sum() >= max(MIN_METAL_PIXELS, MIN_CLUSTER_SHARE * far.sum()):
+            if mine.sum() < max(MIN_METAL_PIXELS, MIN_CLUSTER_SHARE * far.sum()):
+                continue
+            tail = np.median(luminance(image[mine][None])[0] / np.maximum(
+                luminance(centre[None, None])[0, 0] * lobe[mine], 1e-12))
+            if tail <= METAL_TAIL:
                 metal_f0.append((centre, mine))
                 members |= mine
     if not metal_f0:
@@ -338,8 +358,8 @@ def start_tile(image, camera, material, grey_f0, eye, light, tile, centre, *, wh
     for k, value in metals.items():
         specular[labels == k] = value
     diffuse_map = np.where(metal[..., None], METAL_DIFFUSE * crop, crop)
-    start = SVBRDF(diffuse=diffuse_map.astype(np.float32), specular=specular.astype(np.float32),
-                   roughness=np.full((tile, tile), float(material.roughness[0, 0]), np.float32),
-                   normal=np.dstack([np.zeros((tile, tile, 2)), np.ones((tile, tile))]).astype(np.float32),
-                   model=material.model, metadata=dict(material.metadata))
+    lobe_shape = SVBRDF.constant((tile, tile), roughness=float(material.roughness[0, 0]), model=material.model,
+                                 **_lobe_shape(material))
+    start = lobe_shape.replace(diffuse=diffuse_map.astype(np.float32), specular=specular.astype(np.float32),
+                               metadata=dict(material.metadata))
     return start, MaterialChoice(clusters, metals, (top, left), metal)

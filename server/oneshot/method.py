@@ -155,6 +155,10 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         - ``model`` ("ggx" or "blinn_phong", the paper's), ``specular``
           ("auto", default: RGB where the highlight is coloured like a
           metal's, see ``info["specular_choice"]``; "grey"; "rgb");
+        - ``anisotropic`` ("auto", default: an anisotropy strength and tangent
+          per texel where the flash highlight is elongated, see
+          ``info["anisotropy_choice"]``; "on"; "off": isotropic, no anisotropy
+          maps; GGX only);
         - ``colour_weight`` (0.2): weight of the colour-distribution and
           low-frequency terms (:class:`server.oneshot._data.ColourTerm`);
         - ``highlight`` ("fit": the mirror point from a homogeneous fit,
@@ -187,7 +191,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         settings, tiles, loss curves, per-level iterations and timings,
         ``speed``, ``tile_choice``, ``lattice`` (``{"basis_px": [[x1, y1], [x2, y2]],
         "strength": s}`` in pixels of the input photo, x along columns, y down
-        the rows; None when the texture is not periodic), ``specular_choice``, ``materials`` (the
+        the rows; None when the texture is not periodic), ``specular_choice``, ``anisotropy_choice``, ``materials`` (the
         photo's colour clusters in the fit's units, their metalness, share of
         the photo and of the tile: :mod:`server.oneshot._start_tile`), ``colour_check``
         (CIE Delta E 2000 of the re-rendered tiles' mean colour against the
@@ -215,7 +219,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
     problem = build_problem(image, camera, tile=settings["tile"], n_tiles=settings["n_tiles"],
                             spacing=settings["spacing"], working_side=settings["working_side"],
                             model=settings["model"], highlight=settings["highlight"], specular=settings["specular"],
-                            step=16 * 2 ** (settings["levels"] - 1))
+                            step=16 * 2 ** (settings["levels"] - 1), anisotropic=settings["anisotropic"])
     setup_s = time.perf_counter() - started
 
     factors = [2 ** level for level in reversed(range(settings["levels"]))]
@@ -307,7 +311,7 @@ def fit(capture, *, progress=None, model_dir=None, threads=None, provider=None, 
         "final_colour_terms": final_objective.last.get("colour_terms", {}),
         "tile_choice": problem.choices["scale"], "texture_scale": problem.choices["texture_scale"],
         "lattice": problem.choices["lattice"],
-        "specular_choice": problem.choices["specular"],
+        "specular_choice": problem.choices["specular"], "anisotropy_choice": problem.choices["anisotropy"],
         "materials": materials,
         "colour_check": colour_check(problem.photo_tiles(), renderings),
         "speed": {"seconds_per_iteration": fine["seconds_per_iteration"],
