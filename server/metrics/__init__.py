@@ -12,9 +12,9 @@ Two families, used by every benchmark (tools.bench):
   :func:`texture_statistics` of relit images; :func:`image_statistics_errors`
   compares a rendering with a photo it is not aligned with.
 - **Either**: :func:`lowpass_relighting_errors` compares low-passed renderings
-  under held-out geometries (a tile repeated over the truth's extent), so the
-  texture's phase drops out and the highlight's shape and the regional
-  colours remain.
+  under held-out geometries (a tile repeated over the truth's extent at its
+  best phase, :func:`tile_over`), so the texture's phase drops out and the
+  highlight's shape and the regional colours remain.
 
 Conventions: maps and images are float32 linear values as in
 :mod:`server.material.svbrdf`; an optional ``mask`` is a boolean (H, W) array,
@@ -35,7 +35,8 @@ from server.metrics._colour import delta_e2000
 from server.metrics._maps import error_image, error_maps, fit_albedo_scale, map_errors
 from server.metrics._relight import LOWPASS_FRACTION, lowpass_relighting_errors, radiance_errors, relighting_errors
 from server.metrics._stats import (DEFAULT_QUANTILES, compare_statistics, image_statistics_errors, scale_statistics,
-                                   statistics_errors, texture_statistics, tile_phase, tile_to_shape)
+                                   statistics_errors, texture_statistics, tile_over, tile_phase,
+                                   tile_to_shape)
 
 __all__ = [
     "DEFAULT_QUANTILES",
@@ -53,6 +54,7 @@ __all__ = [
     "scale_statistics",
     "statistics_errors",
     "texture_statistics",
+    "tile_over",
     "tile_phase",
     "tile_to_shape",
 ]

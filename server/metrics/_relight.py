@@ -56,7 +56,7 @@ import numpy as np
 from server.material import SVBRDF, render
 from server.metrics._common import (check_aligned, check_geometries, check_mask, check_points, check_sigma,
                                     check_svbrdf, least_squares_scale, rmse)
-from server.metrics._stats import tile_phase, tile_to_shape
+from server.metrics._stats import tile_over
 
 LOWPASS_FRACTION = 16
 """Default low-pass width of :func:`lowpass_relighting_errors`: sigma = long side / this."""
@@ -150,10 +150,9 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     ----------
     estimate : SVBRDF
         Maps of the truth's shape (H, W), or a stationary, tileable tile of
-        any size at the truth's texel size, shifted to its best phase
-        (:func:`~server.metrics.tile_phase`) and repeated over the truth's
-        extent (:func:`~server.metrics.tile_to_shape`). Rendered with its own
-        model.
+        any size at the truth's texel size, shifted to its best phase and
+        repeated over the truth's extent (:func:`~server.metrics.tile_over`).
+        Rendered with its own model.
     truth : SVBRDF
         Ground-truth maps (H, W).
     points : (H, W, 3) ndarray
@@ -234,9 +233,7 @@ def lowpass_relighting_errors(estimate: SVBRDF, truth: SVBRDF, points, geometrie
     tiled = estimate.shape != truth.shape
     shift = (0, 0)
     if tiled:
-        shift = tile_phase(estimate, truth)
-        estimate = tile_to_shape(estimate.replace(**{k: np.roll(v, shift, axis=(0, 1))
-                                                     for k, v in estimate.maps().items()}), truth.shape)
+        estimate, shift = tile_over(estimate, truth)
 
     def lowpass(svbrdf, eye, light):
         image = np.asarray(render(svbrdf, points, eye, light), np.float32)

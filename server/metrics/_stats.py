@@ -260,6 +260,28 @@ def tile_phase(tile: SVBRDF, truth: SVBRDF):
     return int(shift[0]), int(shift[1])
 
 
+def tile_over(tile: SVBRDF, truth: SVBRDF):
+    """``tile`` shifted to its best phase (:func:`tile_phase`) and repeated over the truth's extent.
+
+    Parameters
+    ----------
+    tile : SVBRDF
+        (S_r, S_c) tileable maps at the truth's texel size.
+    truth : SVBRDF
+        (H, W) maps, H >= S_r and W >= S_c.
+
+    Returns
+    -------
+    maps : SVBRDF
+        (H, W) maps, ``tile_to_shape(np.roll(tile, shift), truth.shape)``.
+    shift : (int, int)
+        The circular shift (rows, cols) applied to the tile.
+    """
+    shift = tile_phase(tile, truth)
+    rolled = tile.replace(**{k: np.roll(v, shift, axis=(0, 1)) for k, v in tile.maps().items()})
+    return tile_to_shape(rolled, truth.shape), shift
+
+
 def statistics_errors(estimate_tile: SVBRDF, truth: SVBRDF, points, geometries, *,
                       n_bands=8, min_period=64) -> dict:
     """Statistics-based errors of a tile result against ground-truth maps.

@@ -27,6 +27,16 @@ def _names(text):
     return [n.strip() for n in text.split(",") if n.strip()]
 
 
+def _seeds(text):
+    try:
+        seeds = int(text)
+    except ValueError:
+        seeds = 0
+    if seeds < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number (got {text!r})")
+    return seeds
+
+
 def _ablation(text):
     """``NAME=METHOD:JSON`` -> (name, method, options)."""
     name, _, rest = text.partition("=")
@@ -61,6 +71,10 @@ def build_parser():
                         help="synthetic cases to use (default: all; see --list); 'none' for real inputs only")
     parser.add_argument("--size", type=parse_size, default=None, metavar="WIDTHxHEIGHT",
                         help=f"size of the synthetic captures (default {DEFAULT_SIZE[1]}x{DEFAULT_SIZE[0]})")
+    parser.add_argument("--seeds", type=_seeds, default=1, metavar="N",
+                        help="capture every synthetic case with N capture seeds (sensor noise and misalignment "
+                             "drawn anew, the material the case's; seed 0 is the standard set's), reporting the "
+                             "per-seed figures and their means (default 1)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT}/)")
     parser.add_argument("--real", type=Path, default=DEFAULT_REAL,
                         help="folder of the real inputs (default tests/data/real of the repository)")
@@ -99,7 +113,7 @@ def main(argv=None):
     methods = args.methods
     if methods is not None:
         methods += [name for name, _, _ in args.ablation if name not in methods]
-    report = run_bench(args.out, methods=methods, materials=materials, size=size,
+    report = run_bench(args.out, methods=methods, materials=materials, size=size, seeds=args.seeds,
                        real_dir=None if args.no_real else args.real,
                        real_limit=1 if args.quick else None,
                        real_max_side=QUICK_REAL_MAX_SIDE if args.quick else None,

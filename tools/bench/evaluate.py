@@ -15,7 +15,10 @@ synthetic inputs: ``lowpass_relighting``,
 shots (a tile shifted to its best phase, :func:`server.metrics.tile_phase`,
 and repeated over the truth's extent; both renderings low-passed with the
 default sigma, long side / 16, so pixel and tile methods get one comparable
-figure). Real inputs have
+figure), and ``lpips``, :func:`tools.bench.perceptual.relit_lpips` of the
+renders under the same shots, the tile placed the same way and the renders
+at the low-pass figure's radiance scale s (``lpips`` None, with the reason
+under ``error``, where the LPIPS graph is not exported). Real inputs have
 no ground truth, so only ``input_rerender`` is reported. Photos are auto-exposed
 and flash power is unknown, so albedos are relative; the ``*_scaled`` figures
 (after the least-squares global scale) are the ones to compare, the raw ones
@@ -43,6 +46,7 @@ from server import metrics
 from server.material import PointLight, render, resample_tile, to_ggx
 
 from tools.bench.inputs import CLIPPED
+from tools.bench.perceptual import relit_lpips
 
 ERROR_MAP_VMAX = {"diffuse": 0.25, "specular": 0.25, "roughness": 0.5, "normal_angle_deg": 30.0,
                   "anisotropy": 0.5}
@@ -136,8 +140,8 @@ def evaluate(kind, result, inputs, capture=None, *, info=None):
     -------
     figures : dict
         Figure groups: ``input_rerender``, and on synthetic inputs
-        ``statistics`` and ``lowpass_relighting`` (and, for pixel methods,
-        ``maps`` and ``relighting``).
+        ``statistics``, ``lowpass_relighting`` and ``lpips`` (and, for pixel
+        methods, ``maps`` and ``relighting``).
     maps : dict
         ``name -> ((H, W) error map, colour-scale top)``.
 
@@ -172,6 +176,11 @@ def evaluate(kind, result, inputs, capture=None, *, info=None):
     figures["statistics"] = metrics.statistics_errors(result, truth, points, geometries,
                                                       min_period=min(64, *truth.shape))
     figures["lowpass_relighting"] = metrics.lowpass_relighting_errors(result, truth, points, geometries)
+    try:
+        figures["lpips"] = relit_lpips(result, truth, points, geometries,
+                                       figures["lowpass_relighting"]["radiance_scale"])
+    except FileNotFoundError as missing:
+        figures["lpips"] = {"lpips": None, "error": str(missing)}
     if kind == "pixel":
         figures["maps"] = metrics.map_errors(result, truth)
         figures["relighting"] = metrics.relighting_errors(result, truth, points, geometries)

@@ -2,8 +2,8 @@
 
 *Synthetic*: every case of :func:`server.synth.standard_benchmark_set` (fixed
 materials and seeds) at a given size, captured by :func:`server.synth.synth_capture`
-with its default phone degradations and seeded by the case, and cached
-(:mod:`tools.bench.cache`). Methods get the photo files decoded by
+with its default phone degradations, once per capture seed (seed 0 is the
+case's own; :mod:`tools.bench.cache`), and cached. Methods get the photo files decoded by
 :func:`server.capture.load_photo`, exactly as an upload.
 
 *Real*: :data:`DEFAULT_REAL` (``tests/data/real/`` in the repository):
@@ -64,8 +64,8 @@ class Inputs:
         return frozenset(name for name in PHOTOS if getattr(self, name) is not None)
 
 
-def synthetic_inputs(out, size, names=None):
-    """The synthetic cases at ``size``: a list of ``(Inputs, SynthCapture)``.
+def synthetic_inputs(out, size, names=None, *, capture_seed=0):
+    """The synthetic cases at ``size`` captured with one capture seed: a list of ``(Inputs, SynthCapture)``.
 
     Parameters
     ----------
@@ -75,6 +75,8 @@ def synthetic_inputs(out, size, names=None):
         (rows, cols) of the captures.
     names : sequence of str, optional
         Case names of :func:`server.synth.standard_benchmark_set`; all by default.
+    capture_seed : int
+        The capture seed (:func:`tools.bench.cache.capture_rng`); 0 is the case's own.
 
     Raises
     ------
@@ -90,7 +92,7 @@ def synthetic_inputs(out, size, names=None):
         cases = [case for case in cases if case.name in names]
     result = []
     for case in cases:
-        capture = cached_capture(out, case, size)
+        capture = cached_capture(out, case, size, capture_seed)
         colorspace = "srgb" if capture.degradations.srgb else "linear"
         ext = capture.degradations.extension
         photos = {name: load_photo(capture.files[name + ext], colorspace=colorspace, name=name + ext)

@@ -3,10 +3,13 @@
 - ``bench.json``: settings, machine, the method registry and one record per
   (method, input) run: wall time, memory, the method's own ``info``, and the
   quality figures of :mod:`tools.bench.evaluate`;
-- ``bench.md``: one markdown table per method and input family (:func:`markdown`);
-- ``ratios`` of a run on a synthetic input: its errors over those of the
-  trivial answers on the same input (:func:`baseline_ratios`; for tile
-  methods, of the low-passed relighting), below 1 where it beats them;
+- ``bench.md``: the issue #23 targets per method, family and case, then one
+  markdown table per method and input family (:func:`markdown`);
+- ``ratios`` and ``targets`` of a run on a synthetic input: its errors over
+  those of the trivial answers on the same input, below 1 where it beats
+  them, and whether they meet the targets
+  (:func:`tools.bench.ratios.judged`); ``summary``, the targets per method,
+  case and family over capture seeds (:func:`tools.bench.ratios.target_summary`);
 - ``maps/<method>/<input>/*.png``: colour-coded error maps
   (:func:`server.metrics.error_image`, fixed scales in
   :data:`tools.bench.evaluate.ERROR_MAP_VMAX`), by :func:`write_error_maps`.
@@ -23,6 +26,8 @@ import numpy as np
 
 from server import metrics
 from server.methods import PhotoNeeds
+
+from tools.bench.ratios import TARGETS, judged, lookup, target_summary
 
 
 def jsonable(value):
@@ -93,81 +98,6 @@ def write_error_maps(out, method, input_name, maps):
     return written
 
 
-PHOTO_BASELINE = "photo-as-albedo"
-"""The "just use the photo" baseline of the relighting ratio."""
-HOMOGENEOUS_BASELINE = "best-homogeneous"
-"""The "one material everywhere" baseline of the relighting ratio."""
-FLAT_BASELINES = ("photo-as-albedo", "flash-as-albedo", "best-homogeneous")
-"""Baselines with flat normals: any of them gives the flat-normal error of an input."""
-
-
-def baseline_ratios(runs):
-    """Each run's errors over the trivial answers' on the same input (synthetic inputs).
-
-    Pixel methods:
-
-    - ``relit_vs_photo_as_albedo``: relighting relative RMSE (after the
-      radiance scale, ``metrics.relighting.relative_rmse_scaled``) over that
-      of :data:`PHOTO_BASELINE`;
-    - ``relit_vs_best_homogeneous``: the same over :data:`HOMOGENEOUS_BASELINE`'s;
-    - ``normal_vs_flat``: mean normal angle error over that of flat normals
-      (the first of :data:`FLAT_BASELINES` run on the input; they are all flat).
-
-    Tile methods, whose maps are not aligned with the truth (the baselines
-    are pixel methods; the low-passed figure compares either kind):
-
-    - ``lowpass_vs_photo_as_albedo``: low-pass relighting error (after the
-      radiance scale, ``metrics.lowpass_relighting.lowpass_rel_rmse_scaled``)
-      over that of :data:`PHOTO_BASELINE`;
-    - ``lowpass_vs_best_homogeneous``: the same over :data:`HOMOGENEOUS_BASELINE`'s.
-
-    A ratio is None where the baseline did not run (or failed) on that input.
-
-    Parameters
-    ----------
-    runs : list of dict
-        Run records of :func:`tools.bench.run_bench`.
-
-    Returns
-    -------
-    list of dict or None
-        One entry per run, None for runs that are not successful runs on synthetic inputs.
-    """
-    def key(run):
-        return run["input"], tuple(run.get("size") or ())
-
-    done = {}
-    for run in runs:
-        if run.get("status") == "ok" and run.get("source") == "synthetic":
-            done.setdefault(key(run), {})[run["method"]] = run
-    relit = lambda run: _get(run, "metrics", "relighting", "relative_rmse_scaled")
-    lowpass = lambda run: _get(run, "metrics", "lowpass_relighting", "lowpass_rel_rmse_scaled")
-    normal = lambda run: _get(run, "metrics", "maps", "normal_angle_mean_deg")
-
-    def ratio(value, reference):
-        if value is None or reference is None or not math.isfinite(value) or not reference > 0:
-            return None
-        return value / reference
-
-    def over(figure, run, same, baseline):
-        return ratio(figure(run), figure(same[baseline]) if baseline in same else None)
-
-    out = []
-    for run in runs:
-        same = done.get(key(run), {})
-        if same.get(run["method"]) is not run:
-            out.append(None)
-        elif run.get("kind", "pixel") == "pixel":
-            flat = next((normal(same[n]) for n in FLAT_BASELINES if n in same and normal(same[n]) is not None), None)
-            out.append({"relit_vs_photo_as_albedo": over(relit, run, same, PHOTO_BASELINE),
-                        "relit_vs_best_homogeneous": over(relit, run, same, HOMOGENEOUS_BASELINE),
-                        "normal_vs_flat": ratio(normal(run), flat)})
-        else:
-            out.append({"lowpass_vs_photo_as_albedo": over(lowpass, run, same, PHOTO_BASELINE),
-                        "lowpass_vs_best_homogeneous": over(lowpass, run, same, HOMOGENEOUS_BASELINE)})
-    return out
-
-
 def _num(value, digits=3):
     """``digits`` significant digits (whole numbers from 1000 up); n/a for missing values."""
     if value is None or not math.isfinite(value):
@@ -175,26 +105,24 @@ def _num(value, digits=3):
     return f"{value:.0f}" if abs(value) >= 10 ** digits else f"{value:.{digits}g}"
 
 
-def _get(run, *keys):
-    value = run
-    for key in keys:
-        value = value.get(key) if isinstance(value, dict) else None
-    return value
-
-
 def _raw_scaled(*keys):
     """Column getter: the raw figure at ``keys`` and its ``_scaled`` sibling."""
-    return lambda run: (_get(run, *keys), _get(run, *keys[:-1], keys[-1] + "_scaled"))
+    return lambda run: (lookup(run, *keys), lookup(run, *keys[:-1], keys[-1] + "_scaled"))
 
 
 def _figures(*paths):
-    return lambda run: tuple(_get(run, *path) for path in paths)
+    return lambda run: tuple(lookup(run, *path) for path in paths)
 
 
 _COST = [("time s", _figures(("wall_time_s",)), "plain"),
          ("peak RSS MiB (+call)", _figures(("peak_rss_mib",), ("peak_rss_increase_mib",)), "memory")]
 _STAT = ("metrics", "statistics")
 _LOWPASS = _raw_scaled("metrics", "lowpass_relighting", "lowpass_rel_rmse")
+_LPIPS = ("LPIPS", _figures(("metrics", "lpips", "lpips")), "plain")
+_TRIVIAL = [("low-pass / homog.", _figures(("ratios", "lowpass_vs_best_homogeneous")), "plain"),
+            ("LPIPS / best trivial", _figures(("ratios", "lpips_vs_best_trivial")), "plain")]
+_TARGETS = ("targets " + " / ".join(f"<= {limit:g}" for limit in TARGETS.values()),
+            _figures(*(("targets", name) for name in TARGETS)), "holds")
 COLUMNS = {
     ("pixel", "synthetic"): [
         ("diffuse RMSE", _raw_scaled("metrics", "maps", "diffuse_rmse"), "plain"),
@@ -204,6 +132,7 @@ COLUMNS = {
                                          ("metrics", "maps", "normal_angle_p95_deg")), "plain"),
         ("relit rel. RMSE", _raw_scaled("metrics", "relighting", "relative_rmse"), "plain"),
         ("low-pass relit rel. RMSE", _LOWPASS, "plain"),
+        _LPIPS,
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
         ("relit / photo-as-albedo", _figures(("ratios", "relit_vs_photo_as_albedo")), "plain"),
         ("relit / best-homogeneous", _figures(("ratios", "relit_vs_best_homogeneous")), "plain"),
@@ -211,6 +140,7 @@ COLUMNS = {
         ("beats photo / homog. / flat", _figures(("ratios", "relit_vs_photo_as_albedo"),
                                                  ("ratios", "relit_vs_best_homogeneous"),
                                                  ("ratios", "normal_vs_flat")), "beats"),
+        *_TRIVIAL, _TARGETS,
         *_COST],
     ("tile", "synthetic"): [
         ("diffuse mean / std (scaled)", _figures(_STAT + ("diffuse_mean_abs_scaled",),
@@ -223,10 +153,16 @@ COLUMNS = {
         ("relit std rel.", _raw_scaled(*_STAT, "relit_std_rel"), "plain"),
         ("relit spectrum log-RMSE", _raw_scaled(*_STAT, "relit_spectrum_log_rmse"), "plain"),
         ("low-pass relit rel. RMSE", _LOWPASS, "plain"),
+        _LPIPS,
         ("low-pass / photo-as-albedo", _figures(("ratios", "lowpass_vs_photo_as_albedo")), "plain"),
         ("low-pass / homog.", _figures(("ratios", "lowpass_vs_best_homogeneous")), "plain"),
+        ("low-pass / crop tile", _figures(("ratios", "lowpass_vs_flash_crop_tile")), "plain"),
+        ("LPIPS / homog.", _figures(("ratios", "lpips_vs_best_homogeneous")), "plain"),
+        ("LPIPS / crop tile", _figures(("ratios", "lpips_vs_flash_crop_tile")), "plain"),
+        ("LPIPS / best trivial", _figures(("ratios", "lpips_vs_best_trivial")), "plain"),
         ("beats photo / homog.", _figures(("ratios", "lowpass_vs_photo_as_albedo"),
                                           ("ratios", "lowpass_vs_best_homogeneous")), "beats"),
+        _TARGETS,
         *_COST],
     ("pixel", "real"): [
         ("flash re-render rel. RMSE", _raw_scaled("metrics", "input_rerender", "relative_rmse"), "plain"),
@@ -248,23 +184,32 @@ def _cell(values, style):
         return f"{_num(values[0], 0)} (+{_num(values[1], 0)})"
     if style == "beats":
         return " / ".join("n/a" if v is None or not math.isfinite(v) else ("yes" if v < 1 else "no") for v in values)
+    if style == "holds":
+        return " / ".join("n/a" if v is None else ("yes" if v else "no") for v in values)
     if style == "text":
         return " / ".join("n/a" if v is None else str(v) for v in values)
     return " / ".join(_num(v) for v in values)
 
 
-def _table(columns, runs):
+def _label(run, seeds):
+    """A run's row label: the input, with its size (real) or its capture seed (of several)."""
+    if run["source"] == "real":
+        return f"{run['input']} ({run['size'][1]}x{run['size'][0]})"
+    return run["input"] + (f" (seed {run.get('seed', 0)})" if seeds > 1 else "")
+
+
+def _table(columns, runs, seeds=1):
     """Markdown lines of a table of ``runs``, with a row of means when there are several."""
     header = ["input"] + [c[0] for c in columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     values = [[getter(run) for _, getter, _ in columns] for run in runs]
     for run, row in zip(runs, values):
-        label = run["input"] + (f" ({run['size'][1]}x{run['size'][0]})" if run["source"] == "real" else "")
+        label = _label(run, seeds)
         lines.append("| " + " | ".join([label] + [_cell(v, c[2]) for v, c in zip(row, columns)]) + " |")
     if len(runs) > 1:
         means = []
         for index, (_, _, style) in enumerate(columns):
-            if style == "text":
+            if style in ("text", "holds"):
                 means.append("")
                 continue
             column = np.array([[np.nan if v is None else v for v in row[index]] for row in values], np.float64)
@@ -284,16 +229,57 @@ def photo_words(photos):
     return PhotoNeeds(flash["min"], flash["max"], guide).describe()
 
 
+_SUMMARY_COLUMNS = (("low-pass relit", "lowpass"), ("LPIPS", "lpips"),
+                    ("low-pass / homog.", "lowpass_vs_best_homogeneous"),
+                    ("LPIPS / best trivial", "lpips_vs_best_trivial"))
+"""Figures of the targets tables: (header, figure name of :data:`tools.bench.ratios.SUMMARY_FIGURES`)."""
+_TARGET_WORDS = {"lowpass_vs_best_homogeneous": "low-pass / homog.", "lpips_vs_best_trivial": "LPIPS / best trivial"}
+
+
+def _holds(holds, count, total):
+    return f"{'n/a' if holds is None else ('yes' if holds else 'no')} ({count}/{total})"
+
+
+def targets_lines(summary):
+    """Markdown lines of the targets per family and per case (a :func:`tools.bench.ratios.target_summary`)."""
+    limits = summary["targets"]
+    target_headers = [f"{_TARGET_WORDS[name]} <= {limit:g}" for name, limit in limits.items()]
+    family_header = ["method", "family", "cases", "runs"] + [h for h, _ in _SUMMARY_COLUMNS] + target_headers
+    case_header = ["method", "case", "family", "seeds"] + [h for h, _ in _SUMMARY_COLUMNS] + target_headers
+    families = ["| " + " | ".join(family_header) + " |", "|" + "---|" * len(family_header)]
+    cases = ["| " + " | ".join(case_header) + " |", "|" + "---|" * len(case_header)]
+    for method, entry in summary["methods"].items():
+        for family, row in entry["families"].items():
+            cells = [method, family, str(len(row["cases"])), str(row["runs"])]
+            cells += [_num(row["mean"][name]) for _, name in _SUMMARY_COLUMNS]
+            cells += [_holds(row["holds"][name], row["runs_holding"][name], row["runs"]) for name in limits]
+            families.append("| " + " | ".join(cells) + " |")
+        for case, row in entry["cases"].items():
+            several = len(row["seeds"]) > 1
+            cells = [method, case, row["family"], ", ".join(str(k) for k in row["seeds"])]
+            cells += [_num(row["mean"][name]) + (f" ({', '.join(_num(v) for v in row['per_seed'][name])})"
+                                                 if several else "") for _, name in _SUMMARY_COLUMNS]
+            cells += [_holds(row["holds"][name], row["seeds_holding"][name], len(row["seeds"])) for name in limits]
+            cases.append("| " + " | ".join(cells) + " |")
+    return (["Per family (means over its cases of their means over capture seeds; runs meeting the target "
+             "in brackets):", ""] + families
+            + ["", "Per case (means over capture seeds, per seed in brackets where there are several; seeds "
+               "meeting the target in brackets):", ""] + cases)
+
+
 def markdown(report):
     """The markdown report (``bench.md``) of a :func:`tools.bench.run_bench` result."""
     s = report["settings"]
-    runs_with_ratios = [run if ratios is None else {**run, "ratios": ratios}
-                        for run, ratios in zip(report["runs"], baseline_ratios(report["runs"]))]
+    seeds = s.get("seeds", 1)
+    runs_judged = judged(report["runs"])
+    summary = target_summary(runs_judged)
     lines = ["# Benchmark", "",
              f"Created {report['created']} on {report['machine']['platform']} ({report['machine']['cpus']} CPUs), "
              f"Python {report['machine']['python']}, numpy {report['machine']['numpy']}.", "",
              f"Synthetic: {len(s['materials'])} materials of `server.synth.standard_benchmark_set` at "
-             f"{s['size'][1]}x{s['size'][0]} (width x height), default phone degradations, 4 held-out shots. "
+             f"{s['size'][1]}x{s['size'][0]} (width x height), default phone degradations, 4 held-out shots, "
+             f"{seeds} capture seed{'s' if seeds > 1 else ''} (sensor noise and misalignment; the material is "
+             "the case's). "
              + ("Real: skipped." if s["real_dir"] is None else
                 f"Real: `{s['real_dir']}`" + (f", first {s['real_limit']} per folder" if s["real_limit"] else "")
                 + (f", long side <= {s['real_max_side']} px" if s["real_max_side"] else "") + "."), "",
@@ -307,20 +293,27 @@ def markdown(report):
              "tile methods, synthetic): sqrt(sum (s E - T)^2 / sum T^2) of the held-out renderings after a "
              "Gaussian low pass (sigma = long side / 16), a tile shifted to its best phase (`tile_phase`) and "
              "repeated over the truth, so the highlight's shape and the regional colours are compared "
-             "(`server.metrics.lowpass_relighting_errors`). Ratios (synthetic): for pixel methods the scaled "
-             "relighting error over that of photo-as-albedo and of best-homogeneous on the same input, and the "
-             "mean normal error over that of flat normals; for tile methods the scaled low-pass relighting error "
-             "over those of photo-as-albedo and best-homogeneous; below 1 (`yes`) the method beats that trivial "
-             "answer, n/a where the baseline was not run. `flash`: the input flash of the re-rendering, the "
-             "method's `fitted` one or the `nominal` one at the camera.", ""]
+             "(`server.metrics.lowpass_relighting_errors`). `LPIPS` (synthetic): LPIPS-VGG of the held-out "
+             "renderings, the tile placed the same way and at the low-pass figure's radiance scale s, exposed "
+             "to the truth's mean, sRGB-encoded, at 256 px on the long side (`tools.bench.perceptual`). "
+             "Ratios (synthetic, on the same input and capture seed): for pixel methods the scaled "
+             "relighting error over that of photo-as-albedo and of best-homogeneous, and the mean normal error "
+             "over that of flat normals; for every method the scaled low-pass relighting error over those of "
+             "photo-as-albedo, best-homogeneous and flash-crop-tile (`crop tile`), and LPIPS over those of "
+             "best-homogeneous, flash-crop-tile and the smaller of the two (`best trivial`); below 1 (`yes`) "
+             "the method beats that trivial answer, n/a where the baseline was not run. `targets` (issue #23): "
+             "low-pass / homog. <= 0.8 and LPIPS / best trivial <= 0.7. `flash`: the input flash of the "
+             "re-rendering, the method's `fitted` one or the `nominal` one at the camera.", ""]
+    if summary["methods"]:
+        lines += ["## Targets (issue #23)", ""] + targets_lines(summary) + [""]
     for name, meta in report["methods"].items():
-        runs = [r for r in runs_with_ratios if r["method"] == name]
+        runs = [r for r in runs_judged if r["method"] == name]
         lines += [f"## {name}", "", f"{meta['kind']} method, takes {photo_words(meta['photos'])}: "
                   f"{meta['description']}.", ""]
         for source, title in (("synthetic", "Synthetic"), ("real", "Real (no ground truth)")):
             done = [r for r in runs if r["status"] == "ok" and r["source"] == source]
             if done:
-                lines += [f"{title}:", ""] + _table(COLUMNS[meta["kind"], source], done) + [""]
+                lines += [f"{title}:", ""] + _table(COLUMNS[meta["kind"], source], done, seeds) + [""]
         for r in runs:
             if r["status"] != "ok":
                 lines.append(f"- **failed** on `{r['input']}`: {r['error']}")

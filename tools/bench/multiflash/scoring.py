@@ -18,10 +18,9 @@ first, and the map figures follow the albedo scale of
   normalised convolution over the covered texels
   (:math:`G * (m R) / G * m`), pooled over shots as
   :func:`server.metrics.lowpass_relighting_errors` pools them;
-- ``lpips``: :func:`server.descriptor.lpips_distance` of the sRGB-encoded
-  renders, both exposed so that the truth's mean over the covered texels is
-  :data:`EXPOSURE_MEAN` (clipped to [0, 1]), area-averaged to
-  :data:`LPIPS_SIDE` px on the long side; mean over the shots;
+- ``lpips``: :func:`tools.bench.perceptual.lpips_renders` of the renders
+  (exposed on the truth's mean over the covered texels, sRGB-encoded,
+  area-averaged); mean over the shots;
 - ``normal_error_deg``: mean angle between the normals;
 - ``diffuse_rmse_scaled``, ``specular_rmse_scaled``: albedo RMSEs after the
   albedo scale; ``roughness_mae``;
@@ -36,14 +35,11 @@ import cv2
 import numpy as np
 
 from server import metrics
-from server.capture import linear_to_srgb
 from server.material import SVBRDF, render
 from server.synth import texel_points
 
-EXPOSURE_MEAN = 0.18
-"""Mean linear value of the truth's render once exposed for LPIPS (photographic mid-grey)."""
-LPIPS_SIDE = 256
-"""Long side (px) the renders are area-averaged to for LPIPS."""
+from tools.bench.perceptual import lpips_renders
+
 FIGURES = ("lpips", "relit_rel_rmse", "relit_lowpass_rel_rmse", "normal_error_deg", "diffuse_rmse_scaled",
            "specular_rmse_scaled", "roughness_mae")
 """The error figures of :func:`score`, lower is better."""
@@ -75,34 +71,6 @@ def _lowpass(images, covered, sigma):
                                    borderType=cv2.BORDER_REFLECT)
         out[k] = blurred / np.maximum(weight, 1e-6)[..., None]
     return out[:, covered]
-
-
-def lpips_renders(estimate, truth, covered):
-    """Mean LPIPS over the shots of exposure-matched, sRGB-encoded renders (module notes).
-
-    Parameters
-    ----------
-    estimate, truth : (L, H, W, 3) ndarray
-        Linear renders; the estimate already scaled by s and equal to the truth outside ``covered``.
-    covered : (H, W) bool ndarray
-
-    Returns
-    -------
-    float
-    """
-    from server.descriptor import lpips_distance
-
-    rows, cols = covered.shape
-    factor = LPIPS_SIDE / max(rows, cols)
-    size = (max(16, round(cols * factor / 16) * 16), max(16, round(rows * factor / 16) * 16))
-    pairs = []
-    for e, t in zip(estimate, truth):
-        exposure = EXPOSURE_MEAN / max(float(np.mean(t[covered])), 1e-12)
-        encode = lambda image: cv2.resize(np.asarray(linear_to_srgb(np.clip(image * exposure, 0.0, 1.0)),
-                                                     np.float32), size, interpolation=cv2.INTER_AREA)
-        pairs.append((encode(e), encode(t)))
-    first, second = (np.stack(side) for side in zip(*pairs))
-    return float(np.mean(lpips_distance(first, second)))
 
 
 def score(estimate, covered, capture, *, lpips=True):
