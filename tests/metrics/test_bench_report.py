@@ -84,11 +84,14 @@ def _pixel_run(method, relit, normal, name="mosaic_gold_scales"):
 def test_baseline_ratios_and_their_columns(bench):
     runs = [_pixel_run("photo-as-albedo", 0.5, 8.0), _pixel_run("best-homogeneous", 0.4, 8.0),
             _pixel_run("m", 0.2, 10.0), _pixel_run("m", 0.3, 4.0, name="plaster_fine_bumps")]
-    ratios = bench.report.baseline_ratios(runs)
-    assert ratios[0] == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25, "normal_vs_flat": 1.0}
-    assert ratios[2] == pytest.approx({"relit_vs_photo_as_albedo": 0.4, "relit_vs_best_homogeneous": 0.5,
-                                       "normal_vs_flat": 1.25})
-    assert ratios[3] == {"relit_vs_photo_as_albedo": None, "relit_vs_best_homogeneous": None, "normal_vs_flat": None}
+    ratios = bench.baseline_ratios(runs)
+    relit = ("relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat")
+    assert {k: ratios[0][k] for k in relit} == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25,
+                                                "normal_vs_flat": 1.0}
+    assert {k: ratios[2][k] for k in relit} == pytest.approx({"relit_vs_photo_as_albedo": 0.4,
+                                                              "relit_vs_best_homogeneous": 0.5, "normal_vs_flat": 1.25})
+    assert set(ratios[3].values()) == {None}        # no baseline on that input
+    assert ratios[2]["lowpass_vs_best_homogeneous"] is None and ratios[2]["lpips_vs_best_trivial"] is None
     report = _report(runs)
     report["methods"] = {name: {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": name}
                          for name in ("photo-as-albedo", "best-homogeneous", "m")}
@@ -99,9 +102,9 @@ def test_baseline_ratios_and_their_columns(bench):
         assert f" {column} |" in header
     own = text.split("## m\n")[1].splitlines()
     row = next(line for line in own if line.startswith("| mosaic_gold_scales |"))
-    assert row.endswith("| 0.4 | 0.5 | 1.25 | yes / yes / no | 1 | 100 (+20) |")
+    assert row.endswith("| 0.4 | 0.5 | 1.25 | yes / yes / no | n/a | n/a | n/a / n/a | 1 | 100 (+20) |")
     row = next(line for line in own if line.startswith("| plaster_fine_bumps |"))
-    assert row.endswith("| n/a | n/a | n/a | n/a / n/a / n/a | 1 | 100 (+20) |")
+    assert row.endswith("| n/a | n/a | n/a | n/a / n/a / n/a | n/a | n/a | n/a / n/a | 1 | 100 (+20) |")
 
 
 def test_real_tables_say_which_flash(bench):
@@ -126,11 +129,15 @@ def test_tile_methods_get_low_pass_ratios_and_columns(bench):
     homogeneous["metrics"]["lowpass_relighting"] = {"lowpass_rel_rmse": 0.4, "lowpass_rel_rmse_scaled": 0.2}
     runs = [photo, homogeneous, _tile_run("t", 0.1), _tile_run("t", 0.1, name="plaster_fine_bumps"),
             {**_tile_run("t", 0.1, name="real/towel"), "source": "real"}]
-    ratios = bench.report.baseline_ratios(runs)
-    assert ratios[2] == pytest.approx({"lowpass_vs_photo_as_albedo": 1 / 3, "lowpass_vs_best_homogeneous": 0.5})
-    assert ratios[3] == {"lowpass_vs_photo_as_albedo": None, "lowpass_vs_best_homogeneous": None}
+    ratios = bench.baseline_ratios(runs)
+    assert set(ratios[2]) == {"lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous",
+                              "lowpass_vs_flash_crop_tile", "lpips_vs_best_homogeneous", "lpips_vs_flash_crop_tile",
+                              "lpips_vs_best_trivial"}
+    assert {k: ratios[2][k] for k in ("lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous")} == pytest.approx(
+        {"lowpass_vs_photo_as_albedo": 1 / 3, "lowpass_vs_best_homogeneous": 0.5})
+    assert set(ratios[3].values()) == {None}
     assert ratios[4] is None
-    assert ratios[0] == {"relit_vs_photo_as_albedo": 1.0, "relit_vs_best_homogeneous": 1.25, "normal_vs_flat": 1.0}
+    assert ratios[0]["relit_vs_photo_as_albedo"] == 1.0 and ratios[0]["relit_vs_best_homogeneous"] == 1.25
     report = _report(runs[:4])
     report["methods"] = {"photo-as-albedo": {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "photo"},
                          "best-homogeneous": {"kind": "pixel", "photos": {"flash": {"min": 1, "max": 1}, "guide": "unused"}, "description": "homog"},
@@ -138,11 +145,14 @@ def test_tile_methods_get_low_pass_ratios_and_columns(bench):
     text = bench.markdown(report)
     own = text.split("## t\n")[1].splitlines()
     header = next(line for line in own if line.startswith("| input |"))
-    assert header.endswith("| low-pass relit rel. RMSE | low-pass / photo-as-albedo | low-pass / homog. "
-                           "| beats photo / homog. | time s | peak RSS MiB (+call) |")
+    assert header.endswith("| low-pass relit rel. RMSE | LPIPS | low-pass / photo-as-albedo | low-pass / homog. "
+                           "| low-pass / crop tile | LPIPS / homog. | LPIPS / crop tile | LPIPS / best trivial "
+                           "| beats photo / homog. | targets <= 0.8 / <= 0.7 | time s | peak RSS MiB (+call) |")
     row = next(line for line in own if line.startswith("| mosaic_gold_scales |"))
-    assert row.endswith("| 0.2 / 0.1 | 0.333 | 0.5 | yes / yes | 1 | 100 (+20) |")
+    assert row.endswith("| 0.2 / 0.1 | n/a | 0.333 | 0.5 | n/a | n/a | n/a | n/a | yes / yes | yes / n/a | 1 "
+                        "| 100 (+20) |")
     row = next(line for line in own if line.startswith("| plaster_fine_bumps |"))
-    assert row.endswith("| 0.2 / 0.1 | n/a | n/a | n/a / n/a | 1 | 100 (+20) |")
+    assert row.endswith("| 0.2 / 0.1 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a / n/a | n/a / n/a | 1 "
+                        "| 100 (+20) |")
     pixel = text.split("## best-homogeneous\n")[1].split("## t\n")[0]
     assert "| low-pass relit rel. RMSE |" in pixel and "| 0.4 / 0.2 |" in pixel

@@ -40,11 +40,14 @@ def test_bench_smoke_writes_json_markdown_and_maps(bench, tmp_path):
         lowpass = run["metrics"]["lowpass_relighting"]
         assert lowpass["sigma_px"] == 32.0 and lowpass["tiled"] == (run is tile) and len(lowpass["per_light"]) == 4
         assert 0 <= lowpass["lowpass_rel_rmse_scaled"] <= lowpass["lowpass_rel_rmse"] + 1e-12   # s is least squares
-    assert set(tile["ratios"]) == {"lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous"}
+    lowpass_and_lpips = {"lowpass_vs_photo_as_albedo", "lowpass_vs_best_homogeneous", "lowpass_vs_flash_crop_tile",
+                         "lpips_vs_best_homogeneous", "lpips_vs_flash_crop_tile", "lpips_vs_best_trivial"}
+    assert set(tile["ratios"]) == lowpass_and_lpips
     assert tile["ratios"]["lowpass_vs_best_homogeneous"] == pytest.approx(
         tile["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"]
         / homogeneous["metrics"]["lowpass_relighting"]["lowpass_rel_rmse_scaled"])
-    assert set(pixel["ratios"]) == {"relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat"}
+    assert set(pixel["ratios"]) == {"relit_vs_photo_as_albedo", "relit_vs_best_homogeneous", "normal_vs_flat",
+                                    *lowpass_and_lpips}
     assert pixel["metrics"]["input_rerender"]["flash"] == "nominal"
     assert (tmp_path / "captures" / "plastic_red_384x512" / "capture.json").is_file()
     text = (tmp_path / "bench.md").read_text()
