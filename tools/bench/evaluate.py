@@ -12,8 +12,8 @@ flash against the flash photo, over the pixels no channel of which is clipped
 photo and rendered under the flash, against the photo. Both kinds, on
 synthetic inputs: ``lowpass_relighting``,
 :func:`server.metrics.lowpass_relighting_errors` under the same held-out
-shots (a tile shifted to its best phase, :func:`server.metrics.tile_phase`,
-and repeated over the truth's extent; both renderings low-passed with the
+shots (a tile shifted to its best phase and repeated over the truth's
+extent, :func:`server.metrics.tile_over`; both renderings low-passed with the
 default sigma, long side / 16, so pixel and tile methods get one comparable
 figure), and ``lpips``, :func:`tools.bench.perceptual.relit_lpips` of the
 renders under the same shots, the tile placed the same way and the renders
