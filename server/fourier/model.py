@@ -82,7 +82,7 @@ import typing
 import numpy as np
 from scipy import optimize
 
-from server.material.microfacet import ALPHA_MIN, MIN_ROUGHNESS, smith_lambda_isotropic
+from server.material.microfacet import ALPHA_MIN, COS_EPS, MIN_ROUGHNESS
 
 from .rig import Rig
 
@@ -220,8 +220,100 @@ def _dot(a, b):
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
-def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
-    """Per-texel Gaussians of the specular term (no frequency dimension).
+QUADRATURE_ORDER = 4
+"""Gauss-Hermite nodes per axis of each slope component's quadrature on the monitor (:func:`lobes`):
+3 x 3 nodes integrate the exact integrand's ratio to the affine Gaussian, a smooth function, to
+within 1% of DC for roughness up to 0.8 and tilts up to 30 degrees (the model tests)."""
+
+
+def _gauss_hermite(order):
+    """Nodes (xi1, xi2) and weights (summing to 1) of the 2-D Gauss-Hermite rule for N(0, I)."""
+    xi, w = np.polynomial.hermite_e.hermegauss(order)
+    g1, g2 = np.meshgrid(xi, xi, indexing="ij")
+    return g1.ravel(), g2.ravel(), np.outer(w, w).ravel() / (2 * np.pi)
+
+
+_NODES = _gauss_hermite(QUADRATURE_ORDER)
+
+
+def _proposal(prep, n, cos_o, sd, index):
+    """The affine approximation of each component times the window: centres (..., K, N, 2), covariances (3 x).
+
+    The mirror direction's ray-plane intersection x0 and the slope -> monitor
+    Jacobian J at the mirror point map component k to
+    :math:`N(x_0, \\sigma_k^2 J J^T)`; its product with the window is the
+    Gaussian of centre :math:`\\mu_W + \\Sigma_W (\\Sigma_k + \\Sigma_W)^{-1} (x_0 - \\mu_W)` and
+    covariance :math:`\\Sigma_W - \\Sigma_W (\\Sigma_k + \\Sigma_W)^{-1} \\Sigma_W` (stable as
+    :math:`\\Sigma_k \\to 0`). Where the mirror direction misses the monitor's side, the window itself.
+    """
+    rig = prep.rig
+    s = rig.scale
+    centre, u_ax, v_ax, nm = (np.asarray(rig.monitor_centre), np.asarray(rig.monitor_u),
+                              np.asarray(rig.monitor_v), rig.normal)
+    wo, p, plane = prep.wo[index], prep.points[index], prep.plane_dist[index]
+    refl = 2 * cos_o[..., None] * n - wo
+    nd = refl @ nm
+    ok = (cos_o > 1e-6) & (nd < -1e-6) & (refl[..., 2] > 1e-6)
+    nd = np.where(ok, nd, -1.0)
+    tau = plane / nd
+    hit = p + tau[..., None] * refl - centre
+    x0 = s * np.stack([hit @ u_ax, hit @ v_ax], axis=-1)
+    t = np.zeros_like(n)
+    t[..., 0] = 1.0
+    t = t - n[..., :1] * n
+    t /= np.sqrt(_dot(t, t))[..., None]
+    cols = []
+    for axis in (t, np.cross(n, t)):
+        dwi = 2 * (cos_o[..., None] * axis + _dot(wo, axis)[..., None] * n)
+        dx = tau[..., None] * (dwi - refl * ((dwi @ nm) / nd)[..., None])
+        cols.append(np.stack([dx @ u_ax, dx @ v_ax], axis=-1) * s)
+    j00, j10, j01, j11 = (c[..., None, :] for c in (cols[0][..., 0], cols[0][..., 1], cols[1][..., 0],
+                                                      cols[1][..., 1]))
+    var = sd * sd
+    w1, w2 = prep.env_var[index, 0], prep.env_var[index, 1]
+    mu_w = prep.env_mu[index]
+    dv1, dv2 = (x0[..., None, :, k] - mu_w[:, k] for k in (0, 1))
+    a_ = var * (j00 * j00 + j01 * j01) + w1
+    b_ = var * (j00 * j10 + j01 * j11)
+    d_ = var * (j10 * j10 + j11 * j11) + w2
+    det = a_ * d_ - b_ * b_
+    ok = ok[..., None, :]
+    mean = np.stack([np.where(ok, mu_w[:, 0] + w1 * (d_ * dv1 - b_ * dv2) / det, mu_w[:, 0]),
+                     np.where(ok, mu_w[:, 1] + w2 * (a_ * dv2 - b_ * dv1) / det, mu_w[:, 1])], axis=-1)
+    cov = (np.where(ok, w1 - w1 * w1 * d_ / det, w1), np.where(ok, w1 * w2 * b_ / det, 0.0),
+           np.where(ok, w2 - w2 * w2 * a_ / det, w2))
+    return mean, cov
+
+
+def _smith(cos, alpha):
+    """GGX Smith Lambda (the simulator's formula), its derivatives by the cosine and by alpha."""
+    c = np.maximum(cos, COS_EPS)
+    tan2 = (1 - c * c) / (c * c)
+    root = np.sqrt(1 + alpha * alpha * tan2)
+    return 0.5 * (root - 1), -alpha * alpha / (2 * root * c ** 3), alpha * tan2 / (2 * root)
+
+
+def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None), derivatives=False):
+    """Per-texel Gaussians of the specular term (no frequency dimension), optionally their derivatives.
+
+    Component k of the slope mixture contributes, per unit pattern area,
+
+    .. math:: f_k(x) = \\beta_k\\, \\frac{e^{-\\tan^2\\theta_h / 2\\sigma_k^2}}{2\\pi\\sigma_k^2}\\,
+              \\frac{G_2}{4 \\cos_o \\cos^4\\theta_h}\\, R\\, E\\, w(x)\\, \\frac{\\cos\\theta_m}{r^2 s^2}
+
+    (:math:`P_{22}(m) / \\cos^4\\theta_h = D`, and :math:`D G_2 / (4 \\cos_i \\cos_o)\\, \\cos_i`
+    is :math:`f_s \\cos_i` without F), exactly, at every monitor point x: the half vector, the
+    cosines, the distance r and the emission are those of x, and f is zero outside the monitor
+    or below either horizon. Schlick's Fresnel :math:`F_0 (1 - w_5) + w_5`,
+    :math:`w_5 = (1 - h\\cdot\\omega_o)^5`, splits it into :math:`f_k (1 - w_5)`, which F0
+    scales, and :math:`f_k w_5`, which it does not. The zeroth to third moments of each
+    :math:`f_k (1 - w_5)` and of :math:`\\sum_k f_k w_5` (the *Fresnel Gaussian*) are integrated
+    by :data:`QUADRATURE_ORDER` x :data:`QUADRATURE_ORDER` Gauss-Hermite nodes of the affine
+    approximation's Gaussian q of each component (:func:`_proposal`), as
+    :math:`\\int f g = E_q[f g / q]`: the ratio f / q is 1 where the affine map holds and smooth
+    where it does not, and nodes off the monitor count zero (the truncation). Each part is then
+    the distribution of those cumulants (amplitude, centre, covariance, third moments), whose
+    transform :func:`_waves` writes in closed form.
 
     Parameters
     ----------
@@ -230,71 +322,153 @@ def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
     roughness, log_kurtosis : (..., N) ndarrays
     index : slice or index array
         Texels of ``prep`` the arrays refer to.
+    derivatives : bool
+        Also return the derivatives with respect to (slope_x, slope_y, roughness, log_kurtosis).
 
     Returns
     -------
-    amp : (..., K, N) ndarray
-        Weight of each of the K = len(SLOPE_MIXTURE) components (zero where the
-        mirror direction misses the monitor's side).
-    mean : (..., K, N, 2) ndarray
-        Centres of the lobe-times-window Gaussians (pattern coordinates).
-    cov : (..., K, N, 3) ndarray
-        Their covariances (c11, c12, c22).
-    w5 : (..., N) ndarray
-        Fresnel weight (1 - n.wo)^5.
+    (amp, mean, cov, skew) : tuple of ndarrays
+        amp (..., K + 1, N): DC of each part (K = len(SLOPE_MIXTURE) components, then the Fresnel
+        Gaussian); mean (..., K + 1, N, 2): centres (pattern coordinates); cov (..., K + 1, N, 3):
+        covariances (c11, c12, c22); skew (..., K + 1, N, 4): third central moments (k111, k112,
+        k122, k222).
+    (d_log_amp, d_mean, d_cov, d_skew) : tuple of ndarrays, with ``derivatives``
+        Derivatives of log amp (0 where amp is 0), mean, cov and skew, each with a leading axis
+        of 4 (:func:`_moments`). The nodes are held where they are: these are the derivatives of
+        the moments' integrals (:math:`\\partial_\\theta \\int f g = \\int f g\\, \\partial_\\theta \\log f`),
+        exact up to the quadrature's error.
     """
     rig = prep.rig
     s = rig.scale
-    centre, u_ax, v_ax, nm = (np.asarray(rig.monitor_centre), np.asarray(rig.monitor_u),
-                              np.asarray(rig.monitor_v), rig.normal)
+    centre, u_ax, v_ax = (np.asarray(rig.monitor_centre), np.asarray(rig.monitor_u), np.asarray(rig.monitor_v))
     wo, p, plane = prep.wo[index], prep.points[index], prep.plane_dist[index]
     n = normals(slopes)
     cos_o = _dot(n, wo)
-    refl = 2 * cos_o[..., None] * n - wo
-    nd = refl @ nm
-    ok = (cos_o > 1e-6) & (nd < -1e-6) & (refl[..., 2] > 1e-6)
-    nd = np.where(ok, nd, -1.0)
-    tau = plane / nd
-    hit = p + tau[..., None] * refl - centre
-    x0 = s * np.stack([hit @ u_ax, hit @ v_ax], axis=-1)
-    # tangent frame of n and the slope -> monitor Jacobian J (2 x 2)
-    t = np.zeros_like(n)
-    t[..., 0] = 1.0
-    t = t - n[..., :1] * n
-    t /= np.sqrt(_dot(t, t))[..., None]
-    b = np.cross(n, t)
-    cols = []
-    for axis in (t, b):
-        dwi = 2 * (cos_o[..., None] * axis + _dot(wo, axis)[..., None] * n)
-        dx = tau[..., None] * (dwi - refl * ((dwi @ nm) / nd)[..., None])
-        cols.append(np.stack([dx @ u_ax, dx @ v_ax], axis=-1) * s)
-    j00, j10 = cols[0][..., 0], cols[0][..., 1]
-    j01, j11 = cols[1][..., 0], cols[1][..., 1]
-    aa, bb, dd = j00 * j00 + j01 * j01, j00 * j10 + j01 * j11, j10 * j10 + j11 * j11
-    alpha = np.maximum(np.asarray(roughness, np.float64) ** 2, ALPHA_MIN)
-    kappa = np.exp(np.asarray(log_kurtosis, np.float64))
+    r = np.asarray(roughness, np.float64)
+    alpha = np.maximum(r * r, ALPHA_MIN)
+    widths = np.array([w for _, w in SLOPE_MIXTURE])[:, None]
+    scale_k = np.exp(np.asarray(log_kurtosis, np.float64)[..., None, :] * KURTOSIS_EXPONENTS[:, None])
+    sd = widths * alpha[..., None, :] * scale_k                                   # (..., K, N)
+    mean_q, (c11, c12, c22) = _proposal(prep, n, cos_o, sd, index)
+    l11 = np.sqrt(np.maximum(c11, 1e-18))
+    l21 = c12 / l11
+    l22 = np.sqrt(np.maximum(c22 - l21 * l21, 1e-18))
+    xi1, xi2, wq = _NODES
+    x1 = mean_q[..., 0, None] + l11[..., None] * xi1                              # (..., K, N, Q)
+    x2 = mean_q[..., 1, None] + l21[..., None] * xi1 + l22[..., None] * xi2
+    c0 = centre - p
+    node = (lambda a: a[..., None, :, None])                                      # per-texel (..., N) -> nodes
+
+    def along(a):
+        """d . a at the nodes, d = X - p = (c - p) + (x1 U + x2 V) / s, for a (..., N, 3) or (N, 3)."""
+        return node(_dot(c0, a)) + (x1 * node(a @ u_ax) + x2 * node(a @ v_ax)) / s
+
+    r2 = node(_dot(c0, c0)) + (2 * (x1 * node(c0 @ u_ax) + x2 * node(c0 @ v_ax)) + (x1 * x1 + x2 * x2) / s) / s
+    inv_r = 1 / np.sqrt(r2)
+    cos_m = -node(plane) * inv_r
+    cos_i = along(n) * inv_r
+    wiwo = along(wo) * inv_r
+    hlen = np.sqrt(np.maximum(2 + 2 * wiwo, 1e-300))
+    cos_h = np.maximum((cos_i + node(cos_o)) / hlen, COS_EPS)
+    half = rig.half_extent
+    lit = ((np.abs(x1) <= half[0]) & (np.abs(x2) <= half[1]) & (cos_i > COS_EPS) & (node(cos_o) > COS_EPS)
+           & (along(np.broadcast_to([0.0, 0.0, 1.0], c0.shape)) * inv_r > COS_EPS) & (node(wo[:, 2]) > COS_EPS))
+    a_node = node(alpha)
+    lam_i, dlam_i, alam_i = _smith(cos_i, a_node)
+    lam_o, dlam_o, alam_o = _smith(node(cos_o), a_node)
+    g2 = 1 + lam_i + lam_o
+    tan2 = 1 / (cos_h * cos_h) - 1
+    sdn = sd[..., None]
     w1, w2 = prep.env_var[index, 0], prep.env_var[index, 1]
     mu_w = prep.env_mu[index]
-    dvec = x0 - mu_w
-    co = np.clip(cos_o, 1e-6, 1.0)
-    emission = rig.emission(np.clip(-(refl @ nm), 0.0, 1.0))
-    amps, means, covs = [], [], []
-    for (beta, width), k_exp in zip(SLOPE_MIXTURE, KURTOSIS_EXPONENTS):
-        sd = width * alpha * kappa ** k_exp
-        var = sd * sd
-        a_, b_, d_ = var * aa + w1, var * bb, var * dd + w2
-        det = a_ * d_ - b_ * b_
-        quad = (d_ * dvec[..., 0] ** 2 - 2 * b_ * dvec[..., 0] * dvec[..., 1] + a_ * dvec[..., 1] ** 2) / det
-        amp = beta * prep.env_z[index] * np.sqrt(w1 * w2 / det) * np.exp(-0.5 * quad)
-        amps.append(np.where(ok, amp * emission * _lobe_factor(n, t, b, wo, co, sd, alpha), 0.0))
-        covs.append(np.stack([w1 - w1 * w1 * d_ / det, w1 * w2 * b_ / det, w2 - w2 * w2 * a_ / det], axis=-1))
-        means.append(np.stack([mu_w[..., 0] + w1 * (d_ * dvec[..., 0] - b_ * dvec[..., 1]) / det,
-                               mu_w[..., 1] + w2 * (a_ * dvec[..., 1] - b_ * dvec[..., 0]) / det], axis=-1))
-    return np.stack(amps, -2), np.stack(means, -3), np.stack(covs, -3), (1 - co) ** 5
+    beta = np.array([b for b, _ in SLOPE_MIXTURE])[:, None, None]
+    log_f = (np.log(beta * node(prep.env_z[index]) / (8 * np.pi * s * s)) - tan2 / (2 * sdn * sdn)
+             - np.log(sdn * sdn * g2 * node(np.maximum(cos_o, COS_EPS)) * cos_h ** 4 * r2)
+             + np.log(rig.emission(cos_m) * np.maximum(cos_m, 1e-300))
+             - 0.5 * ((x1 - node(mu_w[:, 0])) ** 2 / node(w1) + (x2 - node(mu_w[:, 1])) ** 2 / node(w2)))
+    log_q = -0.5 * (xi1 * xi1 + xi2 * xi2) - np.log(2 * np.pi * l11 * l22)[..., None]
+    weight = np.where(lit, wq * np.exp(np.minimum(log_f - log_q, 700.0)), 0.0)   # (..., K, N, Q)
+    w5 = (1 - np.clip((1 + wiwo) / hlen, 0.0, 1.0)) ** 5                       # Schlick's weight at each node
+    grads = None
+    if derivatives:
+        # d log f: through n (cos_h, cos_i, cos_o), through sigma_k and through alpha in Lambda
+        m_len = np.sqrt(1 + np.sum(np.asarray(slopes, np.float64) ** 2, axis=-1))
+        d_h = 1 / (sdn * sdn * cos_h ** 3) - 4 / cos_h
+        d_i = -dlam_i / g2
+        d_o = -dlam_o / g2 - 1 / node(np.maximum(cos_o, COS_EPS))
+        d_sd = tan2 / sdn ** 3 - 2 / sdn
+        grads = []
+        for j in (0, 1):
+            dn = -n * n[..., j:j + 1]
+            dn[..., j] += 1.0
+            dn /= m_len[..., None]
+            dci = along(dn) * inv_r
+            dco = node(_dot(wo, dn))
+            grads.append(d_h * (dci + dco) / hlen + d_i * dci + d_o * dco)
+        d_alpha = np.where(r * r > ALPHA_MIN, 2 * r, 0.0)
+        grads.append((d_sd * sdn / a_node - (alam_i + alam_o) / g2) * node(d_alpha))
+        grads.append(np.broadcast_to(d_sd * sdn * KURTOSIS_EXPONENTS[:, None, None], d_h.shape))
+        grads = np.stack(grads)                                                   # (4, ..., K, N, Q)
+    part_a, part_b = weight * (1 - w5), weight * w5
+    lobe, d_lobe = _moments(part_a, x1, x2, None if grads is None else grads * part_a, mean_q, (c11, c12, c22))
+    merge = (lambda v: np.moveaxis(v, -3, -2).reshape(v.shape[:-3] + (v.shape[-2], -1)))   # (..., N, K Q)
+    fresnel, d_fresnel = _moments(merge(part_b), merge(x1), merge(x2), None if grads is None else merge(grads * part_b),
+                                  mean_q[..., 0, :, :], (c11[..., 0, :], c12[..., 0, :], c22[..., 0, :]))
+    out = tuple(np.concatenate([v, np.expand_dims(w, k)], axis=k) for v, w, k in zip(lobe, fresnel, (-2, -3, -3, -3)))
+    if not derivatives:
+        return out
+    return out, tuple(np.concatenate([v, np.expand_dims(w, k)], axis=k)
+                      for v, w, k in zip(d_lobe, d_fresnel, (-2, -3, -3, -3)))
 
 
-def _waves(amp, mean, cov, freq):
-    """amp exp(-i mean.w - w^T C w / 2): (..., K, N, J) complex64.
+def _moments(weight, x1, x2, d_weight, mean_q, cov_q):
+    """Amplitude, centre, covariance and third central moments of node weights (..., Q) at nodes (x1, x2).
+
+    With ``d_weight`` (4, ..., Q), the weights times the parameter derivatives of
+    :math:`\\log f`, also their derivatives: for :math:`a = \\sum c`, :math:`\\mu = \\sum c x / a`,
+    :math:`C = \\sum c\\, e e^T / a` and :math:`k = \\sum c\\, e e e / a` (:math:`e = x - \\mu`),
+    :math:`\\partial \\log a = E[g]`, :math:`\\partial \\mu = E[g e]`,
+    :math:`\\partial C = E[g (e e^T - C)]` and
+    :math:`\\partial k_{abc} = E[g (e_a e_b e_c - k_{abc})] - (\\partial\\mu_a C_{bc} + \\partial\\mu_b C_{ac}
+    + \\partial\\mu_c C_{ab})`, with E the c-weighted mean. Where the weights vanish, the amplitude
+    is 0 and the centre and covariance those of the proposal (``mean_q``, ``cov_q``).
+    """
+    amp = weight.sum(-1)
+    live = amp > 0
+    inv = np.where(live, 1 / np.where(live, amp, 1.0), 0.0)
+    m1 = np.where(live, (weight * x1).sum(-1) * inv, mean_q[..., 0])
+    m2 = np.where(live, (weight * x2).sum(-1) * inv, mean_q[..., 1])
+    e1, e2 = x1 - m1[..., None], x2 - m2[..., None]
+    squares = (e1 * e1, e1 * e2, e2 * e2)
+    cubes = (e1 * e1 * e1, e1 * e1 * e2, e1 * e2 * e2, e2 * e2 * e2)
+    cov = np.stack([np.where(live, (weight * o).sum(-1) * inv, c) for o, c in zip(squares, cov_q)], axis=-1)
+    skew = np.stack([(weight * o).sum(-1) * inv for o in cubes], axis=-1)
+    out = (amp, np.stack([m1, m2], axis=-1), cov, skew)
+    if d_weight is None:
+        return out, None
+    d_amp = d_weight.sum(-1)
+    d_mean = np.stack([(d_weight * e1).sum(-1) * inv, (d_weight * e2).sum(-1) * inv], axis=-1)
+    d_cov = np.stack([((d_weight * o).sum(-1) - d_amp * c) * inv for o, c in zip(squares, np.moveaxis(cov, -1, 0))],
+                     axis=-1)
+    dm1, dm2 = d_mean[..., 0], d_mean[..., 1]
+    v11, v12, v22 = (cov[..., k] for k in range(3))
+    shift = (3 * dm1 * v11, 2 * dm1 * v12 + dm2 * v11, dm1 * v22 + 2 * dm2 * v12, 3 * dm2 * v22)
+    d_skew = np.stack([((d_weight * o).sum(-1) - d_amp * k) * inv - sh
+                       for o, k, sh in zip(cubes, np.moveaxis(skew, -1, 0), shift)], axis=-1)
+    return out, (d_amp * inv, d_mean, d_cov, d_skew)
+
+
+def _cubic(skew, f1, f2):
+    """The cubic form :math:`\\sum_{abc} k_{abc}\\, \\omega_a \\omega_b \\omega_c` of third moments (k111, k112, k122, k222)."""
+    return (skew[..., 0:1] * (f1 * f1 * f1) + 3 * skew[..., 1:2] * (f1 * f1 * f2)
+            + 3 * skew[..., 2:3] * (f1 * f2 * f2) + skew[..., 3:4] * (f2 * f2 * f2))
+
+
+def _waves(amp, mean, cov, skew, freq):
+    """amp exp(-i mean.w - w^T C w / 2 + i k(w) / 6): (..., K, N, J) complex64.
+
+    The first three cumulants of each component: :math:`k(\\omega)` is the cubic form of
+    its third central moments (:func:`_cubic`), a phase only.
 
     Single precision is ample: the model's own error is ~1e-3, float32's 1e-7, and it halves the
     memory traffic of the solver's inner loop.
@@ -303,17 +477,20 @@ def _waves(amp, mean, cov, freq):
     single = (lambda a: a.astype(np.float32))
     decay = single(np.log(np.maximum(amp, 1e-300)))[..., None] - 0.5 * (
         single(cov[..., 0:1]) * (f1 * f1) + single(cov[..., 1:2]) * (2 * f1 * f2) + single(cov[..., 2:3]) * (f2 * f2))
-    angle = single(mean[..., 0:1]) * f1 + single(mean[..., 1:2]) * f2
+    angle = single(mean[..., 0:1]) * f1 + single(mean[..., 1:2]) * f2 - _cubic(single(skew), f1, f2) / 6
     return _cis(decay, angle)
 
 
 def specular(prep, slopes, roughness, log_kurtosis, *, index=slice(None)):
-    """The specular transform S (..., N, J) and the Fresnel weight w5 (..., N).
+    """The specular transforms (S_a, S_b), each (..., N, J): the specular term is F0 S_a + S_b.
 
+    Schlick's Fresnel :math:`F_0 (1 - w_5) + w_5` splits the lobe into the part
+    that F0 scales (the slope components, weighted by :math:`1 - w_5`) and the
+    part it does not (the Fresnel Gaussian, weighted by :math:`w_5`, :func:`lobes`).
     Parameters are those of :func:`lobes`.
     """
-    amp, mean, cov, w5 = lobes(prep, slopes, roughness, log_kurtosis, index=index)
-    return _waves(amp, mean, cov, prep.frequencies).sum(axis=-3), w5
+    waves = _waves(*lobes(prep, slopes, roughness, log_kurtosis, index=index), prep.frequencies)
+    return waves[..., :-1, :, :].sum(axis=-3), waves[..., -1, :, :]
 
 
 def _cis(log_mag, angle):
@@ -331,41 +508,16 @@ def _cis(log_mag, angle):
     return out
 
 
-def _lobe_factor(n, t, b, wo, cos_o, sd, alpha):
-    """Mean of :math:`G_2\\, (h\\cdot\\omega_o) / (\\cos_o \\cos\\theta_h)` over a slope Gaussian.
-
-    Four points at :math:`\\pm\\sigma` along t and b (:math:`\\pm\\sqrt2\\,\\sigma`
-    would match the second moments, but over-weights the horizon cut of the
-    widest components: measured against the simulator, the DC error of a flat
-    GGX texel is then within 4% for every roughness, 1% below 0.4); a point whose
-    reflected direction falls below the horizon or the tangent plane counts zero.
-    """
-    total = 0.0
-    lam_o = smith_lambda_isotropic(cos_o, alpha)
-    for axis in (t, -t, b, -b):
-        h = n + sd[..., None] * axis
-        h = h / np.sqrt(_dot(h, h))[..., None]
-        hw = _dot(h, wo)
-        wi = 2 * hw[..., None] * h - wo
-        cos_i = _dot(wi, n)
-        cos_h = _dot(h, n)
-        g2 = 1.0 / (1 + smith_lambda_isotropic(cos_i, alpha) + lam_o)
-        up = (cos_i > 1e-6) & (wi[..., 2] > 1e-6) & (hw > 0)
-        total = total + np.where(up, g2 * hw / (cos_o * cos_h), 0.0)
-    return 0.25 * total
-
-
 def predict(prep, u, *, index=slice(None)):
     """Predicted measurements (N, J, 3) complex for parameters ``u`` (N, P)."""
     u = np.asarray(u, np.float64)
     n = normals(u[:, SLOPES])
     diffuse = np.einsum("njc,nc->nj", prep.kd[index], n)
-    spec, w5 = specular(prep, u[:, SLOPES], u[:, ROUGHNESS], u[:, KURTOSIS], index=index)
-    f = u[:, SPECULAR] * (1 - w5)[:, None] + w5[:, None]
-    return diffuse[..., None] * u[:, None, DIFFUSE] + spec[..., None] * f[:, None, :]
+    spec_a, spec_b = specular(prep, u[:, SLOPES], u[:, ROUGHNESS], u[:, KURTOSIS], index=index)
+    return diffuse[..., None] * u[:, None, DIFFUSE] + spec_a[..., None] * u[:, None, SPECULAR] + spec_b[..., None]
 
 
-def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
+def predict_jacobian(prep, u, *, index=slice(None), free=None):
     """Predictions (N, J, 3) and their Jacobian (N, J, 3, P) with respect to ``u`` (N, P).
 
     Albedo columns are exact (the model is linear in them); the diffuse
@@ -377,10 +529,9 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
               \\left(\\partial \\log a_k / \\partial p - i \\omega^T \\partial \\mu_k / \\partial p
               - \\tfrac12 \\omega^T (\\partial C_k / \\partial p)\\, \\omega\\right)
 
-    is exact given the per-texel derivatives of (a, mu, C), which are
-    one-sided differences (float64, ``step``) of :func:`lobes`, cheap because
-    they carry no frequency axis: the complex exponentials are evaluated once.
-    ``free`` (P,) bool zeroes the columns of frozen parameters.
+    with the per-texel derivatives of (a, mu, C) and of the Fresnel weight
+    from :func:`lobes` (analytic, no frequency axis): the complex exponentials are
+    evaluated once. ``free`` (P,) bool zeroes the columns of frozen parameters.
     """
     u = np.asarray(u, np.float64)
     count = len(u)
@@ -391,33 +542,12 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
     q = u[:, SLOPES]
     n = normals(q)
     diffuse = np.einsum("njc,nc->nj", kd, n)
-    # perturbations: base, then one step for slope_x, slope_y, roughness (backward: it may sit at its
-    # upper bound) and log_kurtosis
-    active = [(k, axis) for k, axis in [(7, 0), (8, 1), (ROUGHNESS, None), (KURTOSIS, None)] if free[k]]
-    signs = []
-    stack_q, stack_r, stack_k = [q], [u[:, ROUGHNESS]], [u[:, KURTOSIS]]
-    for k, axis in active:
-        qq, rr, kk = q.copy(), u[:, ROUGHNESS].copy(), u[:, KURTOSIS].copy()
-        sign = -1.0 if k == ROUGHNESS else 1.0
-        if axis is not None:
-            qq[:, axis] += step
-        elif k == ROUGHNESS:
-            rr -= step
-        else:
-            kk += step
-        signs.append(sign)
-        stack_q.append(qq)
-        stack_r.append(rr)
-        stack_k.append(kk)
-    amp, mean, cov, w5 = lobes(prep, np.stack(stack_q), np.stack(stack_r), np.stack(stack_k), index=index)
-    waves = _waves(amp[0], mean[0], cov[0], freq)                     # (K, N, J)
-    spec = waves.sum(axis=0)
+    params, grads = lobes(prep, q, u[:, ROUGHNESS], u[:, KURTOSIS], index=index, derivatives=True)
+    waves = _waves(*params, freq)                                     # (K + 1, N, J)
+    part_a, part_b = waves[:-1].sum(axis=0), waves[-1]                # F0 times part_a, plus part_b
     f0 = u[:, SPECULAR]
     single = (lambda a: np.asarray(a, np.float32))                  # per-texel factors of complex64 columns
-    part_a = spec * (1 - w5[0])[:, None]                              # multiplies F0
-    part_b = spec * w5[0][:, None]
     pred = diffuse[..., None] * u[:, None, DIFFUSE] + part_a[..., None] * f0[:, None, :] + part_b[..., None]
-    w5_0 = single(w5[0])[:, None]
     jac = np.zeros((count, len(PARAMS), len(freq), 3), np.complex64)    # parameter axis second
     for c in range(3):
         if free[c]:
@@ -426,25 +556,20 @@ def predict_jacobian(prep, u, *, index=slice(None), step=1e-6, free=None):
             jac[:, 3 + c, :, c] = part_a
     f0, albedo = single(f0), single(u[:, DIFFUSE])
     m_norm = np.sqrt(1 + np.sum(q * q, axis=1))
-    live = amp[0] > 0
-    for slot, (k, axis) in enumerate(active):
-        scale = signs[slot] / step
-        dlog = single(np.where(live, (amp[slot + 1] - amp[0]) / np.where(live, amp[0], 1.0), 0.0) * scale)
-        dm = single((mean[slot + 1] - mean[0]) * scale)                                             # (K, N, 2)
-        dc = single((cov[slot + 1] - cov[0]) * scale)
+    for slot, k in enumerate((7, 8, ROUGHNESS, KURTOSIS)):
+        if not free[k]:
+            continue
+        dlog, dm, dc, dk = (single(g[slot]) for g in grads)
         dphase = np.empty(waves.shape, np.complex64)
         dphase.real = dlog[..., None] - 0.5 * (dc[..., 0:1] * (f1 * f1) + dc[..., 1:2] * (2 * f1 * f2)
                                                + dc[..., 2:3] * (f2 * f2))
-        dphase.imag = -(dm[..., 0:1] * f1 + dm[..., 1:2] * f2)
-        d_spec = np.einsum("knj,knj->nj", waves, dphase)
-        d_w5 = single((w5[slot + 1] - w5[0]) * scale)[:, None]
-        d_a = (1 - w5_0) * d_spec - d_w5 * spec
-        d_b = w5_0 * d_spec + d_w5 * spec
-        col = d_a[..., None] * f0[:, None, :] + d_b[..., None]
-        if axis is not None:
+        dphase.imag = _cubic(dk, f1, f2) / 6 - (dm[..., 0:1] * f1 + dm[..., 1:2] * f2)
+        d_waves = waves * dphase
+        col = d_waves[:-1].sum(axis=0)[..., None] * f0[:, None, :] + d_waves[-1][..., None]
+        if slot < 2:
             # analytic diffuse normal derivative: dn/dq_j = (e_j - n n_j) / |m|
-            dn = -n * n[:, axis:axis + 1]
-            dn[:, axis] += 1.0
+            dn = -n * n[:, slot:slot + 1]
+            dn[:, slot] += 1.0
             dn /= m_norm[:, None]
             col += np.einsum("njc,nc->nj", kd, single(dn))[..., None] * albedo[:, None, :]
         jac[:, k] = col

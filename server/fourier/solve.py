@@ -377,9 +377,9 @@ def _candidate_cost(prep, cand, z, w, anchor, index=slice(None)):
     """Cost of parameter candidates (N, P) of texels ``index``, albedos re-fitted in place, anchored (N, P)."""
     n = model.normals(cand[:, SLOPES])
     diffuse = np.einsum("njc,nc->nj", prep.kd[index], n)
-    spec, w5 = model.specular(prep, cand[:, SLOPES], cand[:, ROUGHNESS], cand[:, KURTOSIS], index=index)
+    spec_a, spec_b = model.specular(prep, cand[:, SLOPES], cand[:, ROUGHNESS], cand[:, KURTOSIS], index=index)
     held = (cand[:, DIFFUSE], cand[:, SPECULAR], anchor[:, DIFFUSE], anchor[:, SPECULAR])
-    rho_d, rho_s, cost = _albedo_fit(diffuse, spec * (1 - w5)[:, None], spec * w5[:, None], z, w, anchor=held)
+    rho_d, rho_s, cost = _albedo_fit(diffuse, spec_a, spec_b, z, w, anchor=held)
     cand[:, DIFFUSE] = rho_d
     cand[:, SPECULAR] = rho_s
     return cost
@@ -400,13 +400,11 @@ def _initialise(prep_all, meas, weight_all):
             q = np.broadcast_to([q1, q2], (count, 2))
             n = model.normals(q)
             diffuse = np.einsum("njc,nc->nj", prep.kd, n)
-            spec, w5 = model.specular(prep, np.broadcast_to(q, (len(_INIT_ROUGHNESS), count, 2)),
+            spec_a, spec_b = model.specular(prep, np.broadcast_to(q, (len(_INIT_ROUGHNESS), count, 2)),
                                       np.repeat(np.array(_INIT_ROUGHNESS)[:, None], count, 1),
                                       np.zeros((len(_INIT_ROUGHNESS), count)))
             for k, r in enumerate(_INIT_ROUGHNESS):
-                a = spec[k] * (1 - w5[k])[:, None]
-                b = spec[k] * w5[k][:, None]
-                rho_d, rho_s, cost = _albedo_fit(diffuse, a, b, z, w)
+                rho_d, rho_s, cost = _albedo_fit(diffuse, spec_a[k], spec_b[k], z, w)
                 better = cost < best
                 best = np.where(better, cost, best)
                 u[better, DIFFUSE] = rho_d[better]

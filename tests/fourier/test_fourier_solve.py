@@ -54,6 +54,31 @@ def test_recovers_glossy_texels(rig, glossy_grid):
     assert set(res.extra_images) == {"confidence"}
 
 
+def test_rough_dielectric_single_texels(rig):
+    """Rough (0.6) dielectric texels, tilted 0.12 four ways and 0.08 x 0.08, no priors, noise-free, one level.
+
+    With the affine slope-to-screen map the tilts came out 10-33% short and F0 0.018-0.054
+    for 0.04 (docs/fourier.md); with the exact map 1-5.3% short and F0 0.032-0.037 (the goal,
+    5% and 0.005, is missed by the model's remaining ~0.5% shape error at frequencies 2-4).
+    The model-error floor is the model's accuracy (0.2%): at the default 2% the data's
+    weight cannot tell F0 from the diffuse for so wide a lobe.
+    """
+    slopes = np.array([[(0.12, 0), (-0.12, 0), (0, 0.12)], [(0, -0.12), (0.08, 0.08), (0, 0)]])
+    truth = SVBRDF.constant((2, 3), diffuse=0.25, specular=0.04, roughness=0.6)
+    n = np.concatenate([slopes, np.ones((2, 3, 1))], -1)
+    truth.normal[:] = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    meas = simulate_measurements(truth, rig, sample_points(truth.shape, 0.05))
+    res = solve(meas, rig, priors=Priors(roughness=None, slope=None, log_kurtosis=None, smoothness=0.0),
+                coarse_size=8, model_error=0.002)
+    est = res.svbrdf.normal[..., :2] / res.svbrdf.normal[..., 2:]
+    tilt = np.linalg.norm(slopes, axis=-1)
+    gain = np.sum(est * slopes, axis=-1) / np.maximum(tilt, 1e-9) ** 2
+    assert np.all(np.abs(gain - 1)[tilt > 0] < 0.06)
+    assert np.all(np.linalg.norm(est - slopes, axis=-1) < 0.012)
+    assert np.all(np.abs(res.svbrdf.specular - 0.04) < 0.01)
+    assert np.all(np.abs(res.svbrdf.roughness - 0.6) < 0.04)
+
+
 def test_albedos_are_unbiased_where_the_data_barely_separates_them(rig):
     """Noise-free foil (0.02 diffuse under an F0 0.9 lobe) and bumpy paper (0.8 under a dull lobe, 0.12 slopes).
 
