@@ -1,4 +1,4 @@
-"""The monitor rig (Publication I): patterns, simulator, Gaussian forward model and solver.
+"""The monitor rig (Publication I): patterns, simulator, forward model, solver and session files.
 
 A flat-panel monitor shows windowed Fourier patterns; a camera records their
 reflections off the sample; per texel, the recombined complex photos are
@@ -39,11 +39,18 @@ Public API
 - :mod:`~server.fourier.patterns`: :data:`FREQUENCIES`, :func:`pattern_parts`,
   :func:`recombine`, :func:`on_counts`, :func:`binary_frames`, :func:`window_sigma`
 - :mod:`~server.fourier.rig`: :class:`Rig`, :class:`Emission`, :func:`default_rig`, :func:`sample_points`
-- :mod:`~server.fourier.data`: :class:`Measurements`, :class:`RigDataError`
+- :mod:`~server.fourier.data`: :class:`Measurements`, :class:`RigDataError`, :func:`check_frequencies`,
+  :func:`check_saturation`
 - :mod:`~server.fourier.simulate`: :func:`simulate`, :func:`capture`, :func:`simulate_measurements`, and the
   steps of a simulated capture (``part_photos``, ``expose``, ``display_error``, ``off_axis_view``, ``photograph``)
-- :mod:`~server.fourier.model`: the Gaussian forward model (:func:`~server.fourier.model.predict`)
-- :mod:`~server.fourier.solve`: :func:`solve` -> :class:`server.methods.FitResult`, :class:`Priors`
+- :mod:`~server.fourier.model`: the forward model: :func:`~server.fourier.model.prepare` (the
+  parameter-free part per rig and texel), :func:`~server.fourier.model.predict` and
+  :func:`~server.fourier.model.predict_jacobian` (measurements and their Jacobian),
+  :func:`~server.fourier.model.lobes` (the specular lobes through the exact slope-to-screen map, with
+  analytic derivatives), :func:`~server.fourier.model.specular`, :data:`~server.fourier.model.PARAMS`,
+  :data:`~server.fourier.model.BOUNDS`
+- :mod:`~server.fourier.solve`: :func:`solve` -> :class:`server.methods.FitResult` (coarse to fine,
+  restarts of stuck texels), :data:`STATUS_MESSAGES`, :class:`Priors`
 - :mod:`~server.fourier.options`: what the method accepts (its options, JSON Schema)
 - :mod:`~server.fourier.method`: the rig as a method of :mod:`server.methods`: :func:`load_session`
   -> :class:`Session`, :func:`fit` -> :class:`server.methods.FitResult`

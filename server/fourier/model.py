@@ -41,32 +41,29 @@ Microfacet theory turns the lobe into a density of half-vector slopes m
    thesis used two, a narrow and a wide one, for its Blinn-Phong-like lobe;
    against GGX's heavier tails two leave 3% errors. The *kurtosis* kappa
    widens the wider components (:data:`KURTOSIS_EXPONENTS`); kappa = 1 is GGX.
-2. Slopes map to the monitor by the first-order (affine) approximation of
-   the reflection and the ray-plane intersection at the mirror point,
-   :math:`x \\approx x_0 + J m`, so component k, :math:`N(0, \\sigma_k^2 I)` in
-   slopes, becomes the normalised :math:`N(x_0, \\Sigma_k = \\sigma_k^2 J J^T)`
-   (the geometric terms drop out, the thesis 5.2.1).
-3. The remaining factor :math:`G_2 (h\\cdot\\omega_o) / (\\cos_o \\cos\\theta_h)`
-   is averaged over four points of each component (:func:`_lobe_factor`,
-   which also cuts what falls below the horizon); the emission falloff E is
-   taken at the mirror direction; Fresnel at the mirror point,
-   :math:`F = F_0 (1 - w_5) + w_5` with :math:`w_5 = (1 - n\\cdot\\omega_o)^5`.
-   (A radial Gaussian for E inside the envelope, tried first, was 5% off for
-   tilted normals; E averaged over the lobe's points, 25% off for the widest lobes.)
-4. The envelope is the window, a diagonal Gaussian with peak R,
-   :math:`\\Sigma_W = \\mathrm{diag}(\\sigma_w^2)`, :math:`\\mu_W = 0`, and the
-   product of lobe and envelope is Gaussian (eqs. 3.50-3.53) with transform (eq. 3.49)
+2. Each component is integrated over the monitor through the *exact*
+   slope-to-screen map (:func:`lobes`): at a monitor point x the half vector,
+   the cosines, the distance, the emission E and the window are those of x, so
+   the component's integrand :math:`f_k(x)` holds for any width, and it is zero
+   off the monitor (the truncation) or below either horizon.
+3. The first-order (affine) map at the mirror point, :math:`x \\approx x_0 + J m`,
+   is kept only as the quadrature's proposal (:func:`_proposal`): component k
+   becomes :math:`N(x_0, \\sigma_k^2 J J^T)` and its product with the window (a
+   diagonal Gaussian, eqs. 3.50-3.53) a Gaussian q on whose Gauss-Hermite nodes
+   the moments of :math:`f_k` are integrated as :math:`E_q[f_k g / q]`.
+4. Schlick's Fresnel :math:`F_0 (1 - w_5) + w_5`, :math:`w_5 = (1 - h\\cdot\\omega_o)^5`
+   at each node, splits the lobe into the part F0 scales (per component) and
+   the part it does not (one *Fresnel Gaussian* for all components).
+5. Each part is the distribution of its integrated cumulants: amplitude a,
+   centre :math:`\\mu`, covariance C and third central moments k, with the analytic transform
 
-.. math:: S(\\omega) = \\sum_k \\beta_k\\, g_k E\\, R\\, 2\\pi |\\Sigma_W|^{1/2}\\,
-          N(x_0; \\mu_W, \\Sigma_k + \\Sigma_W)\\, e^{-i \\mu_{k}^T \\omega - \\frac12 \\omega^T C_{k} \\omega}
+.. math:: S(\\omega) = a\\, e^{-i \\mu^T \\omega - \\frac12 \\omega^T C \\omega + \\frac{i}{6} k(\\omega)}
 
-with :math:`g_k` the averaged factor of step 3,
-:math:`C_k = \\Sigma_W - \\Sigma_W (\\Sigma_k + \\Sigma_W)^{-1} \\Sigma_W` and
-:math:`\\mu_k = \\mu_W + \\Sigma_W (\\Sigma_k + \\Sigma_W)^{-1} (x_0 - \\mu_W)`
-(stable as :math:`\\Sigma_k \\to 0`, a mirror), and :math:`M_s = (\\rho_s (1 - w_5) + w_5)\\, S`.
-Against the simulator, a flat GGX texel's transform is within 1.3% for
-roughness <= 0.3 and 4% at any roughness; rough lobes of tilted normals are
-worse (13-28% at roughness 0.45-0.7, where the affine map no longer holds).
+(:func:`_waves`; k(w) the cubic form of k, a phase), and :math:`M_s = \\rho_s S_a + S_b`.
+Against the simulator the error at any frequency is within 0.3% of the lobe's DC
+for a flat texel below roughness 0.3 and 0.8% at any roughness, and within 1.1% for
+tilts up to 20 degrees (2.3% at 30, roughness 0.8; the affine map alone is 3-7%
+off flat and up to 98% tilted): docs/fourier.md, "Forward model".
 
 Parameters
 ----------
@@ -77,6 +74,7 @@ n = (q1, q2, 1) / |.| (q = -grad h for a height field h), and log kappa.
 
 from __future__ import annotations
 
+import functools
 import typing
 
 import numpy as np
@@ -221,19 +219,18 @@ def _dot(a, b):
 
 
 QUADRATURE_ORDER = 4
-"""Gauss-Hermite nodes per axis of each slope component's quadrature on the monitor (:func:`lobes`):
-3 x 3 nodes integrate the exact integrand's ratio to the affine Gaussian, a smooth function, to
-within 1% of DC for roughness up to 0.8 and tilts up to 30 degrees (the model tests)."""
+"""Gauss-Hermite nodes per axis of each slope component's quadrature on the monitor (:func:`lobes`).
+With 4 x 4 nodes the error against the simulator is within 1.1% of the lobe's DC up to 20 degrees
+of tilt at any roughness (the model tests; docs/fourier.md has the table); 5 or 8 per axis change
+it by less than the representation's own error (the fourth and higher cumulants), for twice the cost."""
 
 
+@functools.lru_cache(maxsize=None)
 def _gauss_hermite(order):
     """Nodes (xi1, xi2) and weights (summing to 1) of the 2-D Gauss-Hermite rule for N(0, I)."""
     xi, w = np.polynomial.hermite_e.hermegauss(order)
     g1, g2 = np.meshgrid(xi, xi, indexing="ij")
     return g1.ravel(), g2.ravel(), np.outer(w, w).ravel() / (2 * np.pi)
-
-
-_NODES = _gauss_hermite(QUADRATURE_ORDER)
 
 
 def _proposal(prep, n, cos_o, sd, index):
@@ -353,7 +350,7 @@ def lobes(prep, slopes, roughness, log_kurtosis, *, index=slice(None), derivativ
     l11 = np.sqrt(np.maximum(c11, 1e-18))
     l21 = c12 / l11
     l22 = np.sqrt(np.maximum(c22 - l21 * l21, 1e-18))
-    xi1, xi2, wq = _NODES
+    xi1, xi2, wq = _gauss_hermite(QUADRATURE_ORDER)
     x1 = mean_q[..., 0, None] + l11[..., None] * xi1                              # (..., K, N, Q)
     x2 = mean_q[..., 1, None] + l21[..., None] * xi1 + l22[..., None] * xi2
     c0 = centre - p

@@ -203,6 +203,10 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
             done[0] += 1
             level_info["stages"].append({"max_frequency": cap, "frequencies": int(len(idx)),
                                          "time_s": time.perf_counter() - ts, **lm_info})
+        ts = time.perf_counter()
+        u, level_info["restarted"] = _restart(prep_all, meas, weight_all, u, prior, free=free,
+                                              stage=plan[depth][-1], chunk=chunk)
+        level_info["restart_s"] = time.perf_counter() - ts
         level_info["time_s"] = time.perf_counter() - t0
         info["levels"].append(level_info)
 
@@ -385,14 +389,19 @@ def _candidate_cost(prep, cand, z, w, anchor, index=slice(None)):
     return cost
 
 
-def _initialise(prep_all, meas, weight_all):
-    """Grid search over (roughness, slopes) on frequencies <= 4, albedos by non-negative least squares."""
+def _initialise(prep_all, meas, weight_all, texels=None):
+    """Grid search over (roughness, slopes) on frequencies <= 4, albedos by non-negative least squares.
+
+    Returns (H, W, P), or (len(texels), P) for some texels (flat indices).
+    """
     idx = _frequency_subset(meas.frequencies, 4)
     prep = _subset(prep_all, idx)
     rows, cols = meas.shape
-    count = rows * cols
-    z = meas.z[:, :, idx].reshape(count, len(idx), 3).astype(np.complex128)
-    w = weight_all[:, :, idx].reshape(count, len(idx), 3)
+    z = meas.z[:, :, idx].reshape(rows * cols, len(idx), 3).astype(np.complex128)
+    w = weight_all[:, :, idx].reshape(rows * cols, len(idx), 3)
+    if texels is not None:
+        prep, z, w = prep.take(texels), z[texels], w[texels]
+    count = len(z)
     best = np.full(count, np.inf)
     u = np.zeros((count, len(PARAMS)))
     for q1 in _INIT_SLOPES:
@@ -401,8 +410,8 @@ def _initialise(prep_all, meas, weight_all):
             n = model.normals(q)
             diffuse = np.einsum("njc,nc->nj", prep.kd, n)
             spec_a, spec_b = model.specular(prep, np.broadcast_to(q, (len(_INIT_ROUGHNESS), count, 2)),
-                                      np.repeat(np.array(_INIT_ROUGHNESS)[:, None], count, 1),
-                                      np.zeros((len(_INIT_ROUGHNESS), count)))
+                                            np.repeat(np.array(_INIT_ROUGHNESS)[:, None], count, 1),
+                                            np.zeros((len(_INIT_ROUGHNESS), count)))
             for k, r in enumerate(_INIT_ROUGHNESS):
                 rho_d, rho_s, cost = _albedo_fit(diffuse, spec_a[k], spec_b[k], z, w)
                 better = cost < best
@@ -411,7 +420,46 @@ def _initialise(prep_all, meas, weight_all):
                 u[better, SPECULAR] = rho_s[better]
                 u[better, ROUGHNESS] = r
                 u[better, SLOPES] = [q1, q2]
-    return u.reshape(rows, cols, len(PARAMS))
+    return u if texels is not None else u.reshape(rows, cols, len(PARAMS))
+
+
+RESTART = 10.0
+"""A texel whose data chi-square ends above this many times the level's median is started again from
+the grid search (:func:`_restart`): a local minimum (e.g. a steep facet that the coarse level averaged
+into a bright diffuse texel, upsampled with no specular left to pull it back)."""
+
+
+def _data_cost(prep, z, w, u, chunk):
+    """Per-texel data chi-square (N,) of parameters u (N, P)."""
+    out = np.empty(len(u))
+    for start in range(0, len(u), chunk):
+        sl = slice(start, min(len(u), start + chunk))
+        out[sl] = np.sum(np.abs((model.predict(prep, u[sl], index=sl) - z[sl]) * w[sl]) ** 2, axis=(1, 2))
+    return out
+
+
+def _restart(prep_all, meas, weight_all, u, prior, *, free, stage, chunk):
+    """Start the level's outliers (:data:`RESTART`) again from the grid search and rerun its last stage.
+
+    A restarted texel keeps its new values only where its chi-square fell. Returns u and the count.
+    """
+    count = meas.shape[0] * meas.shape[1]
+    z = meas.z.reshape(count, len(meas.frequencies), 3)
+    w = weight_all.reshape(z.shape)
+    flat = u.reshape(count, -1)
+    cost = _data_cost(prep_all, z, w, flat, chunk)
+    texels = np.flatnonzero(cost > RESTART * np.median(cost))
+    if texels.size == 0:
+        return u, 0
+    start = flat.copy()
+    start[texels] = _initialise(prep_all, meas, weight_all, texels)
+    idx = _frequency_subset(meas.frequencies, stage[0])
+    new, _ = _lm.levenberg_marquardt(_subset(prep_all, idx), meas.z[:, :, idx], weight_all[:, :, idx],
+                                     start.reshape(u.shape), prior, free=free, max_iter=int(stage[1]), chunk=chunk)
+    new = new.reshape(count, -1)
+    worse = texels[_data_cost(prep_all.take(texels), z[texels], w[texels], new[texels], chunk) >= cost[texels]]
+    new[worse] = flat[worse]
+    return new.reshape(u.shape), int(texels.size)
 
 
 def _albedo_fit(d, a, b, z, w, *, anchor=None):

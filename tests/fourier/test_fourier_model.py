@@ -53,8 +53,8 @@ def test_specular_model_matches_the_integral(rig, roughness):
     The reference is the DC of the same lobe on a flat texel (its mirror direction near the monitor's
     centre): a tilted lobe leaving the screen has a DC that tends to zero, and relative to it the
     error does not (docs/fourier.md, "Forward model", has both). Within 1.1% up to 20 degrees at
-    any roughness, 2.5% at 30 degrees (0.3% below roughness 0.3); before the exact slope-to-screen
-    map it was 3-7% flat and up to 98% tilted.
+    any roughness, 2.5% at 30 degrees (0.3% below roughness 0.3); the affine slope-to-screen map
+    alone is 3-7% off flat and up to 98% tilted.
     """
     err, flat = _specular_error(rig, roughness, 0.0)
     assert np.all(err <= 0.01 * flat)

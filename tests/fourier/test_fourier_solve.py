@@ -57,9 +57,9 @@ def test_recovers_glossy_texels(rig, glossy_grid):
 def test_rough_dielectric_single_texels(rig):
     """Rough (0.6) dielectric texels, tilted 0.12 four ways and 0.08 x 0.08, no priors, noise-free, one level.
 
-    With the affine slope-to-screen map the tilts came out 10-33% short and F0 0.018-0.054
-    for 0.04 (docs/fourier.md); with the exact map 1-5.3% short and F0 0.032-0.037 (the goal,
-    5% and 0.005, is missed by the model's remaining ~0.5% shape error at frequencies 2-4).
+    The affine slope-to-screen map leaves the tilts 10-33% short and F0 at 0.018-0.054 for
+    0.04 (docs/fourier.md); the exact map 1-5.3% short and F0 0.032-0.037 (the goal, 5% and
+    0.005, is missed by the model's remaining ~0.5% shape error at frequencies 2-4).
     The model-error floor is the model's accuracy (0.2%): at the default 2% the data's
     weight cannot tell F0 from the diffuse for so wide a lobe.
     """
