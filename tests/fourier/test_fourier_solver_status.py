@@ -41,6 +41,25 @@ def test_a_short_budget_says_how_far_it_got(rig, dots):
     assert "iteration limit" not in message
 
 
+def test_the_intermediate_budget_decides_nothing(rig):
+    """A 32 x 32 mix from 8 x 8 (levels 8, 16, 32): the intermediate level's budget (``fine_stages``, 60)
+    leaves a few of its 256 texels unsettled (110 iterations settle them all), and four times the budget
+    gives the same finest maps: the finest level settles them."""
+    truth = SAMPLES["mix"]((32, 32), rng=1)
+    meas = simulate_measurements(truth, rig, sample_points(truth.shape, 0.05), rng=1, read_noise=2.5e-4,
+                                 shot_noise=2.5e-5)
+    res = solve(meas, rig, coarse_size=8)
+    more = solve(meas, rig, coarse_size=8, fine_stages=((None, 240),))
+    middle, longer = res.info["levels"][1], more.info["levels"][1]
+    assert middle["shape"] == [16, 16] and middle["stages"][-1]["unsettled"] <= 5
+    assert longer["stages"][-1]["status"] == "converged"
+    assert res.info["status"] == more.info["status"] == 0
+    for name in ("diffuse", "specular", "roughness", "normal"):
+        a, b = getattr(res.svbrdf, name), getattr(more.svbrdf, name)
+        assert np.sqrt(np.mean((a - b) ** 2)) < 2e-3, name
+    assert np.sqrt(np.mean((res.svbrdf.diffuse - truth.diffuse) ** 2)) < 0.07
+
+
 def test_restricted_prior_keeps_the_cost_of_the_active_blocks():
     """Rows on the kept blocks with the others folded into the targets: R_A x_A - b' == (R x - b) on those rows."""
     rng = np.random.default_rng(0)
