@@ -433,26 +433,31 @@ def _moments(weight, x1, x2, d_weight, mean_q, cov_q):
     amp = weight.sum(-1)
     live = amp > 0
     inv = np.where(live, 1 / np.where(live, amp, 1.0), 0.0)
-    m1 = np.where(live, (weight * x1).sum(-1) * inv, mean_q[..., 0])
-    m2 = np.where(live, (weight * x2).sum(-1) * inv, mean_q[..., 1])
+    m1 = np.where(live, _sum(weight, x1) * inv, mean_q[..., 0])
+    m2 = np.where(live, _sum(weight, x2) * inv, mean_q[..., 1])
     e1, e2 = x1 - m1[..., None], x2 - m2[..., None]
     squares = (e1 * e1, e1 * e2, e2 * e2)
     cubes = (e1 * e1 * e1, e1 * e1 * e2, e1 * e2 * e2, e2 * e2 * e2)
-    cov = np.stack([np.where(live, (weight * o).sum(-1) * inv, c) for o, c in zip(squares, cov_q)], axis=-1)
-    skew = np.stack([(weight * o).sum(-1) * inv for o in cubes], axis=-1)
+    cov = np.stack([np.where(live, _sum(weight, o) * inv, c) for o, c in zip(squares, cov_q)], axis=-1)
+    skew = np.stack([_sum(weight, o) * inv for o in cubes], axis=-1)
     out = (amp, np.stack([m1, m2], axis=-1), cov, skew)
     if d_weight is None:
         return out, None
     d_amp = d_weight.sum(-1)
-    d_mean = np.stack([(d_weight * e1).sum(-1) * inv, (d_weight * e2).sum(-1) * inv], axis=-1)
-    d_cov = np.stack([((d_weight * o).sum(-1) - d_amp * c) * inv for o, c in zip(squares, np.moveaxis(cov, -1, 0))],
+    d_mean = np.stack([_sum(d_weight, e1) * inv, _sum(d_weight, e2) * inv], axis=-1)
+    d_cov = np.stack([(_sum(d_weight, o) - d_amp * c) * inv for o, c in zip(squares, np.moveaxis(cov, -1, 0))],
                      axis=-1)
     dm1, dm2 = d_mean[..., 0], d_mean[..., 1]
     v11, v12, v22 = (cov[..., k] for k in range(3))
     shift = (3 * dm1 * v11, 2 * dm1 * v12 + dm2 * v11, dm1 * v22 + 2 * dm2 * v12, 3 * dm2 * v22)
-    d_skew = np.stack([((d_weight * o).sum(-1) - d_amp * k) * inv - sh
+    d_skew = np.stack([(_sum(d_weight, o) - d_amp * k) * inv - sh
                        for o, k, sh in zip(cubes, np.moveaxis(skew, -1, 0), shift)], axis=-1)
     return out, (d_amp * inv, d_mean, d_cov, d_skew)
+
+
+def _sum(a, b):
+    """Sum over the last axis of a * b (an einsum: no product array)."""
+    return np.einsum("...q,...q->...", a, b)
 
 
 def _cubic(skew, f1, f2):
