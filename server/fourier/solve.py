@@ -204,9 +204,10 @@ def solve(measurements, rig, *, priors=None, coarse_size=32, stages=DEFAULT_STAG
             level_info["stages"].append({"max_frequency": cap, "frequencies": int(len(idx)),
                                          "time_s": time.perf_counter() - ts, **lm_info})
         ts = time.perf_counter()
-        u, level_info["restarted"] = _restart(prep_all, meas, weight_all, u, prior, free=free,
-                                              stage=plan[depth][-1], chunk=chunk)
+        u, level_info["restarted"], rerun = _restart(prep_all, meas, weight_all, u, prior, free=free,
+                                                     stage=plan[depth][-1], chunk=chunk)
         level_info["restart_s"] = time.perf_counter() - ts
+        lm_info = lm_info if rerun is None else rerun
         level_info["time_s"] = time.perf_counter() - t0
         info["levels"].append(level_info)
 
@@ -441,7 +442,8 @@ def _data_cost(prep, z, w, u, chunk):
 def _restart(prep_all, meas, weight_all, u, prior, *, free, stage, chunk):
     """Start the level's outliers (:data:`RESTART`) again from the grid search and rerun its last stage.
 
-    A restarted texel keeps its new values only where its chi-square fell. Returns u and the count.
+    A restarted texel keeps its new values only where its chi-square fell. Returns u, the count and the
+    rerun's ``_lm`` info (None without restarts).
     """
     count = meas.shape[0] * meas.shape[1]
     z = meas.z.reshape(count, len(meas.frequencies), 3)
@@ -450,16 +452,16 @@ def _restart(prep_all, meas, weight_all, u, prior, *, free, stage, chunk):
     cost = _data_cost(prep_all, z, w, flat, chunk)
     texels = np.flatnonzero(cost > RESTART * np.median(cost))
     if texels.size == 0:
-        return u, 0
+        return u, 0, None
     start = flat.copy()
     start[texels] = _initialise(prep_all, meas, weight_all, texels)
     idx = _frequency_subset(meas.frequencies, stage[0])
-    new, _ = _lm.levenberg_marquardt(_subset(prep_all, idx), meas.z[:, :, idx], weight_all[:, :, idx],
-                                     start.reshape(u.shape), prior, free=free, max_iter=int(stage[1]), chunk=chunk)
+    new, info = _lm.levenberg_marquardt(_subset(prep_all, idx), meas.z[:, :, idx], weight_all[:, :, idx],
+                                        start.reshape(u.shape), prior, free=free, max_iter=int(stage[1]), chunk=chunk)
     new = new.reshape(count, -1)
     worse = texels[_data_cost(prep_all.take(texels), z[texels], w[texels], new[texels], chunk) >= cost[texels]]
     new[worse] = flat[worse]
-    return new.reshape(u.shape), int(texels.size)
+    return new.reshape(u.shape), int(texels.size), info
 
 
 def _albedo_fit(d, a, b, z, w, *, anchor=None):
