@@ -207,14 +207,17 @@ def stage_split(info, *, export_s=None):
     -------
     list of (str, float)
         ``("prepare", s)`` summed over the levels (model precomputation, weights, priors), then per
-        level ``("level HxW: start", s)`` (initial grid search or guided upsampling) and
-        ``("level HxW: LM", s)`` (its frequency stages), ``("covariance and confidence", s)``,
+        level ``("level HxW: start", s)`` (initial grid search or guided upsampling),
+        ``("level HxW: LM", s)`` (its frequency stages) and ``("level HxW: restarts", s)`` (the
+        outliers' grid search and rerun, :func:`server.fourier.solve.solve`),
+        ``("covariance and confidence", s)``,
         ``("export", s)`` when given, and ``("total solve", s)``.
     """
     rows = [("prepare", sum(lv["prepare_s"] for lv in info["levels"]))]
     for lv in info["levels"]:
         name = f"level {lv['shape'][0]}x{lv['shape'][1]}"
-        rows += [(f"{name}: start", lv["init_s"]), (f"{name}: LM", sum(st["time_s"] for st in lv["stages"]))]
+        rows += [(f"{name}: start", lv["init_s"]), (f"{name}: LM", sum(st["time_s"] for st in lv["stages"])),
+                 (f"{name}: restarts", lv["restart_s"])]
     rows.append(("covariance and confidence", info["confidence_s"]))
     if export_s is not None:
         rows.append(("export", export_s))

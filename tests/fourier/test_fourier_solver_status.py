@@ -122,7 +122,8 @@ def test_trivial_answers_and_stage_split(tmp_path):
     report = round_trip(size=16, simulate_size=8, sample="metal_stripe", out=tmp_path)
     names = [name for name, _ in report["stages"]]
     assert names[0] == "prepare" and names[-3:] == ["covariance and confidence", "export", "total solve"]
-    assert "level 16x16: LM" in names and "| stage | wall (s) |" in (tmp_path / "bench.md").read_text()
+    assert "level 16x16: LM" in names and "level 16x16: restarts" in names
+    assert "| stage | wall (s) |" in (tmp_path / "bench.md").read_text()
     assert set(report["figures"]["trivial"]) == {"flat_normals", "homogeneous"}
     assert stage_split(report["solve"]) == [row for row in report["stages"] if row[0] != "export"]
 
