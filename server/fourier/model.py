@@ -187,7 +187,7 @@ def prepare(rig, points, frequencies):
     g0, g1, g2 = (g * norm[:, None] for g in (g0, g1, g2))
     kd = ((centre - p)[:, None, :] * g0[..., None] + (u_ax * g1[..., None] + v_ax * g2[..., None]) / s)
     kd = kd.astype(np.complex64)
-    # specular envelope: the window (the emission is taken at the lobe's centre, in specular())
+    # specular envelope: the window (the emission is taken at each quadrature node, in lobes())
     env_var = np.broadcast_to(var_w, (len(p), 2)).copy()
     return Prepared(freq, wo, p, plane, kd, np.zeros((len(p), 2)), env_var, np.full(len(p), rig.radiance), rig)
 
@@ -234,9 +234,9 @@ def _gauss_hermite(order):
 
 
 def _proposal(prep, n, cos_o, sd, index):
-    """The affine approximation of each component times the window: centres (..., K, N, 2), covariances (3 x).
+    """The affine approximation of each component times the window: centres (..., K, N, 2) and covariances.
 
-    The mirror direction's ray-plane intersection x0 and the slope -> monitor
+    The covariances are the tuple (c11, c12, c22) of (..., K, N) arrays. The mirror direction's ray-plane intersection x0 and the slope -> monitor
     Jacobian J at the mirror point map component k to
     :math:`N(x_0, \\sigma_k^2 J J^T)`; its product with the window is the
     Gaussian of centre :math:`\\mu_W + \\Sigma_W (\\Sigma_k + \\Sigma_W)^{-1} (x_0 - \\mu_W)` and
