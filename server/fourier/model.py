@@ -431,7 +431,7 @@ def _moments(weight, x1, x2, d_weight, mean_q, cov_q):
     is 0 and the centre and covariance those of the proposal (``mean_q``, ``cov_q``).
     """
     amp = weight.sum(-1)
-    live = amp > 0
+    live = amp > 1e-200                          # below, a part contributes nothing (and 1 / amp overflows)
     inv = np.where(live, 1 / np.where(live, amp, 1.0), 0.0)
     m1 = np.where(live, _sum(weight, x1) * inv, mean_q[..., 0])
     m2 = np.where(live, _sum(weight, x2) * inv, mean_q[..., 1])
