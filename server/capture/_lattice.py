@@ -205,8 +205,11 @@ def _peak_near(block, origin, point, radius):
     return position, float(block[py, px])
 
 
-def _first_bases(block, usable, origin, min_radius, min_strength, count=6):
-    """Distinct reduced bases from pairs of the ``count`` shortest strong, non-parallel autocorrelation peaks (x, y)."""
+def _first_bases(block, usable, origin, min_radius, min_strength, fraction, count=6):
+    """Distinct reduced bases from non-parallel pairs of the ``count`` shortest autocorrelation peaks (x, y).
+
+    Of the local maxima of at least ``min_strength`` and ``fraction`` of the highest.
+    """
     ly, lx = origin
     dy, dx = np.mgrid[-ly:ly + 1, -lx:lx + 1]
     peaks = ((block == ndimage.maximum_filter(block, size=5, mode="nearest")) & usable
@@ -215,7 +218,7 @@ def _first_bases(block, usable, origin, min_radius, min_strength, count=6):
         return []
     vectors = np.stack([dx[peaks], dy[peaks]], axis=1).astype(np.float64)
     heights = block[peaks]
-    vectors = vectors[heights >= 0.25 * heights.max()]
+    vectors = vectors[heights >= fraction * heights.max()]
     vectors = vectors[np.argsort(np.hypot(*vectors.T), kind="stable")][:count]
     bases = []
     for a in range(len(vectors)):
@@ -252,33 +255,27 @@ def _refine(block, origin, basis, inside, radius_fraction=0.12, reach=3):
     return basis
 
 
-def _noise_floor(block, weight, origin, basis, min_overlap):
+def _noise_floor(block, weight, origin, basis, min_overlap, step=2):
     """Robust spread of ``rho(d) - rho(d + v)`` over the usable lags, for each basis vector v (the larger).
 
-    A periodic texture's autocorrelation repeats on its lattice, so the
+    Over every ``step``-th lag along each axis (plenty for a spread) resting
+    on a quarter of the window's overlap, or a tenth where too few do (a
+    long basis, or much masked); infinite where too few lags are left. A
+    periodic texture's autocorrelation repeats on its lattice, so the
     difference is noise; for anything else it is as large as rho's own swings.
     """
     ly, lx = origin
-    dy, dx = np.mgrid[-ly:ly + 1:2, -lx:lx + 1:2]                 # every other lag: plenty for a spread
-    here, here_weight = block[::2, ::2], weight[::2, ::2]
-    spreads = []
-    for vx, vy in basis:
-        shifted = ndimage.map_coordinates(block, [dy + vy + ly, dx + vx + lx], order=1, mode="constant", cval=np.nan)
-        shifted_weight = ndimage.map_coordinates(weight, [dy + vy + ly, dx + vx + lx], order=0, mode="constant")
-        keep = (here_weight > min_overlap) & (shifted_weight > min_overlap) & np.isfinite(shifted)
-        if keep.sum() < 32:
-            return np.inf
-        difference = (here - shifted)[keep]
-        spreads.append(1.4826 * np.median(np.abs(difference - np.median(difference))) / np.sqrt(2.0))
-    return float(max(spreads))
-
-
-def _floor(block, weight, origin, basis, min_overlap):
-    """:func:`_noise_floor` over the lags resting on a quarter of the overlap, or a tenth where too few do."""
-    floor = _noise_floor(block, weight, origin, basis, max(min_overlap, 0.25))
-    if np.isfinite(floor):
-        return floor
-    return _noise_floor(block, weight, origin, basis, max(min_overlap, 0.1))    # a long basis, or much masked
+    dy, dx = np.mgrid[-ly:ly + 1:step, -lx:lx + 1:step]
+    here, here_weight = block[::step, ::step], weight[::step, ::step]
+    shifted = [(ndimage.map_coordinates(block, [dy + vy + ly, dx + vx + lx], order=1, mode="constant", cval=np.nan),
+                ndimage.map_coordinates(weight, [dy + vy + ly, dx + vx + lx], order=0, mode="constant"))
+               for vx, vy in basis]
+    for least in (max(min_overlap, 0.25), max(min_overlap, 0.1)):
+        keeps = [(here_weight > least) & (overlap > least) & np.isfinite(values) for values, overlap in shifted]
+        if min(keep.sum() for keep in keeps) >= 32:
+            differences = [(here - values)[keep] for (values, _), keep in zip(shifted, keeps)]
+            return float(max(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0) for d in differences))
+    return np.inf
 
 
 def _bilinear(block, origin, points):
@@ -329,15 +326,17 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
     The autocorrelation :math:`\\rho` is :func:`texture_scale`'s
     (Hann-windowed, ``valid``-weighted, overlap-normalised). Its local maxima
     (5 x 5) beyond the central lobe (the 1/e correlation length), of at
-    least ``min_strength`` and half the highest, are candidates; every
-    non-parallel pair of the six shortest gives a first basis
-    (Lagrange--Gauss reduced). Each is refined twice by a weighted least
-    squares fit of ``i v1 + j v2`` to the sub-pixel peaks (parabolas through
-    the neighbours) found near the lattice points with ``|i|, |j| <= 3``,
-    and replaced by one of its index-2 sublattices (``(2 v1, v2)``,
-    ``(v1, 2 v2)``, ``(v1 + v2, v1 - v2)``) while that sublattice's peaks
-    beat the others' by ``significance`` noise floors (a motif repeating in
-    part at a half step, bricks half-way along a course).
+    least ``min_strength`` and half the highest, are candidates (a quarter
+    of the highest where these give no lattice: repeats weaker in one
+    direction, a glint changing across the frame); every non-parallel pair
+    of the six shortest gives a first basis (Lagrange--Gauss reduced). Each
+    is refined twice by a weighted least squares fit of ``i v1 + j v2`` to
+    the sub-pixel peaks (parabolas through the neighbours) found near the
+    lattice points with ``|i|, |j| <= 3``, and replaced (three times at
+    most) by the sublattice of index 2 to 4 whose peaks beat the others'
+    the most, by ``significance`` of that sublattice's own noise floors (a
+    motif repeating in part at a fraction of its period: bricks half-way
+    along a course, mosaic tesserae alike in shape but not in material).
 
     The noise floor :math:`\\sigma` is the robust spread (1.4826 MAD, per
     sample) of :math:`\\rho(\\Delta) - \\rho(\\Delta + v)` over the lags resting
@@ -351,9 +350,10 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
     :math:`\\rho` drops between neighbouring lattice points (lag zero
     included): at the midpoints of the lattice edges and cell diagonals it
     is below the lower end's peak by ``significance`` :math:`\\sigma` on
-    average and by :math:`2 \\sigma` everywhere. Of the bases that pass, the
-    finest lattice (within 10 % of the smallest cell area) is reported, its
-    strongest measurement.
+    average and by :math:`2 \\sigma` everywhere. Of each first basis's chain
+    of sublattices the coarsest that passes is kept (the period of the
+    whole appearance); of those, the finest lattice (within 10 % of the
+    smallest cell area) is reported, its strongest measurement.
 
     Examples
     --------
@@ -379,11 +379,17 @@ def measure_lattice(structure, valid=None, *, min_repeats=2.0, min_strength=0.15
         return ((np.abs(points[:, 0]) <= lx - 2) & (np.abs(points[:, 1]) <= ly - 2)
                 & (_bilinear(weight, origin, points) > min_overlap))
 
-    found = [_verified(block, weight, origin, basis, inside, min_overlap=min_overlap, min_strength=min_strength,
-                       significance=significance)
-             for basis in _first_bases(block, usable, origin, central, min_strength)]
-    found = [lattice for lattice in found if lattice is not None]
-    if not found:
+    tried = set()
+    for fraction in (0.5, 0.25):                      # weaker peaks only when the strong ones give no lattice
+        bases = _first_bases(block, usable, origin, central, min_strength, fraction)
+        keys = [tuple(np.round(basis).ravel()) for basis in bases]
+        found = [_verified(block, weight, origin, basis, inside, min_overlap=min_overlap, min_strength=min_strength,
+                           significance=significance) for key, basis in zip(keys, bases) if key not in tried]
+        found = [lattice for lattice in found if lattice is not None]
+        tried.update(keys)
+        if found:
+            break
+    else:
         return None
     smallest = min(lattice.cell_area_px for lattice in found)         # the finest lattice that passes, ...
     return max((lattice for lattice in found if lattice.cell_area_px <= 1.1 * smallest),
@@ -402,7 +408,7 @@ def _verified(block, weight, origin, basis, inside, *, min_overlap, min_strength
         measured = _lattice_heights(block, origin, basis, inside)
         if measured is None:
             break
-        floor = _floor(block, weight, origin, basis, min_overlap)
+        floor = _noise_floor(block, weight, origin, basis, min_overlap)
         coefficients, heights = measured
         dips = _dips(block, origin, basis, inside, coefficients, heights)
         strength = float(heights.mean())
@@ -463,8 +469,10 @@ def _coarser(block, weight, origin, basis, coefficients, heights, significance, 
     A first basis may be too fine when part of the motif repeats at a
     fraction of the period (bricks half-way along a course, scales alike in
     shape but not in material): its extra points are weaker. The floor is
-    the sublattice's own (:func:`_noise_floor`): small when it is the
-    texture's period, whatever the finer lattice's.
+    the sublattice's own (:func:`_noise_floor` over every fourth lag): small
+    when it is the texture's period, whatever the finer lattice's. The
+    sublattices are tried by decreasing gain; the first that clears its floor
+    is returned.
     """
     i, j = coefficients.T.astype(np.int64)
     capped = np.minimum(heights, 1.0)                 # past 1 is the noise of a lag resting on little overlap
@@ -480,7 +488,7 @@ def _coarser(block, weight, origin, basis, coefficients, heights, significance, 
         if gains[k] <= 0:
             break
         sublattice = reduce_basis(matrices[k] @ basis)
-        if gains[k] > significance * _floor(block, weight, origin, sublattice, min_overlap):
+        if gains[k] > significance * _noise_floor(block, weight, origin, sublattice, min_overlap, step=4):
             return sublattice
     return None
 

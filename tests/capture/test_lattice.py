@@ -168,3 +168,16 @@ def test_a_subset_of_the_benchmark_passes():
     assert len({r["family"] for r in results}) >= 6
     failed = [r["name"] for r in results if not r["passed"]]
     assert failed == []
+
+
+def test_a_flash_photo_of_a_fish_scale_mosaic_gives_the_material_lattice():
+    """Teal, gold-foil and grey scales, 72 px period: the gold's glint fades away from the flash, so the
+    vertical repeat is weaker than the horizontal one and the scales' shape repeats at a finer lattice."""
+    from server.capture import clear_of_highlight, scale_structure
+    from server.synth import materials, synth_capture
+
+    shape, period = (288, 384), 72.0
+    mosaic = materials.periodic_mosaic(shape, rng=801, period_px=period, relief=3.0, bevel_px=3.0,
+                                       anisotropy=(0.0, 0.4, 0.0))
+    flash = np.asarray(synth_capture(mosaic, rng=801, n_heldout=0).flash, np.float32)
+    assert_found(scale_structure(flash), [[period, 0.0], [0.0, period]], clear_of_highlight(flash))

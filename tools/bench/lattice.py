@@ -8,19 +8,24 @@ The set, generated in code: periodic textures (square, rectangular,
 hexagonal, running bond, fish scale; discs, tiles with grout, bricks, scales,
 two colours per cell), their shortest lattice vector 1/12 to 1/3 of the
 short side, at 0 and 27 degrees, and the diffuse maps of ``server.synth``'s
-ceramic tiles (grid, running bond) and mosaic; and stochastic ones that
-have no lattice (filtered noise of four correlation lengths, terrazzo-like
-Voronoi chips, concrete-like noise with pores, wood-like grain, and
-``server.synth``'s leather, wood, paint and bumpy plastic). Every case is photographed
+ceramic tiles (grid, running bond) and mosaic; flash photos of
+``server.synth`` mosaics (fish scales, square tesserae; three materials, the
+gold foil's glint changing across the frame) rendered by
+:func:`server.synth.synth_capture`, whose material lattice (the whole
+appearance's period, not the finer one of the tesserae's shape) is the
+truth; and stochastic ones that have no lattice (filtered noise of four
+correlation lengths, terrazzo-like Voronoi chips, concrete-like noise with
+pores, wood-like grain, and ``server.synth``'s leather, wood, paint and
+bumpy plastic). Every case but the rendered flash photos is photographed
 the same way: a mild perspective (2-4 % scale change across the frame), a
 flash fall-off with a clipped highlight, noise, sRGB 8-bit JPEG at quality
-75-90; it is measured on :func:`server.capture.scale_structure` with the
-clipped highlight and its halo left out (:func:`server.capture.clear_of_highlight`). The true
-lattice is the one at the frame's centre (the perspective is about it).
-A periodic case passes when the measured lattice equals the truth
-(each reduced basis vector of one is within 5 % of its length of a small
-combination of the other's, both ways); a stochastic one when no lattice
-is reported.
+75-90. Every case is measured on :func:`server.capture.scale_structure`
+with the clipped highlight and its halo left out
+(:func:`server.capture.clear_of_highlight`). The true lattice is the one at
+the frame's centre (the perspective is about it). A periodic case passes
+when the measured lattice equals the truth (each reduced basis vector of
+one is within 5 % of its length of a small combination of the other's,
+both ways); a stochastic one when no lattice is reported.
 """
 
 from __future__ import annotations
@@ -48,7 +53,10 @@ TOLERANCE = 0.05
 PROCEDURAL = ("square_discs", "square_tiles", "rect_tiles", "hex_discs", "running_bond", "fish_scale")
 SYNTH_PERIODIC = ("synth_ceramic_grid", "synth_ceramic_bond", "synth_mosaic_scales")
 """The diffuse maps of ``server.synth.materials``' periodic materials (axis-aligned)."""
-PERIODIC = PROCEDURAL + SYNTH_PERIODIC
+FLASH_PERIODIC = ("flash_mosaic_scales", "flash_mosaic_squares")
+"""Flash photos of ``server.synth``'s mosaic rendered by ``synth_capture`` (axis-aligned)."""
+FLASH_PERIODS_PX = (64.0, 96.0)
+PERIODIC = PROCEDURAL + SYNTH_PERIODIC + FLASH_PERIODIC
 SYNTH_STOCHASTIC = ("synth_leather", "synth_wood_grain", "synth_paint", "synth_bumpy_plastic")
 STOCHASTIC = ("filtered_noise", "terrazzo", "concrete", "wood") + SYNTH_STOCHASTIC
 CELL_FRACTIONS = (1 / 12, 1 / 8, 1 / 5, 1 / 3)
@@ -74,10 +82,11 @@ class LatticeCase:
 
 
 def lattice_cases(seed=0):
-    """The benchmark set, seeded by ``seed``: 54 periodic cases and 20 stochastic ones.
+    """The benchmark set, seeded by ``seed``: 58 periodic cases and 20 stochastic ones.
 
     48 procedural periodic cases (6 families, 4 sizes, 2 angles), 6 of the
-    synthetic materials (3 families, 2 sizes, 0 degrees), 16 procedural
+    synthetic materials (3 families, 2 sizes, 0 degrees), 4 rendered flash
+    photos (2 families, 2 periods, 0 degrees), 16 procedural
     stochastic cases (4 families, 4 feature sizes) and 4 synthetic
     stochastic materials.
     """
@@ -87,6 +96,8 @@ def lattice_cases(seed=0):
                  (f, c, a) for f in PROCEDURAL for c in CELL_FRACTIONS for a in ANGLES_DEG)]
     cases += [LatticeCase(family, size, 0.0, seed + 60 + k)
               for k, (family, size) in enumerate((f, n) for f in SYNTH_PERIODIC for n in (40.0, 72.0))]
+    cases += [LatticeCase(family, size, 0.0, seed + 80 + k)
+              for k, (family, size) in enumerate((f, n) for f in FLASH_PERIODIC for n in FLASH_PERIODS_PX)]
     lengths = (3.0, 8.0, 16.0, 30.0)
     cases += [LatticeCase(family, length, 0.0, seed + 100 + k)
               for k, (family, length) in enumerate((f, n) for f in STOCHASTIC[:4] for n in lengths)]
@@ -109,6 +120,24 @@ def _synth_albedo(family, size, rng):
     else:
         material, basis = getattr(materials, family[len("synth_"):])(SHAPE, rng=seed), None
     return np.asarray(material.diffuse, np.float32), None if basis is None else reduce_basis(basis)
+
+
+def _flash_mosaic(family, period_px, seed):
+    """A flash photo (linear RGB, :data:`SHAPE`) of a ``server.synth`` mosaic, by ``synth_capture``; its lattice basis.
+
+    Three materials (teal card, gold foil, grey card), the default layout:
+    the appearance repeats every ``period_px`` along rows and columns, the
+    tesserae's shape at a half or a quarter of it.
+    """
+    from server.synth import materials, synth_capture
+
+    if family == "flash_mosaic_scales":
+        params = {"pattern": "scales", "relief": 3.0, "bevel_px": 3.0, "anisotropy": (0.0, 0.4, 0.0)}
+    else:
+        params = {"pattern": "squares", "relief": 3.0, "bevel_px": 2.0, "grout_px": 3.0}
+    material = materials.periodic_mosaic(SHAPE, rng=seed, period_px=period_px, **params)
+    flash = np.asarray(synth_capture(material, rng=seed, n_heldout=0).flash, np.float32)
+    return flash, reduce_basis([[period_px, 0.0], [0.0, period_px]])
 
 
 def _unit_basis(family):
@@ -231,6 +260,8 @@ def render_case(case):
     """The photo (linear RGB, :data:`SHAPE`) of ``case`` and its true reduced basis at the centre (None if stochastic)."""
     rng = np.random.default_rng(case.seed)
     rows, cols = SHAPE
+    if case.family.startswith("flash_"):
+        return _flash_mosaic(case.family, case.cell_px, case.seed)
     if case.family.startswith("synth_"):
         albedo, truth = _synth_albedo(case.family, case.cell_px, rng)
         return _photograph(albedo, rng), truth
