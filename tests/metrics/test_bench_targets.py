@@ -1,4 +1,4 @@
-"""tools.bench: the LPIPS figure, the ratios to the trivial answers, issue #23's targets and their summary, --seeds."""
+"""tools.bench: the LPIPS figure, the ratios to the trivial answers, the tile-method targets and their summary, --seeds."""
 
 import json
 import os
@@ -134,7 +134,7 @@ def test_markdown_shows_the_targets_per_family_and_case(bench):
               "runs": _runs()}
     text = bench.markdown(report)
     assert "2 capture seeds" in text
-    targets = text.split("## Targets (issue #23)\n")[1].split("\n## ")[0].splitlines()
+    targets = text.split("## Targets (tile methods)\n")[1].split("\n## ")[0].splitlines()
     assert "| t | periodic_mosaic | 2 | 4 | 0.14 | 0.265 | 0.7 | 0.662 | yes (3/4) | yes (2/4) |" in targets
     assert "| t | bumpy_plastic | 1 | 1 | 0.3 | 0.2 | 1.5 | 0.5 | no (0/1) | yes (1/1) |" in targets
     assert ("| t | mosaic_a | periodic_mosaic | 0, 1 | 0.14 (0.1, 0.18) | 0.25 (0.2, 0.3) | 0.7 (0.5, 0.9) "
@@ -175,4 +175,4 @@ def test_seeds_end_to_end(bench, tmp_path):
     assert (first / "capture.json").is_file() and (second / "capture.json").is_file()
     assert json.loads((second / "bench_key.json").read_text())["capture_seed"] == 1
     text = (tmp_path / "bench.md").read_text()
-    assert "## Targets (issue #23)" in text and "| plastic_red (seed 1) |" in text
+    assert "## Targets (tile methods)" in text and "| plastic_red (seed 1) |" in text

@@ -14,7 +14,7 @@ One module per concern:
 - :mod:`tools.bench.measure` -- time and peak memory of one call in a fresh process;
 - :mod:`tools.bench.evaluate` -- quality figures and error maps of one result (under a fitted flash where the method has one);
 - :mod:`tools.bench.perceptual` -- LPIPS of renders under the held-out lights (this benchmark's and the multi-flash one's);
-- :mod:`tools.bench.ratios` -- the ratios to the trivial answers, issue #23's targets and their summary per case and family;
+- :mod:`tools.bench.ratios` -- the ratios to the trivial answers, the tile-method targets and their summary per case and family;
 - :mod:`tools.bench.report` -- ``bench.json``, ``bench.md`` (with the ratios and the targets) and the error-map images;
 - :mod:`tools.bench.runner` -- :func:`run_bench`, the whole run;
 - :mod:`tools.bench.downloads` -- the download-size case (``--downloads``): result.zip, material.glb and a job's disk use for a 12 MP pair through the job runner;

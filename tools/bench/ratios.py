@@ -23,7 +23,7 @@ size and capture seed), below 1 where the run beats it:
   both ran).
 
 A ratio is None where its baseline did not run (or failed) on that input.
-The :data:`TARGETS` of issue #23 hold where a ratio is at most its limit.
+The :data:`TARGETS` of the tile methods hold where a ratio is at most its limit.
 :func:`target_summary` gathers them per method: per case (the mean over
 capture seeds and the per-seed values) and per family (the material
 function's family, ``SVBRDF.metadata["family"]``; the mean over its cases of
@@ -47,7 +47,7 @@ TRIVIAL_BASELINES = (HOMOGENEOUS_BASELINE, CROP_BASELINE)
 FLAT_BASELINES = ("photo-as-albedo", "flash-as-albedo", "best-homogeneous")
 """Baselines with flat normals: any of them gives the flat-normal error of an input."""
 TARGETS = {"lowpass_vs_best_homogeneous": 0.8, "lpips_vs_best_trivial": 0.7}
-"""Issue #23's must-show, ratio name -> largest ratio that meets it: the low-pass relit error at most
+"""The tile methods' goal, ratio name -> largest ratio that meets it: the low-pass relit error at most
 0.8 x the best homogeneous material's, LPIPS at most 0.7 x the best trivial answer's."""
 SUMMARY_FIGURES = {"lowpass": ("metrics", "lowpass_relighting", "lowpass_rel_rmse_scaled"),
                    "lpips": ("metrics", "lpips", "lpips"),

@@ -3,7 +3,7 @@
 - ``bench.json``: settings, machine, the method registry and one record per
   (method, input) run: wall time, memory, the method's own ``info``, and the
   quality figures of :mod:`tools.bench.evaluate`;
-- ``bench.md``: the issue #23 targets per method, family and case, then one
+- ``bench.md``: the tile-method targets per method, family and case, then one
   markdown table per method and input family (:func:`markdown`);
 - ``ratios`` and ``targets`` of a run on a synthetic input: its errors over
   those of the trivial answers on the same input, below 1 where it beats
@@ -301,11 +301,11 @@ def markdown(report):
              "over that of flat normals; for every method the scaled low-pass relighting error over those of "
              "photo-as-albedo, best-homogeneous and flash-crop-tile (`crop tile`), and LPIPS over those of "
              "best-homogeneous, flash-crop-tile and the smaller of the two (`best trivial`); below 1 (`yes`) "
-             "the method beats that trivial answer, n/a where the baseline was not run. `targets` (issue #23): "
+             "the method beats that trivial answer, n/a where the baseline was not run. `targets` (tile methods): "
              "low-pass / homog. <= 0.8 and LPIPS / best trivial <= 0.7. `flash`: the input flash of the "
              "re-rendering, the method's `fitted` one or the `nominal` one at the camera.", ""]
     if summary["methods"]:
-        lines += ["## Targets (issue #23)", ""] + targets_lines(summary) + [""]
+        lines += ["## Targets (tile methods)", ""] + targets_lines(summary) + [""]
     for name, meta in report["methods"].items():
         runs = [r for r in runs_judged if r["method"] == name]
         lines += [f"## {name}", "", f"{meta['kind']} method, takes {photo_words(meta['photos'])}: "
