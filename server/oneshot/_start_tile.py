@@ -45,7 +45,9 @@ from server.material import SVBRDF, render
 FAR_LOBE = 0.1
 """The materials are clustered where the homogeneous fit's lobe is under this share of its diffuse rendering."""
 HIGHLIGHT_LOBE = 0.3
-"""The highlight, for the metal test: where the unit lobe is at least this share of its peak."""
+"""The highlight, for the metal test: where the unit lobe is at least this share of its peak (its shoulders, down to
+0.1, also find a glossy gold whose core is clipped, but read the brightened slopes of carved, varnished wood as a
+metal on real photos)."""
 DIELECTRIC_RESIDUAL = 0.15
 """A highlight pixel is a dielectric's when some cluster's albedo plus a white lobe explains it to this (relative) ..."""
 DIELECTRIC_BRIGHTENING = 2.5
