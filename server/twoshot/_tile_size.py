@@ -4,10 +4,15 @@
 and cols and its correlation length (pixels) from the autocorrelation of
 :func:`server.capture.scale_structure`; :func:`choose_tile` turns that into a
 tile side holding two repeats (a ``pattern_too_large`` warning when
-:data:`~server.twoshot.tiling.MIN_TILES` of those do not fit), and
-:func:`working_side_for` suggests a larger working side for textures finer
-than 4 pixels. :func:`server.twoshot.tiling.plan_tiles` lays out the grid of
-the chosen tile.
+:data:`~server.twoshot.tiling.MIN_TILES` of those do not fit). Where the guide
+has a 2-D lattice (:func:`server.capture.measure_lattice`), the tile holds
+whole cells instead: a square side of ``m`` widths and ``n`` heights of the
+lattice's rectangular supercell (:func:`server.capture.supercell`,
+:func:`server.capture.square_tile`), so every tile is a shifted copy of the
+master, however the lattice is staggered. :func:`working_side_for` suggests a
+larger working side for textures finer than 4 pixels.
+:func:`server.twoshot.tiling.plan_tiles` lays out the grid of the chosen
+tile. Lengths are pixels of the working image.
 """
 
 from __future__ import annotations
@@ -16,11 +21,11 @@ import dataclasses
 
 import numpy as np
 
-from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Issue
+from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Issue, square_tile, supercell
 
 from .tiling import DEFAULT_TILE, MIN_TILES
 
-__all__ = ["TileChoice", "choose_tile", "working_side_for"]
+__all__ = ["TileChoice", "choose_tile", "whole_cell_tile", "working_side_for"]
 
 @dataclasses.dataclass(frozen=True)
 class TileChoice:
@@ -38,17 +43,22 @@ class TileChoice:
     warning : Issue or None
         ``pattern_too_large`` (severity warning) when ``needed`` does not fit
         the frame ``min_tiles`` times.
+    cells : dict or None
+        For a tile of whole lattice cells: ``supercell_px`` (W, H), the
+        ``counts`` (m, n) of supercell widths and heights the side holds, and
+        the ``mismatch`` ``max(|m W - S|, |n H - S|) / S`` of the integer side S.
     """
 
     tile: int
     needed: int
     reason: str
     warning: Issue | None = None
+    cells: dict | None = None
 
     def as_dict(self):
-        """JSON-ready description (the warning as a dict or None)."""
+        """JSON-ready description (the warning as a dict or None; ``cells`` for a tile of whole lattice cells)."""
         return {"tile_px": self.tile, "needed_px": self.needed, "reason": self.reason,
-                "warning": None if self.warning is None else self.warning.as_dict()}
+                "warning": None if self.warning is None else self.warning.as_dict(), "cells": self.cells}
 
 
 def _largest_tile(shape, min_tiles, max_fraction):
@@ -59,9 +69,9 @@ def _largest_tile(shape, min_tiles, max_fraction):
     return int(fits.max()) if len(fits) else None
 
 
-def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES, periods=TILE_REPEATS,
-                correlations=TILE_CORRELATIONS, max_fraction=0.5):
-    """Tile side for the texture: a few repeats of it, yet enough tiles in the frame.
+def choose_tile(shape, scale, *, lattice=None, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES,
+                periods=TILE_REPEATS, correlations=TILE_CORRELATIONS, max_fraction=0.5):
+    """Tile side for the texture: whole lattice cells, else a few repeats of it, yet enough tiles in the frame.
 
     Parameters
     ----------
@@ -70,6 +80,12 @@ def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES,
     scale : TextureScale or None
         The texture's size (:func:`server.capture.texture_scale` of the working image); None
         gives the default tile.
+    lattice : Lattice, optional
+        The working guide's lattice (:func:`server.capture.measure_lattice`,
+        working pixels). Given, the tile is the smallest side of at least
+        ``default_tile`` holding whole supercells both ways
+        (:func:`whole_cell_tile`), where one fits ``min_tiles`` times; else
+        (or without one) the side ``scale`` asks for.
     default_tile : int
         Smallest tile side, pixels (>= 16); the answer is never smaller
         unless the frame cannot hold ``min_tiles`` of it.
@@ -85,9 +101,10 @@ def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES,
     Returns
     -------
     TileChoice
-        ``tile`` a multiple of 8. When the texture needs more than fits
-        ``min_tiles`` times, the largest side that does, with a
-        ``pattern_too_large`` warning; it never raises for that.
+        ``tile`` a multiple of 8 (an even side of whole cells for a
+        lattice). When the texture needs more than fits ``min_tiles`` times,
+        the largest side that does, with a ``pattern_too_large`` warning; it
+        never raises for that.
 
     Raises
     ------
@@ -114,10 +131,22 @@ def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES,
         raise ValueError(f"correlations must be non-negative, got {correlations!r}")
     if not 0 < max_fraction <= 1:
         raise ValueError(f"max_fraction must be in (0, 1], got {max_fraction!r}")
+    largest = _largest_tile(tuple(int(v) for v in shape), int(min_tiles), float(max_fraction))
+    cells = None if lattice is None or largest is None else whole_cell_tile(lattice, default_tile, largest)
+    if cells is not None:
+        return cells
+    choice = _scale_tile(scale, largest, default_tile, min_tiles, periods, correlations)
+    if lattice is None or largest is None:
+        return choice
+    return dataclasses.replace(choice, reason=f"no tile of {default_tile} to {largest} px holds whole cells of the "
+                               f"lattice; {choice.reason}")
+
+
+def _scale_tile(scale, largest, default_tile, min_tiles, periods, correlations):
+    """The tile :func:`choose_tile` picks from the texture's scale alone (``largest``: the largest side that fits)."""
     lengths = [] if scale is None else [periods * p for p in (scale.period_rows_px, scale.period_cols_px)
                                         if p is not None] + [correlations * scale.correlation_px]
     needed = int(8 * np.ceil(max([float(default_tile), *lengths]) / 8.0))
-    largest = _largest_tile(tuple(int(v) for v in shape), int(min_tiles), float(max_fraction))
     if largest is not None and needed <= largest:
         reason = ("the default tile holds the texture" if needed <= 8 * np.ceil(default_tile / 8.0) else
                   f"enlarged to hold {periods:g} repeats and {correlations:g} correlation lengths of the texture")
@@ -128,6 +157,49 @@ def choose_tile(shape, scale, *, default_tile=DEFAULT_TILE, min_tiles=MIN_TILES,
     issue = Issue("pattern_too_large", "warning", PATTERN_TOO_LARGE, float(needed), float(tile), "pair")
     return TileChoice(tile, needed, f"the texture needs {needed} px tiles but only {tile} px tiles fit "
                       f"{min_tiles} times", issue)
+
+
+def whole_cell_tile(lattice, min_side, max_side, tolerance=0.03):
+    """The smallest even square side in ``[min_side, max_side]`` holding whole supercells of ``lattice`` both ways.
+
+    Parameters
+    ----------
+    lattice : Lattice
+        Measured on the working image (pixels).
+    min_side, max_side : float
+        Range of the side, pixels.
+    tolerance : float
+        Largest relative departure of a supercell side from a lattice vector,
+        and of ``m W`` from ``n H`` (:func:`server.capture.supercell`,
+        :func:`server.capture.square_tile`).
+
+    Returns
+    -------
+    TileChoice or None
+        ``needed`` = ``tile``, ``cells`` filled in; None when no supercell
+        fits ``max_side``, or no whole multiple of it both ways lies in the
+        range within ``tolerance``.
+
+    Examples
+    --------
+    >>> from server.capture import Lattice
+    >>> scales = Lattice(((48.0, 0.0), (24.0, 40.0)), 0.6, 0.02)     # staggered rows, 40 px apart
+    >>> choice = whole_cell_tile(scales, 192, 384)
+    >>> choice.tile, choice.cells["supercell_px"], choice.cells["counts"]
+    (240, [48.0, 80.0], [5, 3])
+    """
+    cell = supercell(lattice, max_side=max_side, tolerance=tolerance)
+    square = None if cell is None else square_tile(cell, min_side, max_side, tolerance=tolerance)
+    if square is None or square.mismatch > tolerance:
+        return None
+    tile = int(min(2 * np.round(square.side_px / 2.0), 2 * (max_side // 2)))
+    m, n = square.counts
+    mismatch = max(abs(m * cell.width_px - tile), abs(n * cell.height_px - tile)) / tile
+    reason = (f"whole lattice cells: {m} x {cell.width_px:.1f} px across and {n} x {cell.height_px:.1f} px down "
+              f"(the lattice's rectangular supercell)")
+    return TileChoice(tile, tile, reason, cells={
+        "supercell_px": [round(cell.width_px, 2), round(cell.height_px, 2)], "counts": [int(m), int(n)],
+        "mismatch": round(float(mismatch), 4)})
 
 
 def working_side_for(photo_shape, scale, *, working_side=1024, min_px=4.0, noise_px=1.0):

@@ -8,8 +8,8 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import (align_pair, clipped_mask, scale_structure, stationarity_issue, stationarity_map,
-                            structure_image, texture_scale, validate_capture)
+from server.capture import (align_pair, clear_of_highlight, clipped_mask, measure_lattice, scale_structure,
+                            stationarity_issue, stationarity_map, structure_image, texture_scale, validate_capture)
 from server.material import Camera, parameters
 from server.material.uncertainty import GUESS_LEVEL, Noise
 from server.methods import METHODS, FitResult
@@ -23,6 +23,7 @@ from .refine import layout_points, refine_stack, refined_stack
 from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, tile_channels
 from ._checks import check_highlight
 from ._master import choose_master
+from ._materials import material_texels, tile_materials
 from ._tile_size import TileChoice, choose_tile, working_side_for
 from ._vignetting import estimate_vignetting
 from .tiling import DEFAULT_TILE, plan_tiles, working_scale
@@ -111,7 +112,8 @@ def fit(capture, *, progress=None, **options):
         ``photometric``, ``output``; ``fraction`` of the whole method in [0, 1].
     tile_px : int, optional
         Tile side at the working resolution; default measured from the guide
-        (:func:`~server.twoshot._tile_size.choose_tile`: at least 192 px and two
+        (:func:`~server.twoshot._tile_size.choose_tile`: at least 192 px and,
+        for a guide with a 2-D lattice, whole cells of it both ways, else two
         repeats of the texture, with a ``pattern_too_large`` warning where the
         frame cannot hold enough such tiles).
     working_side : int
@@ -170,8 +172,15 @@ def fit(capture, *, progress=None, **options):
         :data:`server.material.uncertainty.GUESS_LEVEL` the maps are a guess
         (``info["confidence"]["guess_fraction"]``, the viewer's tint);
         ``extra_results["master_tile"]``: the fitted master tile;
-        ``info``: settings, per-step timings, alignment, tiling, match
-        quality, iterations, confidence summary, method warnings.
+        ``info``: settings, per-step timings, alignment, the guide's
+        ``lattice`` (``{"basis_px": [[x1, y1], [x2, y2]], "strength": s}`` in
+        pixels of the flash photo, x along the columns, y down the rows;
+        None when it is not periodic, :func:`server.capture.measure_lattice`),
+        ``tile_choice`` (with the lattice cells a tile holds), tiling, match
+        quality, iterations, the master tile's ``materials``
+        (:meth:`~server.twoshot._materials.TileMaterials.as_dict`: per colour
+        cluster its colour, photo and tile shares and metalness, and the
+        tile's ``metal_fraction``), confidence summary, method warnings.
 
     Raises
     ------
@@ -209,6 +218,8 @@ def fit(capture, *, progress=None, **options):
         texture = texture_scale(scale_structure(working.guide), working.covered)
     cam, scale, guide, covered = working.camera, working.scale, working.guide, working.covered
     image = working.image
+    # the guide has no flash highlight; any clipped spot of it (a lamp's reflection) is no texture either
+    lattice = measure_lattice(scale_structure(guide), covered & clear_of_highlight(guide, opts["clip_level"]))
     highlight = check_highlight(image, guide, covered)
     usable = covered & ~clipped_mask(image, opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
@@ -220,7 +231,7 @@ def fit(capture, *, progress=None, **options):
     step("transport")
     rng = np.random.default_rng(opts["rng"])
     if opts["tile_px"] is None:
-        choice = choose_tile((cam.height, cam.width), texture, default_tile=DEFAULT_TILE)
+        choice = choose_tile((cam.height, cam.width), texture, lattice=lattice, default_tile=DEFAULT_TILE)
     else:
         choice = TileChoice(opts["tile_px"], opts["tile_px"], "set by the caller")
     tile = choice.tile
@@ -273,10 +284,14 @@ def fit(capture, *, progress=None, **options):
     tile_fit, uncertainty = final_fit(final_stack, initial,
                                       iterations=opts["final_iterations"],
                                       progress=lambda f: step("final_fit", f), **common)
+    albedo_like = guide / vignetting[..., None]         # the guide's colours, the materials' (room light is smooth)
+    materials, a, b = tile_materials(albedo_like[mr, mc], stack, tile_fit.svbrdf, eye=eye, light=light,
+                                     photo=albedo_like, photo_valid=covered)
+    tile_maps, materials = material_texels(tile_fit.svbrdf, materials, a, b)
     lap("final_fit")
 
     step("reverse")
-    back = reverse_transport(tile_fit.svbrdf, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
+    back = reverse_transport(tile_maps, descriptors, tiling, iterations=opts["match_iterations"], rng=rng,
                              screen=opts["screen"], flatten_sigma=tile / 4.0)
     # how far each pixel's transported answer can be trusted to describe it at all
     likeness = (back.match_confidence * colour_consistency(guide, back.rows, back.cols, tiling, sigma=tile / 12.0)
@@ -292,11 +307,13 @@ def fit(capture, *, progress=None, **options):
         fit_covered = _resize(alignment.mask.astype(np.float32), fit_size) > 0.999
         fit_flash_photo = _resize(flash.linear, fit_size)
         fit_usable = fit_covered & ~clipped_mask(fit_flash_photo, opts["clip_level"], axis=-1)
-        fit_image = fit_flash_photo / _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
+        fit_vignetting = _resize(vignetting, fit_size, cv2.INTER_LINEAR)[..., None]
+        fit_image = fit_flash_photo / fit_vignetting
+        fit_guide = _fill(_resize(alignment.warped, fit_size), fit_covered)
         maps, pixel_confidence, photometric = photometric_refine(
-            fit_image, _fill(_resize(alignment.warped, fit_size), fit_covered),
-            _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)), points=fit_cam.surface_points(),
-            eye=fit_cam.position, light=light, usable=fit_usable, covered=fit_covered, model=model,
+            fit_image, fit_guide, _upsample(back.svbrdf, (fit_cam.height, fit_cam.width)),
+            points=fit_cam.surface_points(), eye=fit_cam.position, light=light, usable=fit_usable,
+            covered=fit_covered, metal_allowed=materials.metal_pixels(fit_guide / fit_vignetting), model=model,
             metadata=metadata,
             iterations=opts["photometric_iterations"], flat_beyond_px=tile * fit_cam.width / cam.width,
             progress=lambda f: step("photometric", f))
@@ -319,8 +336,8 @@ def fit(capture, *, progress=None, **options):
         "above the sample, offset from the lens as in the manifest's method.flash) and the photo values are used as "
         "decoded; flash power and exposure are unknown"}}
     maps = maps.replace(metadata={**maps.metadata, **provenance})
-    master_tile = tile_fit.svbrdf.replace(metadata={
-        **tile_fit.svbrdf.metadata, **provenance, "tileable": False,
+    master_tile = tile_maps.replace(metadata={
+        **tile_maps.metadata, **provenance, "tileable": False,
         "master_tile": {"origin_working_px": list(tiling.master_origin), "working_scale": scale,
                         "note": "the two-shot fit's master tile: the photo's tile it summarises all tiles in"}})
     lap("output")
@@ -334,6 +351,7 @@ def fit(capture, *, progress=None, **options):
         "flash": flash_fit.as_dict(),
         "vignetting_corner_loss": corner_loss,
         "texture_scale": texture.as_dict(),
+        "lattice": None if lattice is None else lattice.scaled(1.0 / scale).as_dict(),
         "tile_choice": choice.as_dict(),
         "working_side": int(max(cam.width, cam.height)),
         "tiling": tiling.as_dict(),
@@ -343,6 +361,7 @@ def fit(capture, *, progress=None, **options):
                       "reverse_median_cost_bits": float(np.median(back.cost))},
         "initial_fit": coarse.report,
         "final_fit": tile_fit.report,
+        "materials": materials.as_dict(),
         "photometric": photometric,
         "priors": {"initial": coarse.priors.as_dict(), "final": tile_fit.priors.as_dict()},
         "noise_model": Noise().as_dict(),

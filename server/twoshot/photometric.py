@@ -30,7 +30,9 @@ k      parameter           map
 The specular colour c is the transported map's (grey for a dielectric); a
 metal (a pixel whose transported F0 exceeds its diffuse, or one refitted as
 a metal by :func:`_metal_retry`) takes the guide's colour, since the room
-sees a metal's F0.
+sees a metal's F0. Only the pixels of a metal material may be metals
+(``metal_allowed``: the master tile's metal clusters,
+:mod:`server.twoshot._materials`).
 Anisotropy stays the transported one. F0 stays below the total albedo.
 
 **Objective**, per pixel x:
@@ -281,7 +283,7 @@ def _prior(anchors, brightness_sigma, priors, slope_sigma, metal):
     return weight, anchor
 
 
-def _metal_retry(problem, x, weight, anchor, iterations):
+def _metal_retry(problem, x, weight, anchor, iterations, allowed):
     """Pixels fitted badly from the transported start, fitted again as a metal.
 
     A metal (gold foil) reads bright in the guide (it mirrors the room) and
@@ -292,7 +294,8 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     albedo, and the pull of specular and roughness toward the transported
     maps (what failed there) loosened by :data:`RETRY_LOOSEN`. The metal is
     kept where its objective is below :data:`RETRY_GAIN` of the first fit's
-    (both judged with the loosened prior).
+    (both judged with the loosened prior). Only the pixels ``allowed`` (N,)
+    are tried.
 
     Returns
     -------
@@ -303,7 +306,7 @@ def _metal_retry(problem, x, weight, anchor, iterations):
         Indices of the pixels that became metals.
     """
     data = problem.data_cost(x)
-    retry = np.flatnonzero(data + _prior_cost(x, weight, anchor) > RETRY_COST * 3)
+    retry = np.flatnonzero(allowed & (data + _prior_cost(x, weight, anchor) > RETRY_COST * 3))
     if retry.size == 0:
         return x, problem.colour, retry
     total = np.exp(problem.target[retry] + x[retry, :1])
@@ -323,8 +326,9 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     return x, colours, retry[better]
 
 
-def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, model="ggx", metadata=None,
-                       priors=None, noise=None, iterations=4, rounds=2, flat_beyond_px=None, progress=None):
+def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, metal_allowed=None,
+                       model="ggx", metadata=None, priors=None, noise=None, iterations=4, rounds=2,
+                       flat_beyond_px=None, progress=None):
     """Fit full-size maps to the flash photo and the guide, from the transported maps (module docstring).
 
     Parameters
@@ -346,6 +350,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     covered : (H, W) bool ndarray, optional
         Pixels the aligned guide covers (default: all); elsewhere the
         transported total albedo stands in for the guide's.
+    metal_allowed : (H, W) bool ndarray, optional
+        Pixels that may be metals (default: all); the others stay dielectrics
+        with a grey F0, whatever their transported maps say.
     model, metadata
         BRDF model of the fit.
     priors : PixelPriors, optional
@@ -396,7 +403,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
     costs, done = [], 0
     confidence = np.zeros(n)
-    metal = f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1)
+    allowed = np.ones(n, bool) if metal_allowed is None else np.asarray(metal_allowed, bool).ravel()
+    colour[~allowed] = 1.0                                    # a dielectric reflects white
+    metal = allowed & (f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1))
     for round_ in range(int(rounds)):
         log_ambient = ambient_field(guide, log_total, usable if covered is None else usable & covered)
         target, brightness_sigma = guide_targets(guide, log_ambient, luminance_sigma=priors.brightness)
@@ -415,7 +424,8 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
             weight, anchor = _prior(anchors_block, brightness_sigma[block], priors, slope_sigma, metal[block])
             fitted = problem.solve(x[block], weight, anchor, iterations if round_ == 0 else max(2, iterations // 2))
             if round_ == 0:
-                fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations)
+                fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations,
+                                                             allowed[block])
                 metal[np.arange(n)[block][chosen]] = True
                 problem = problem.subset(slice(None), colour[block], metal[block])
                 weight[chosen, 1:3] *= RETRY_LOOSEN
