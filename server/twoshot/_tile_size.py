@@ -19,13 +19,20 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 
-from server.capture import PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Issue, square_tile, supercell
+from server.capture import (PATTERN_TOO_LARGE, TILE_CORRELATIONS, TILE_REPEATS, Issue, clear_of_highlight,
+                            measure_lattice, scale_structure, square_tile, supercell)
 
 from .tiling import DEFAULT_TILE, MIN_TILES
 
-__all__ = ["TileChoice", "choose_tile", "whole_cell_tile", "working_side_for"]
+__all__ = ["LATTICE_SIDE", "TileChoice", "choose_tile", "guide_lattice", "whole_cell_tile", "working_side_for"]
+
+LATTICE_SIDE = 512
+"""Long side (px) the guide's lattice is measured at: the size of :func:`server.capture.measure_lattice`'s
+benchmark (``tools/bench/lattice.py``, 384 x 512), at which its thresholds are set; a larger guide is
+area-averaged down to it."""
 
 @dataclasses.dataclass(frozen=True)
 class TileChoice:
@@ -159,6 +166,38 @@ def _scale_tile(scale, largest, default_tile, min_tiles, periods, correlations):
                       f"{min_tiles} times", issue)
 
 
+def guide_lattice(guide, valid, clip_level):
+    """The working guide's 2-D lattice, measured at :data:`LATTICE_SIDE`, in working pixels.
+
+    Parameters
+    ----------
+    guide : (H, W, 3) ndarray
+        The aligned guide at the working resolution, linear.
+    valid : (H, W) ndarray of bool
+        Its covered pixels.
+    clip_level : float
+        Guide values at or above this are clipped: a clipped spot (a lamp's
+        reflection; the guide has no flash) and its halo are no texture
+        (:func:`server.capture.clear_of_highlight`).
+
+    Returns
+    -------
+    Lattice or None
+        :func:`server.capture.measure_lattice` of
+        :func:`server.capture.scale_structure` of the guide area-averaged to
+        a long side of at most :data:`LATTICE_SIDE`, its basis scaled back to
+        working pixels (x along the columns, y down the rows); None for a
+        texture with no 2-D lattice.
+    """
+    rows, cols = guide.shape[:2]
+    factor = min(1.0, LATTICE_SIDE / max(rows, cols))
+    size = (max(16, int(round(cols * factor))), max(16, int(round(rows * factor))))
+    small = cv2.resize(np.asarray(guide, np.float32), size, interpolation=cv2.INTER_AREA) if factor < 1 else guide
+    kept = cv2.resize(np.asarray(valid, np.float32), size, interpolation=cv2.INTER_AREA) > 0.999
+    lattice = measure_lattice(scale_structure(small), kept & clear_of_highlight(small, clip_level))
+    return None if lattice is None else lattice.scaled(cols / size[0])
+
+
 def whole_cell_tile(lattice, min_side, max_side, tolerance=0.03):
     """The smallest even square side in ``[min_side, max_side]`` holding whole supercells of ``lattice`` both ways.
 
@@ -178,7 +217,8 @@ def whole_cell_tile(lattice, min_side, max_side, tolerance=0.03):
     TileChoice or None
         ``needed`` = ``tile``, ``cells`` filled in; None when no supercell
         fits ``max_side``, or no whole multiple of it both ways lies in the
-        range within ``tolerance``.
+        range, both within ``tolerance`` (the integer side's mismatch, the
+        range widened by it: a measured cell is a little off).
 
     Examples
     --------
@@ -188,13 +228,16 @@ def whole_cell_tile(lattice, min_side, max_side, tolerance=0.03):
     >>> choice.tile, choice.cells["supercell_px"], choice.cells["counts"]
     (240, [48.0, 80.0], [5, 3])
     """
-    cell = supercell(lattice, max_side=max_side, tolerance=tolerance)
-    square = None if cell is None else square_tile(cell, min_side, max_side, tolerance=tolerance)
-    if square is None or square.mismatch > tolerance:
+    low, high = (1.0 - tolerance) * min_side, (1.0 + tolerance) * max_side     # a measured cell is a little off
+    cell = supercell(lattice, max_side=high, tolerance=tolerance)
+    square = None if cell is None else square_tile(cell, low, high, tolerance=tolerance)
+    if square is None:
         return None
-    tile = int(min(2 * np.round(square.side_px / 2.0), 2 * (max_side // 2)))
+    tile = int(np.clip(2 * np.round(square.side_px / 2.0), 2 * np.ceil(min_side / 2.0), 2 * (max_side // 2)))
     m, n = square.counts
     mismatch = max(abs(m * cell.width_px - tile), abs(n * cell.height_px - tile)) / tile
+    if mismatch > tolerance:
+        return None
     reason = (f"whole lattice cells: {m} x {cell.width_px:.1f} px across and {n} x {cell.height_px:.1f} px down "
               f"(the lattice's rectangular supercell)")
     return TileChoice(tile, tile, reason, cells={

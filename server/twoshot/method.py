@@ -8,8 +8,8 @@ import typing
 import cv2
 import numpy as np
 
-from server.capture import (align_pair, clear_of_highlight, clipped_mask, measure_lattice, scale_structure,
-                            stationarity_issue, stationarity_map, structure_image, texture_scale, validate_capture)
+from server.capture import (align_pair, clipped_mask, scale_structure, stationarity_issue, stationarity_map,
+                            structure_image, texture_scale, validate_capture)
 from server.material import Camera, parameters
 from server.material.uncertainty import GUESS_LEVEL, Noise
 from server.methods import METHODS, FitResult
@@ -24,7 +24,7 @@ from .reverse import channels_to_svbrdf, colour_consistency, reverse_transport, 
 from ._checks import check_highlight
 from ._master import choose_master
 from ._materials import material_texels, tile_materials
-from ._tile_size import TileChoice, choose_tile, working_side_for
+from ._tile_size import TileChoice, choose_tile, guide_lattice, working_side_for
 from ._vignetting import estimate_vignetting
 from .tiling import DEFAULT_TILE, plan_tiles, working_scale
 from .transport import brief_descriptors, default_patch_size, forward_transport, match_quality
@@ -175,7 +175,7 @@ def fit(capture, *, progress=None, **options):
         ``info``: settings, per-step timings, alignment, the guide's
         ``lattice`` (``{"basis_px": [[x1, y1], [x2, y2]], "strength": s}`` in
         pixels of the flash photo, x along the columns, y down the rows;
-        None when it is not periodic, :func:`server.capture.measure_lattice`),
+        None when it is not periodic, :func:`~server.twoshot._tile_size.guide_lattice`),
         ``tile_choice`` (with the lattice cells a tile holds), tiling, match
         quality, iterations, the master tile's ``materials``
         (:meth:`~server.twoshot._materials.TileMaterials.as_dict`: per colour
@@ -218,8 +218,7 @@ def fit(capture, *, progress=None, **options):
         texture = texture_scale(scale_structure(working.guide), working.covered)
     cam, scale, guide, covered = working.camera, working.scale, working.guide, working.covered
     image = working.image
-    # the guide has no flash highlight; any clipped spot of it (a lamp's reflection) is no texture either
-    lattice = measure_lattice(scale_structure(guide), covered & clear_of_highlight(guide, opts["clip_level"]))
+    lattice = guide_lattice(guide, covered, opts["clip_level"])
     highlight = check_highlight(image, guide, covered)
     usable = covered & ~clipped_mask(image, opts["clip_level"], axis=-1)
     vignetting, corner_loss = estimate_vignetting(guide, covered)
