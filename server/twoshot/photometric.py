@@ -33,7 +33,9 @@ a metal by :func:`_metal_retry`) takes the guide's colour, since the room
 sees a metal's F0. Only the pixels of a metal material may be metals
 (``metal_allowed``: the master tile's metal clusters,
 :mod:`server.twoshot._materials`).
-Anisotropy stays the transported one. F0 stays below the total albedo.
+Anisotropy stays the transported one. F0 stays below the total albedo (not
+below 1: the albedos are relative, docs/conventions.md, and a bright metal's
+F0 may exceed 1 in the fit's units).
 
 **Objective**, per pixel x:
 
@@ -180,8 +182,8 @@ class _PixelProblem:
         x[:, 0] = np.clip(x[:, 0], -8.0, 8.0)
         log_ratio = self.target + x[:, :1] - np.log(self.colour)
         top = np.min(log_ratio, axis=1) + np.log1p(-MIN_DIFFUSE_SHARE)
-        low, high = parameters.LOG_SPECULAR_RANGE
-        top = np.clip(top, low, high)
+        low = parameters.LOG_SPECULAR_RANGE[0]
+        top = np.maximum(top, low)                # bounded by the total albedo, not by 1 (albedos are relative)
         bottom = np.where(self.metal, np.min(log_ratio, axis=1) + np.log1p(-METAL_DIFFUSE_SHARE), low)
         x[:, 1] = np.clip(x[:, 1], np.minimum(bottom, top), top)
         x[:, 2] = np.clip(x[:, 2], *parameters.Z_RANGE)
@@ -195,7 +197,7 @@ class _PixelProblem:
         normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         shaped = lambda a: a.reshape((n, 1) + a.shape[1:])
-        return SVBRDF(diffuse=shaped(np.maximum(total - f0, 0.0)), specular=shaped(np.minimum(f0, 1.0)),
+        return SVBRDF(diffuse=shaped(np.maximum(total - f0, 0.0)), specular=shaped(f0),
                       roughness=shaped(roughness_from_logit(x[:, 2])), normal=shaped(normal),
                       anisotropy=None if self.fixed is None else shaped(self.fixed[0]),
                       anisotropy_rotation=None if self.fixed is None else shaped(self.fixed[1]),
@@ -386,7 +388,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     colour = np.maximum(f0, 1e-6) / np.maximum(f0.max(axis=1, keepdims=True), 1e-6)
     normal = np.asarray(start.normal, np.float64).reshape(n, 3)
     nz = np.maximum(normal[:, 2], 1.0 / parameters.SLOPE_MAX)
-    anchors = np.stack([np.zeros(n), np.log(np.clip(f0.max(axis=1), 1e-4, 1.0)),
+    anchors = np.stack([np.zeros(n), np.log(np.maximum(f0.max(axis=1), 1e-4)),
                         roughness_logit(np.asarray(start.roughness, np.float64), eps=1e-3).ravel(),
                         np.clip(normal[:, 0] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX),
                         np.clip(normal[:, 1] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX)], axis=1)
@@ -443,7 +445,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
         log_total = (target + x[:, :1]).reshape(rows, cols, 3)
         costs.append(round(float(cost), 2))
     shaped = lambda a: a.reshape((rows, cols) + a.shape[1:])
-    total, specular = np.exp(log_total), shaped(np.minimum(np.exp(x[:, 1:2]) * colour, 1.0))
+    total, specular = np.exp(log_total), shaped(np.exp(x[:, 1:2]) * colour)
     normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     svbrdf = SVBRDF(diffuse=np.maximum(total - specular, 0.0), specular=specular,
