@@ -23,7 +23,8 @@ their diffuse. Here the split is decided once per material:
    flash fit's times ``c``, the largest ratio of a cluster's flash total to
    its guide colour (luminance; a dielectric's, whose flash sees all of
    it), and a cluster's F0 is the larger of the flash's and the guide's
-   total less the diffuse, ``c t - rho_d``;
+   total less the diffuse, ``c t - rho_d``. A tile of one material has no
+   dielectric to set ``c`` by: its diffuse and F0 are the fit's medians;
 4. **metalness**: a cluster is a metal when :func:`server.capture.is_metal`
    says so of its diffuse and F0, both brought to a plausible scale (the
    fit's albedos are relative, docs/conventions.md: the largest channel of
@@ -32,7 +33,7 @@ their diffuse. Here the split is decided once per material:
 5. **texels** (:func:`material_texels`): a texel of a dielectric cluster
    whose F0 is above :data:`DIELECTRIC_F0_MAX` (at that scale) or a metal's
    gets its cluster's F0, grey and within the dielectric range; a texel of
-   a metal cluster gets its cluster's F0. Either then gets the diffuse that
+   a metal cluster that is no metal gets its cluster's F0. Either then gets the diffuse that
    explains its observations best for that F0 (an unobserved texel keeps
    the fit's). The other texels keep the fit's answer.
 
@@ -214,9 +215,13 @@ def tile_materials(guide_tile, stack, svbrdf, *, eye, light, photo=None, photo_v
     seen = np.isfinite(texel_diffuse).all(axis=-1)
     diffuse = np.stack([np.median(texel_diffuse[seen & (labels == k)], axis=0) if np.any(seen & (labels == k))
                         else np.zeros(3) for k in range(count)])
-    guide_total = np.asarray(clusters.centres, np.float64)
-    units = float(np.max(luminance(diffuse + flash_f0) / np.maximum(luminance(guide_total), 1e-12)))
-    specular = np.maximum(flash_f0, units * guide_total - diffuse)
+    if count == 1:           # one material: no dielectric to bring the guide to the fit's units; the fit's medians
+        diffuse = np.median(np.asarray(svbrdf.diffuse, np.float64).reshape(-1, 3), axis=0)[None]
+        specular = np.median(np.asarray(svbrdf.specular, np.float64).reshape(-1, 3), axis=0)[None]
+    else:
+        guide_total = np.asarray(clusters.centres, np.float64)
+        units = float(np.max(luminance(diffuse + flash_f0) / np.maximum(luminance(guide_total), 1e-12)))
+        specular = np.maximum(flash_f0, units * guide_total - diffuse)
     scale = PLAUSIBLE_ALBEDO / max(float((diffuse + specular).max()), 1e-12)
     metal = is_metal(scale * diffuse, scale * specular)
     photo_shares = (clusters.shares if photo is None else clusters.shares_of(photo, photo_valid))
@@ -239,7 +244,7 @@ def material_texels(svbrdf, materials, a, b):
     -------
     svbrdf : SVBRDF
         The tile: no metal texel in a dielectric cluster, a metal cluster's
-        texels with its F0.
+        non-metal texels with its F0.
     materials : TileMaterials
         With ``metal_fraction`` (of the returned tile) and ``refit``.
     """
@@ -247,11 +252,11 @@ def material_texels(svbrdf, materials, a, b):
     diffuse = np.asarray(svbrdf.diffuse, np.float64)
     specular = np.asarray(svbrdf.specular, np.float64)
     metal = materials.metal[materials.labels]
-    offending = ~metal & ((scale * specular.mean(axis=-1) > DIELECTRIC_F0_MAX)
-                          | is_metal(scale * diffuse, scale * specular))
+    texel_metal = is_metal(scale * diffuse, scale * specular)
+    offending = ~metal & ((scale * specular.mean(axis=-1) > DIELECTRIC_F0_MAX) | texel_metal)
     grey = np.clip(materials.specular.mean(axis=1), DIELECTRIC_F0_MIN / scale, DIELECTRIC_F0_MAX / scale)
     own = np.where(materials.metal[:, None], materials.specular, grey[:, None])[materials.labels]
-    changed = offending | metal
+    changed = offending | (metal & ~texel_metal)
     specular = np.where(changed[..., None], own, specular)
     refitted = np.maximum(a - own * b, 0.0)
     diffuse = np.where(changed[..., None] & np.isfinite(refitted), refitted, diffuse)
