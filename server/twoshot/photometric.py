@@ -30,8 +30,12 @@ k      parameter           map
 The specular colour c is the transported map's (grey for a dielectric); a
 metal (a pixel whose transported F0 exceeds its diffuse, or one refitted as
 a metal by :func:`_metal_retry`) takes the guide's colour, since the room
-sees a metal's F0.
-Anisotropy stays the transported one. F0 stays below the total albedo.
+sees a metal's F0. Only the pixels of a metal material may be metals
+(``metal_allowed``: the master tile's metal clusters,
+:mod:`server.twoshot._materials`).
+Anisotropy stays the transported one. F0 stays below the total albedo (not
+below 1: the albedos are relative, docs/conventions.md, and a bright metal's
+F0 may exceed 1 in the fit's units).
 
 **Objective**, per pixel x:
 
@@ -178,8 +182,8 @@ class _PixelProblem:
         x[:, 0] = np.clip(x[:, 0], -8.0, 8.0)
         log_ratio = self.target + x[:, :1] - np.log(self.colour)
         top = np.min(log_ratio, axis=1) + np.log1p(-MIN_DIFFUSE_SHARE)
-        low, high = parameters.LOG_SPECULAR_RANGE
-        top = np.clip(top, low, high)
+        low = parameters.LOG_SPECULAR_RANGE[0]
+        top = np.maximum(top, low)                # bounded by the total albedo, not by 1 (albedos are relative)
         bottom = np.where(self.metal, np.min(log_ratio, axis=1) + np.log1p(-METAL_DIFFUSE_SHARE), low)
         x[:, 1] = np.clip(x[:, 1], np.minimum(bottom, top), top)
         x[:, 2] = np.clip(x[:, 2], *parameters.Z_RANGE)
@@ -193,7 +197,7 @@ class _PixelProblem:
         normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         shaped = lambda a: a.reshape((n, 1) + a.shape[1:])
-        return SVBRDF(diffuse=shaped(np.maximum(total - f0, 0.0)), specular=shaped(np.minimum(f0, 1.0)),
+        return SVBRDF(diffuse=shaped(np.maximum(total - f0, 0.0)), specular=shaped(f0),
                       roughness=shaped(roughness_from_logit(x[:, 2])), normal=shaped(normal),
                       anisotropy=None if self.fixed is None else shaped(self.fixed[0]),
                       anisotropy_rotation=None if self.fixed is None else shaped(self.fixed[1]),
@@ -281,7 +285,7 @@ def _prior(anchors, brightness_sigma, priors, slope_sigma, metal):
     return weight, anchor
 
 
-def _metal_retry(problem, x, weight, anchor, iterations):
+def _metal_retry(problem, x, weight, anchor, iterations, allowed):
     """Pixels fitted badly from the transported start, fitted again as a metal.
 
     A metal (gold foil) reads bright in the guide (it mirrors the room) and
@@ -292,7 +296,8 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     albedo, and the pull of specular and roughness toward the transported
     maps (what failed there) loosened by :data:`RETRY_LOOSEN`. The metal is
     kept where its objective is below :data:`RETRY_GAIN` of the first fit's
-    (both judged with the loosened prior).
+    (both judged with the loosened prior). Only the pixels ``allowed`` (N,)
+    are tried.
 
     Returns
     -------
@@ -303,7 +308,7 @@ def _metal_retry(problem, x, weight, anchor, iterations):
         Indices of the pixels that became metals.
     """
     data = problem.data_cost(x)
-    retry = np.flatnonzero(data + _prior_cost(x, weight, anchor) > RETRY_COST * 3)
+    retry = np.flatnonzero(allowed & (data + _prior_cost(x, weight, anchor) > RETRY_COST * 3))
     if retry.size == 0:
         return x, problem.colour, retry
     total = np.exp(problem.target[retry] + x[retry, :1])
@@ -323,8 +328,9 @@ def _metal_retry(problem, x, weight, anchor, iterations):
     return x, colours, retry[better]
 
 
-def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, model="ggx", metadata=None,
-                       priors=None, noise=None, iterations=4, rounds=2, flat_beyond_px=None, progress=None):
+def photometric_refine(flash, guide, start, *, points, eye, light, usable, covered=None, metal_allowed=None,
+                       model="ggx", metadata=None, priors=None, noise=None, iterations=4, rounds=2,
+                       flat_beyond_px=None, progress=None):
     """Fit full-size maps to the flash photo and the guide, from the transported maps (module docstring).
 
     Parameters
@@ -346,6 +352,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     covered : (H, W) bool ndarray, optional
         Pixels the aligned guide covers (default: all); elsewhere the
         transported total albedo stands in for the guide's.
+    metal_allowed : (H, W) bool ndarray, optional
+        Pixels that may be metals (default: all); the others stay dielectrics
+        with a grey F0, whatever their transported maps say.
     model, metadata
         BRDF model of the fit.
     priors : PixelPriors, optional
@@ -379,7 +388,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     colour = np.maximum(f0, 1e-6) / np.maximum(f0.max(axis=1, keepdims=True), 1e-6)
     normal = np.asarray(start.normal, np.float64).reshape(n, 3)
     nz = np.maximum(normal[:, 2], 1.0 / parameters.SLOPE_MAX)
-    anchors = np.stack([np.zeros(n), np.log(np.clip(f0.max(axis=1), 1e-4, 1.0)),
+    anchors = np.stack([np.zeros(n), np.log(np.maximum(f0.max(axis=1), 1e-4)),
                         roughness_logit(np.asarray(start.roughness, np.float64), eps=1e-3).ravel(),
                         np.clip(normal[:, 0] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX),
                         np.clip(normal[:, 1] / nz, -parameters.SLOPE_MAX, parameters.SLOPE_MAX)], axis=1)
@@ -396,7 +405,9 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
     blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
     costs, done = [], 0
     confidence = np.zeros(n)
-    metal = f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1)
+    allowed = np.ones(n, bool) if metal_allowed is None else np.asarray(metal_allowed, bool).ravel()
+    colour[~allowed] = 1.0                                    # a dielectric reflects white
+    metal = allowed & (f0.mean(axis=1) > np.asarray(start.diffuse, np.float64).reshape(n, 3).mean(axis=1))
     for round_ in range(int(rounds)):
         log_ambient = ambient_field(guide, log_total, usable if covered is None else usable & covered)
         target, brightness_sigma = guide_targets(guide, log_ambient, luminance_sigma=priors.brightness)
@@ -415,7 +426,8 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
             weight, anchor = _prior(anchors_block, brightness_sigma[block], priors, slope_sigma, metal[block])
             fitted = problem.solve(x[block], weight, anchor, iterations if round_ == 0 else max(2, iterations // 2))
             if round_ == 0:
-                fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations)
+                fitted, colour[block], chosen = _metal_retry(problem, fitted, weight, anchor, iterations,
+                                                             allowed[block])
                 metal[np.arange(n)[block][chosen]] = True
                 problem = problem.subset(slice(None), colour[block], metal[block])
                 weight[chosen, 1:3] *= RETRY_LOOSEN
@@ -433,7 +445,7 @@ def photometric_refine(flash, guide, start, *, points, eye, light, usable, cover
         log_total = (target + x[:, :1]).reshape(rows, cols, 3)
         costs.append(round(float(cost), 2))
     shaped = lambda a: a.reshape((rows, cols) + a.shape[1:])
-    total, specular = np.exp(log_total), shaped(np.minimum(np.exp(x[:, 1:2]) * colour, 1.0))
+    total, specular = np.exp(log_total), shaped(np.exp(x[:, 1:2]) * colour)
     normal = np.concatenate([x[:, 3:5], np.ones((n, 1))], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     svbrdf = SVBRDF(diffuse=np.maximum(total - specular, 0.0), specular=specular,
