@@ -114,8 +114,9 @@ class MaterialChoice:
         return {"clusters": rows, "window": list(self.window)}
 
     def tile_shares(self, tile):
-        """(K,) share of a tile's texels in each cluster: a metal texel (:func:`server.capture.is_metal`) in the
-        metal cluster of the nearest F0 hue, any other in the dielectric cluster of the nearest colour."""
+        """(K,) share of a tile's texels in each cluster: a metal texel (:func:`server.capture.is_metal`, with an
+        F0 coloured like a metal's, :data:`METAL_SATURATION`) in the metal cluster of the nearest F0 hue, any other
+        in the dielectric cluster of the nearest colour."""
         count = len(self.clusters.shares)
         dielectric = np.array([k for k in range(count) if k not in self.metal_f0], int)
         diffuse, specular = np.asarray(tile.diffuse, np.float64), np.asarray(tile.specular, np.float64)
@@ -128,7 +129,8 @@ class MaterialChoice:
             metals = np.array(list(self.metal_f0))
             f0 = np.stack([self.metal_f0[k] for k in metals])
             nearest = metals[np.argmax(_unit(specular) @ _unit(f0).T, axis=-1)]
-            metal = is_metal(diffuse, specular) | (len(dielectric) == 0)
+            coloured = 1.0 - specular.min(axis=-1) / np.maximum(specular.max(axis=-1), 1e-12) >= METAL_SATURATION
+            metal = (is_metal(diffuse, specular) & coloured) | (len(dielectric) == 0)
             labels = np.where(metal, nearest, labels)
         return np.bincount(labels.ravel(), minlength=count) / labels.size
 

@@ -43,7 +43,13 @@ def measure_texture_scale(photo, camera, material, offset):
     frame, every pixel is used. The structure image is its log luminance less a local mean an
     eighth of the long side wide (:func:`server.capture.scale_structure`),
     which keeps repeats up to about a third of the frame. A repeat counts when
-    the autocorrelation there reaches :data:`PERIOD_STRENGTH`.
+    the autocorrelation there reaches :data:`PERIOD_STRENGTH`. The lattice
+    (:func:`server.capture.measure_lattice`) is measured on the same structure
+    and pixels, and where none is found there, on the structure of the copy
+    itself with only the clipped pixels and their halo left out: dividing by
+    the isotropic homogeneous fit's shading can leave bright and dark rows of a
+    foil's glint that hide its lattice, which the structure image's own local
+    mean does not.
 
     Parameters
     ----------
@@ -66,13 +72,16 @@ def measure_texture_scale(photo, camera, material, offset):
     lobe, diffuse = _shading(material, cam, offset, small.shape[:2])
     corrected = small / np.maximum(lobe + diffuse, 1e-6)
     strength = lobe.sum(-1)
+    clear = ~clipped_mask(small, CLIP_LEVEL, axis=-1) & clear_of_highlight(small)
     valid = (((strength < HIGHLIGHT_MASK * diffuse.sum(-1)) | (strength < HIGHLIGHT_MASK * 0.2 * strength.max()))
-             & ~clipped_mask(small, CLIP_LEVEL, axis=-1) & clear_of_highlight(small))
+             & clear)
     if valid.mean() < 0.25:                 # a highlight over most of the frame: measure everywhere
         valid = np.ones(valid.shape, bool)
     structure = scale_structure(corrected)
     scale = texture_scale(structure, valid, min_strength=PERIOD_STRENGTH)
     lattice = measure_lattice(structure, valid)
+    if lattice is None:
+        lattice = measure_lattice(scale_structure(small), clear if clear.mean() >= 0.25 else None)
     scale = dataclasses.replace(scale, **{name: None if getattr(scale, name) is None else getattr(scale, name) / factor
                                           for name in ("period_px", "period_rows_px", "period_cols_px",
                                                        "correlation_px")})

@@ -39,6 +39,9 @@ MAX_UPSCALE = 1.25
 """A lattice tile's working size is at most this many times the default one (:data:`WORKING_SIDE`)."""
 CELL_MISMATCH = 0.03
 """A lattice tile's side matches whole supercells along both axes to this (relative)."""
+LATTICE_TILE_FRACTION = 0.5
+"""A lattice tile is at most this fraction of the working image's short side (the tile is not made smaller
+afterwards to fit more tiles, which would cut its cells)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,7 +113,7 @@ def lattice_scale(shape, lattice, *, step=32):
     :data:`CELL_MISMATCH` (:func:`server.capture.square_tile`), are measured
     in photo pixels; the tile is then k such squares at the working scale that
     makes it a multiple of ``step`` between :data:`MIN_TILE` and :data:`MAX_TILE`
-    (at most :data:`MAX_TILE_FRACTION` of the short side), choosing the
+    (at most :data:`LATTICE_TILE_FRACTION` of the short side), choosing the
     largest scale up to :data:`MAX_UPSCALE` times the default working size's:
     the cell keeps as much of its detail as the tile allows.
 
@@ -140,7 +143,7 @@ def lattice_scale(shape, lattice, *, step=32):
     for k in range(1, 9):
         for tile in range(max(MIN_TILE, step), MAX_TILE + 1, step):
             scale = tile / (k * square.side_px)
-            if scale > top or tile > MAX_TILE_FRACTION * short_side * scale:
+            if scale > top or tile > LATTICE_TILE_FRACTION * short_side * scale:
                 continue
             if best is None or scale > best[0] + 1e-9:
                 best = (scale, tile, k)
